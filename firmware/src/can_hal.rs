@@ -17,7 +17,7 @@ use crate::hal::{
     SensorError, Sensors, TorqueCommand,
 };
 use crate::protocol::{
-    self, CanLink, FaultCode, Heartbeat, Message, Node, NodeState, SendError, Status,
+    self, CanLink, FaultCode, Heartbeat, Message, Node, NodeState, RxFrame, SendError, Status,
 };
 
 /// The CAN HAL: a [`CanLink`] with a transmit queue of `TXQ` frames, and a clock.
@@ -63,9 +63,16 @@ impl<C: Can, K: Clock, const TXQ: usize> Clock for CanHal<C, K, TXQ> {
     }
 }
 
-impl<C: Can, K: Clock, const TXQ: usize> Sensors for CanHal<C, K, TXQ> {
+impl<C: Can, K: Clock, const TXQ: usize> Sensors for CanHal<C, K, TXQ>
+where
+    C::Frame: RxFrame,
+{
     fn poll(&mut self, now_us: u64) {
         self.link.poll(now_us);
+    }
+
+    fn foreign_commands(&self) -> u32 {
+        self.link.counters().rx_foreign_commands
     }
 
     fn imu(&mut self) -> Result<ImuSample, SensorError> {
@@ -111,8 +118,10 @@ fn fault_code(reason: FaultReason) -> FaultCode {
     match reason {
         FaultReason::ImuUnavailable(_)
         | FaultReason::ImuStale
+        | FaultReason::ImuFromFuture
         | FaultReason::JointUnavailable(..)
-        | FaultReason::JointStale(_) => FaultCode::SensorStale,
+        | FaultReason::JointStale(_)
+        | FaultReason::JointFromFuture(_) => FaultCode::SensorStale,
         FaultReason::ImuInvalid | FaultReason::JointInvalid(_) | FaultReason::Model(_) => {
             FaultCode::SensorOutOfRange
         }
@@ -121,9 +130,11 @@ fn fault_code(reason: FaultReason) -> FaultCode {
             FaultCode::CommandTimeout
         }
         FaultReason::FallTilt | FaultReason::FallHipLow => FaultCode::Fall,
-        FaultReason::ClockBackward | FaultReason::Overruns | FaultReason::NonFiniteTorque => {
-            FaultCode::Overrun
-        }
+        FaultReason::ClockBackward
+        | FaultReason::ClockStalled
+        | FaultReason::Overruns
+        | FaultReason::NonFiniteTorque => FaultCode::Overrun,
+        FaultReason::ForeignCommand => FaultCode::BusError,
     }
 }
 

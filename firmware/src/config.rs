@@ -93,6 +93,10 @@ pub struct Config {
     pub period_us: u32,
     /// This many overruns in a row are a fault (a single overrun is only counted).
     pub max_consecutive_overruns: u32,
+    /// This many tick starts in a row that read the same clock time as the tick before
+    /// are a fault ([`crate::FaultReason::ClockStalled`]): a stopped clock would keep
+    /// every sample fresh forever. At least 1.
+    pub clock_stall_ticks: u32,
     /// The firmware publishes its health ([`crate::hal::HealthReport`]) every this many
     /// ticks; 100 is 10 Hz at 1 kHz, as the bus budget assumes.
     pub health_period_ticks: u32,
@@ -109,6 +113,7 @@ impl Config {
     pub const DEFAULT: Config = Config {
         period_us: 1000,
         max_consecutive_overruns: 5,
+        clock_stall_ticks: 3,
         health_period_ticks: 100,
         sensors: SensorLimits {
             // The wire ranges of `ImuSample` (16-bit codes of 1e-3 rad/s, 2e-3 m/s^2).
@@ -153,6 +158,130 @@ impl Config {
     /// The period in seconds.
     pub fn period_s(&self) -> f32 {
         self.period_us as f32 * 1e-6
+    }
+
+    /// Checks every field: counts at least 1, physical values finite and positive where
+    /// the code divides by them or compares against them, ranges ordered, torque limits
+    /// within what a `TorqueCommand` can carry. The first bad field is named (its path in
+    /// this struct), so a NaN gain is refused here instead of becoming a torque.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_count(self.period_us, "period_us")?;
+        check_count(self.max_consecutive_overruns, "max_consecutive_overruns")?;
+        check_count(self.clock_stall_ticks, "clock_stall_ticks")?;
+        check_count(self.health_period_ticks, "health_period_ticks")?;
+
+        let s = &self.sensors;
+        positive(s.gyro_rad_s, "sensors.gyro_rad_s")?;
+        positive(s.accel_m_s2, "sensors.accel_m_s2")?;
+        positive(s.joint_angle_rad, "sensors.joint_angle_rad")?;
+        positive(s.joint_velocity_rad_s, "sensors.joint_velocity_rad_s")?;
+        check_count(s.stale_periods, "sensors.stale_periods")?;
+
+        let e = &self.estimator;
+        positive(e.tilt_crossover_rad_s, "estimator.tilt_crossover_rad_s")?;
+        positive(e.accel_gate_m_s2, "estimator.accel_gate_m_s2")?;
+        positive(
+            e.kinematic_tilt_crossover_rad_s,
+            "estimator.kinematic_tilt_crossover_rad_s",
+        )?;
+        positive(e.min_foot_span_m, "estimator.min_foot_span_m")?;
+        positive(e.contact_height_m, "estimator.contact_height_m")?;
+        positive(
+            e.velocity_time_constant_s,
+            "estimator.velocity_time_constant_s",
+        )?;
+        positive(e.accel_time_constant_s, "estimator.accel_time_constant_s")?;
+        positive(e.gravity_m_s2, "estimator.gravity_m_s2")?;
+
+        let c = &self.controller;
+        positive(c.hip_height_m, "controller.hip_height_m")?;
+        not_negative(c.hip_kp_nm_rad, "controller.hip_kp_nm_rad")?;
+        not_negative(c.hip_kd_nm_s_rad, "controller.hip_kd_nm_s_rad")?;
+        not_negative(c.knee_kp_nm_rad, "controller.knee_kp_nm_rad")?;
+        not_negative(c.knee_kd_nm_s_rad, "controller.knee_kd_nm_s_rad")?;
+        not_negative(c.com_gain, "controller.com_gain")?;
+        not_negative(c.com_velocity_gain_s, "controller.com_velocity_gain_s")?;
+        positive(c.friction, "controller.friction")?;
+        torque_limit(c.hip_torque_limit_nm, "controller.hip_torque_limit_nm")?;
+        torque_limit(c.knee_torque_limit_nm, "controller.knee_torque_limit_nm")?;
+        ordered(c.hip_range_rad, "controller.hip_range_rad")?;
+        ordered(c.knee_range_rad, "controller.knee_range_rad")?;
+        not_negative(
+            c.limit_stiffness_nm_rad,
+            "controller.limit_stiffness_nm_rad",
+        )?;
+        positive(c.fall_tilt_rad, "controller.fall_tilt_rad")?;
+        positive(c.fall_hip_height_m, "controller.fall_hip_height_m")?;
+        // Standing at the target height must not itself count as a fall.
+        if !(c.fall_hip_height_m < c.hip_height_m) {
+            return Err(ConfigError::InvalidField("controller.fall_hip_height_m"));
+        }
+        Ok(())
+    }
+}
+
+/// Why [`Config::validate`] refused a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ConfigError {
+    /// This field (its path in [`Config`], e.g. `"controller.hip_kp_nm_rad"`) is NaN,
+    /// infinite, out of range, or out of order with a related field.
+    InvalidField(&'static str),
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ConfigError::InvalidField(name) => write!(f, "invalid configuration field {name}"),
+        }
+    }
+}
+
+impl core::error::Error for ConfigError {}
+
+fn check_count(value: u32, name: &'static str) -> Result<(), ConfigError> {
+    if value >= 1 {
+        Ok(())
+    } else {
+        Err(ConfigError::InvalidField(name))
+    }
+}
+
+/// Finite and `> 0` (the `!(.. > ..)` form refuses NaN too).
+fn positive(value: f32, name: &'static str) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::InvalidField(name))
+    }
+}
+
+/// Finite and `>= 0`.
+fn not_negative(value: f32, name: &'static str) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::InvalidField(name))
+    }
+}
+
+/// Positive and at most what a `TorqueCommand` can encode, so that every saturated
+/// torque is sendable.
+fn torque_limit(value: f32, name: &'static str) -> Result<(), ConfigError> {
+    positive(value, name)?;
+    if value <= crate::protocol::TorqueCommand::MAX_TORQUE_NM {
+        Ok(())
+    } else {
+        Err(ConfigError::InvalidField(name))
+    }
+}
+
+/// Both ends finite, `lo < hi`.
+fn ordered((lo, hi): (f32, f32), name: &'static str) -> Result<(), ConfigError> {
+    if lo.is_finite() && hi.is_finite() && lo < hi {
+        Ok(())
+    } else {
+        Err(ConfigError::InvalidField(name))
     }
 }
 

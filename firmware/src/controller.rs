@@ -64,8 +64,21 @@ pub enum FaultReason {
     FallTilt,
     /// The hip dropped below the fall height.
     FallHipLow,
-    /// The monotonic clock went backward: staleness checks cannot be trusted.
+    /// The monotonic clock went backward (between ticks or inside one): staleness checks
+    /// cannot be trusted.
     ClockBackward,
+    /// The clock did not advance for [`crate::Config::clock_stall_ticks`] ticks in a row:
+    /// every sample would look fresh forever.
+    ClockStalled,
+    /// The IMU sample is stamped later than the tick's time: the clock or the HAL's
+    /// stamping is broken, and its age cannot be known.
+    ImuFromFuture,
+    /// A joint sample is stamped later than the tick's time.
+    JointFromFuture(Joint),
+    /// A `TorqueCommand` this MCU did not send was on the bus: another controller (or a
+    /// replayed recording) is driving the servos, and its frames, which win arbitration,
+    /// crowd out the sensors' frames.
+    ForeignCommand,
     /// Too many overruns in a row.
     Overruns,
     /// The model refused the estimated state (see the error).
@@ -82,6 +95,10 @@ pub struct StandOutput {
     pub torques: JointTorques,
     /// Joints whose moment was clipped, as bits `1 << Joint::index()`.
     pub saturated: u8,
+    /// Joints whose moment came out NaN or infinite *before* saturation, as bits
+    /// `1 << Joint::index()`. Saturation turns NaN into `-limit`, so the caller must
+    /// check this, not the saturated torques: non-zero means do not send.
+    pub non_finite: u8,
     /// The hip position aimed for (m, world frame).
     pub hip_target: Vec2,
 }
@@ -226,6 +243,7 @@ pub fn stand<T: Trig>(
     ];
     let mut torques = id.torques.to_array();
     let mut saturated = 0u8;
+    let mut non_finite = 0u8;
     for ((t, j), ((&q, &qd), r)) in torques
         .iter_mut()
         .zip(Joint::ALL)
@@ -239,6 +257,9 @@ pub fn stand<T: Trig>(
         } else if q > hi {
             *t += cfg.limit_stiffness_nm_rad * (hi - q);
         }
+        if !t.is_finite() {
+            non_finite |= 1 << j.index();
+        }
         let limit = cfg.torque_limit(j);
         if !(t.abs() <= limit) {
             saturated |= 1 << j.index();
@@ -248,6 +269,7 @@ pub fn stand<T: Trig>(
     Ok(StandOutput {
         torques: JointTorques::from_array(torques),
         saturated,
+        non_finite,
         hip_target,
     })
 }

@@ -134,10 +134,79 @@ pub enum ActuatorError {
 }
 
 /// A monotonic microsecond clock.
+///
+/// The firmware wants 64 bits, which never wrap in practice. MCU timers are usually 32
+/// bits wide: a free-running 1 MHz counter wraps after 2^32 µs = 71.6 minutes, and
+/// taken as it is the wrap would look like a backward step (a
+/// [`FaultReason::ClockBackward`](crate::FaultReason::ClockBackward) fault). A HAL
+/// extends it with [`WrappingClock32`] (or [`extend_u32`] on its own state): each
+/// reading is taken as the 64-bit time nearest the previous one with those low 32 bits,
+/// which is right as long as readings are less than 2^31 µs (35.8 min) apart, and
+/// the firmware reads the clock twice every period. A wrap between the start and the end
+/// of a tick then gives the right duration, and a real backward step of the counter
+/// stays a backward step, which the scheduler reports.
 pub trait Clock {
-    /// Microseconds since an arbitrary epoch. Should never go backward; the scheduler
-    /// detects and counts it if it does.
+    /// Microseconds since an arbitrary epoch. Should never go backward or stop; the
+    /// scheduler detects both (a fault).
     fn now_us(&mut self) -> u64;
+}
+
+/// The 64-bit time for a raw reading `raw` of a free-running 32-bit microsecond counter,
+/// given the previous 64-bit time `last_us`: the value nearest `last_us` whose low 32
+/// bits are `raw` (a step of up to 2^31 - 1 µs forward, or 2^31 µs back). A step back
+/// past the epoch gives 0.
+pub fn extend_u32(last_us: u64, raw: u32) -> u64 {
+    // Wrapping difference of the low halves, read as signed: the wrap drops out.
+    let step = raw.wrapping_sub(last_us as u32) as i32;
+    last_us.checked_add_signed(i64::from(step)).unwrap_or(0)
+}
+
+/// A free-running 32-bit microsecond counter (e.g. a timer peripheral at 1 MHz).
+pub trait Counter32 {
+    /// The counter's current value (µs, wraps at 2^32).
+    fn read_us(&mut self) -> u32;
+}
+
+impl<F: FnMut() -> u32> Counter32 for F {
+    fn read_us(&mut self) -> u32 {
+        self()
+    }
+}
+
+/// A [`Clock`] from a 32-bit counter, extended to 64 bits across its wraps with
+/// [`extend_u32`]: the first reading is taken as it is, every later one relative to the
+/// previous.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WrappingClock32<T> {
+    counter: T,
+    last_us: Option<u64>,
+}
+
+impl<T: Counter32> WrappingClock32<T> {
+    /// A clock on `counter`, not read yet.
+    pub const fn new(counter: T) -> Self {
+        WrappingClock32 {
+            counter,
+            last_us: None,
+        }
+    }
+
+    /// The counter.
+    pub fn counter_mut(&mut self) -> &mut T {
+        &mut self.counter
+    }
+}
+
+impl<T: Counter32> Clock for WrappingClock32<T> {
+    fn now_us(&mut self) -> u64 {
+        let raw = self.counter.read_us();
+        let now = match self.last_us {
+            None => u64::from(raw),
+            Some(last) => extend_u32(last, raw),
+        };
+        self.last_us = Some(now);
+        now
+    }
 }
 
 /// The robot's sensors: the torso IMU and the four joint servos.
@@ -153,6 +222,13 @@ pub trait Sensors {
 
     /// The latest sample of one joint servo.
     fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError>;
+
+    /// `TorqueCommand` frames received that this MCU did not send, since boot (wrapping):
+    /// a second controller on the bus. The firmware goes safe when the count moves. The
+    /// default, 0, is for a HAL that cannot see other senders.
+    fn foreign_commands(&self) -> u32 {
+        0
+    }
 }
 
 /// The main MCU's own health, published every housekeeping period

@@ -30,11 +30,11 @@ pub mod sensors;
 pub mod sim;
 pub mod telemetry;
 
-pub use config::Config;
+pub use config::{Config, ConfigError};
 pub use controller::{FaultReason, Mode};
 pub use hal::{
-    ActuatorError, Actuators, Clock, Hal, ImuSample, Joint, JointSample, JointStatus, SensorError,
-    Sensors, TorqueCommand,
+    extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuSample, Joint, JointSample,
+    JointStatus, SensorError, Sensors, TorqueCommand, WrappingClock32,
 };
-pub use robot::{Fault, FirmwareModel, Robot};
+pub use robot::{Fault, FirmwareModel, Robot, RobotError};
 pub use telemetry::{Telemetry, TickRecord};

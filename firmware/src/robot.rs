@@ -5,7 +5,7 @@
 use biped_model::trig::Minimax;
 use biped_model::{idx, Model, ModelError, Params, Vec2};
 
-use crate::config::Config;
+use crate::config::{Config, ConfigError};
 use crate::controller::{self, FaultReason, Mode};
 use crate::estimator::{Estimate, Estimator};
 use crate::hal::{Hal, HealthReport, TorqueCommand};
@@ -26,6 +26,39 @@ pub struct Fault {
     pub time_us: u64,
 }
 
+/// Why [`Robot::new`] refused to build a robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum RobotError {
+    /// The model parameters are invalid.
+    Model(ModelError),
+    /// The configuration is invalid ([`Config::validate`]).
+    Config(ConfigError),
+}
+
+impl From<ModelError> for RobotError {
+    fn from(e: ModelError) -> Self {
+        RobotError::Model(e)
+    }
+}
+
+impl From<ConfigError> for RobotError {
+    fn from(e: ConfigError) -> Self {
+        RobotError::Config(e)
+    }
+}
+
+impl core::fmt::Display for RobotError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            RobotError::Model(e) => write!(f, "invalid model parameters: {e:?}"),
+            RobotError::Config(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for RobotError {}
+
 /// The biped firmware, with a telemetry ring of the last `N` ticks.
 pub struct Robot<const N: usize = 64> {
     cfg: Config,
@@ -41,12 +74,16 @@ pub struct Robot<const N: usize = 64> {
     /// Ticks since the last health report.
     ticks_since_report: u32,
     counters: ErrorCounters,
+    /// The HAL's count of foreign torque commands at the previous tick.
+    foreign_commands_seen: u32,
     telemetry: Telemetry<N>,
 }
 
 impl<const N: usize> Robot<N> {
-    /// A robot in [`Mode::Idle`]. Errors if the parameters are invalid.
-    pub fn new(cfg: Config, params: Params) -> Result<Self, ModelError> {
+    /// A robot in [`Mode::Idle`]. Errors if the configuration ([`Config::validate`]) or
+    /// the parameters are invalid.
+    pub fn new(cfg: Config, params: Params) -> Result<Self, RobotError> {
+        cfg.validate()?;
         Ok(Robot {
             cfg,
             model: Model::with_trig(params)?,
@@ -58,6 +95,7 @@ impl<const N: usize> Robot<N> {
             ticks_in_stand: 0,
             ticks_since_report: 0,
             counters: ErrorCounters::default(),
+            foreign_commands_seen: 0,
             telemetry: Telemetry::new(),
         })
     }
@@ -166,15 +204,31 @@ impl<const N: usize> Robot<N> {
         let period_us = self.scheduler.period_us();
         hal.poll(now);
 
-        // Clock health first: without it staleness means nothing.
+        // Clock health first: without it staleness means nothing. A clock that stepped
+        // back or stopped is latched whatever the mode, so that a reset is needed (and
+        // samples stamped before the step then read as from the future, not as fresh).
+        let stats = *self.scheduler.stats();
         let clock_fault = match start.event {
             ClockEvent::Backward => Some(FaultReason::ClockBackward),
-            _ if self.scheduler.stats().consecutive_overruns
-                >= self.cfg.max_consecutive_overruns =>
-            {
+            _ if stats.consecutive_stalls >= self.cfg.clock_stall_ticks => {
+                Some(FaultReason::ClockStalled)
+            }
+            _ if stats.consecutive_overruns >= self.cfg.max_consecutive_overruns => {
                 Some(FaultReason::Overruns)
             }
             _ => None,
+        };
+        if let Some(r @ (FaultReason::ClockBackward | FaultReason::ClockStalled)) = clock_fault {
+            self.enter_safe(r, now);
+        }
+        // Another sender of torque commands: the servos are not ours alone.
+        let foreign = hal.foreign_commands();
+        let bus_fault = if foreign != self.foreign_commands_seen {
+            self.foreign_commands_seen = foreign;
+            self.counters.foreign_commands = self.counters.foreign_commands.saturating_add(1);
+            Some(FaultReason::ForeignCommand)
+        } else {
+            None
         };
 
         // Sensors.
@@ -204,7 +258,7 @@ impl<const N: usize> Robot<N> {
             }
             Err(r) => Err(r),
         };
-        let sensor_fault = clock_fault.or(estimate.err());
+        let sensor_fault = clock_fault.or(bus_fault).or(estimate.err());
 
         // Mode machine and controller.
         let mut cmd = TorqueCommand::DISABLED;
@@ -279,7 +333,8 @@ impl<const N: usize> Robot<N> {
         record
     }
 
-    /// Fall checks, the standing controller, and the final finiteness guard.
+    /// Fall checks, the standing controller, and the finiteness guard on the torques
+    /// before saturation (which would turn a NaN into a valid-looking `-limit`).
     fn stand_torques(&mut self, est: &Estimate) -> Result<(TorqueCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
@@ -291,7 +346,7 @@ impl<const N: usize> Robot<N> {
                 return Err(FaultReason::Model(e));
             }
         };
-        if !out.torques.to_array().iter().all(|t| t.is_finite()) {
+        if out.non_finite != 0 || !out.torques.to_array().iter().all(|t| t.is_finite()) {
             self.counters.non_finite_torques = self.counters.non_finite_torques.saturating_add(1);
             return Err(FaultReason::NonFiniteTorque);
         }

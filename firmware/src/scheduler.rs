@@ -18,8 +18,13 @@ pub struct SchedulerStats {
     pub consecutive_overruns: u32,
     /// Periods that passed without a tick (the tick came too late for them).
     pub missed_periods: u32,
-    /// Times the clock went backward.
+    /// Times the clock went backward (between ticks or inside one).
     pub clock_backward: u32,
+    /// Tick starts that read the same time as the previous tick's start: the clock did
+    /// not advance over a whole tick.
+    pub clock_stalls: u32,
+    /// Such stalled tick starts in a row up to the latest tick (0 after one that advanced).
+    pub consecutive_stalls: u32,
     /// Duration of the latest tick (µs, saturated).
     pub last_duration_us: u32,
     /// Longest tick so far (µs).
@@ -34,7 +39,8 @@ pub enum ClockEvent {
     Normal,
     /// Whole periods were skipped (a late tick or a forward clock jump).
     Missed(u32),
-    /// The clock went backward: the grid was restarted at the new time.
+    /// The clock went backward, since the previous tick or inside it (its end read
+    /// earlier than its start): the grid was restarted at the new time.
     Backward,
 }
 
@@ -61,6 +67,9 @@ pub struct Scheduler {
     last_start_us: u64,
     /// Latest time seen from the clock, to detect backward steps.
     last_seen_us: u64,
+    /// The previous tick ended before it started: the next tick reports
+    /// [`ClockEvent::Backward`] although its own start looks normal.
+    backward_in_tick: bool,
     stats: SchedulerStats,
 }
 
@@ -73,12 +82,15 @@ impl Scheduler {
             next_due_us: None,
             last_start_us: 0,
             last_seen_us: 0,
+            backward_in_tick: false,
             stats: SchedulerStats {
                 ticks: 0,
                 overruns: 0,
                 consecutive_overruns: 0,
                 missed_periods: 0,
                 clock_backward: 0,
+                clock_stalls: 0,
+                consecutive_stalls: 0,
                 last_duration_us: 0,
                 max_duration_us: 0,
             },
@@ -104,13 +116,17 @@ impl Scheduler {
     }
 
     /// If a tick is due at `now_us`, starts it; else `None`. A clock that went backward
-    /// always starts a tick, so that a broken clock cannot stall the control loop.
+    /// (now, or inside the previous tick) always starts a tick, reported as
+    /// [`ClockEvent::Backward`], so that a broken clock cannot stall the control loop and
+    /// no backward step goes unreported.
     pub fn poll(&mut self, now_us: u64) -> Option<TickStart> {
         let period = self.period_us;
-        let backward = now_us < self.last_seen_us;
-        if backward {
+        let stepped_back = now_us < self.last_seen_us;
+        if stepped_back {
             self.stats.clock_backward = self.stats.clock_backward.saturating_add(1);
         }
+        // Already counted by `finish`; reported by the first tick that starts after it.
+        let backward = stepped_back || self.backward_in_tick;
         self.last_seen_us = now_us;
         let (event, dt_us) = match self.next_due_us {
             None => (ClockEvent::Normal, period),
@@ -139,8 +155,8 @@ impl Scheduler {
             _ => now_us.saturating_add(period),
         };
         self.next_due_us = Some(next);
-        self.last_start_us = now_us;
-        self.stats.ticks = self.stats.ticks.saturating_add(1);
+        self.backward_in_tick = false;
+        self.note_start(now_us);
         Some(TickStart {
             start_us: now_us,
             dt_us: u32::try_from(dt_us).unwrap_or(u32::MAX),
@@ -156,8 +172,7 @@ impl Scheduler {
             return t;
         }
         let dt_us = now_us.saturating_sub(self.last_start_us);
-        self.last_start_us = now_us;
-        self.stats.ticks = self.stats.ticks.saturating_add(1);
+        self.note_start(now_us);
         TickStart {
             start_us: now_us,
             dt_us: u32::try_from(dt_us).unwrap_or(u32::MAX),
@@ -165,12 +180,28 @@ impl Scheduler {
         }
     }
 
+    /// Counts a tick that starts at `now_us` and tracks stalls: a start that reads the
+    /// same time as the previous tick's start means the clock did not move for a period.
+    fn note_start(&mut self, now_us: u64) {
+        if self.stats.ticks > 0 && now_us == self.last_start_us {
+            self.stats.clock_stalls = self.stats.clock_stalls.saturating_add(1);
+            self.stats.consecutive_stalls = self.stats.consecutive_stalls.saturating_add(1);
+        } else {
+            self.stats.consecutive_stalls = 0;
+        }
+        self.last_start_us = now_us;
+        self.stats.ticks = self.stats.ticks.saturating_add(1);
+    }
+
     /// Records the end of the tick that started at `start_us`; returns its duration (µs).
     /// An end before the start (the clock went backward during the tick) counts as a
-    /// backward step and a zero duration.
+    /// backward step and a zero duration, and the next tick reports it as
+    /// [`ClockEvent::Backward`]: the end reading looks like an ordinary time to the next
+    /// start, so without this the step would be seen only by the counter.
     pub fn finish(&mut self, start_us: u64, end_us: u64) -> u32 {
         if end_us < start_us {
             self.stats.clock_backward = self.stats.clock_backward.saturating_add(1);
+            self.backward_in_tick = true;
         }
         self.last_seen_us = end_us;
         let duration = u32::try_from(end_us.saturating_sub(start_us)).unwrap_or(u32::MAX);
@@ -233,5 +264,34 @@ mod tests {
         assert_eq!(s.finish(1100, 1000), 0);
         assert_eq!(s.stats().clock_backward, 2);
         let _ = Scheduler::new(0).poll(u64::MAX);
+    }
+
+    #[test]
+    fn a_backward_step_inside_a_tick_is_reported_by_the_next_tick() {
+        let mut s = Scheduler::new(1000);
+        let t = s.start(10_200_000);
+        assert_eq!(s.finish(t.start_us, 9_200_000), 0);
+        assert_eq!(s.stats().clock_backward, 1);
+        // The next start reads later than the end: only the flag tells.
+        let t = s.start(9_201_000);
+        assert_eq!(t.event, ClockEvent::Backward);
+        assert_eq!(s.stats().clock_backward, 1, "counted once");
+        s.finish(t.start_us, 9_201_100);
+        assert_eq!(s.start(9_202_000).event, ClockEvent::Normal);
+    }
+
+    #[test]
+    fn a_stopped_clock_counts_stalls_in_a_row() {
+        let mut s = Scheduler::new(1000);
+        for k in 0..4 {
+            let t = s.start(5000);
+            s.finish(t.start_us, 5000);
+            assert_eq!(s.stats().consecutive_stalls, k);
+        }
+        assert_eq!(s.stats().clock_stalls, 3);
+        let t = s.start(6000);
+        s.finish(t.start_us, 6000);
+        assert_eq!(s.stats().consecutive_stalls, 0);
+        assert_eq!(s.stats().clock_stalls, 3);
     }
 }

@@ -1,5 +1,5 @@
 //! Reading and validating the sensors: the first stage of every tick. A sample that is
-//! missing, stale, non-finite, out of range or flagged by its sender is a fault; every
+//! missing, stale, stamped in the future, non-finite, out of range or flagged by its sender is a fault; every
 //! problem found is counted, and the first (in joint order, IMU first) is returned.
 
 use crate::config::SensorLimits;
@@ -16,6 +16,8 @@ pub struct ErrorCounters {
     pub imu_unavailable: u32,
     /// IMU samples older than the staleness limit.
     pub imu_stale: u32,
+    /// IMU samples stamped later than the tick's time.
+    pub imu_future: u32,
     /// IMU samples with NaN, infinite or out-of-range values.
     pub imu_invalid: u32,
     /// IMU samples with the fault flag.
@@ -24,6 +26,8 @@ pub struct ErrorCounters {
     pub joint_unavailable: u32,
     /// Stale joint samples.
     pub joint_stale: u32,
+    /// Joint samples stamped later than the tick's time.
+    pub joint_future: u32,
     /// Joint samples with NaN, infinite or out-of-range values.
     pub joint_invalid: u32,
     /// Joint samples with the fault flag.
@@ -38,8 +42,10 @@ pub struct ErrorCounters {
     pub command_errors: u32,
     /// Ticks on which the model refused the estimated state.
     pub model_errors: u32,
-    /// Torques that came out non-finite (should stay 0).
+    /// Ticks whose controller torques came out non-finite (should stay 0).
     pub non_finite_torques: u32,
+    /// Ticks that saw `TorqueCommand` frames this MCU did not send.
+    pub foreign_commands: u32,
 }
 
 impl ErrorCounters {
@@ -47,10 +53,12 @@ impl ErrorCounters {
     pub fn total(&self) -> u32 {
         self.imu_unavailable
             .saturating_add(self.imu_stale)
+            .saturating_add(self.imu_future)
             .saturating_add(self.imu_invalid)
             .saturating_add(self.imu_fault)
             .saturating_add(self.joint_unavailable)
             .saturating_add(self.joint_stale)
+            .saturating_add(self.joint_future)
             .saturating_add(self.joint_invalid)
             .saturating_add(self.servo_fault)
             .saturating_add(self.servo_cmd_timeout)
@@ -59,6 +67,7 @@ impl ErrorCounters {
             .saturating_add(self.command_errors)
             .saturating_add(self.model_errors)
             .saturating_add(self.non_finite_torques)
+            .saturating_add(self.foreign_commands)
     }
 }
 
@@ -100,7 +109,10 @@ pub fn read<S: Sensors>(
             &mut counters.imu_unavailable,
         ),
         Ok(imu) => {
-            if now_us.saturating_sub(imu.timestamp_us) > stale_us {
+            // A stamp after `now` has no age: `saturating_sub` would call it fresh forever.
+            if imu.timestamp_us > now_us {
+                note(FaultReason::ImuFromFuture, &mut counters.imu_future);
+            } else if now_us.saturating_sub(imu.timestamp_us) > stale_us {
                 note(FaultReason::ImuStale, &mut counters.imu_stale);
             } else if !(within(imu.gyro_z, limits.gyro_rad_s)
                 && imu.accel.x.is_finite()
@@ -145,7 +157,9 @@ fn check_joint(
     counters: &mut ErrorCounters,
     note: &mut impl FnMut(FaultReason, &mut u32),
 ) {
-    if now_us.saturating_sub(s.timestamp_us) > stale_us {
+    if s.timestamp_us > now_us {
+        note(FaultReason::JointFromFuture(j), &mut counters.joint_future);
+    } else if now_us.saturating_sub(s.timestamp_us) > stale_us {
         note(FaultReason::JointStale(j), &mut counters.joint_stale);
     } else if !(within(s.angle, limits.joint_angle_rad)
         && within(s.velocity, limits.joint_velocity_rad_s))

@@ -20,6 +20,10 @@ struct Scripted {
     joints: [Result<JointSample, SensorError>; 4],
     /// Keep stamping samples with the current time (fresh) or not (they age).
     fresh: bool,
+    /// With `fresh`, stamp the IMU too (`false`: a dead IMU whose last sample ages).
+    imu_fresh: bool,
+    /// Clock readings to return before the scripted cost model takes over again.
+    readings: std::collections::VecDeque<u64>,
     sent: Vec<TorqueCommand>,
 }
 
@@ -43,6 +47,8 @@ impl Scripted {
             imu: Ok(imu),
             joints: POSE.map(joint),
             fresh: true,
+            imu_fresh: true,
+            readings: std::collections::VecDeque::new(),
             sent: Vec::new(),
         }
     }
@@ -57,6 +63,10 @@ impl Scripted {
 
 impl Clock for Scripted {
     fn now_us(&mut self) -> u64 {
+        if let Some(t) = self.readings.pop_front() {
+            self.now = t;
+            return t;
+        }
         self.reads += 1;
         if self.reads % 2 == 0 {
             self.now += self.tick_cost_us;
@@ -68,7 +78,7 @@ impl Clock for Scripted {
 impl Sensors for Scripted {
     fn poll(&mut self, now_us: u64) {
         if self.fresh {
-            if let Ok(s) = &mut self.imu {
+            if let (true, Ok(s)) = (self.imu_fresh, &mut self.imu) {
                 s.timestamp_us = now_us;
             }
             for s in self.joints.iter_mut().flatten() {
@@ -113,8 +123,14 @@ fn step(robot: &mut Robot<16>, hal: &mut Scripted) {
 }
 
 fn standing() -> (Robot<16>, Scripted) {
+    standing_at(0)
+}
+
+/// A robot standing on a healthy scripted HAL whose clock started at `t0_us`.
+fn standing_at(t0_us: u64) -> (Robot<16>, Scripted) {
     let mut robot = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
     let mut hal = Scripted::new();
+    hal.now = t0_us;
     step(&mut robot, &mut hal);
     assert_eq!(robot.mode(), Mode::Idle);
     robot.request_stand();
@@ -321,4 +337,99 @@ fn fall_is_detected() {
     }
     assert_eq!(robot.mode(), Mode::Safe);
     assert_eq!(reason(&robot), Some(FaultReason::FallTilt));
+}
+
+/// The README's promise: a backward step anywhere is a fault. Here the step happens
+/// inside a tick (its end reads 1 s before its start), and the dead IMU's last sample
+/// keeps the stamp from before the step.
+#[test]
+fn clock_backward_inside_a_tick_goes_safe_on_the_next_tick() {
+    let (mut robot, mut hal) = standing_at(10_000_000);
+    while hal.now < 10_200_000 {
+        step(&mut robot, &mut hal);
+    }
+    assert_eq!(robot.mode(), Mode::Stand);
+    // One tick: start 10.2 s, end 9.2 s; its samples are stamped 10.2 s.
+    hal.readings.extend([10_200_000, 9_200_000]);
+    robot.tick(&mut hal);
+    assert_eq!(robot.scheduler().clock_backward, 1);
+    // The clock goes on from 9.2 s; the IMU is dead, its sample keeps 10.2 s.
+    hal.imu_fresh = false;
+    hal.now = 9_201_000;
+    let mut standing_ticks = 0;
+    for _ in 0..1100 {
+        step(&mut robot, &mut hal);
+        if robot.mode() == Mode::Stand {
+            standing_ticks += 1;
+        }
+    }
+    println!("ticks standing after the backward step: {standing_ticks}");
+    assert_eq!(standing_ticks, 0, "stood on a dead IMU");
+    assert_eq!(reason(&robot), Some(FaultReason::ClockBackward));
+    assert!(hal.sent.iter().rev().take(1100).all(|c| !c.enable));
+
+    // After a reset the old sample, stamped 10.2 s, is from the future: no standing up.
+    robot.reset();
+    robot.request_stand();
+    for _ in 0..20 {
+        step(&mut robot, &mut hal);
+        assert_ne!(robot.mode(), Mode::Stand);
+        assert!(!hal.sent.last().expect("sent").enable);
+    }
+    assert!(robot.counters().imu_future >= 20);
+}
+
+#[test]
+fn a_sample_from_the_future_goes_safe() {
+    let (mut robot, mut hal) = standing();
+    hal.fresh = false;
+    if let Ok(s) = &mut hal.imu {
+        s.timestamp_us = hal.now + 5 * PERIOD;
+    }
+    step(&mut robot, &mut hal);
+    assert_eq!(robot.mode(), Mode::Safe);
+    assert_eq!(reason(&robot), Some(FaultReason::ImuFromFuture));
+    assert_eq!(robot.counters().imu_future, 1);
+    assert_eq!(robot.counters().imu_stale, 0);
+
+    let (mut robot, mut hal) = standing();
+    hal.fresh = false;
+    let future = hal.now + 1;
+    for s in hal.joints.iter_mut().flatten() {
+        s.timestamp_us = hal.now;
+    }
+    if let Ok(s) = &mut hal.imu {
+        s.timestamp_us = hal.now;
+    }
+    hal.joint_mut(Joint::KneeLeft).timestamp_us = future;
+    step(&mut robot, &mut hal);
+    assert_eq!(
+        reason(&robot),
+        Some(FaultReason::JointFromFuture(Joint::KneeLeft))
+    );
+    assert_eq!(robot.counters().joint_future, 1);
+}
+
+/// A clock that stops: every reading the same. With the IMU dead as well, nothing else
+/// would ever notice.
+#[test]
+fn a_stalled_clock_goes_safe() {
+    let (mut robot, mut hal) = standing();
+    hal.imu_fresh = false;
+    hal.tick_cost_us = 0;
+    let mut standing_ticks = 0;
+    for _ in 0..10_000 {
+        robot.tick(&mut hal);
+        assert!(hal.sent.last().is_some_and(|c| c.torques.to_array().iter().all(|t| t.is_finite())));
+        if robot.mode() == Mode::Stand {
+            standing_ticks += 1;
+        }
+    }
+    println!("ticks standing on a stopped clock: {standing_ticks} of 10000");
+    assert_eq!(reason(&robot), Some(FaultReason::ClockStalled));
+    // The first tick still reads a new time; the next `limit - 1` repeat it and stand,
+    // the `limit`-th repeat is the fault.
+    let limit = Config::DEFAULT.clock_stall_ticks;
+    assert_eq!(standing_ticks, limit);
+    assert!(robot.scheduler().clock_stalls >= limit);
 }

@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use biped_firmware::protocol::link::MAX_RX_FRAMES_PER_POLL;
 use biped_firmware::protocol::{
     CanLink, FaultCode, Heartbeat, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags,
-    LinkCounters, Message, Node, NodeState, SendError, Status, TorqueCommand,
+    LinkCounters, Message, Node, NodeState, RxFrame, SendError, Status, TorqueCommand,
 };
 use embedded_can::{ErrorKind, ExtendedId, Frame, Id, StandardId};
 
@@ -22,6 +22,13 @@ struct MockFrame {
     remote: bool,
     dlc: usize,
     data: Vec<u8>,
+}
+
+/// A frame type with no error frames: bus errors come as `nb::Error::Other`.
+impl RxFrame for MockFrame {
+    fn is_error_frame(&self) -> bool {
+        false
+    }
 }
 
 impl Frame for MockFrame {

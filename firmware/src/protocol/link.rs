@@ -8,13 +8,31 @@ use heapless::Deque;
 
 use super::seq::{SeqEvent, SeqTracker, SeqWidth};
 use super::{
-    Heartbeat, ImuSample, Joint, JointFeedback, Message, Node, ProtocolError, Status, TorqueCommand,
+    CanFrame, Heartbeat, ImuSample, Joint, JointFeedback, Message, Node, ProtocolError, Status,
+    TorqueCommand,
 };
 
 /// Most frames one [`CanLink::poll`] reads, so that a babbling node or a HAL that keeps
 /// returning errors cannot stall the control loop. At 1 Mbit/s at most ~21 frames fit in
 /// a millisecond, so a poll per period never hits this on a healthy bus.
 pub const MAX_RX_FRAMES_PER_POLL: usize = 64;
+
+/// What [`CanLink::poll`] needs to know of a received frame beyond
+/// [`embedded_can::Frame`]: whether it is an error frame. The trait cannot say, and a
+/// SocketCAN error frame (`CAN_ERR_FLAG`) carries an error class where a data frame has
+/// its identifier: read through `embedded_can::Frame` alone, `can_id = 0x2000_0110` with
+/// 7 bytes would pass for an IMU sample. A driver whose receive path only ever yields
+/// data and remote frames (bus errors come as `nb::Error::Other`) returns `false`.
+pub trait RxFrame: embedded_can::Frame {
+    /// A bus status report (SocketCAN error frame), not a message.
+    fn is_error_frame(&self) -> bool;
+}
+
+impl RxFrame for CanFrame {
+    fn is_error_frame(&self) -> bool {
+        self.is_error()
+    }
+}
 
 /// A value and when it was received.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,10 +64,16 @@ pub struct LinkCounters {
     /// frame): ignored.
     pub rx_unknown_id: u32,
     /// Frames with our identifier but unusable content (wrong DLC, remote frame, reserved
-    /// bits, invalid state or fault code): ignored.
+    /// bits, invalid state or fault code): ignored, never decoded as data.
     pub rx_malformed: u32,
     /// Errors the bus reported on receive (see [`CanLink::last_bus_error`]).
     pub rx_bus_errors: u32,
+    /// Error frames received (SocketCAN `CAN_ERR_FLAG`): bus status reports, counted
+    /// and never decoded.
+    pub rx_error_frames: u32,
+    /// `TorqueCommand` frames received that are not the last one this link sent (an echo
+    /// of our own frame is not counted): on the MCU, another controller on the bus.
+    pub rx_foreign_commands: u32,
     /// Polls that stopped at [`MAX_RX_FRAMES_PER_POLL`] with frames perhaps still waiting.
     pub rx_poll_limit: u32,
     /// Frames lost according to the sequence counters of the `TorqueCommand`,
@@ -80,6 +104,8 @@ impl LinkCounters {
         rx_unknown_id: 0,
         rx_malformed: 0,
         rx_bus_errors: 0,
+        rx_error_frames: 0,
+        rx_foreign_commands: 0,
         rx_poll_limit: 0,
         seq_lost: 0,
         seq_duplicates: 0,
@@ -119,6 +145,8 @@ pub struct CanLink<C: Can, const TXQ: usize> {
     torque_seq: SeqTracker,
     imu_seq: SeqTracker,
     joint_seq: [SeqTracker; Joint::COUNT],
+    /// The last `TorqueCommand` sent, to tell an echo of our own from a foreign one.
+    sent_command: Option<TorqueCommand>,
     counters: LinkCounters,
     last_bus_error: Option<ErrorKind>,
 }
@@ -138,6 +166,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             torque_seq: SeqTracker::new(SeqWidth::Bits4),
             imu_seq: SeqTracker::new(SeqWidth::Bits4),
             joint_seq: [SeqTracker::new(SeqWidth::Bits4); Joint::COUNT],
+            sent_command: None,
             counters: LinkCounters::ZERO,
             last_bus_error: None,
         }
@@ -149,15 +178,24 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
     ///
     /// A decoded message replaces the stored one of its source, except a repeated
     /// sequence number: the repeat is counted and not stored, so a sender stuck
-    /// re-sending the same frame shows up as a sample that ages. Undecodable frames and
-    /// bus errors are counted and skipped.
-    pub fn poll(&mut self, now_us: u64) -> usize {
+    /// re-sending the same frame shows up as a sample that ages. Error frames,
+    /// undecodable frames (remote frames among them) and bus errors are counted and
+    /// skipped.
+    pub fn poll(&mut self, now_us: u64) -> usize
+    where
+        C::Frame: RxFrame,
+    {
         let mut frames = 0;
         for _ in 0..MAX_RX_FRAMES_PER_POLL {
             match self.bus.receive() {
                 Ok(frame) => {
                     frames += 1;
                     self.counters.rx_frames = self.counters.rx_frames.wrapping_add(1);
+                    if frame.is_error_frame() {
+                        self.counters.rx_error_frames =
+                            self.counters.rx_error_frames.wrapping_add(1);
+                        continue;
+                    }
                     match Message::parse_frame(&frame) {
                         Ok(message) => self.accept(message, now_us),
                         Err(error) => self.count_rx_error(error),
@@ -180,6 +218,10 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
         self.counters.rx_messages = self.counters.rx_messages.wrapping_add(1);
         match message {
             Message::TorqueCommand(command) => {
+                if self.sent_command != Some(command) {
+                    self.counters.rx_foreign_commands =
+                        self.counters.rx_foreign_commands.wrapping_add(1);
+                }
                 if Self::record(&mut self.counters, &mut self.torque_seq, command.seq()) {
                     self.torque_command = Some(stamp(command, now_us));
                 }
@@ -221,6 +263,9 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             self.counters.tx_rejected = self.counters.tx_rejected.wrapping_add(1);
             return Err(SendError::FrameRejected);
         };
+        if let Message::TorqueCommand(command) = message {
+            self.sent_command = Some(*command);
+        }
         let id = frame.id();
         // One turn of the queue, dropping frames of this id: `pop_front`/`push_back` keep
         // the order and, unlike `Deque::retain`, carry no bounds checks the optimiser
@@ -396,11 +441,11 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             ProtocolError::UnknownId(_) | ProtocolError::ExtendedFrame => {
                 &mut self.counters.rx_unknown_id
             }
+            ProtocolError::ErrorFrame => &mut self.counters.rx_error_frames,
             ProtocolError::Truncated
             | ProtocolError::DataTooLong
             | ProtocolError::InvalidId
             | ProtocolError::RemoteFrame
-            | ProtocolError::ErrorFrame
             | ProtocolError::WrongLength { .. }
             | ProtocolError::InvalidNodeState(_)
             | ProtocolError::InvalidFaultCode(_)

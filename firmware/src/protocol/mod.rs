@@ -80,7 +80,7 @@ pub use frame::CanFrame;
 pub use heartbeat::{Heartbeat, HeartbeatPacket};
 pub use imu_sample::{ImuFlags, ImuSample, ImuSamplePacket};
 pub use joint_feedback::{JointFeedback, JointFeedbackPacket, JointFlags};
-pub use link::{CanLink, LinkCounters, SendError, Timestamped};
+pub use link::{CanLink, LinkCounters, RxFrame, SendError, Timestamped};
 pub use message::{message_spec, Message, CONTROL_PERIOD_MS, HOUSEKEEPING_PERIOD_MS, MESSAGES};
 pub use node::{FaultCode, Joint, Node, NodeState};
 pub use seq::{SeqEvent, SeqTracker, SeqWidth};

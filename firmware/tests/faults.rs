@@ -1,9 +1,11 @@
 //! The fault paths with a scripted HAL: every tick asserts that no torque is NaN and that
 //! outputs are off whenever the mode is not Stand.
 
+use biped_firmware::controller;
 use biped_firmware::{
-    ActuatorError, Actuators, Clock, Config, FaultReason, ImuSample, Joint, JointSample,
-    JointStatus, Mode, Robot, SensorError, Sensors, TorqueCommand,
+    extend_u32, ActuatorError, Actuators, Clock, Config, ConfigError, Counter32, FaultReason,
+    ImuSample, Joint, JointSample, JointStatus, Mode, Robot, RobotError, SensorError, Sensors,
+    TorqueCommand, WrappingClock32,
 };
 use biped_model::{Params, Vec2};
 
@@ -128,7 +130,12 @@ fn standing() -> (Robot<16>, Scripted) {
 
 /// A robot standing on a healthy scripted HAL whose clock started at `t0_us`.
 fn standing_at(t0_us: u64) -> (Robot<16>, Scripted) {
-    let mut robot = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
+    standing_with(Config::DEFAULT, t0_us)
+}
+
+/// A robot with `cfg` standing on a healthy scripted HAL whose clock started at `t0_us`.
+fn standing_with(cfg: Config, t0_us: u64) -> (Robot<16>, Scripted) {
+    let mut robot = Robot::new(cfg, Params::RABBIT).expect("valid");
     let mut hal = Scripted::new();
     hal.now = t0_us;
     step(&mut robot, &mut hal);
@@ -420,7 +427,11 @@ fn a_stalled_clock_goes_safe() {
     let mut standing_ticks = 0;
     for _ in 0..10_000 {
         robot.tick(&mut hal);
-        assert!(hal.sent.last().is_some_and(|c| c.torques.to_array().iter().all(|t| t.is_finite())));
+        assert!(hal.sent.last().is_some_and(|c| c
+            .torques
+            .to_array()
+            .iter()
+            .all(|t| t.is_finite())));
         if robot.mode() == Mode::Stand {
             standing_ticks += 1;
         }
@@ -432,4 +443,259 @@ fn a_stalled_clock_goes_safe() {
     let limit = Config::DEFAULT.clock_stall_ticks;
     assert_eq!(standing_ticks, limit);
     assert!(robot.scheduler().clock_stalls >= limit);
+}
+
+/// A 32-bit microsecond timer behind [`WrappingClock32`]: like `Scripted`'s clock, the
+/// second read of a tick is `cost` later; the next tick starts a period after the last.
+struct Timer32 {
+    raw: u32,
+    cost: u32,
+    reads: u32,
+}
+
+impl Counter32 for Timer32 {
+    fn read_us(&mut self) -> u32 {
+        self.reads += 1;
+        if self.reads % 2 == 0 {
+            self.raw = self.raw.wrapping_add(self.cost);
+        }
+        self.raw
+    }
+}
+
+/// `Scripted`'s sensors and actuators on a wrapping 32-bit clock.
+struct Wrapped {
+    clock: WrappingClock32<Timer32>,
+    inner: Scripted,
+}
+
+impl Clock for Wrapped {
+    fn now_us(&mut self) -> u64 {
+        self.clock.now_us()
+    }
+}
+
+impl Sensors for Wrapped {
+    fn poll(&mut self, now_us: u64) {
+        self.inner.poll(now_us);
+    }
+    fn imu(&mut self) -> Result<ImuSample, SensorError> {
+        self.inner.imu()
+    }
+    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError> {
+        self.inner.joint(joint)
+    }
+}
+
+impl Actuators for Wrapped {
+    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
+        self.inner.command(cmd)
+    }
+}
+
+/// The timer wraps (after 71.6 min) between the start and the end of a tick: no
+/// backward step, the right duration, and the robot stands on.
+#[test]
+fn a_32_bit_timer_wrapping_inside_a_tick_is_no_fault() {
+    const COST: u32 = 512;
+    const BEFORE: u32 = 30;
+    let mut robot = Robot::<16>::new(Config::DEFAULT, Params::RABBIT).expect("valid");
+    let mut hal = Wrapped {
+        clock: WrappingClock32::new(Timer32 {
+            raw: 0xFFFF_FF00u32.wrapping_sub(BEFORE * PERIOD as u32),
+            cost: COST,
+            reads: 0,
+        }),
+        inner: Scripted::new(),
+    };
+    robot.request_stand();
+    let mut tick = |robot: &mut Robot<16>, hal: &mut Wrapped| {
+        let rec = robot.tick(hal);
+        let timer = hal.clock.counter_mut();
+        timer.raw = timer.raw.wrapping_add(PERIOD as u32 - COST);
+        rec
+    };
+    for _ in 0..BEFORE {
+        tick(&mut robot, &mut hal);
+    }
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+    // This tick starts at raw 0xFFFF_FF00 and ends at raw 0x0000_0100.
+    let rec = tick(&mut robot, &mut hal);
+    assert_eq!(rec.time_us, 0xFFFF_FF00);
+    assert_eq!(rec.duration_us, COST);
+    assert_eq!(robot.scheduler().last_duration_us, COST);
+    for _ in 0..100 {
+        tick(&mut robot, &mut hal);
+    }
+    assert_eq!(robot.scheduler().clock_backward, 0);
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+    assert!(robot
+        .telemetry()
+        .latest()
+        .is_some_and(|r| r.time_us > 1 << 32));
+}
+
+#[test]
+fn extend_u32_follows_wraps_and_keeps_backward_steps() {
+    assert_eq!(extend_u32(0xFFFF_FF00, 0x100), 0x1_0000_0100);
+    assert_eq!(extend_u32(0x1_0000_0100, 0xFFFF_FF00), 0xFFFF_FF00);
+    assert_eq!(extend_u32(5 << 32 | 1000, 400), 5 << 32 | 400);
+    assert_eq!(extend_u32(100, 0xFFFF_FFFF), 0, "back past the epoch");
+    assert_eq!(extend_u32(7 << 32, 0x7FFF_FFFF), 7 << 32 | 0x7FFF_FFFF);
+}
+
+/// Saturation maps NaN to `-limit` and infinity to `±limit`: a finiteness check after it
+/// never fires. The guard runs on the unsaturated torques.
+#[test]
+fn a_non_finite_torque_is_caught_before_saturation() {
+    let (robot, _hal) = standing();
+    let mut cfg = Config::DEFAULT.controller;
+    cfg.hip_kp_nm_rad = f32::NAN;
+    let out = controller::stand(robot.model(), &cfg, robot.estimate()).expect("model");
+    assert_eq!(out.non_finite, 0b0011, "both hips");
+    assert_eq!(
+        out.torques.hip_left, -cfg.hip_torque_limit_nm,
+        "what saturation makes of NaN"
+    );
+
+    // Through the robot: a valid (finite) but absurd damping overflows to -inf at the
+    // first fast joint velocity (f32::MAX * 30). It must go safe with nothing enabled, not send -80 N m.
+    let mut cfg = Config::DEFAULT;
+    cfg.controller.knee_kd_nm_s_rad = f32::MAX;
+    let (mut robot, mut hal) = standing_with(cfg, 0);
+    hal.joint_mut(Joint::KneeLeft).velocity = 30.0;
+    step(&mut robot, &mut hal);
+    assert_eq!(reason(&robot), Some(FaultReason::NonFiniteTorque));
+    assert_eq!(robot.counters().non_finite_torques, 1);
+    assert_eq!(*hal.sent.last().expect("sent"), TorqueCommand::DISABLED);
+}
+
+#[test]
+fn an_invalid_config_is_refused_naming_the_field() {
+    assert_eq!(Config::DEFAULT.validate(), Ok(()));
+    type Edit = fn(&mut Config);
+    let cases: &[(Edit, &str)] = &[
+        (|c| c.period_us = 0, "period_us"),
+        (
+            |c| c.max_consecutive_overruns = 0,
+            "max_consecutive_overruns",
+        ),
+        (|c| c.clock_stall_ticks = 0, "clock_stall_ticks"),
+        (|c| c.health_period_ticks = 0, "health_period_ticks"),
+        (|c| c.sensors.gyro_rad_s = f32::NAN, "sensors.gyro_rad_s"),
+        (|c| c.sensors.accel_m_s2 = 0.0, "sensors.accel_m_s2"),
+        (
+            |c| c.sensors.joint_angle_rad = f32::INFINITY,
+            "sensors.joint_angle_rad",
+        ),
+        (
+            |c| c.sensors.joint_velocity_rad_s = -1.0,
+            "sensors.joint_velocity_rad_s",
+        ),
+        (|c| c.sensors.stale_periods = 0, "sensors.stale_periods"),
+        (
+            |c| c.estimator.tilt_crossover_rad_s = 0.0,
+            "estimator.tilt_crossover_rad_s",
+        ),
+        (
+            |c| c.estimator.accel_gate_m_s2 = f32::NAN,
+            "estimator.accel_gate_m_s2",
+        ),
+        (
+            |c| c.estimator.kinematic_tilt_crossover_rad_s = -5.0,
+            "estimator.kinematic_tilt_crossover_rad_s",
+        ),
+        (
+            |c| c.estimator.min_foot_span_m = f32::NAN,
+            "estimator.min_foot_span_m",
+        ),
+        (
+            |c| c.estimator.contact_height_m = 0.0,
+            "estimator.contact_height_m",
+        ),
+        (
+            |c| c.estimator.velocity_time_constant_s = 0.0,
+            "estimator.velocity_time_constant_s",
+        ),
+        (
+            |c| c.estimator.accel_time_constant_s = f32::NEG_INFINITY,
+            "estimator.accel_time_constant_s",
+        ),
+        (
+            |c| c.estimator.gravity_m_s2 = f32::NAN,
+            "estimator.gravity_m_s2",
+        ),
+        (
+            |c| c.controller.hip_height_m = 0.0,
+            "controller.hip_height_m",
+        ),
+        (
+            |c| c.controller.hip_kp_nm_rad = f32::NAN,
+            "controller.hip_kp_nm_rad",
+        ),
+        (
+            |c| c.controller.hip_kd_nm_s_rad = -1.0,
+            "controller.hip_kd_nm_s_rad",
+        ),
+        (
+            |c| c.controller.knee_kp_nm_rad = f32::INFINITY,
+            "controller.knee_kp_nm_rad",
+        ),
+        (
+            |c| c.controller.knee_kd_nm_s_rad = f32::NAN,
+            "controller.knee_kd_nm_s_rad",
+        ),
+        (|c| c.controller.com_gain = f32::NAN, "controller.com_gain"),
+        (
+            |c| c.controller.com_velocity_gain_s = -0.1,
+            "controller.com_velocity_gain_s",
+        ),
+        (|c| c.controller.friction = 0.0, "controller.friction"),
+        (
+            |c| c.controller.hip_torque_limit_nm = f32::NAN,
+            "controller.hip_torque_limit_nm",
+        ),
+        (
+            |c| c.controller.knee_torque_limit_nm = 100.0,
+            "controller.knee_torque_limit_nm",
+        ),
+        (
+            |c| c.controller.hip_range_rad = (1.5, -1.5),
+            "controller.hip_range_rad",
+        ),
+        (
+            |c| c.controller.knee_range_rad = (f32::NAN, 2.3),
+            "controller.knee_range_rad",
+        ),
+        (
+            |c| c.controller.limit_stiffness_nm_rad = f32::NAN,
+            "controller.limit_stiffness_nm_rad",
+        ),
+        (
+            |c| c.controller.fall_tilt_rad = 0.0,
+            "controller.fall_tilt_rad",
+        ),
+        (
+            |c| c.controller.fall_hip_height_m = 0.8,
+            "controller.fall_hip_height_m",
+        ),
+    ];
+    for (edit, field) in cases {
+        let mut cfg = Config::DEFAULT;
+        edit(&mut cfg);
+        let expected = Err(ConfigError::InvalidField(field));
+        assert_eq!(cfg.validate(), expected, "{field}");
+        assert_eq!(
+            Robot::<16>::new(cfg, Params::RABBIT).err(),
+            Some(RobotError::Config(ConfigError::InvalidField(field))),
+            "{field}"
+        );
+    }
+    // The model's own error still comes through, typed.
+    let mut params = Params::RABBIT;
+    params.m0 = f32::NAN;
+    assert!(matches!(
+        Robot::<16>::new(Config::DEFAULT, params).err(),
+        Some(RobotError::Model(_))
+    ));
 }

@@ -4,11 +4,12 @@
 use std::collections::VecDeque;
 
 use biped_firmware::can_hal::CanHal;
+use biped_firmware::protocol::frame::{CAN_ERR_FLAG, CAN_RTR_FLAG};
 use biped_firmware::protocol::{
-    CanFrame, FaultCode, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message, Node,
-    NodeState,
+    self, CanFrame, CanLink, FaultCode, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags,
+    Message, Node, NodeState,
 };
-use biped_firmware::{Clock, Config, Mode, Robot};
+use biped_firmware::{Clock, Config, FaultReason, Mode, Robot};
 use biped_model::Params;
 
 #[derive(Debug)]
@@ -152,4 +153,157 @@ fn health_is_published_at_10_hz_and_carries_the_fault() {
     assert_eq!(statuses[2].fault, FaultCode::SensorStale);
     assert!(statuses[2].error_count > 0);
     assert_eq!(heartbeats[2].state, NodeState::Safe);
+}
+
+fn feed_imu(bus: &mut MockBus, seq: u8) {
+    let imu = ImuSample::new(0.0, 0.0, 9.81, seq, ImuFlags::default()).expect("finite");
+    bus.rx.push_back(Message::ImuSample(imu).to_frame());
+}
+
+fn feed_joints(bus: &mut MockBus, seq: u8) {
+    for (j, a) in Joint::ALL.iter().zip(POSE) {
+        let fb = JointFeedback::new(a, 0.0, seq, JointFlags::default()).expect("finite");
+        bus.rx.push_back(
+            Message::JointFeedback {
+                joint: *j,
+                feedback: fb,
+            }
+            .to_frame(),
+        );
+    }
+}
+
+/// A frame as SocketCAN's `read(2)` gives it, with `flags` or-ed into `can_id`.
+fn raw_frame(flags: u32, message: &Message) -> CanFrame {
+    let mut bytes = message.to_frame().to_bytes();
+    let id = u32::from_ne_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]) | flags;
+    bytes[..4].copy_from_slice(&id.to_ne_bytes());
+    CanFrame::from_bytes(&bytes).expect("valid struct can_frame")
+}
+
+/// A robot standing on a healthy bus for 20 ticks.
+fn stood_up() -> (std::rc::Rc<std::cell::Cell<u64>>, Hal, Robot<8>) {
+    let (time, mut hal, mut robot) = standing_robot();
+    let mut enabled = false;
+    for k in 0..20u8 {
+        feed(hal.link_mut().bus_mut(), k % 16, !enabled);
+        enabled = robot.tick(&mut hal).enable;
+        time.set(time.get() + 1000);
+    }
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+    (time, hal, robot)
+}
+
+#[test]
+fn error_and_remote_frames_are_never_decoded() {
+    let imu =
+        Message::ImuSample(ImuSample::new(0.5, 0.0, 9.81, 3, ImuFlags::default()).expect("finite"));
+    let mut bus = MockBus::default();
+    // `can_id = 0x2000_0110`, 7 bytes: an error frame whose class bits read as 0x110.
+    let error = raw_frame(CAN_ERR_FLAG, &imu);
+    assert_eq!(error.can_id(), 0x2000_0110);
+    assert_eq!(error.len(), 7);
+    bus.rx.push_back(error);
+    bus.rx
+        .push_back(raw_frame(CAN_ERR_FLAG | CAN_RTR_FLAG, &imu));
+    bus.rx.push_back(raw_frame(CAN_RTR_FLAG, &imu));
+    let mut link: CanLink<MockBus, 4> = CanLink::new(bus);
+    assert_eq!(link.poll(1000), 3);
+    assert!(link.imu_sample().is_none(), "decoded a non-data frame");
+    let c = link.counters();
+    assert_eq!(
+        (c.rx_error_frames, c.rx_malformed, c.rx_messages),
+        (2, 1, 0)
+    );
+    link.bus_mut().rx.push_back(imu.to_frame());
+    link.poll(2000);
+    assert!(link.imu_sample().is_some_and(|s| s.time_us == 2000));
+}
+
+/// The IMU goes silent and only error frames that look like IMU samples arrive: the
+/// sample ages and the firmware goes safe as for any dead IMU.
+#[test]
+fn error_frames_do_not_keep_a_dead_imu_alive() {
+    let (time, mut hal, mut robot) = stood_up();
+    let imu =
+        Message::ImuSample(ImuSample::new(0.0, 0.0, 9.81, 5, ImuFlags::default()).expect("finite"));
+    for k in 0..10u8 {
+        let bus = hal.link_mut().bus_mut();
+        bus.rx.push_back(raw_frame(CAN_ERR_FLAG, &imu));
+        feed_joints(bus, (k + 20) % 16);
+        robot.tick(&mut hal);
+        time.set(time.get() + 1000);
+    }
+    assert_eq!(robot.mode(), Mode::Safe);
+    assert_eq!(robot.fault().map(|f| f.reason), Some(FaultReason::ImuStale));
+    assert_eq!(hal.link().counters().rx_error_frames, 10);
+}
+
+/// A replay of recorded torque commands on the live bus: foreign `TorqueCommand`s with
+/// sequence numbers of their own, interleaved with the live feedback, and then, as on a
+/// 1 Mbit/s bus where 0x100 wins every arbitration, the joints' feedback crowded out
+/// while the IMU (0x110, next in priority) still gets through. The reason must name the
+/// foreign sender, not the starved joint (`JointStale(HipLeft)`, the first joint checked).
+#[test]
+fn foreign_torque_commands_are_the_reason_not_the_starved_joints() {
+    let (time, mut hal, mut robot) = stood_up();
+    let mut safe_after = None;
+    for k in 0..20u8 {
+        let seq = (k + 20) % 16;
+        let recorded = protocol::TorqueCommand::new([3.0, -3.0, 10.0, 10.0], seq ^ 0x9, true)
+            .expect("encodable");
+        let bus = hal.link_mut().bus_mut();
+        bus.rx
+            .push_back(Message::TorqueCommand(recorded).to_frame());
+        feed_imu(bus, seq);
+        if k < 2 {
+            feed_joints(bus, seq);
+        }
+        bus.rx
+            .push_back(Message::TorqueCommand(recorded).to_frame());
+        let rec = robot.tick(&mut hal);
+        if robot.mode() == Mode::Safe && safe_after.is_none() {
+            safe_after = Some(k);
+            assert!(!rec.enable);
+        }
+        time.set(time.get() + 1000);
+    }
+    assert_eq!(safe_after, Some(0), "safe in the first tick that saw one");
+    assert_eq!(
+        robot.fault().map(|f| f.reason),
+        Some(FaultReason::ForeignCommand)
+    );
+    let c = hal.link().counters();
+    assert_eq!(c.rx_foreign_commands, 40);
+    assert_eq!(robot.counters().foreign_commands, 20);
+    // The live feedback of the first two ticks was taken in, not dropped.
+    assert_eq!(
+        c.seq_duplicates, 20,
+        "only the second copy of each foreign command"
+    );
+    let hip = hal.link().joint_feedback(protocol::Joint::HipLeft);
+    assert_eq!(hip.map(|s| s.time_us), Some(21_000));
+}
+
+/// Our own command coming back (a bus that echoes, or loopback) is not foreign.
+#[test]
+fn an_echo_of_our_own_command_is_not_foreign() {
+    let (time, mut hal, mut robot) = stood_up();
+    for k in 0..10u8 {
+        let echo = *hal
+            .link()
+            .bus()
+            .tx
+            .iter()
+            .rev()
+            .find(|f| f.standard_id() == Some(0x100))
+            .expect("a command was sent");
+        let bus = hal.link_mut().bus_mut();
+        bus.rx.push_back(echo);
+        feed(bus, (k + 20) % 16, false);
+        robot.tick(&mut hal);
+        time.set(time.get() + 1000);
+    }
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+    assert_eq!(hal.link().counters().rx_foreign_commands, 0);
 }

@@ -6,6 +6,7 @@ use embedded_can::nb::Can;
 use embedded_can::{Error as _, ErrorKind, Frame as _};
 use heapless::Deque;
 
+use super::frame::CAN_MAX_DLEN;
 use super::seq::{SeqEvent, SeqTracker, SeqWidth};
 use super::{
     CanFrame, Heartbeat, ImuSample, Joint, JointFeedback, Message, Node, ProtocolError, Status,
@@ -145,8 +146,9 @@ pub struct CanLink<C: Can, const TXQ: usize> {
     torque_seq: SeqTracker,
     imu_seq: SeqTracker,
     joint_seq: [SeqTracker; Joint::COUNT],
-    /// The last `TorqueCommand` sent, to tell an echo of our own from a foreign one.
-    sent_command: Option<TorqueCommand>,
+    /// The payload of the last `TorqueCommand` sent, to tell an echo of our own from a
+    /// foreign one (compared on the wire: a decoded command holds the quantised torques).
+    sent_command: Option<[u8; CAN_MAX_DLEN]>,
     counters: LinkCounters,
     last_bus_error: Option<ErrorKind>,
 }
@@ -218,7 +220,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
         self.counters.rx_messages = self.counters.rx_messages.wrapping_add(1);
         match message {
             Message::TorqueCommand(command) => {
-                if self.sent_command != Some(command) {
+                if self.sent_command != Some(payload(&message)) {
                     self.counters.rx_foreign_commands =
                         self.counters.rx_foreign_commands.wrapping_add(1);
                 }
@@ -263,8 +265,8 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             self.counters.tx_rejected = self.counters.tx_rejected.wrapping_add(1);
             return Err(SendError::FrameRejected);
         };
-        if let Message::TorqueCommand(command) = message {
-            self.sent_command = Some(*command);
+        if let Message::TorqueCommand(_) = message {
+            self.sent_command = Some(payload(message));
         }
         let id = frame.id();
         // One turn of the queue, dropping frames of this id: `pop_front`/`push_back` keep
@@ -462,6 +464,13 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             self.counters.tx_dropped = self.counters.tx_dropped.wrapping_add(1);
         }
     }
+}
+
+/// A message's payload, zero-padded to 8 bytes.
+fn payload(message: &Message) -> [u8; CAN_MAX_DLEN] {
+    let mut buffer = [0u8; CAN_MAX_DLEN];
+    message.emit_payload(&mut buffer);
+    buffer
 }
 
 const fn stamp<T: Copy>(value: T, time_us: u64) -> Timestamped<T> {

@@ -509,7 +509,7 @@ fn a_32_bit_timer_wrapping_inside_a_tick_is_no_fault() {
         inner: Scripted::new(),
     };
     robot.request_stand();
-    let mut tick = |robot: &mut Robot<16>, hal: &mut Wrapped| {
+    let tick = |robot: &mut Robot<16>, hal: &mut Wrapped| {
         let rec = robot.tick(hal);
         let timer = hal.clock.counter_mut();
         timer.raw = timer.raw.wrapping_add(PERIOD as u32 - COST);

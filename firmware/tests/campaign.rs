@@ -610,9 +610,7 @@ impl JunkBus {
     fn fill(&mut self, now_us: u64) {
         let stale_us = PERIOD * u64::from(Config::DEFAULT.sensors.stale_periods);
         let mut frames = Vec::new();
-        for (source, (latest, silent)) in
-            self.latest.iter_mut().zip(&mut self.silent).enumerate()
-        {
+        for (source, (latest, silent)) in self.latest.iter_mut().zip(&mut self.silent).enumerate() {
             if *silent == 0 && self.rng.random_bool(0.01) {
                 *silent = self.rng.random_range(1..8);
             }

@@ -359,6 +359,17 @@ fn next_reading(rng: &mut impl Rng, last: u64, start_of_tick: bool) -> u64 {
     }
 }
 
+/// The saturation of each joint, in `Joint::ALL` order.
+fn torque_limits(cfg: &Config) -> [f32; 4] {
+    let c = &cfg.controller;
+    [
+        c.hip_torque_limit_nm,
+        c.hip_torque_limit_nm,
+        c.knee_torque_limit_nm,
+        c.knee_torque_limit_nm,
+    ]
+}
+
 fn hostile_f32(rng: &mut impl Rng) -> f32 {
     match rng.random_range(0..9) {
         0 => f32::NAN,
@@ -515,7 +526,7 @@ impl Sensors for HostileHal {
 
 impl Actuators for HostileHal {
     fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
-        let limits = [80.0f32; 4];
+        let limits = torque_limits(&self.cfg);
         let torques = cmd.torques.to_array();
         let bad_torque = torques
             .iter()
@@ -681,7 +692,10 @@ impl embedded_can::nb::Can for SharedBus {
         let mut bus = self.0.borrow_mut();
         if let Ok(Message::TorqueCommand(c)) = Message::parse(frame) {
             let t = c.torques_nm();
-            let bad_torque = t.iter().any(|t| !(t.is_finite() && t.abs() <= 80.0))
+            let bad_torque = t
+                .iter()
+                .zip(torque_limits(&Config::DEFAULT))
+                .any(|(t, l)| !(t.is_finite() && t.abs() <= l))
                 || (!c.enable() && t.iter().any(|&t| t != 0.0));
             let escaped = bad_torque || (c.enable() && bus.bad_tick);
             bus.counts.escapes += u64::from(escaped);

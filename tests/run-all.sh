@@ -62,8 +62,9 @@ cargo test -p biped-tests --features socketcan --test host_sim_socketcan -- --no
 
 # --- Cortex-M4F cross-builds ---------------------------------------------------------
 step "cross-build biped-model for thumbv7em-none-eabihf, every backend"
-for f in libm micromath minimax; do
-    thumb_cargo build --release -p biped-model --no-default-features --features "$f"
+thumb_cargo build --release -p biped-model
+for f in libm micromath; do
+    thumb_cargo build --release -p biped-model --features "$f"
 done
 step "cross-build biped-firmware for thumbv7em-none-eabihf, with and without defmt"
 thumb_cargo build --release -p biped-firmware

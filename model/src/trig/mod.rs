@@ -12,9 +12,11 @@
 //!   which a Cortex-M4F does in software.
 //! - [`Micromath`] (feature `micromath`): fast approximations good to about 2e-3.
 //!
-//! [`DefaultTrig`] is what [`crate::Model::new`] uses: `minimax` if that feature is on,
-//! else `micromath` if that is on, else `libm` if that is on, else [`Minimax`]. Features
-//! are additive, so when several are on the first in that order wins.
+//! [`DefaultTrig`], what [`crate::Model::new`] uses, is always [`Minimax`]. The features
+//! `libm` and `micromath` only add their backends' types: enabling one anywhere in a build
+//! changes nothing for code that did not ask for it, so `Model::new` means the same
+//! function in every crate and every build. Code that means another backend names it,
+//! e.g. `Model::<Libm>::with_trig(params)`.
 
 mod minimax;
 
@@ -54,21 +56,8 @@ impl Trig for Micromath {
     }
 }
 
-/// The backend [`crate::Model::new`] uses; see the module docs for the selection order.
-#[cfg(feature = "minimax")]
-pub type DefaultTrig = Minimax;
-/// The backend [`crate::Model::new`] uses; see the module docs for the selection order.
-#[cfg(all(not(feature = "minimax"), feature = "micromath"))]
-pub type DefaultTrig = Micromath;
-/// The backend [`crate::Model::new`] uses; see the module docs for the selection order.
-#[cfg(all(not(feature = "minimax"), not(feature = "micromath"), feature = "libm"))]
-pub type DefaultTrig = Libm;
-/// The backend [`crate::Model::new`] uses; see the module docs for the selection order.
-#[cfg(all(
-    not(feature = "minimax"),
-    not(feature = "micromath"),
-    not(feature = "libm")
-))]
+/// The backend [`crate::Model::new`] uses: always [`Minimax`], whatever features are on
+/// (see the module docs).
 pub type DefaultTrig = Minimax;
 
 /// Sine and cosine of one angle.

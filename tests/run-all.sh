@@ -57,6 +57,9 @@ cargo test -p biped-model --lib trig::minimax -- --ignored exhaustive --nocaptur
 step "cargo test (biped-firmware with its simulation plant: faults, closed loop)"
 cargo test -p biped-firmware --features sim
 
+step "firmware random campaigns, long (protocol decoders, CanLink, Robot on hostile HALs; about 1 minute)"
+cargo test -p biped-firmware --test campaign -- --ignored --nocapture --test-threads 1
+
 step "SocketCAN backend (runs only where a vcan interface exists; says so otherwise)"
 cargo test -p biped-tests --features socketcan --test host_sim_socketcan -- --nocapture
 

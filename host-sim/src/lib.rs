@@ -9,6 +9,7 @@ pub mod controller;
 pub mod devices;
 pub mod firmware;
 pub mod noise;
+pub mod output;
 pub mod plant;
 pub mod plot;
 pub mod run;
@@ -17,4 +18,5 @@ pub mod serve;
 #[cfg(feature = "socketcan")]
 pub mod socketcan_bridge;
 pub mod socketcand;
+pub mod trace;
 pub mod world;

@@ -1,13 +1,14 @@
 //! The run's plot as a hand-written SVG (no fonts or libraries needed to make it): joint
 //! angles (true and estimated), applied torques, torso tilt and hip height over time,
-//! and stick-figure snapshots of the robot.
+//! and stick-figure snapshots of the robot. Drawn from the bounded rows a
+//! [`PlotBuffer`](crate::trace::PlotBuffer) keeps, not from every period.
 
 use std::fmt::Write as _;
 
 use biped_model::trig::Minimax;
 use biped_model::{idx, Model, State};
 
-use crate::run::TraceRow;
+use crate::trace::TraceRow;
 
 const W: f64 = 1200.0;
 const PANEL_H: f64 = 210.0;
@@ -186,10 +187,13 @@ fn marker(svg: &mut String, p: &Panel, t: f64, label: &str) {
     );
 }
 
-/// The SVG document. `events` (time, label), e.g. pushes and a fall, are marked on the
-/// time plots and get snapshots around them.
+/// The SVG document. `rows` (in time order, evenly spaced but for the last) are the
+/// time series; the stick figures come from the rows of `snapshots` (in time order)
+/// nearest to their times. `events` (time, label), e.g. pushes and a fall, are marked on
+/// the time plots and get snapshots around them.
 pub fn render(
     rows: &[TraceRow],
+    snapshots: &[TraceRow],
     model: &Model<Minimax>,
     title: &str,
     events: &[(f64, String)],
@@ -353,7 +357,11 @@ pub fn render(
     let times = snapshot_times(t, events, 10);
     stick_figures(
         &mut svg,
-        rows,
+        if snapshots.is_empty() {
+            rows
+        } else {
+            snapshots
+        },
         model,
         &times,
         LEFT,
@@ -369,7 +377,7 @@ pub fn render(
 fn snapshot_times(span: (f64, f64), events: &[(f64, String)], n: usize) -> Vec<f64> {
     let mut times = vec![span.0];
     for (t, _) in events {
-        for dt in [-0.02, 0.1, 0.25, 0.5, 1.0] {
+        for dt in crate::trace::SNAPSHOT_OFFSETS {
             let x = t + dt;
             if x > span.0 && x <= span.1 {
                 times.push(x);
@@ -406,15 +414,8 @@ fn stick_figures(
         r##"<line x1="{x0:.1}" y1="{ground_y:.1}" x2="{:.1}" y2="{ground_y:.1}" stroke="#555" stroke-width="2"/>"##,
         x0 + w
     );
-    let t0 = rows[0].record.time;
-    let dt = if rows.len() > 1 {
-        rows[1].record.time - t0
-    } else {
-        1.0
-    };
     for (i, &ts) in times.iter().enumerate() {
-        let k = (((ts - t0) / dt).round().max(0.0) as usize).min(rows.len() - 1);
-        let r = &rows[k];
+        let r = nearest(rows, ts);
         let s: &State = &r.record.state;
         let Ok(k) = model.kinematics(s) else {
             continue;
@@ -461,6 +462,21 @@ fn stick_figures(
             ground_y + 16.0,
             r.record.time
         );
+    }
+}
+
+/// The row of `rows` (in time order, not empty) nearest to `t`; the later on a tie (as
+/// rounding the time to a period would pick).
+fn nearest(rows: &[TraceRow], t: f64) -> &TraceRow {
+    let after = rows.partition_point(|r| r.record.time < t);
+    match (
+        after.checked_sub(1).and_then(|i| rows.get(i)),
+        rows.get(after),
+    ) {
+        (Some(a), Some(b)) if (b.record.time - t) <= (t - a.record.time) => b,
+        (Some(a), _) => a,
+        (None, Some(b)) => b,
+        (None, None) => &rows[0],
     }
 }
 

@@ -1,25 +1,35 @@
 //! `run`: controller and plant in closed loop, as fast as the host goes, with a trace,
 //! a summary and a plot.
+//!
+//! Everything per period is streamed (the trace to its file, statistics as running
+//! sums, the plot's rows thinned in a bounded buffer), so memory does not grow with the
+//! duration; the three files are written under temporary names and put in place
+//! together when the run has succeeded ([`crate::output`]).
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::fmt;
+use std::io;
+use std::path::PathBuf;
 use std::time::Instant;
 
-use biped_model::{idx, State};
+use biped_model::{idx, ModelError, State};
 use serde::Serialize;
 
 use crate::controller::{Controller, ControllerStatus};
+use crate::output::{OutputDir, PathError};
 use crate::plot;
 use crate::scenario::{Scenario, ScenarioParams};
-use crate::world::{PeriodRecord, World, WorldConfig, WorldStats};
+use crate::trace::{PlotBuffer, RunningStats, TraceRow, TraceWriter};
+use crate::world::{World, WorldConfig, WorldStats};
 
 /// Fall thresholds for the verdict (the firmware's own defaults).
 pub const FALL_TILT_RAD: f32 = 0.6;
 /// Hip height above the ground below which the robot has fallen (m).
 pub const FALL_HIP_HEIGHT_M: f32 = 0.45;
+/// The longest run (s of simulated time): a day. The memory is flat, but the trace is
+/// about 0.4 MB per simulated second at `--trace-every 1`.
+pub const MAX_DURATION_S: f64 = 86_400.0;
 
-/// `run` options.
+/// `run` options (those of the `run` command, whose flags the messages name).
 #[derive(Debug, Clone)]
 pub struct RunOptions {
     /// Simulated time (s).
@@ -36,6 +46,109 @@ pub struct RunOptions {
     pub scenario: Scenario,
     /// Its parameters.
     pub params: ScenarioParams,
+}
+
+impl RunOptions {
+    /// Refuses options no run can honour: a duration that is not finite, shorter than
+    /// one control period (`period`, s) or longer than [`MAX_DURATION_S`]; a trace
+    /// stride of 0; a non-finite or negative time after a fall; a push or the faults of
+    /// a fault scenario due at or after the end, which would silently never happen.
+    pub fn validate(&self, period: f64) -> Result<(), RunError> {
+        let bad = |flag: &'static str, value: f64, reason: String| {
+            Err(RunError::InvalidOption {
+                flag,
+                value: value.to_string(),
+                reason,
+            })
+        };
+        let d = self.duration;
+        if !(d.is_finite() && d >= period && d <= MAX_DURATION_S) {
+            return bad(
+                "--duration",
+                d,
+                format!("must be finite, at least one period ({period} s) and at most {MAX_DURATION_S} s"),
+            );
+        }
+        if self.trace_every == 0 {
+            return bad("--trace-every", 0.0, "must be at least 1".into());
+        }
+        if let Some(a) = self.stop_after_fall {
+            if !(a.is_finite() && a >= 0.0) {
+                return bad("--after-fall", a, "must be finite and >= 0 s".into());
+            }
+        }
+        let p = &self.params;
+        let never = |flag, t: f64, what: &str| {
+            if t.is_finite() && t >= 0.0 && t < d {
+                Ok(())
+            } else {
+                bad(
+                    flag,
+                    t,
+                    format!("must be finite, >= 0 s and before the end of the run (--duration {d} s), or {what} would never happen"),
+                )
+            }
+        };
+        match self.scenario {
+            Scenario::Stand => Ok(()),
+            Scenario::Push => never("--push-time", p.push_time, "the push"),
+            Scenario::SensorFault | Scenario::ServoFault => {
+                never("--fault-time", p.fault_time, "the faults")
+            }
+        }
+    }
+}
+
+/// Why a run failed. None of these leaves a summary: the output folder keeps the
+/// previous run's files.
+#[derive(Debug)]
+pub enum RunError {
+    /// An option out of range.
+    InvalidOption {
+        /// The flag.
+        flag: &'static str,
+        /// Its value.
+        value: String,
+        /// What it must be.
+        reason: String,
+    },
+    /// The world could not be built from its configuration.
+    World(ModelError),
+    /// The plant failed during the run (e.g. its state became non-finite).
+    Plant {
+        /// Simulated time of the failing period (s).
+        time: f64,
+        /// What failed.
+        error: ModelError,
+    },
+    /// Reading or writing the output folder.
+    Io(PathError),
+}
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RunError::InvalidOption {
+                flag,
+                value,
+                reason,
+            } => write!(f, "invalid value '{value}' for '{flag}': {reason}"),
+            RunError::World(e) => write!(f, "world configuration: {e}"),
+            RunError::Plant { time, error } => write!(
+                f,
+                "plant error at t = {time:.3} s: {error}; the run has no result"
+            ),
+            RunError::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+impl From<PathError> for RunError {
+    fn from(e: PathError) -> Self {
+        RunError::Io(e)
+    }
 }
 
 /// Root-mean-square estimation errors.
@@ -64,7 +177,7 @@ pub struct EstimatorErrors {
 struct ErrorAccumulator {
     n: u64,
     sums: [f64; 6],
-    x0: Vec<f64>,
+    x0: RunningStats,
 }
 
 impl ErrorAccumulator {
@@ -79,7 +192,7 @@ impl ErrorAccumulator {
         self.sums[3] += joints.iter().map(|&i| dv(i).powi(2)).sum::<f64>() / 4.0;
         self.sums[4] += d(idx::Y0).powi(2);
         self.sums[5] += (dv(idx::X0).powi(2) + dv(idx::Y0).powi(2)) / 2.0;
-        self.x0.push(d(idx::X0));
+        self.x0.add(d(idx::X0));
     }
 
     fn finish(&self) -> EstimatorErrors {
@@ -88,8 +201,7 @@ impl ErrorAccumulator {
         }
         let n = self.n as f64;
         let r = |i: usize| (self.sums[i] / n).sqrt();
-        let mean = self.x0.iter().sum::<f64>() / n;
-        let x0 = (self.x0.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let x0 = self.x0.std_dev();
         EstimatorErrors {
             samples: self.n,
             alpha: r(0),
@@ -123,6 +235,8 @@ pub struct Summary {
     /// Simulated seconds per CPU second of that one core (what the host's other load
     /// does not distort).
     pub speed_x_realtime_cpu: f64,
+    /// Rows in the trace.
+    pub trace_rows: u64,
     /// Whether the robot stayed up for the whole run.
     pub stood: bool,
     /// When it fell (s), if it did.
@@ -159,14 +273,9 @@ impl Summary {
     /// The short human text.
     pub fn text(&self) -> String {
         let mut s = String::new();
-        let verdict = if self.stood {
-            "STOOD".to_string()
-        } else {
-            format!(
-                "FELL at {:.3} s (run stopped at {:.3} s)",
-                self.fell_at.unwrap_or(f64::NAN),
-                self.sim_time
-            )
+        let verdict = match self.fell_at {
+            None => "STOOD".to_string(),
+            Some(t) => format!("FELL at {t:.3} s (run stopped at {:.3} s)", self.sim_time),
         };
         s.push_str(&format!(
             "scenario {} ({:.1} s, seed {}): {}\n",
@@ -225,129 +334,6 @@ impl Summary {
     }
 }
 
-/// One row of the trace, kept in memory for the plot.
-#[derive(Debug, Clone, Copy)]
-pub struct TraceRow {
-    /// The period.
-    pub record: PeriodRecord,
-    /// The controller's estimate, if any.
-    pub estimate: Option<State>,
-    /// Controller mode code.
-    pub mode: u8,
-}
-
-/// Appends `v` with `decimals` (at most 9) digits after the point: the fast path of
-/// `{:.N}` for the trace (rounding half away from zero).
-fn push_fixed(out: &mut Vec<u8>, v: f64, decimals: u32) {
-    const SCALE: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
-    let decimals = decimals.min(9) as usize;
-    let x = v * SCALE[decimals];
-    if !x.is_finite() || x.abs() > 9.0e15 {
-        use std::io::Write as _;
-        let _ = write!(out, "{v:.decimals$}");
-        return;
-    }
-    let neg = x < 0.0;
-    let mut n = if neg {
-        (0.5 - x) as u64
-    } else {
-        (x + 0.5) as u64
-    };
-    // Digits, least significant first, at least decimals + 1 of them.
-    let mut buf = [0u8; 24];
-    let mut k = 0;
-    while n > 0 || k <= decimals {
-        buf[k] = b'0' + (n % 10) as u8;
-        n /= 10;
-        k += 1;
-    }
-    if neg && buf[..k].iter().any(|&d| d != b'0') {
-        out.push(b'-');
-    }
-    for i in (decimals..k).rev() {
-        out.push(buf[i]);
-    }
-    if decimals > 0 {
-        out.push(b'.');
-        for i in (0..decimals).rev() {
-            out.push(buf[i]);
-        }
-    }
-}
-
-fn csv_header(w: &mut impl Write) -> io::Result<()> {
-    let names = [
-        "x0", "y0", "alpha", "beta_l", "beta_r", "gamma_l", "gamma_r",
-    ];
-    write!(w, "t")?;
-    for p in ["true", "est"] {
-        for n in names {
-            write!(w, ",{p}_{n}")?;
-        }
-        for n in names {
-            write!(w, ",{p}_{n}_d")?;
-        }
-    }
-    for p in ["cmd", "applied"] {
-        for n in ["hip_l", "hip_r", "knee_l", "knee_r"] {
-            write!(w, ",{p}_{n}")?;
-        }
-    }
-    writeln!(
-        w,
-        ",cmd_enable,f_lx,f_ly,f_rx,f_ry,imu_gyro_z,imu_ax,imu_ay,mode"
-    )
-}
-
-fn put(line: &mut Vec<u8>, v: f64, decimals: u32) {
-    line.push(b',');
-    push_fixed(line, v, decimals);
-}
-
-fn csv_row(line: &mut Vec<u8>, r: &TraceRow) {
-    let rec = &r.record;
-    line.clear();
-    push_fixed(line, rec.time, 4);
-    for v in rec.state.q.iter().chain(rec.state.qd.iter()) {
-        put(line, f64::from(*v), 6);
-    }
-    match &r.estimate {
-        Some(e) => {
-            for v in e.q.iter().chain(e.qd.iter()) {
-                put(line, f64::from(*v), 6);
-            }
-        }
-        None => line.extend_from_slice(&[b','; 14]),
-    }
-    match rec.command {
-        Some(c) => {
-            for v in c.torques_nm() {
-                put(line, f64::from(v), 3);
-            }
-        }
-        None => line.extend_from_slice(b",,,,"),
-    }
-    for v in rec.applied.to_array() {
-        put(line, f64::from(v), 3);
-    }
-    line.push(b',');
-    line.push(if rec.command.is_some_and(|c| c.enable()) {
-        b'1'
-    } else {
-        b'0'
-    });
-    let f = &rec.foot_forces;
-    for v in [f.left.x, f.left.y, f.right.x, f.right.y] {
-        put(line, f64::from(v), 2);
-    }
-    put(line, rec.imu.gyro_z, 5);
-    put(line, rec.imu.accel_x, 4);
-    put(line, rec.imu.accel_y, 4);
-    line.push(b',');
-    line.push(b'0' + r.mode.min(9));
-    line.push(b'\n');
-}
-
 /// CPU time of the calling thread (s).
 pub fn thread_cpu_time() -> f64 {
     let mut ts = libc::timespec {
@@ -379,19 +365,24 @@ fn posture(world: &World) -> (f32, bool) {
 }
 
 /// Runs a closed loop and writes `trace.csv`, `summary.json` and `plot.svg` into the
-/// output directory.
+/// output folder, replacing a previous run's only when this one has succeeded.
 pub fn run(
     world_cfg: WorldConfig,
     opts: &RunOptions,
     mut controller: Box<dyn Controller>,
-) -> io::Result<Summary> {
+) -> Result<Summary, RunError> {
+    opts.validate(world_cfg.period)?;
     let seed = world_cfg.seed;
-    let mut world = World::new(world_cfg).map_err(|e| io::Error::other(format!("{e:?}")))?;
+    let mut world = World::new(world_cfg).map_err(RunError::World)?;
     controller.attach(&mut world);
-    std::fs::create_dir_all(&opts.out)?;
-    let trace_path = opts.out.join("trace.csv");
-    let mut csv = BufWriter::new(File::create(&trace_path)?);
-    csv_header(&mut csv)?;
+    let mut out = OutputDir::open(&opts.out)?;
+    let trace_path = out.path("trace.csv");
+    let (file, trace_tmp) = out.create("trace.csv")?;
+    let trace_err = |action, e| PathError {
+        for_file: Some(trace_path.clone()),
+        ..PathError::new(action, &trace_tmp, e)
+    };
+    let mut csv = TraceWriter::new(file).map_err(|e| trace_err("writing", e))?;
 
     let period = world.config().period;
     let ticks = (opts.duration / period).round() as u64;
@@ -409,27 +400,27 @@ pub fn run(
     };
 
     let x_start = f64::from(world.plant().state().q[idx::X0]);
-    let mut rows: Vec<TraceRow> = Vec::with_capacity(ticks as usize);
+    let mut plot_rows = PlotBuffer::default();
+    for p in &world.config().pushes {
+        plot_rows.mark_event(p.time);
+    }
     let mut errors = ErrorAccumulator::default();
     let mut max_tilt = 0.0f64;
     let mut min_hip = f64::INFINITY;
     let mut max_exc = 0.0f64;
     let mut fell_at: Option<f64> = None;
     let mut max_tick_us = 0.0f64;
-    let mut line: Vec<u8> = Vec::with_capacity(512);
+    let mut last_mode = None;
     let start = Instant::now();
     let cpu_start = thread_cpu_time();
-    let mut plant_error = None;
+    let plant_error = |time| move |error| RunError::Plant { time, error };
     for k in 0..ticks {
         if let (Some(f), Some(after)) = (fell_at, opts.stop_after_fall) {
             if world.time() >= f + after {
                 break;
             }
         }
-        if let Err(e) = world.begin_period() {
-            plant_error = Some(e);
-            break;
-        }
+        world.begin_period().map_err(plant_error(world.time()))?;
         let t0 = Instant::now();
         controller.tick(world.controller_time_us());
         let dt = t0.elapsed().as_secs_f64() * 1e6;
@@ -438,10 +429,9 @@ pub fn run(
         }
         let estimate = controller.estimate();
         let mode = controller.mode_code();
-        if let Err(e) = world.end_period() {
-            plant_error = Some(e);
-            break;
-        }
+        world.end_period().map_err(plant_error(world.time()))?;
+        // Nobody listens to the bus's deliveries in a run: drop them, or they pile up.
+        drop(world.drain_outbox());
         let rec = *world.record();
         let tilt = f64::from(rec.state.q[idx::ALPHA].abs());
         max_tilt = max_tilt.max(tilt);
@@ -451,6 +441,16 @@ pub fn run(
         let down = tilt > f64::from(FALL_TILT_RAD) || hip < FALL_HIP_HEIGHT_M || body_down;
         if down && fell_at.is_none() {
             fell_at = Some(rec.time);
+            plot_rows.mark_event(rec.time);
+        }
+        if last_mode != Some(mode) {
+            // A fault latches with a mode change: only then is the status worth asking.
+            if last_mode.is_some() {
+                if let Some((_, t)) = controller.status().fault {
+                    plot_rows.mark_event(t);
+                }
+            }
+            last_mode = Some(mode);
         }
         // Compare while the controller is standing (mode 1) and the robot is up.
         if let (Some(e), None, 1) = (&estimate, fell_at, mode) {
@@ -461,11 +461,10 @@ pub fn run(
             estimate,
             mode,
         };
-        if k % opts.trace_every.max(1) == 0 {
-            csv_row(&mut line, &row);
-            csv.write_all(&line)?;
+        if k % opts.trace_every == 0 {
+            csv.write_row(&row).map_err(|e| trace_err("writing", e))?;
         }
-        rows.push(row);
+        plot_rows.push(row);
         if let Some(b) = &bar {
             if k % 100 == 0 {
                 b.set_position(k);
@@ -477,12 +476,13 @@ pub fn run(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    csv.flush()?;
-    drop(csv);
+    let trace_rows = csv.rows();
+    let file = csv.finish().map_err(|e| trace_err("writing", e))?;
+    file.sync_all().map_err(|e| trace_err("syncing", e))?;
+    drop(file);
 
     let sim_time = world.time();
     let stats = world.stats();
-    let plot_path = opts.out.join("plot.svg");
     let title = format!(
         "biped-sim run: {} ({:.1} s, seed {})",
         opts.scenario.name(),
@@ -502,12 +502,18 @@ pub fn run(
     if let Some((r, t)) = controller.status().fault {
         events.push((t, r));
     }
-    std::fs::write(
-        &plot_path,
-        plot::render(&rows, world.plant().model(), &title, &events),
-    )?;
-    let summary_path = opts.out.join("summary.json");
-    let mut summary = Summary {
+    let svg = plot::render(
+        &plot_rows.series(),
+        &plot_rows.snapshot_rows(),
+        world.plant().model(),
+        &title,
+        &events,
+    );
+    drop(plot_rows);
+    let plot_path = out.path("plot.svg");
+    out.write("plot.svg", svg.as_bytes())?;
+    let summary_path = out.path("summary.json");
+    let summary = Summary {
         scenario: opts.scenario,
         params: opts.params,
         seed,
@@ -516,7 +522,8 @@ pub fn run(
         speed_x_realtime: if wall > 0.0 { sim_time / wall } else { 0.0 },
         cpu_time: cpu,
         speed_x_realtime_cpu: if cpu > 0.0 { sim_time / cpu } else { 0.0 },
-        stood: fell_at.is_none() && plant_error.is_none(),
+        trace_rows,
+        stood: fell_at.is_none(),
         fell_at,
         max_tilt_rad: max_tilt,
         max_tilt_deg: max_tilt.to_degrees(),
@@ -532,48 +539,66 @@ pub fn run(
         max_controller_tick_us: max_tick_us,
         files: [&trace_path, &summary_path, &plot_path]
             .iter()
-            .map(|p| display(p))
+            .map(|p| p.display().to_string())
             .collect(),
     };
-    if let Some(e) = plant_error {
-        summary.controller.mode = format!("{} (plant error: {e:?})", summary.controller.mode);
-    }
-    let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
-    std::fs::write(&summary_path, json + "\n")?;
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| {
+        RunError::Io(PathError::new(
+            "encoding",
+            &summary_path,
+            io::Error::other(e),
+        ))
+    })?;
+    // The summary goes last: it is the mark that the folder holds a whole run.
+    out.write("summary.json", (json + "\n").as_bytes())?;
+    out.commit()?;
     Ok(summary)
-}
-
-fn display(p: &Path) -> String {
-    p.display().to_string()
 }
 
 #[cfg(test)]
 mod tests {
-    use super::push_fixed;
+    use super::*;
+
+    fn opts(duration: f64, scenario: Scenario) -> RunOptions {
+        RunOptions {
+            duration,
+            out: PathBuf::from("unused"),
+            trace_every: 1,
+            progress: false,
+            stop_after_fall: Some(1.0),
+            scenario,
+            params: ScenarioParams::default(),
+        }
+    }
 
     #[test]
-    fn fixed_formatting_matches_std() {
-        for (v, d) in [
-            (0.0, 3),
-            (1.5, 0),
-            (-0.0004, 3),
-            (-1.23456, 4),
-            (123456.789, 2),
-            (0.938430374, 6),
-            (-65.534, 4),
-            (9.999999, 3),
-            (1e-9, 6),
+    fn options_out_of_range_are_refused_by_flag() {
+        for (o, flag) in [
+            (opts(f64::INFINITY, Scenario::Stand), "--duration"),
+            (opts(f64::NAN, Scenario::Stand), "--duration"),
+            (opts(0.0, Scenario::Stand), "--duration"),
+            (opts(1e300, Scenario::Stand), "--duration"),
+            (opts(1.0, Scenario::Push), "--push-time"),
+            (opts(2.0, Scenario::ServoFault), "--fault-time"),
+            (
+                RunOptions {
+                    trace_every: 0,
+                    ..opts(3.0, Scenario::Push)
+                },
+                "--trace-every",
+            ),
+            (
+                RunOptions {
+                    stop_after_fall: Some(f64::NAN),
+                    ..opts(3.0, Scenario::Push)
+                },
+                "--after-fall",
+            ),
         ] {
-            let mut b = Vec::new();
-            push_fixed(&mut b, v, d);
-            let want = format!("{v:.prec$}", prec = d as usize);
-            let want = if want.starts_with('-') && want[1..].bytes().all(|c| c == b'0' || c == b'.')
-            {
-                want[1..].to_string()
-            } else {
-                want
-            };
-            assert_eq!(String::from_utf8(b).unwrap(), want, "{v} {d}");
+            let e = o.validate(1e-3).unwrap_err();
+            assert!(e.to_string().contains(&format!("for '{flag}'")), "{e}");
         }
+        opts(3.0, Scenario::Push).validate(1e-3).unwrap();
+        opts(1e-3, Scenario::Stand).validate(1e-3).unwrap();
     }
 }

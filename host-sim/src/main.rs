@@ -8,12 +8,82 @@ use biped_host_sim::bus::BusConfig;
 use biped_host_sim::controller::Controller;
 use biped_host_sim::devices::{ImuConfig, ServoConfig};
 use biped_host_sim::firmware::FirmwareController;
-use biped_host_sim::run::{run, RunOptions};
+use biped_host_sim::run::{run, RunOptions, MAX_DURATION_S};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
 use biped_host_sim::serve::{serve, Pace, ServeOptions};
 use biped_host_sim::socketcand::ServerConfig;
 use biped_host_sim::world::WorldConfig;
-use clap::{Args, Parser, Subcommand};
+use clap::{value_parser, Args, Parser, Subcommand};
+
+/// The largest push accepted (N s either way): 1.5 m/s for the whole 32 kg robot, far
+/// beyond the ~8 N s it survives; a bound so the plant is never handed an absurd one.
+const MAX_PUSH_NS: f64 = 50.0;
+/// The longest `serve` (s): about 30 years.
+const MAX_SERVE_S: f64 = 1e9;
+/// The fastest and slowest pace of `serve` but 0 (multiples of real time).
+const SPEED_RANGE: (f64, f64) = (1e-3, 1e3);
+/// The longest client queue (frames): 32 MiB a client.
+const MAX_QUEUE: usize = 1 << 20;
+
+/// The lower end of an accepted range.
+#[derive(Clone, Copy)]
+enum Min {
+    /// The value may equal it.
+    Closed(f64),
+    /// The value must exceed it.
+    Open(f64),
+}
+
+/// A parser for a finite real number in `min ..= max` (`unit` for the messages), which
+/// clap reports as "invalid value 'nan' for '--flag <V>': must be finite and ...".
+fn real(min: Min, max: f64, unit: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone {
+    move |s: &str| {
+        let range = match min {
+            Min::Closed(lo) => format!("between {lo} and {max}"),
+            Min::Open(lo) => format!("> {lo} and <= {max}"),
+        };
+        let range = if unit.is_empty() {
+            range
+        } else {
+            format!("{range} {unit}")
+        };
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("not a number: must be finite and {range}"))?;
+        let above = match min {
+            Min::Closed(lo) => v >= lo,
+            Min::Open(lo) => v > lo,
+        };
+        if v.is_finite() && above && v <= max {
+            Ok(v)
+        } else {
+            Err(format!("must be finite and {range}"))
+        }
+    }
+}
+
+/// `--speed`: 0 (as fast as possible) or a finite factor in [`SPEED_RANGE`].
+fn speed_factor(s: &str) -> Result<f64, String> {
+    let (lo, hi) = SPEED_RANGE;
+    let why = || format!("must be 0 (as fast as possible) or finite and between {lo} and {hi}");
+    let v: f64 = s.trim().parse().map_err(|_| why())?;
+    if v == 0.0 || (v.is_finite() && (lo..=hi).contains(&v)) {
+        Ok(v)
+    } else {
+        Err(why())
+    }
+}
+
+/// `--queue`: 1 ..= [`MAX_QUEUE`] frames.
+fn queue_length(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=MAX_QUEUE).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "must be a whole number of frames between 1 and {MAX_QUEUE}"
+        )),
+    }
+}
 
 #[derive(Parser)]
 #[command(
@@ -42,44 +112,48 @@ struct WorldArgs {
     /// What happens [default: push for `run`, stand for `serve`].
     #[arg(long, value_enum)]
     scenario: Option<Scenario>,
-    /// Push magnitude (N s, at the torso; negative pushes backward), scenario `push`.
-    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
-    push_ns: f32,
+    /// Push magnitude (N s, at the torso; negative pushes backward), scenario `push`;
+    /// at most 50 N s either way (1.5 m/s for the whole robot: far beyond any fall).
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true,
+          value_parser = real(Min::Closed(-MAX_PUSH_NS), MAX_PUSH_NS, "N s"))]
+    push_ns: f64,
     /// Push time (s).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
     push_time: f64,
     /// When the fault scenarios' faults start (s).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
     fault_time: f64,
     /// Seed of every random source (noise, loss, corruption).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Integration sub-steps per 1 ms period (RK4).
-    #[arg(long, default_value_t = 4)]
+    /// Integration sub-steps per 1 ms period (RK4), 1..=100.
+    #[arg(long, default_value_t = 4, value_parser = value_parser!(u32).range(1..=100))]
     substeps: u32,
-    /// Servo torque lag time constant (ms).
-    #[arg(long, default_value_t = 1.0)]
+    /// Servo torque lag time constant (ms), 0 (none) ..= 1000.
+    #[arg(long, default_value_t = 1.0, value_parser = real(Min::Closed(0.0), 1000.0, "ms"))]
     servo_tau_ms: f64,
-    /// Servo command latency (control cycles).
-    #[arg(long, default_value_t = 1)]
+    /// Servo command latency (control cycles), 0..=100.
+    #[arg(long, default_value_t = 1, value_parser = value_parser!(u32).range(0..=100))]
     servo_latency: u32,
-    /// Servo command timeout (ms): limp without a valid command for this long.
-    #[arg(long, default_value_t = 10.0)]
+    /// Servo command timeout (ms): limp without a valid command for this long; at least
+    /// one control period.
+    #[arg(long, default_value_t = 10.0, value_parser = real(Min::Closed(1.0), 60_000.0, "ms"))]
     servo_timeout_ms: f64,
-    /// Servo torque limit (N m).
-    #[arg(long, default_value_t = 100.0)]
-    servo_torque_limit: f32,
-    /// Scale of the IMU noise and bias (0 = ideal IMU, up to quantisation).
-    #[arg(long, default_value_t = 1.0)]
+    /// Servo torque limit (N m), > 0 and at most 1000 (the wire carries +-81.88).
+    #[arg(long, default_value_t = 100.0, value_parser = real(Min::Open(0.0), 1000.0, "N m"))]
+    servo_torque_limit: f64,
+    /// Scale of the IMU noise and bias (0 = ideal IMU, up to quantisation), at most 100.
+    #[arg(long, default_value_t = 1.0, value_parser = real(Min::Closed(0.0), 100.0, ""))]
     imu_noise: f64,
-    /// CAN bit rate (bit/s).
-    #[arg(long, default_value_t = 1_000_000)]
+    /// CAN bit rate (bit/s), CAN's 10 kbit/s ..= 1 Mbit/s.
+    #[arg(long, default_value_t = 1_000_000,
+          value_parser = value_parser!(u32).range(10_000..=1_000_000))]
     bitrate: u32,
-    /// Probability of losing each frame on the bus.
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability of losing each frame on the bus, 0..=1.
+    #[arg(long, default_value_t = 0.0, value_parser = real(Min::Closed(0.0), 1.0, ""))]
     bus_loss: f64,
-    /// Probability of a flipped data bit in each frame.
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability of a flipped data bit in each frame, 0..=1.
+    #[arg(long, default_value_t = 0.0, value_parser = real(Min::Closed(0.0), 1.0, ""))]
     bus_corruption: f64,
 }
 
@@ -88,12 +162,12 @@ impl WorldArgs {
         let scenario = self.scenario.unwrap_or(default);
         let mut cfg = WorldConfig {
             seed: self.seed,
-            substeps: self.substeps.max(1),
+            substeps: self.substeps,
             servo: ServoConfig {
                 time_constant: self.servo_tau_ms * 1e-3,
                 latency_cycles: self.servo_latency,
                 timeout: self.servo_timeout_ms * 1e-3,
-                torque_limit: self.servo_torque_limit,
+                torque_limit: self.servo_torque_limit as f32,
                 ..ServoConfig::default()
             },
             bus: BusConfig {
@@ -105,7 +179,7 @@ impl WorldArgs {
             ..WorldConfig::default()
         };
         let d = ImuConfig::default();
-        let k = self.imu_noise.max(0.0);
+        let k = self.imu_noise;
         cfg.imu = ImuConfig {
             gyro_noise: d.gyro_noise * k,
             gyro_bias: d.gyro_bias * k,
@@ -114,7 +188,7 @@ impl WorldArgs {
             ..d
         };
         let params = ScenarioParams {
-            push_ns: self.push_ns,
+            push_ns: self.push_ns as f32,
             push_time: self.push_time,
             fault_time: self.fault_time,
         };
@@ -127,20 +201,20 @@ impl WorldArgs {
 struct RunArgs {
     #[command(flatten)]
     world: WorldArgs,
-    /// Simulated time (s).
-    #[arg(long, default_value_t = 10.0)]
+    /// Simulated time (s), 0.001 ..= 86400.
+    #[arg(long, default_value_t = 10.0, value_parser = real(Min::Closed(1e-3), MAX_DURATION_S, "s"))]
     duration: f64,
     /// Output directory.
     #[arg(long, default_value = "sim-out")]
     out: PathBuf,
-    /// Write every n-th period to the CSV trace.
-    #[arg(long, default_value_t = 1)]
+    /// Write every n-th period to the CSV trace (n >= 1).
+    #[arg(long, default_value_t = 1, value_parser = value_parser!(u64).range(1..))]
     trace_every: u64,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
     /// Keep simulating this long after a fall (s).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
     after_fall: f64,
 }
 
@@ -154,20 +228,21 @@ struct ServeArgs {
     /// TCP port; 0 picks a free one (printed as `listening on HOST:PORT`).
     #[arg(long, default_value_t = 29536)]
     port: u16,
-    /// Simulated time per wall time (1 = real time; 0 = as fast as possible).
-    #[arg(long, default_value_t = 1.0)]
+    /// Simulated time per wall time (1 = real time; 0 = as fast as possible), else
+    /// 0.001 ..= 1000.
+    #[arg(long, default_value_t = 1.0, value_parser = speed_factor)]
     speed: f64,
     /// Advance one period per TorqueCommand received from a client.
     #[arg(long, conflicts_with_all = ["speed", "with_firmware"])]
     lockstep: bool,
-    /// Stop after this much simulated time (s).
-    #[arg(long)]
+    /// Stop after this much simulated time (s; wall time with --no-sim), 0.001 ..= 1e9.
+    #[arg(long, value_parser = real(Min::Closed(1e-3), MAX_SERVE_S, "s"))]
     duration: Option<f64>,
     /// Run the in-process firmware on the bus too (clients then sniff, or add frames).
     #[arg(long)]
     with_firmware: bool,
-    /// Benchmark: send each client N test frames (id 0x7FF) right after rawmode.
-    #[arg(long)]
+    /// Benchmark: send each client N test frames (id 0x7FF) right after rawmode (N >= 1).
+    #[arg(long, value_parser = value_parser!(u64).range(1..))]
     flood: Option<u64>,
     /// Benchmark: echo every frame a client sends straight back to it.
     #[arg(long)]
@@ -175,11 +250,11 @@ struct ServeArgs {
     /// Benchmark: no simulation, the socketcand server alone (hub, echo, flood).
     #[arg(long, conflicts_with_all = ["lockstep", "with_firmware"])]
     no_sim: bool,
-    /// Frames queued per client before further ones are dropped.
-    #[arg(long, default_value_t = 8192)]
+    /// Frames queued per client before further ones are dropped, 1 ..= 1048576.
+    #[arg(long, default_value_t = 8192, value_parser = queue_length)]
     queue: usize,
-    /// Print the counters on stdout every this many simulated seconds.
-    #[arg(long)]
+    /// Print the counters on stdout every this many simulated seconds, 0.001 ..= 1e9.
+    #[arg(long, value_parser = real(Min::Closed(1e-3), MAX_SERVE_S, "s"))]
     stats_every: Option<f64>,
     /// Bridge the simulated bus to this SocketCAN interface (e.g. vcan0).
     #[cfg(feature = "socketcan")]

@@ -8,7 +8,7 @@ use biped_host_sim::bus::BusConfig;
 use biped_host_sim::controller::Controller;
 use biped_host_sim::devices::{ImuConfig, ServoConfig};
 use biped_host_sim::firmware::FirmwareController;
-use biped_host_sim::run::{run, RunOptions, MAX_DURATION_S};
+use biped_host_sim::run::{run, RunError, RunOptions, MAX_DURATION_S};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
 use biped_host_sim::serve::{serve, Pace, ServeOptions};
 use biped_host_sim::socketcand::ServerConfig;
@@ -294,7 +294,11 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("biped-sim: {e}");
-                    ExitCode::FAILURE
+                    match e {
+                        // A usage error, like the ones clap finds itself.
+                        RunError::InvalidOption { .. } => ExitCode::from(2),
+                        _ => ExitCode::FAILURE,
+                    }
                 }
             }
         }

@@ -112,6 +112,7 @@ fn every_hostile_flag_value_is_refused_by_name() {
             err.contains(flag),
             "{a:?}: message does not name {flag}:\n{err}"
         );
+        assert_eq!(o.status.code(), Some(2), "{a:?}: a usage error");
         assert!(!out.exists(), "{a:?} wrote output although refused");
     }
     let serve_cases: &[(&[&str], &str)] = &[

@@ -169,32 +169,61 @@ impl OutputDir {
         file.sync_all().map_err(|e| err("syncing", e))
     }
 
+    /// The steps of a commit, in order: the previous run's files removed (the mark, the
+    /// last staged, first), then the new ones renamed in (the mark last). Stopped after
+    /// any step, the folder's visible files are a part of one run, and whole where the
+    /// mark is.
+    fn commit_steps(&self) -> Vec<Step> {
+        let old = self
+            .staged
+            .iter()
+            .skip(1)
+            .rev()
+            .map(|s| Step::Remove(self.dir.join(s.name)));
+        let new = self
+            .staged
+            .iter()
+            .map(|s| Step::Rename(s.tmp.clone(), self.dir.join(s.name)));
+        old.chain(new).collect()
+    }
+
     /// Puts the staged files in place of the previous run's (see the module's docs for
     /// the order). The temporaries must have been written and synced.
     pub fn commit(mut self) -> Result<Vec<PathBuf>, PathError> {
-        for s in self.staged.iter().skip(1).rev() {
-            let p = self.dir.join(s.name);
-            match fs::remove_file(&p) {
-                Ok(()) => {}
-                Err(e) if e.kind() == io::ErrorKind::NotFound => {}
-                Err(e) => return Err(PathError::new("removing the previous run's", &p, e)),
-            }
-        }
-        let mut done = Vec::new();
-        for s in &self.staged {
-            let p = self.dir.join(s.name);
-            fs::rename(&s.tmp, &p).map_err(|e| PathError {
-                for_file: Some(p.clone()),
-                ..PathError::new("renaming", &s.tmp, e)
-            })?;
-            done.push(p);
+        for step in self.commit_steps() {
+            step.apply()?;
         }
         self.committed = true;
         // The renames reach the disk with the folder's own entry.
         if let Ok(d) = File::open(&self.dir) {
             let _ = d.sync_all();
         }
-        Ok(done)
+        Ok(self.staged.iter().map(|s| self.dir.join(s.name)).collect())
+    }
+}
+
+/// One step of a commit.
+#[derive(Debug)]
+enum Step {
+    /// Remove a previous run's file, if there is one.
+    Remove(PathBuf),
+    /// Rename a temporary to its final name.
+    Rename(PathBuf, PathBuf),
+}
+
+impl Step {
+    fn apply(&self) -> Result<(), PathError> {
+        match self {
+            Step::Remove(p) => match fs::remove_file(p) {
+                Ok(()) => Ok(()),
+                Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(()),
+                Err(e) => Err(PathError::new("removing the previous run's", p, e)),
+            },
+            Step::Rename(tmp, p) => fs::rename(tmp, p).map_err(|e| PathError {
+                for_file: Some(p.clone()),
+                ..PathError::new("renaming", tmp, e)
+            }),
+        }
     }
 }
 
@@ -250,6 +279,49 @@ mod tests {
         o.commit().unwrap();
         assert_eq!(fs::read(d.join("a.txt")).unwrap(), b"run 3");
         assert_eq!(fs::read(d.join("mark.txt")).unwrap(), b"run 3");
+        let _ = fs::remove_dir_all(d);
+    }
+
+    #[test]
+    fn a_commit_stopped_after_any_step_leaves_one_runs_files() {
+        let d = folder("steps");
+        let visible = |d: &Path| -> Vec<(String, Vec<u8>)> {
+            names(d)
+                .into_iter()
+                .filter(|n| !n.starts_with('.'))
+                .map(|n| {
+                    let b = fs::read(d.join(&n)).unwrap();
+                    (n, b)
+                })
+                .collect()
+        };
+        let mut o = OutputDir::open(&d).unwrap();
+        for name in ["trace.csv", "plot.svg", "summary.json"] {
+            o.write(name, b"old").unwrap();
+        }
+        o.commit().unwrap();
+        let mut o = OutputDir::open(&d).unwrap();
+        for name in ["trace.csv", "plot.svg", "summary.json"] {
+            o.write(name, b"new").unwrap();
+        }
+        let steps = o.commit_steps();
+        assert_eq!(steps.len(), 5);
+        // A SIGKILL can land between any two steps: look at the folder after each.
+        for (k, step) in steps.iter().enumerate() {
+            step.apply().unwrap();
+            let v = visible(&d);
+            let runs: Vec<_> = v.iter().map(|(_, b)| b.clone()).collect();
+            assert!(
+                runs.windows(2).all(|w| w[0] == w[1]),
+                "mixed after step {k}: {v:?}"
+            );
+            if v.iter().any(|(n, _)| n == "summary.json") {
+                assert_eq!(v.len(), 3, "a mark without the whole set after step {k}");
+            }
+        }
+        assert_eq!(visible(&d).len(), 3);
+        assert!(visible(&d).iter().all(|(_, b)| b == b"new"));
+        o.committed = true;
         let _ = fs::remove_dir_all(d);
     }
 

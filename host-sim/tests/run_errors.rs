@@ -5,7 +5,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use biped_host_sim::firmware::FirmwareController;
-use biped_host_sim::run::{run, RunError, RunOptions};
+use biped_host_sim::run::{run, RunOptions};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
 use biped_host_sim::world::WorldConfig;
 
@@ -31,12 +31,15 @@ fn options(out: &Path, duration: f64, push_ns: f32) -> RunOptions {
     }
 }
 
-fn run_with_push(out: &Path, impulse: f32, duration: f64) -> Result<String, RunError> {
+/// The run's text, or its error's.
+fn run_with_push(out: &Path, impulse: f32, duration: f64) -> Result<String, String> {
     let opts = options(out, duration, impulse);
     let mut cfg = WorldConfig::default();
     opts.scenario.apply(&opts.params, &mut cfg);
     let fw = FirmwareController::new(&cfg).expect("firmware");
-    run(cfg, &opts, Box::new(fw)).map(|s| s.text())
+    run(cfg, &opts, Box::new(fw))
+        .map(|s| s.text())
+        .map_err(|e| e.to_string())
 }
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -61,9 +64,7 @@ fn a_plant_error_fails_the_run_and_keeps_the_previous_files() {
     // 1e9 N s (what `--push-ns 1e9` passed on before it was refused) and NaN: the plant
     // state stops being finite at the push.
     for impulse in [1e9, f32::NAN] {
-        let e = run_with_push(&dir, impulse, 1.0).expect_err("a plant error is no result");
-        assert!(matches!(e, RunError::Plant { .. }), "{e:?}");
-        let msg = e.to_string();
+        let msg = run_with_push(&dir, impulse, 1.0).expect_err("a plant error is no result");
         println!("push {impulse} N s: {msg}");
         assert!(msg.starts_with("plant error at t = 0.2"), "{msg}");
         assert!(!msg.contains("NaN s"), "{msg}");

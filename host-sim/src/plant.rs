@@ -332,7 +332,7 @@ impl Plant {
                     &t,
                     &self.state,
                     held.tangential,
-                );
+                )?;
                 self.qdd = held.qdd;
             }
         }

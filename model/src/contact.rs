@@ -74,32 +74,39 @@ impl GroundContact {
         }
     }
 
-    /// Penetration depth of a point (m), zero above the ground.
+    /// Penetration depth of a point (m), zero above the ground. NaN if the point's height
+    /// (or the ground's) is NaN: an unknown height is not "above the ground", and the
+    /// NaN reaches the checked entry points that use the depth, which report it.
     #[inline]
     pub fn depth(&self, p: &Point) -> f32 {
         let d = self.ground_height - p.pos.y;
-        if d > 0.0 {
-            d
-        } else {
+        // Written so that NaN fails the test and passes through.
+        if d <= 0.0 {
             0.0
+        } else {
+            d
         }
     }
 
-    /// The ground's force on a foot at `p` (N).
+    /// The ground's force on a foot at `p` (N). Like [`GroundContact::depth`], it never
+    /// turns a NaN into "no contact": a NaN height, or a NaN velocity of a foot in
+    /// contact, gives a NaN force. The contact parameters are not checked here (see
+    /// [`GroundContact::validate`]); the model's checked entry points check them.
     #[inline]
     pub fn force(&self, p: &Point) -> Vec2 {
         let d = self.depth(p);
+        // NaN fails both tests and goes on into the force.
         if d <= 0.0 {
             return Vec2::ZERO;
         }
         let normal = self.stiffness * d - self.damping * p.vel.y;
-        if normal > 0.0 {
-            let ramp = (p.vel.x / self.slip_velocity).clamp(-1.0, 1.0);
-            Vec2::new(-self.friction * normal * ramp, normal)
-        } else {
+        if normal <= 0.0 {
             // The damper would pull the rising foot down: contact lets go instead.
-            Vec2::ZERO
+            return Vec2::ZERO;
         }
+        // `clamp` keeps a NaN ratio NaN (its bounds are constants: it cannot panic).
+        let ramp = (p.vel.x / self.slip_velocity).clamp(-1.0, 1.0);
+        Vec2::new(-self.friction * normal * ramp, normal)
     }
 
     /// Forces on both feet `[left, right]`.

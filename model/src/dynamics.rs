@@ -28,6 +28,40 @@ pub(crate) fn check_state(s: &State) -> Result<(), ModelError> {
     Ok(())
 }
 
+/// Every value of precomputed trig terms finite: they come from the positions, so a
+/// non-finite one is a [`InputKind::Position`].
+pub(crate) fn check_trig(t: &TrigTerms) -> Result<(), ModelError> {
+    if sum_of(&trig_values(t)) * 0.0 == 0.0 {
+        Ok(())
+    } else {
+        Err(ModelError::NonFiniteInput(InputKind::Position))
+    }
+}
+
+/// The 22 values of trig terms.
+#[inline(always)]
+fn trig_values(t: &TrigTerms) -> [f32; 22] {
+    let v = [
+        t.alpha,
+        t.beta_l,
+        t.beta_r,
+        t.gamma_l,
+        t.gamma_r,
+        t.thigh_l,
+        t.thigh_r,
+        t.shank_l,
+        t.shank_r,
+        t.beta_gamma_l,
+        t.beta_gamma_r,
+    ];
+    let mut out = [0.0; 22];
+    for (o, sc) in out.chunks_exact_mut(2).zip(v) {
+        o[0] = sc.sin;
+        o[1] = sc.cos;
+    }
+    out
+}
+
 pub(crate) fn check_inputs(m: &JointTorques, f: &FootForces) -> Result<(), ModelError> {
     if !all_finite(&m.to_array()) {
         return Err(ModelError::NonFiniteInput(InputKind::JointTorque));
@@ -87,10 +121,53 @@ impl<T: Trig> Model<T> {
     }
 
     /// [`Model::forward_dynamics`] from precomputed trigonometric terms, for callers that
-    /// need them for other terms too (kinematics, contact). The inputs are assumed finite;
-    /// the result is still checked.
+    /// need them for other terms too (kinematics, contact). "Unchecked" means the inputs
+    /// are not tested one by one up front: as in [`Model::forward_dynamics`], one test at
+    /// the end covers the inputs and the result, and only a failure is looked at closely.
+    /// Errors on a non-finite input (a non-finite trig term is a position), a non-positive
+    /// pivot or a non-finite result.
     #[inline]
     pub fn forward_dynamics_unchecked(
+        &self,
+        t: &TrigTerms,
+        qd: &Coords,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        let (qdd, nonpos, sum) = self.solve_dynamics(t, qd, m, f);
+        // Not every trig term enters A and b, and the rates x0', y0' do not: add them to
+        // the tested sum, as `forward_dynamics` does with the positions.
+        let sum = sum + (sum_of(&trig_values(t)) + (qd[idx::X0] + qd[idx::Y0]));
+        if nonpos + sum * 0.0 == 0.0 {
+            Ok(qdd)
+        } else {
+            self.forward_dynamics_unchecked_slow(t, qd, m, f)
+        }
+    }
+
+    /// [`Model::forward_dynamics_unchecked`] when its one test failed: the exact error.
+    #[cold]
+    #[inline(never)]
+    fn forward_dynamics_unchecked_slow(
+        &self,
+        t: &TrigTerms,
+        qd: &Coords,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        check_trig(t)?;
+        if !all_finite(qd) {
+            return Err(ModelError::NonFiniteInput(InputKind::Velocity));
+        }
+        check_inputs(m, f)?;
+        self.forward_dynamics_slow_unchecked(t, qd, m, f)
+    }
+
+    /// The solve of [`Model::forward_dynamics_unchecked`] with only the result tested, for
+    /// the integrators' stages, whose inputs come from a checked step: a non-finite one
+    /// that enters `q''` makes it non-finite, and the step tests its end state.
+    #[inline]
+    pub(crate) fn solve_checked(
         &self,
         t: &TrigTerms,
         qd: &Coords,
@@ -273,6 +350,12 @@ mod tests {
             );
             let t = model.trig_terms(&s.q);
             let fast = model.forward_dynamics_unchecked(&t, &s.qd, &m, &f);
+            let slow = model.forward_dynamics_unchecked_slow(&t, &s.qd, &m, &f);
+            assert!(
+                same(&fast, &slow),
+                "{s:?} {m:?} {f:?}: {fast:?} vs {slow:?}"
+            );
+            let fast = model.solve_checked(&t, &s.qd, &m, &f);
             let slow = model.forward_dynamics_slow_unchecked(&t, &s.qd, &m, &f);
             assert!(
                 same(&fast, &slow),

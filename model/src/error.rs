@@ -39,8 +39,9 @@ pub enum InputKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum ModelError {
-    /// A physical parameter is non-finite or non-positive, or a centre of mass lies
-    /// beyond the end of its segment (`r1 > l1`, `r2 > l2`).
+    /// A physical parameter is non-finite, non-positive or above
+    /// [`crate::Params::MAX_VALUE`], or a centre of mass lies beyond the end of its segment
+    /// (`r1 > l1`, `r2 > l2`).
     InvalidParameter(ParamName),
     /// A NaN or an infinity in an input.
     NonFiniteInput(InputKind),

@@ -4,7 +4,7 @@
 //! applies them); the foot forces are re-evaluated from the contact model at every stage.
 
 use crate::contact::GroundContact;
-use crate::dynamics::{check_inputs, check_state};
+use crate::dynamics::{check_inputs, check_state, check_trig};
 use crate::error::{all_finite, InputKind, ModelError};
 use crate::params::Model;
 use crate::trig::{SinCos, Trig, TrigTerms};
@@ -51,9 +51,30 @@ pub struct Step {
 }
 
 impl<T: Trig> Model<T> {
-    /// `q''` and the foot forces at a state, with contact if `ground` is given.
+    /// `q''` and the foot forces at a state, with contact if `ground` is given. Errors on
+    /// a non-finite state or moment, invalid contact parameters, or a result that is not
+    /// finite (a contact force that overflows, for one).
     #[inline]
     pub fn accelerations(
+        &self,
+        ground: Option<&GroundContact>,
+        s: &State,
+        m: &JointTorques,
+    ) -> Result<(Coords, FootForces), ModelError> {
+        // x0, y0 and their rates enter q'' only through the contact forces, so the result
+        // test alone would let a NaN there pass as "no contact".
+        check_state(s)?;
+        check_inputs(m, &FootForces::ZERO)?;
+        if let Some(g) = ground {
+            g.validate()?;
+        }
+        self.accelerations_unchecked(ground, s, m)
+    }
+
+    /// [`Model::accelerations`] for inputs already checked (the integrators check them
+    /// once per step): the result is still checked.
+    #[inline]
+    fn accelerations_unchecked(
         &self,
         ground: Option<&GroundContact>,
         s: &State,
@@ -64,7 +85,8 @@ impl<T: Trig> Model<T> {
             Some(g) => g.foot_forces(&self.feet(&t, s)),
             None => FootForces::ZERO,
         };
-        Ok((self.forward_dynamics_unchecked(&t, &s.qd, m, &f)?, f))
+        // A non-finite force makes q'' non-finite, so this test covers f too.
+        Ok((self.solve_checked(&t, &s.qd, m, &f)?, f))
     }
 
     /// The velocity change of an impulse (N s) applied at the torso mass: solves
@@ -117,8 +139,34 @@ impl<T: Trig> Model<T> {
     }
 
     /// Foot forces with the contact law's normal force and the given tangential forces,
-    /// each limited to the Coulomb bound of its normal force (N).
+    /// each limited to the Coulomb bound of its normal force (N). `t` are the trig terms
+    /// of `s.q`. Errors on invalid contact parameters, non-finite inputs (a tangential
+    /// force is a [`InputKind::FootForce`]) or forces that overflow.
     pub fn held_friction_forces(
+        &self,
+        ground: &GroundContact,
+        t: &TrigTerms,
+        s: &State,
+        tangential: [f32; 2],
+    ) -> Result<FootForces, ModelError> {
+        ground.validate()?;
+        check_state(s)?;
+        check_trig(t)?;
+        if !all_finite(&tangential) {
+            return Err(ModelError::NonFiniteInput(InputKind::FootForce));
+        }
+        let f = self.held_friction_forces_unchecked(ground, t, s, tangential);
+        if all_finite(&[f.left.x, f.left.y, f.right.x, f.right.y]) {
+            Ok(f)
+        } else {
+            Err(ModelError::NonFiniteResult)
+        }
+    }
+
+    /// [`Model::held_friction_forces`] without the tests: never panics, and a non-finite
+    /// normal force stays non-finite (the stages of a step test their `q''`).
+    #[inline]
+    fn held_friction_forces_unchecked(
         &self,
         ground: &GroundContact,
         t: &TrigTerms,
@@ -128,8 +176,7 @@ impl<T: Trig> Model<T> {
         let feet = self.feet(t, s);
         let one = |i: usize| {
             let n = ground.force(&feet[i]).y;
-            let lim = ground.friction * n;
-            Vec2::new(tangential[i].clamp(-lim, lim), n)
+            Vec2::new(clamp_symmetric(tangential[i], ground.friction * n), n)
         };
         FootForces {
             left: one(0),
@@ -141,7 +188,11 @@ impl<T: Trig> Model<T> {
     /// joint moments `m`, and `q''` at `s` with them: the forces `F` that satisfy
     /// `F = -B vx(t + h)` with `vx(t + h) = vx + h (J q'' + J' q')` and
     /// `q'' = A^-1 (b + J^T F)`, i.e. `(I + h B J A^-1 J^T) F = -B (vx + h (J q''_0 + J' q'))`,
-    /// then clamped to `mu Fn`. `B = mu Fn / v_slip` is the friction ramp's slope.
+    /// then clamped to `mu Fn`. `B = mu Fn / v_slip` is the friction ramp's slope; `t` are
+    /// the trig terms of `s.q`.
+    ///
+    /// Errors on invalid contact parameters, non-finite inputs, a step `h` that is not
+    /// finite and positive, a normal force or a result that is not finite.
     pub fn implicit_friction(
         &self,
         ground: &GroundContact,
@@ -151,8 +202,18 @@ impl<T: Trig> Model<T> {
         h: f32,
     ) -> Result<ImplicitFriction, ModelError> {
         let g = ground;
+        g.validate()?;
+        check_state(s)?;
+        check_trig(t)?;
+        check_inputs(m, &FootForces::ZERO)?;
+        check_step(h)?;
         let feet = self.feet(t, s);
         let normal = [g.force(&feet[0]).y, g.force(&feet[1]).y];
+        // An overflowing spring (a foot far below the ground) makes the Coulomb limit
+        // `mu Fn` infinite, or NaN for `mu = 0`.
+        if !all_finite(&normal) {
+            return Err(ModelError::NonFiniteResult);
+        }
         let b = [
             g.friction * normal[0] / g.slip_velocity,
             g.friction * normal[1] / g.slip_velocity,
@@ -164,10 +225,15 @@ impl<T: Trig> Model<T> {
         let ldl = self.mass_matrix(t).factor()?;
         let qdd0 = ldl.solve(&self.rhs(t, &s.qd, m, &f0));
         if b[0] <= 0.0 && b[1] <= 0.0 {
-            return Ok(ImplicitFriction {
-                tangential: [0.0, 0.0],
-                qdd: qdd0,
-            });
+            // No friction to solve for, but q'' itself can still overflow.
+            return if all_finite(&qdd0) {
+                Ok(ImplicitFriction {
+                    tangential: [0.0, 0.0],
+                    qdd: qdd0,
+                })
+            } else {
+                Err(ModelError::NonFiniteResult)
+            };
         }
         let [(jl, cl), (jr, cr)] = self.foot_x_rows(t, &s.qd);
         let dot = |a: &Coords, b: &Coords| a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>();
@@ -197,7 +263,7 @@ impl<T: Trig> Model<T> {
             (r1, r2)
         };
         let lim = [g.friction * normal[0], g.friction * normal[1]];
-        let tangential = [f1.clamp(-lim[0], lim[0]), f2.clamp(-lim[1], lim[1])];
+        let tangential = [clamp_symmetric(f1, lim[0]), clamp_symmetric(f2, lim[1])];
         // q'' is linear in the foot forces: add the friction's share.
         let mut qdd = qdd0;
         for ((a, l), r) in qdd.iter_mut().zip(&ul).zip(&ur) {
@@ -208,6 +274,29 @@ impl<T: Trig> Model<T> {
         } else {
             Err(ModelError::NonFiniteResult)
         }
+    }
+}
+
+/// `x` limited to `[-lim, lim]` for `lim >= 0`. Unlike `f32::clamp` it has no panic path
+/// (a NaN or negative `lim` leaves `x` as it is; callers test their results), and a NaN
+/// `x` stays NaN.
+#[inline(always)]
+fn clamp_symmetric(x: f32, lim: f32) -> f32 {
+    if x > lim {
+        lim
+    } else if x < -lim {
+        -lim
+    } else {
+        x
+    }
+}
+
+/// A step must be finite and positive.
+fn check_step(dt: f32) -> Result<(), ModelError> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(ModelError::NonFiniteInput(InputKind::Step))
     }
 }
 
@@ -279,22 +368,22 @@ impl Integrator {
     ) -> Result<Step, ModelError> {
         check_state(s)?;
         check_inputs(m, &FootForces::ZERO)?;
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(ModelError::NonFiniteInput(InputKind::Step));
-        }
+        check_step(dt)?;
         if let Some(g) = ground {
             g.validate()?;
         }
         let (state, foot_forces) = match (self, ground) {
             (Integrator::SemiImplicitEuler, _) => {
-                let (a1, f) = model.accelerations(ground, s, m)?;
+                let (a1, f) = model.accelerations_unchecked(ground, s, m)?;
                 let qd = axpy(&s.qd, dt, &a1);
                 let q = axpy(&s.q, dt, &qd);
                 (State { q, qd }, f)
             }
             (Integrator::Rk4, _) | (Integrator::Rk4ImplicitFriction, None) => {
-                let (a1, f) = model.accelerations(ground, s, m)?;
-                let next = rk4(s, dt, &a1, |st| Ok(model.accelerations(ground, st, m)?.0))?;
+                let (a1, f) = model.accelerations_unchecked(ground, s, m)?;
+                let next = rk4(s, dt, &a1, |st| {
+                    Ok(model.accelerations_unchecked(ground, st, m)?.0)
+                })?;
                 (next, f)
             }
             (Integrator::Rk4ImplicitFriction, Some(g)) => {
@@ -303,12 +392,19 @@ impl Integrator {
                 let tangential = held.tangential;
                 let next = rk4(s, dt, &held.qdd, |st| {
                     let t = model.trig_terms(&st.q);
-                    let forces = model.held_friction_forces(g, &t, st, tangential);
-                    model.forward_dynamics_unchecked(&t, &st.qd, m, &forces)
+                    let forces = model.held_friction_forces_unchecked(g, &t, st, tangential);
+                    model.solve_checked(&t, &st.qd, m, &forces)
                 })?;
-                (next, model.held_friction_forces(g, &t, s, tangential))
+                (
+                    next,
+                    model.held_friction_forces_unchecked(g, &t, s, tangential),
+                )
             }
         };
+        let f = &foot_forces;
+        if !all_finite(&[f.left.x, f.left.y, f.right.x, f.right.y]) {
+            return Err(ModelError::NonFiniteResult);
+        }
         Ok(Step {
             state: finite_state(state)?,
             foot_forces,

@@ -35,14 +35,16 @@ pub struct Ldl {
 }
 
 /// Whether pivot `d` with inverse `inv = 1 / d` is usable: positive (NaN fails too) with
-/// a finite inverse.
+/// a normal inverse, so that the pivot is finite as well (an infinite one has the inverse
+/// 0) and [`Ldl::pivots`] recovers it without overflow.
 #[inline(always)]
 fn pivot_ok(d: f32, inv: f32) -> bool {
-    d > 0.0 && inv.is_finite()
+    d > 0.0 && inv.is_normal()
 }
 
 impl MassMatrix {
-    /// Factorises `A = L D L^T`; an error if a pivot is not positive.
+    /// Factorises `A = L D L^T`; an error if a pivot is not positive and finite (a NaN
+    /// or infinite entry of `A` reaches its row's pivot, so that is caught too).
     #[inline]
     pub fn factor(&self) -> Result<Ldl, ModelError> {
         let (ldl, d) = self.factor_raw();

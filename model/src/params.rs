@@ -46,7 +46,13 @@ impl Params {
         g: 9.81,
     };
 
-    /// Checks every value: finite and positive, `r1 <= l1`, `r2 <= l2`.
+    /// The largest value any parameter may take, in its SI unit (kg, m, m/s^2): far beyond
+    /// any robot, and small enough that no product of parameters in the mass matrix or
+    /// the right-hand side can overflow f32 (the largest, `l1^2 m2`, stays below 1e18).
+    pub const MAX_VALUE: f32 = 1.0e6;
+
+    /// Checks every value: positive and at most [`Params::MAX_VALUE`] (so finite), and
+    /// `r1 <= l1`, `r2 <= l2`.
     pub fn validate(&self) -> Result<(), ModelError> {
         let fields = [
             (self.m0, ParamName::M0),
@@ -60,7 +66,8 @@ impl Params {
             (self.g, ParamName::G),
         ];
         for (v, name) in fields {
-            if !(v.is_finite() && v > 0.0) {
+            // Written so that NaN fails.
+            if !(v > 0.0 && v <= Self::MAX_VALUE) {
                 return Err(ModelError::InvalidParameter(name));
             }
         }

@@ -461,3 +461,303 @@ fn huge_finite_inputs_never_give_non_finite_ok() {
         failures.join("\n")
     );
 }
+
+// --- The holes of the hardening issue, one test each ---------------------------------------
+
+/// A bent-knee pose at rest with the feet `depth` below the ground (m).
+fn planted(depth: f32) -> State {
+    let m = model();
+    let mut s = State::default();
+    s.q[biped_model::idx::BETA_L] = 0.4;
+    s.q[biped_model::idx::BETA_R] = 0.4;
+    s.q[biped_model::idx::GAMMA_L] = 0.8;
+    s.q[biped_model::idx::GAMMA_R] = 0.8;
+    let k = m.kinematics(&s).unwrap();
+    s.q[biped_model::idx::Y0] = -k.left.foot.pos.y.min(k.right.foot.pos.y) - depth;
+    s
+}
+
+/// Runs `f`, turning a panic into a test failure that names `what`.
+fn no_panic<R>(what: &str, f: impl FnOnce() -> R) -> R {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(_) => panic!("{what} panicked"),
+    }
+}
+
+/// `friction = 0` passes `validate()`; with the feet 1e35 m below the ground the normal
+/// force overflows and the Coulomb limit `0 * inf` is NaN, which `f32::clamp` panicked on.
+#[test]
+fn implicit_friction_step_with_frictionless_ground_and_deep_feet_is_an_error() {
+    let m = model();
+    let ground = GroundContact {
+        friction: 0.0,
+        ..GroundContact::DEFAULT
+    };
+    assert!(ground.validate().is_ok());
+    let s = planted(1e35);
+    for dt in [0.25e-3, 1e-3] {
+        let r = no_panic("Rk4ImplicitFriction.step", || {
+            Integrator::Rk4ImplicitFriction.step(&m, Some(&ground), &s, &JointTorques::ZERO, dt)
+        });
+        assert_eq!(r.err(), Some(ModelError::NonFiniteResult));
+    }
+    let t = m.trig_terms(&s.q);
+    let r = no_panic("implicit_friction", || {
+        m.implicit_friction(&ground, &t, &s, &JointTorques::ZERO, 1e-3)
+    });
+    assert_eq!(r.err(), Some(ModelError::NonFiniteResult));
+    let r = no_panic("held_friction_forces", || {
+        m.held_friction_forces(&ground, &t, &s, [1.0, -1.0])
+    });
+    assert_eq!(r.err(), Some(ModelError::NonFiniteResult));
+}
+
+/// A negative or infinite friction coefficient made the Coulomb limits an empty or NaN
+/// interval for `f32::clamp`: both friction functions validate the ground they are given.
+#[test]
+fn friction_functions_reject_invalid_friction_without_panicking() {
+    let m = model();
+    let s = planted(2e-3);
+    let t = m.trig_terms(&s.q);
+    for friction in [
+        -0.5,
+        -f32::MIN_POSITIVE,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+    ] {
+        let ground = GroundContact {
+            friction,
+            ..GroundContact::DEFAULT
+        };
+        let e = Some(err(InputKind::Step));
+        let r = no_panic("held_friction_forces", || {
+            m.held_friction_forces(&ground, &t, &s, [5.0, -5.0])
+        });
+        assert_eq!(r.err(), e, "friction {friction}");
+        let r = no_panic("implicit_friction", || {
+            m.implicit_friction(&ground, &t, &s, &JointTorques::ZERO, 1e-3)
+        });
+        assert_eq!(r.err(), e, "friction {friction}");
+    }
+    // Valid ground, but the other inputs non-finite or out of range.
+    let g = GroundContact::DEFAULT;
+    assert!(m.held_friction_forces(&g, &t, &s, [5.0, -5.0]).is_ok());
+    for v in BAD {
+        assert_eq!(
+            m.held_friction_forces(&g, &t, &s, [v, 0.0]).err(),
+            Some(err(InputKind::FootForce))
+        );
+    }
+    for h in [0.0, -1e-3, f32::NAN, f32::INFINITY] {
+        assert_eq!(
+            m.implicit_friction(&g, &t, &s, &JointTorques::ZERO, h)
+                .err(),
+            Some(err(InputKind::Step)),
+            "h = {h}"
+        );
+    }
+    for (bad, kind) in states_with(f32::NAN) {
+        assert_eq!(
+            m.implicit_friction(&g, &t, &bad, &JointTorques::ZERO, 1e-3)
+                .err(),
+            Some(err(kind))
+        );
+        assert_eq!(
+            m.held_friction_forces(&g, &t, &bad, [0.0, 0.0]).err(),
+            Some(err(kind))
+        );
+    }
+}
+
+/// Airborne with `alpha' = 1e20`: the centripetal terms overflow and `q''` is NaN, which
+/// `implicit_friction` returned as `Ok` (no foot in contact, so no test was made).
+#[test]
+fn implicit_friction_airborne_with_huge_rate_is_an_error() {
+    let m = model();
+    let mut s = planted(-0.5);
+    s.qd[biped_model::idx::ALPHA] = 1e20;
+    let t = m.trig_terms(&s.q);
+    let r = m.implicit_friction(&GroundContact::DEFAULT, &t, &s, &JointTorques::ZERO, 1e-3);
+    assert_eq!(r.err(), Some(ModelError::NonFiniteResult), "{r:?}");
+}
+
+/// `accelerations` did not look at its state: a NaN x0 or y0 (which enter neither `A`
+/// nor `b`) gave `Ok`, and a NaN foot height gave a NaN depth that compared as "no
+/// contact".
+#[test]
+fn accelerations_reject_non_finite_states() {
+    let m = model();
+    let g = GroundContact::DEFAULT;
+    for v in BAD {
+        for (s, kind) in states_with(v) {
+            for ground in [Some(&g), None] {
+                assert_eq!(
+                    m.accelerations(ground, &s, &base_torques()).err(),
+                    Some(err(kind)),
+                    "{s:?}"
+                );
+            }
+        }
+        for t in torques_with(v) {
+            assert_eq!(
+                m.accelerations(Some(&g), &base_state(), &t).err(),
+                Some(err(InputKind::JointTorque))
+            );
+        }
+        for bad in grounds_with(v) {
+            assert_eq!(
+                m.accelerations(Some(&bad), &base_state(), &base_torques())
+                    .err(),
+                Some(err(InputKind::Step)),
+                "{bad:?}"
+            );
+        }
+    }
+}
+
+/// A NaN height is not "above the ground": the depth and the force stay NaN, so that the
+/// checked entry points see it.
+#[test]
+fn contact_of_a_nan_point_is_nan_not_no_contact() {
+    let g = GroundContact::DEFAULT;
+    let p = Point {
+        pos: Vec2::new(0.0, f32::NAN),
+        vel: Vec2::ZERO,
+    };
+    assert!(g.depth(&p).is_nan());
+    let f = g.force(&p);
+    assert!(f.y.is_nan(), "{f:?}");
+    assert!(g.spring_energy(&[p, p]).is_nan());
+    // In contact, a NaN velocity reaches the force too.
+    let p = Point {
+        pos: Vec2::new(0.0, -1e-3),
+        vel: Vec2::new(f32::NAN, 0.0),
+    };
+    assert!(g.force(&p).x.is_nan());
+    let p = Point {
+        pos: Vec2::new(0.0, -1e-3),
+        vel: Vec2::new(0.0, f32::NAN),
+    };
+    assert!(g.force(&p).y.is_nan());
+}
+
+// --- Holes found by the audit of every public function -------------------------------------
+
+/// A parameter finite and positive but so large that the model's products of parameters
+/// overflowed (m0 = 3e38 made `A[x][x]` 3.4e38 and its pivot's inverse subnormal) was
+/// accepted.
+#[test]
+fn parameters_above_the_maximum_are_errors() {
+    for v in [Params::MAX_VALUE * 1.01, 1e20, 3e38, f32::MAX] {
+        let p = Params {
+            m0: v,
+            ..Params::RABBIT
+        };
+        assert_eq!(
+            p.validate(),
+            Err(ModelError::InvalidParameter(ParamName::M0))
+        );
+        let p = Params {
+            l2: v,
+            r2: v,
+            ..Params::RABBIT
+        };
+        assert_eq!(
+            Model::new(p).map(|_| ()),
+            Err(ModelError::InvalidParameter(ParamName::R2))
+        );
+    }
+    let p = Params {
+        m0: Params::MAX_VALUE,
+        l1: Params::MAX_VALUE,
+        ..Params::RABBIT
+    };
+    assert!(Model::new(p).is_ok());
+}
+
+/// An infinite diagonal entry gave the pivot +inf with the inverse 0, which passed as
+/// positive with a finite inverse: `Ok` with `pivots()` infinite.
+#[test]
+fn factor_of_a_matrix_with_an_infinite_entry_is_an_error() {
+    let m = model();
+    let a = m.mass_matrix(&m.trig_terms(&base_state().q));
+    assert!(a.factor().is_ok());
+    for v in [f32::INFINITY, f32::NAN, f32::MAX] {
+        for k in 0..4 {
+            let mut bad = a;
+            match k {
+                0 => bad.a_a = v,
+                1 => bad.xx = v,
+                2 => bad.gg = v,
+                _ => bad.bl_bl = v,
+            }
+            let r = bad.factor();
+            assert!(
+                matches!(r, Err(ModelError::NotPositiveDefinite(_))),
+                "{k} = {v}: {:?}",
+                r.map(|l| l.pivots())
+            );
+        }
+    }
+}
+
+/// `forward_dynamics_unchecked` ignored the inputs that do not reach `q''` (the torso
+/// rates x0', y0' and the trig terms the dynamics do not use), so a NaN there gave `Ok`.
+#[test]
+fn forward_dynamics_unchecked_rejects_non_finite_inputs() {
+    let m = model();
+    let s = base_state();
+    let t = m.trig_terms(&s.q);
+    assert!(m
+        .forward_dynamics_unchecked(&t, &s.qd, &base_torques(), &base_forces())
+        .is_ok());
+    for v in BAD {
+        for i in [biped_model::idx::X0, biped_model::idx::Y0] {
+            let mut qd = s.qd;
+            qd[i] = v;
+            assert_eq!(
+                m.forward_dynamics_unchecked(&t, &qd, &base_torques(), &base_forces())
+                    .err(),
+                Some(err(InputKind::Velocity))
+            );
+        }
+        let mut bad = t;
+        bad.beta_l.sin = v;
+        assert_eq!(
+            m.forward_dynamics_unchecked(&bad, &s.qd, &base_torques(), &base_forces())
+                .err(),
+            Some(err(InputKind::Position))
+        );
+    }
+}
+
+/// micromath's reduction saturates: `sin_cos(1e12)` left [-1, 1] and huge arguments gave
+/// infinities.
+#[cfg(feature = "micromath")]
+#[test]
+fn micromath_backend_stays_in_range_for_huge_arguments() {
+    use biped_model::trig::{Micromath, Minimax, Trig};
+    for x in [
+        8192.0f32,
+        -1e5,
+        3e9,
+        1e12,
+        -7.7e15,
+        1e30,
+        f32::MAX,
+        f32::MIN,
+    ] {
+        let (s, c) = Micromath::sin_cos(x);
+        let (es, ec) = Minimax::sin_cos(x);
+        assert!(
+            (s - es).abs() <= 2e-3 && (c - ec).abs() <= 2e-3,
+            "sin_cos({x:e}) = ({s}, {c}), expected ({es}, {ec})"
+        );
+    }
+    for x in BAD {
+        let (s, c) = Micromath::sin_cos(x);
+        assert!(s.is_nan() && c.is_nan());
+    }
+}

@@ -178,7 +178,13 @@ fn rk4_unchecked(
     dt: f32,
 ) -> Result<State, ModelError> {
     let m = JointTorques::ZERO;
-    let f = |s: &State| model.accelerations(Some(ground), s, &m).map(|a| a.0);
+    // From the building blocks rather than `Model::accelerations`, which refuses the
+    // invalid contact laws this is also used with.
+    let f = |s: &State| {
+        let t = model.trig_terms(&s.q);
+        let forces = ground.foot_forces(&model.feet(&t, s));
+        model.forward_dynamics_unchecked(&t, &s.qd, &m, &forces)
+    };
     let add = |x: &[f32; 7], h: f32, k: &[f32; 7]| -> [f32; 7] {
         core::array::from_fn(|i| x[i] + h * k[i])
     };

@@ -39,7 +39,9 @@ fn a_fast_sliding_foot_gets_the_coulomb_force_against_its_motion() {
     let f = model
         .implicit_friction(&ground, &t, &s, &JointTorques::ZERO, 0.25e-3)
         .unwrap();
-    let held = model.held_friction_forces(&ground, &t, &s, f.tangential);
+    let held = model
+        .held_friction_forces(&ground, &t, &s, f.tangential)
+        .unwrap();
     for foot in [held.left, held.right] {
         assert!(foot.y > 0.0);
         assert!(

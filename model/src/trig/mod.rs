@@ -41,7 +41,8 @@ impl Trig for Libm {
     }
 }
 
-/// Backend on the `micromath` crate (good to about 2e-3 only).
+/// Backend on the `micromath` crate (good to about 2e-3 only). Arguments with
+/// `|x| >= 2^13`, NaN and infinities go to [`Minimax`].
 #[cfg(feature = "micromath")]
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Micromath;
@@ -50,7 +51,14 @@ pub struct Micromath;
 impl Trig for Micromath {
     #[inline]
     fn sin_cos(x: f32) -> (f32, f32) {
-        (micromath::F32Ext::sin(x), micromath::F32Ext::cos(x))
+        // micromath reduces through an `as i32` conversion, which saturates: beyond about
+        // 1e10 its results leave [-1, 1] and reach infinity, and its error grows long
+        // before that. Minimax reduces exactly at any size.
+        if x.abs() < 8192.0 {
+            (micromath::F32Ext::sin(x), micromath::F32Ext::cos(x))
+        } else {
+            Minimax::sin_cos(x)
+        }
     }
 }
 

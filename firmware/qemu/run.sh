@@ -50,6 +50,7 @@ export PATH="/usr/bin:$PATH" RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1
 echo "=== link-time panic audit: firmware_size with an unlinkable panic handler"
 /usr/bin/cargo build --release -Zbuild-std=core --target "$target" --bin firmware_size \
     --features link-time-no-panic
+/usr/bin/cargo build --release -Zbuild-std=core --target "$target" --bin model_audit --features link-time-no-panic # every public entry point of the model
 echo "=== link-time panic audit: passed (no reachable panic in the firmware image)"
 /usr/bin/cargo build --release -Zbuild-std=core --target "$target" --bins
 

@@ -4,7 +4,11 @@
 //! with point masses `m0` (torso), `m1` (thighs) and `m2` (shanks): the mass matrix and
 //! right-hand side, a hand-unrolled LDL^T solve, forward and inverse dynamics,
 //! kinematics, energy, ground contact and fixed-step integrators. `#![no_std]`, no
-//! allocation, f32, no panics: every fallible function returns [`ModelError`].
+//! allocation, f32, no panics on any input. Every function that returns a `Result`
+//! validates what it takes and returns finite values or a [`ModelError`]. The building
+//! blocks that return plain values (`rhs`, `mass_matrix`, `feet`, the contact law, the
+//! trig backends, ...) leave validation to those, but never panic either, and a NaN that
+//! reaches their result stays NaN (a NaN foot height is never "no contact").
 //!
 //! ```
 //! use biped_model::{FootForces, JointTorques, Model, Params, State};

@@ -54,12 +54,26 @@ impl Trig for Micromath {
         // micromath reduces through an `as i32` conversion, which saturates: beyond about
         // 1e10 its results leave [-1, 1] and reach infinity, and its error grows long
         // before that. Minimax reduces exactly at any size.
-        if x.abs() < 8192.0 {
-            (micromath::F32Ext::sin(x), micromath::F32Ext::cos(x))
-        } else {
-            Minimax::sin_cos(x)
+        // Computed unconditionally and replaced in the rare case, as in Minimax: the
+        // common case stays one straight line (see `minimax::sin_cos`).
+        let mut sc = (micromath::F32Ext::sin(x), micromath::F32Ext::cos(x));
+        if x.to_bits() & 0x7fff_ffff >= MICROMATH_LIMIT_BITS {
+            sc = micromath_out_of_range(x);
         }
+        sc
     }
+}
+
+/// `|x|` from this bit pattern on (2^13, and every NaN and infinity) goes to [`Minimax`].
+#[cfg(feature = "micromath")]
+const MICROMATH_LIMIT_BITS: u32 = 0x4600_0000;
+
+/// [`Micromath`] beyond its range: out of line, so that the common path is one compare.
+#[cfg(feature = "micromath")]
+#[cold]
+#[inline(never)]
+fn micromath_out_of_range(x: f32) -> (f32, f32) {
+    Minimax::sin_cos(x)
 }
 
 /// The backend [`crate::Model::new`] uses; see the module docs for the selection order.

@@ -8,7 +8,7 @@
 //! finite, or a NaN height that came out of `depth` as a number). All three must be zero.
 //!
 //!     cargo test -p biped-model --test campaign -- --nocapture                 # fast
-//!     cargo test -p biped-model --all-features --release --test campaign -- --ignored --nocapture   # long
+//!     cargo test -p biped-model --all-features --test campaign -- --ignored --nocapture   # long
 
 use std::cell::RefCell;
 use std::collections::BTreeMap;
@@ -786,12 +786,12 @@ fn seeded_campaign_fast() {
     campaign("campaign (seed 1)", 1, 20_000);
 }
 
-/// A few minutes in release: `cargo test -p biped-model --all-features --release --test
-/// campaign -- --ignored --nocapture`.
+/// About a minute: `cargo test -p biped-model --all-features --test campaign --
+/// --ignored --nocapture` (the test profile is optimised).
 #[test]
 #[ignore]
 fn seeded_campaign_long() {
     for seed in 100..104 {
-        campaign(&format!("campaign (seed {seed})"), seed, 250_000);
+        campaign(&format!("campaign (seed {seed})"), seed, 1_000_000);
     }
 }

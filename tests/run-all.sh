@@ -51,6 +51,9 @@ cargo test --workspace
 step "cargo test (biped-model, every trig backend)"
 cargo test -p biped-model --all-features
 
+step "model random campaign, long (every public entry point, hostile inputs; about 1 minute)"
+cargo test -p biped-model --all-features --test campaign -- --ignored --nocapture
+
 step "Minimax sin/cos against f64 over all 2^32 f32 inputs (about 3 minutes)"
 cargo test -p biped-model --lib trig::minimax -- --ignored exhaustive --nocapture
 

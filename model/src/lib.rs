@@ -30,6 +30,7 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod body_contact;
 pub mod contact;
 pub mod dynamics;
 pub mod error;
@@ -42,6 +43,7 @@ pub mod rhs;
 pub mod trig;
 pub mod types;
 
+pub use body_contact::{BodyContact, BodyPoint, PointJacobian, BODY_POINTS};
 pub use contact::GroundContact;
 pub use dynamics::InverseDynamics;
 pub use error::{InputKind, ModelError, ParamName};

@@ -2,8 +2,14 @@
 //! bit rate, bus-load accounting with the real stuff bits of every frame, seeded frame
 //! loss and corruption, and [`SimCan`], the firmware-side endpoint implementing
 //! [`embedded_can::nb::Can`].
+//!
+//! Every node ([`Port`]) has a transmit queue of its own, bounded at
+//! [`NODE_QUEUE_CAPACITY`], as every CAN controller has its own mailboxes: a node that
+//! floods the bus fills only its own queue (the refused frames are counted for it), and
+//! whenever the bus falls idle the lowest identifier among the nodes' queue heads wins,
+//! so a low-priority flood only takes the bus time the others leave idle.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use biped_firmware::protocol::frame::{CAN_EFF_MASK, CAN_SFF_MASK};
@@ -72,12 +78,135 @@ pub struct BusStats {
     pub max_latency: f64,
     /// Busiest 1 ms window seen (fraction of the bit time, 0..=1).
     pub peak_load: f64,
-    /// Frames refused because [`MAX_PENDING`] were already waiting.
+    /// Frames refused because their node's queue already held [`NODE_QUEUE_CAPACITY`]
+    /// (all nodes; [`Bus::node_stats`] has them per node).
     pub overflow: u64,
 }
 
-/// Most frames waiting for the bus at once.
-pub const MAX_PENDING: usize = 1024;
+/// Most frames waiting for the bus at once in one node's transmit queue.
+pub const NODE_QUEUE_CAPACITY: usize = 1024;
+
+/// Counters of one node's transmit queue.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct NodeStats {
+    /// Frames accepted into the queue.
+    pub queued: u64,
+    /// Frames refused because the queue was full.
+    pub refused: u64,
+    /// Frames that waited past the end of the period they were queued in.
+    pub deferred: u64,
+    /// Frames that went out on the bus (lost ones included).
+    pub sent: u64,
+    /// Most frames waiting at once.
+    pub max_depth: u64,
+}
+
+/// Which of a node's waiting frames competes for the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum QueueOrder {
+    /// The lowest identifier among the waiting frames, as a CAN controller with several
+    /// transmit mailboxes sends them (the devices and the firmware).
+    Priority,
+    /// The oldest frame first, as Linux sends the frames of one SocketCAN socket (the
+    /// socketcand clients and a bridged interface).
+    Fifo,
+}
+
+#[derive(Debug)]
+struct NodeQueue {
+    port: Port,
+    order: QueueOrder,
+    frames: VecDeque<Pending>,
+    /// [`QueueOrder::Fifo`]: the first this many frames are counted as deferred (a FIFO's
+    /// frames are ready in queue order, so the deferred ones are a prefix; this keeps the
+    /// end-of-period accounting of a long flood queue from rescanning it).
+    deferred_prefix: usize,
+    stats: NodeStats,
+}
+
+impl NodeQueue {
+    fn new(port: Port) -> Self {
+        let order = match port {
+            Port::Device(_) | Port::Firmware => QueueOrder::Priority,
+            Port::Client(_) | Port::Bridge => QueueOrder::Fifo,
+        };
+        NodeQueue {
+            port,
+            order,
+            frames: VecDeque::new(),
+            deferred_prefix: 0,
+            stats: NodeStats::default(),
+        }
+    }
+
+    /// Removes the frame at `at` (as returned by [`head`](Self::head)).
+    fn remove(&mut self, at: usize) {
+        if self.frames.remove(at).is_some() {
+            self.stats.sent += 1;
+            if self.order == QueueOrder::Fifo {
+                self.deferred_prefix = self.deferred_prefix.saturating_sub(1);
+            }
+        }
+    }
+
+    /// Marks the frames queued by `until` that are still waiting as deferred (once
+    /// each); returns how many were newly marked.
+    fn mark_deferred(&mut self, until: f64) -> u64 {
+        let mut n = 0;
+        let skip = match self.order {
+            QueueOrder::Fifo => self.deferred_prefix,
+            QueueOrder::Priority => 0,
+        };
+        for p in self.frames.iter_mut().skip(skip) {
+            if p.queued > until {
+                if self.order == QueueOrder::Fifo {
+                    break;
+                }
+                continue;
+            }
+            if !p.deferred {
+                p.deferred = true;
+                n += 1;
+                if self.order == QueueOrder::Fifo {
+                    self.deferred_prefix += 1;
+                }
+            }
+        }
+        self.stats.deferred += n;
+        n
+    }
+
+    /// The frame this node puts up for arbitration at `now`: its position in the queue
+    /// and its arbitration key and submission order.
+    fn head(&self, now: f64) -> Option<(usize, (u64, u64))> {
+        match self.order {
+            QueueOrder::Fifo => self
+                .frames
+                .front()
+                .filter(|p| p.queued <= now)
+                .map(|p| (0, (arbitration_key(&p.frame), p.order))),
+            QueueOrder::Priority => self
+                .frames
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.queued <= now)
+                .map(|(i, p)| (i, (arbitration_key(&p.frame), p.order)))
+                .min_by_key(|&(_, k)| k),
+        }
+    }
+
+    /// When this node next has a frame to send (s).
+    fn earliest(&self) -> f64 {
+        match self.order {
+            QueueOrder::Fifo => self.frames.front().map_or(f64::INFINITY, |p| p.queued),
+            QueueOrder::Priority => self
+                .frames
+                .iter()
+                .map(|p| p.queued)
+                .fold(f64::INFINITY, f64::min),
+        }
+    }
+}
 
 /// A frame as it left the bus.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,7 +253,9 @@ pub fn arbitration_key(frame: &CanFrame) -> u64 {
 pub struct Bus {
     cfg: BusConfig,
     rng: StdRng,
-    pending: Vec<Pending>,
+    nodes: Vec<NodeQueue>,
+    node_index: BTreeMap<Port, usize>,
+    pending: usize,
     order: u64,
     free_at: f64,
     stats: BusStats,
@@ -138,7 +269,9 @@ impl Bus {
         Bus {
             rng: StdRng::seed_from_u64(cfg.seed ^ 0xB05_B05),
             cfg,
-            pending: Vec::new(),
+            nodes: Vec::new(),
+            node_index: BTreeMap::new(),
+            pending: 0,
             order: 0,
             free_at: 0.0,
             stats: BusStats::default(),
@@ -163,67 +296,105 @@ impl Bus {
         &self.stats
     }
 
-    /// Frames waiting for the bus.
+    /// Frames waiting for the bus, all nodes.
     pub fn pending(&self) -> usize {
-        self.pending.len()
+        self.pending
     }
 
-    /// Queues a frame for transmission at time `t` (s). A bus that has
-    /// [`MAX_PENDING`] frames waiting refuses more (counted in `overflow`), as a CAN
-    /// controller's full transmit queue would.
+    /// Every node that has submitted a frame, with its queue's counters.
+    pub fn node_stats(&self) -> impl Iterator<Item = (Port, NodeStats)> + '_ {
+        self.nodes.iter().map(|n| (n.port, n.stats))
+    }
+
+    /// One node's counters (zero if it never submitted).
+    pub fn node(&self, port: Port) -> NodeStats {
+        self.node_index
+            .get(&port)
+            .and_then(|&i| self.nodes.get(i))
+            .map(|n| n.stats)
+            .unwrap_or_default()
+    }
+
+    /// Queues a frame from `origin` for transmission at time `t` (s). A node whose queue
+    /// holds [`NODE_QUEUE_CAPACITY`] frames refuses more (counted for it and in
+    /// `overflow`), as a CAN controller with every mailbox busy would; the other nodes'
+    /// queues are not affected.
     pub fn submit(&mut self, frame: CanFrame, origin: Port, t: f64) {
-        if self.pending.len() >= MAX_PENDING {
+        let i = match self.node_index.get(&origin) {
+            Some(&i) => i,
+            None => {
+                self.nodes.push(NodeQueue::new(origin));
+                let i = self.nodes.len() - 1;
+                self.node_index.insert(origin, i);
+                i
+            }
+        };
+        let Some(node) = self.nodes.get_mut(i) else {
+            return;
+        };
+        if node.frames.len() >= NODE_QUEUE_CAPACITY {
+            node.stats.refused += 1;
             self.stats.overflow += 1;
             return;
         }
-        self.pending.push(Pending {
+        // A FIFO cannot send a frame before the one ahead of it: it is ready no earlier.
+        let queued = match (node.order, node.frames.back()) {
+            (QueueOrder::Fifo, Some(last)) => t.max(last.queued),
+            _ => t,
+        };
+        node.frames.push_back(Pending {
             frame,
             origin,
-            queued: t,
+            queued,
             order: self.order,
             deferred: false,
         });
+        node.stats.queued += 1;
+        node.stats.max_depth = node.stats.max_depth.max(node.frames.len() as u64);
+        self.pending += 1;
         self.order += 1;
     }
 
     /// Runs the bus up to time `until`: every pending frame whose transmission ends by
-    /// then goes out, lowest identifier first among those waiting whenever the bus falls
-    /// idle. Frames that do not fit stay queued (and are counted as deferred once).
+    /// then goes out; whenever the bus falls idle, the lowest identifier among the
+    /// nodes' queue heads wins. Frames that do not fit stay queued (and are counted as
+    /// deferred once).
     pub fn run_until(&mut self, until: f64, out: &mut Vec<Delivery>) {
         let bit_time = 1.0 / f64::from(self.cfg.bitrate.max(1));
-        loop {
-            if self.pending.is_empty() {
-                break;
-            }
+        while self.pending > 0 {
             // The bus is next free at `now`; if nobody is waiting then, jump to the
             // earliest queued frame.
             let mut now = self.free_at;
             let earliest = self
-                .pending
+                .nodes
                 .iter()
-                .map(|p| p.queued)
+                .map(NodeQueue::earliest)
                 .fold(f64::INFINITY, f64::min);
             if earliest > now {
                 now = earliest;
             }
-            let Some(best) = self
-                .pending
+            let Some((node, at, _)) = self
+                .nodes
                 .iter()
                 .enumerate()
-                .filter(|(_, p)| p.queued <= now)
-                .min_by_key(|(_, p)| (arbitration_key(&p.frame), p.order))
-                .map(|(i, _)| i)
+                .filter_map(|(n, q)| q.head(now).map(|(i, k)| (n, i, k)))
+                .min_by_key(|&(_, _, k)| k)
             else {
                 break;
             };
-            let p = self.pending[best];
+            let Some(p) = self.nodes.get(node).and_then(|q| q.frames.get(at)).copied() else {
+                break;
+            };
             let nbits = bits::frame_bits(&p.frame);
             let end = now + f64::from(nbits) * bit_time;
             if end > until + 1e-12 {
                 self.count_deferred(until);
                 break;
             }
-            self.pending.swap_remove(best);
+            if let Some(q) = self.nodes.get_mut(node) {
+                q.remove(at);
+            }
+            self.pending -= 1;
             self.free_at = end;
             self.account(end, nbits, &p.frame);
             let latency = end - p.queued;
@@ -236,11 +407,8 @@ impl Bus {
 
     fn count_deferred(&mut self, until: f64) {
         // A frame queued by `until` that is still waiting misses its period; count it once.
-        for p in &mut self.pending {
-            if p.queued <= until && !p.deferred {
-                p.deferred = true;
-                self.stats.deferred += 1;
-            }
+        for q in &mut self.nodes {
+            self.stats.deferred += q.mark_deferred(until);
         }
     }
 
@@ -476,6 +644,50 @@ mod tests {
         let first = out.len();
         bus.run_until(2e-3, &mut out);
         assert_eq!(out.len(), 12, "{first}");
+    }
+
+    #[test]
+    fn a_full_node_queue_refuses_only_that_nodes_frames() {
+        let mut bus = Bus::new(BusConfig::default());
+        let flood = Port::Client(3);
+        for _ in 0..NODE_QUEUE_CAPACITY + 10 {
+            bus.submit(f(0x7FF, 8), flood, 0.0);
+        }
+        bus.submit(f(0x121, 5), Port::Device(0), 0.0);
+        bus.submit(f(0x100, 7), Port::Firmware, 0.0);
+        assert_eq!(bus.node(flood).refused, 10);
+        assert_eq!(bus.stats().overflow, 10);
+        assert_eq!(bus.node(Port::Device(0)).refused, 0);
+        assert_eq!(bus.node(Port::Firmware).refused, 0);
+        assert_eq!(bus.pending(), NODE_QUEUE_CAPACITY + 2);
+        let mut out = Vec::new();
+        bus.run_until(1e-3, &mut out);
+        // The other nodes' frames win arbitration over the flood's queue head.
+        let ids: Vec<_> = out.iter().map(|d| d.frame.standard_id().unwrap()).collect();
+        assert_eq!(ids[..2], [0x100, 0x121]);
+        assert!(ids[2..].iter().all(|&i| i == 0x7FF));
+        assert_eq!(bus.node(flood).sent as usize, ids.len() - 2);
+        assert_eq!(bus.node(Port::Device(0)).sent, 1);
+        // The flood frames still waiting missed their period, each counted once.
+        let waiting = (NODE_QUEUE_CAPACITY - (ids.len() - 2)) as u64;
+        assert_eq!(bus.node(flood).deferred, waiting);
+        bus.run_until(1e-3, &mut out);
+        assert_eq!(bus.node(flood).deferred, waiting);
+    }
+
+    #[test]
+    fn a_nodes_queue_head_competes_by_its_kind() {
+        // A device's queue offers its lowest identifier (transmit mailboxes); a client's
+        // offers its oldest frame (a SocketCAN socket sends in order).
+        let mut bus = Bus::new(BusConfig::default());
+        bus.submit(f(0x301, 8), Port::Device(0), 0.0);
+        bus.submit(f(0x121, 5), Port::Device(0), 0.0);
+        bus.submit(f(0x400, 8), Port::Client(1), 0.0);
+        bus.submit(f(0x200, 8), Port::Client(1), 0.0);
+        let mut out = Vec::new();
+        bus.run_until(1e-3, &mut out);
+        let ids: Vec<_> = out.iter().map(|d| d.frame.standard_id().unwrap()).collect();
+        assert_eq!(ids, [0x121, 0x301, 0x400, 0x200]);
     }
 
     #[test]

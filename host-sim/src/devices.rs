@@ -275,6 +275,13 @@ impl MockServo {
         self.applied
     }
 
+    /// Forgets the encoder history, after the robot was put back in its initial pose
+    /// ([`crate::world::World::reset`]): the jump of the joint is not a velocity.
+    pub fn reset_measurement(&mut self) {
+        self.prev_counts = None;
+        self.velocity = 0.0;
+    }
+
     fn faulted(&self, t: f64) -> bool {
         self.faults.fault.iter().any(|w| w.contains(t))
     }
@@ -557,6 +564,7 @@ pub struct MockImu {
     noise: Gaussian,
     seq: u8,
     frozen: Option<ImuTruth>,
+    plant_held: bool,
     housekeeping: Housekeeping,
     stats: ImuStats,
 }
@@ -570,6 +578,7 @@ impl MockImu {
             noise: Gaussian::new(seed),
             seq: 0,
             frozen: None,
+            plant_held: false,
             housekeeping: Housekeeping::new(Node::Imu),
             stats: ImuStats::default(),
         }
@@ -583,6 +592,15 @@ impl MockImu {
     /// The configuration.
     pub fn config(&self) -> &ImuConfig {
         &self.cfg
+    }
+
+    /// Whether the plant it measures is held after an error (it could not be integrated
+    /// over the last period). While it is, the IMU reports a fault as it does in a fault
+    /// window: readings frozen, `gyro_fault` and `accel_fault` set, and its `Status` says
+    /// `Fault` / `SensorFault` (sent at once on the change). That is how a simulator
+    /// error shows on the bus without a message of its own.
+    pub fn set_plant_held(&mut self, held: bool) {
+        self.plant_held = held;
     }
 
     /// A frame from the bus: the IMU acts on none, it counts what the protocol refuses.
@@ -610,7 +628,7 @@ impl MockImu {
         out: &mut Vec<CanFrame>,
     ) {
         let truth = imu_truth(state, torso_accel, self.cfg.gravity);
-        let fault = self.faults.fault.iter().any(|w| w.contains(t));
+        let fault = self.plant_held || self.faults.fault.iter().any(|w| w.contains(t));
         let reading = if fault {
             *self.frozen.get_or_insert(truth)
         } else {

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::hal::Clock;
+use biped_firmware::protocol::LinkCounters;
 use biped_firmware::{Config, Mode, Robot};
 use biped_model::State;
 
@@ -64,6 +65,12 @@ impl FirmwareController {
     /// The firmware.
     pub fn robot(&self) -> &Robot {
         &self.robot
+    }
+
+    /// The counters of the firmware's CAN link (frames received, lost by sequence
+    /// number, dropped for a full transmit queue, ...).
+    pub fn link_counters(&self) -> LinkCounters {
+        *self.hal.link().counters()
     }
 }
 

@@ -2,12 +2,73 @@
 //!
 //! The ground truth (state, foot forces, torso acceleration) is kept here, for the mock
 //! devices to measure and for the trace to compare the estimator against.
+//!
+//! Every body point touches the ground, not only the feet (the model's
+//! [`biped_model::body_contact`]): a fallen robot lies on the floor. The plant never
+//! ends a simulation: a step the model refuses (a non-finite input or result, a singular
+//! mass matrix) leaves the state as it was, and is counted in [`PlantStats`].
 
 use biped_model::trig::Minimax;
 use biped_model::{
-    idx, Coords, FootForces, GroundContact, Integrator, JointTorques, Kinematics, Model,
-    ModelError, Params, State, Vec2,
+    idx, BodyPoint, Coords, FootForces, GroundContact, InputKind, Integrator, JointTorques,
+    Kinematics, Model, ModelError, Params, State, Vec2, BODY_POINTS,
 };
+use serde::Serialize;
+
+/// Number of points whose touchdowns are recorded: both feet and the [`BodyPoint`]s.
+pub const CONTACT_POINTS: usize = 2 + BODY_POINTS;
+
+/// Names of the contact points, in the order of [`PlantStats::impacts`].
+pub const CONTACT_POINT_NAMES: [&str; CONTACT_POINTS] = [
+    "foot_left",
+    "foot_right",
+    "torso",
+    "hip",
+    "knee_left",
+    "knee_right",
+];
+
+/// Touchdowns of one contact point.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Impacts {
+    /// Times the point went from above the ground to below it.
+    pub touchdowns: u64,
+    /// Its speed at the last touchdown (m/s): the magnitude of its velocity at the first
+    /// sub-step found in contact.
+    pub last_speed: f32,
+    /// The largest touchdown speed (m/s).
+    pub max_speed: f32,
+}
+
+/// Counters of the plant.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PlantStats {
+    /// Steps (or pushes, or refreshes) the model refused; the state was held each time.
+    pub errors: u64,
+    /// The last such error, named as [`error_name`] names it.
+    pub last_error: Option<&'static str>,
+    /// When it happened (s, plant time).
+    pub last_error_time: f64,
+    /// Times the plant was put back in its initial state.
+    pub resets: u64,
+    /// Touchdowns of every contact point, [`CONTACT_POINT_NAMES`] order.
+    pub impacts: [Impacts; CONTACT_POINTS],
+}
+
+/// A short name of a model error, without spaces (for counters and `key=value` text).
+pub fn error_name(e: &ModelError) -> &'static str {
+    match e {
+        ModelError::InvalidParameter(_) => "InvalidParameter",
+        ModelError::NonFiniteInput(InputKind::Position) => "NonFiniteInput(Position)",
+        ModelError::NonFiniteInput(InputKind::Velocity) => "NonFiniteInput(Velocity)",
+        ModelError::NonFiniteInput(InputKind::Acceleration) => "NonFiniteInput(Acceleration)",
+        ModelError::NonFiniteInput(InputKind::JointTorque) => "NonFiniteInput(JointTorque)",
+        ModelError::NonFiniteInput(InputKind::FootForce) => "NonFiniteInput(FootForce)",
+        ModelError::NonFiniteInput(InputKind::Step) => "NonFiniteInput(Step)",
+        ModelError::NotPositiveDefinite(_) => "NotPositiveDefinite",
+        ModelError::NonFiniteResult => "NonFiniteResult",
+    }
+}
 
 /// Parameters of the plant and its integration.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,7 +97,8 @@ pub struct PlantConfig {
 /// foot forces and the torso acceleration an IMU would see).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FrictionScheme {
-    /// The model's [`Integrator::Rk4ImplicitFriction`]: at the start of each sub-step the
+    /// The model's [`Integrator::Rk4ImplicitFriction`] with contact at every body point
+    /// ([`Model::step_with_body_contact`]): at the start of each sub-step the
     /// two feet's friction forces solve the backward-Euler condition `Ft = -b vx(t + h)`
     /// (a 2x2 linear system through the inverse mass matrix), clamped to the Coulomb limit
     /// `mu Fn`, and are held over the sub-step (limited to `mu Fn` of each stage). Stable
@@ -44,6 +106,7 @@ pub enum FrictionScheme {
     Implicit,
     /// The model's own integrator with the contact law evaluated at every stage
     /// ([`Integrator::step`]): faithful, but needs sub-steps of ~30 µs while standing.
+    /// Contact at the feet only: for comparisons with the model, not for falls.
     Explicit,
 }
 
@@ -196,6 +259,11 @@ pub struct Plant {
     torques: JointTorques,
     /// `qdd` and `foot_forces` belong to the current state.
     fresh: bool,
+    /// The state [`reset`](Plant::reset) returns to.
+    initial: State,
+    /// Which contact points were below the ground after the last sub-step.
+    touching: [bool; CONTACT_POINTS],
+    stats: PlantStats,
 }
 
 impl Plant {
@@ -212,9 +280,75 @@ impl Plant {
             qdd: [0.0; 7],
             torques: JointTorques::ZERO,
             fresh: false,
+            initial: state,
+            touching: [false; CONTACT_POINTS],
+            stats: PlantStats::default(),
         };
+        plant.touching = plant
+            .contact_points()
+            .map(|(_, p)| p.pos.y < cfg.ground.ground_height);
         plant.refresh()?;
         Ok(plant)
+    }
+
+    /// Counters: errors, resets, touchdowns.
+    pub fn stats(&self) -> &PlantStats {
+        &self.stats
+    }
+
+    /// Puts the robot back in the state it was created in (at rest), keeping the time
+    /// and the counters.
+    pub fn reset(&mut self) -> Result<(), ModelError> {
+        self.state = self.initial;
+        self.torques = JointTorques::ZERO;
+        self.fresh = false;
+        let ground = self.cfg.ground.ground_height;
+        self.touching = self.contact_points().map(|(_, p)| p.pos.y < ground);
+        self.stats.resets += 1;
+        self.refresh()
+    }
+
+    /// Every contact point at the current state, [`CONTACT_POINT_NAMES`] order.
+    pub fn contact_points(&self) -> [(&'static str, biped_model::Point); CONTACT_POINTS] {
+        let t = self.model.trig_terms(&self.state.q);
+        let [left, right] = self.model.feet(&t, &self.state);
+        let body = BodyPoint::ALL.map(|b| self.model.body_point(&t, &self.state, b));
+        let [torso, hip, knee_l, knee_r] = body;
+        let p = [left, right, torso, hip, knee_l, knee_r];
+        let mut out = [("", biped_model::Point::default()); CONTACT_POINTS];
+        for ((o, n), pt) in out.iter_mut().zip(CONTACT_POINT_NAMES).zip(p) {
+            *o = (n, pt);
+        }
+        out
+    }
+
+    /// Counts an error (the state stays as it was) and hands it back.
+    fn fail(&mut self, e: ModelError) -> ModelError {
+        self.stats.errors += 1;
+        self.stats.last_error = Some(error_name(&e));
+        self.stats.last_error_time = self.time;
+        e
+    }
+
+    /// Records the touchdowns of the sub-step just taken.
+    fn record_touchdowns(&mut self) {
+        let ground = self.cfg.ground.ground_height;
+        let points = self.contact_points();
+        for ((was, imp), (_, p)) in self
+            .touching
+            .iter_mut()
+            .zip(self.stats.impacts.iter_mut())
+            .zip(points)
+        {
+            let now = p.pos.y < ground;
+            if now && !*was {
+                let speed = (p.vel.x * p.vel.x + p.vel.y * p.vel.y).sqrt();
+                imp.touchdowns += 1;
+                imp.last_speed = speed;
+                imp.max_speed = imp.max_speed.max(speed);
+            }
+            *was = now;
+        }
     }
 
     /// The model.
@@ -265,6 +399,10 @@ impl Plant {
 
     /// Integrates one sub-step of [`PlantConfig::substep`] under the actuators' `torques`
     /// (held), plus the joint stops' moments (evaluated at the start of the sub-step).
+    /// If the model refuses the step (non-finite torques, a result that would not be
+    /// finite, a singular mass matrix), the state is held as it was, the error counted
+    /// ([`stats`](Self::stats)) and returned; time goes on either way, and the next
+    /// sub-step starts from the held state.
     pub fn substep(&mut self, torques: &JointTorques) -> Result<(), ModelError> {
         let dt = self.cfg.substep;
         let stops = self.cfg.stops.moments(&self.state);
@@ -273,28 +411,39 @@ impl Plant {
             *a += b;
         }
         let total = JointTorques::from_array(m);
-        let integrator = match self.cfg.friction {
-            FrictionScheme::Explicit => self.cfg.integrator,
-            FrictionScheme::Implicit => Integrator::Rk4ImplicitFriction,
-        };
-        self.state = integrator
-            .step(
+        let step = match self.cfg.friction {
+            FrictionScheme::Explicit => self.cfg.integrator.step(
                 &self.model,
                 Some(&self.cfg.ground),
                 &self.state,
                 &total,
                 dt as f32,
-            )?
-            .state;
-        self.torques = total;
+            ),
+            FrictionScheme::Implicit => {
+                self.model
+                    .step_with_body_contact(&self.cfg.ground, &self.state, &total, dt as f32)
+            }
+        };
         self.time += dt;
         self.fresh = false;
-        Ok(())
+        match step {
+            Ok(step) => {
+                self.state = step.state;
+                self.torques = total;
+                self.record_touchdowns();
+                Ok(())
+            }
+            Err(e) => Err(self.fail(e)),
+        }
     }
 
-    /// An impulse at the torso mass (N s), e.g. a push.
+    /// An impulse at the torso mass (N s), e.g. a push. A refused one (non-finite) is
+    /// counted and leaves the state as it was.
     pub fn push(&mut self, impulse: Vec2) -> Result<(), ModelError> {
-        self.state = self.model.torso_impulse(&self.state, impulse)?;
+        match self.model.torso_impulse(&self.state, impulse) {
+            Ok(s) => self.state = s,
+            Err(e) => return Err(self.fail(e)),
+        }
         self.fresh = false;
         self.refresh()
     }
@@ -309,6 +458,17 @@ impl Plant {
         if self.fresh {
             return Ok(());
         }
+        match self.evaluate() {
+            Ok(()) => {
+                self.fresh = true;
+                Ok(())
+            }
+            // The previous forces and accelerations stay.
+            Err(e) => Err(self.fail(e)),
+        }
+    }
+
+    fn evaluate(&mut self) -> Result<(), ModelError> {
         match self.cfg.friction {
             FrictionScheme::Explicit => {
                 let (qdd, f) =
@@ -333,10 +493,25 @@ impl Plant {
                     &self.state,
                     held.tangential,
                 );
-                self.qdd = held.qdd;
+                let mut qdd = held.qdd;
+                let body = self.model.body_contact(&self.cfg.ground, &t, &self.state);
+                if body.touching {
+                    // q'' is linear in the right-hand side: add A^-1 Q.
+                    let dq = self
+                        .model
+                        .mass_matrix(&t)
+                        .factor()?
+                        .solve(&body.generalized);
+                    for (a, d) in qdd.iter_mut().zip(dq) {
+                        *a += d;
+                    }
+                    if !qdd.iter().all(|a| a.is_finite()) {
+                        return Err(ModelError::NonFiniteResult);
+                    }
+                }
+                self.qdd = qdd;
             }
         }
-        self.fresh = true;
         Ok(())
     }
 }
@@ -443,6 +618,34 @@ mod tests {
         // implicit one is the default).
         let (a, da) = chatter(FrictionScheme::Explicit);
         assert!(a > 2.0 || da > 1.0, "explicit: {a} {da}");
+    }
+
+    #[test]
+    fn a_refused_substep_holds_the_state_and_is_counted() {
+        let cfg = PlantConfig::default();
+        let s = Stance::default().state(&cfg.params, &cfg.ground).unwrap();
+        let mut plant = Plant::new(cfg, s).unwrap();
+        let nan = JointTorques {
+            knee_left: f32::NAN,
+            ..JointTorques::ZERO
+        };
+        assert_eq!(
+            plant.substep(&nan),
+            Err(ModelError::NonFiniteInput(InputKind::JointTorque))
+        );
+        assert_eq!(*plant.state(), s);
+        assert_eq!(plant.stats().errors, 1);
+        assert_eq!(
+            plant.stats().last_error,
+            Some("NonFiniteInput(JointTorque)")
+        );
+        // Time went on and the next good step starts from the held state.
+        assert!((plant.time() - cfg.substep).abs() < 1e-12);
+        plant.substep(&JointTorques::ZERO).unwrap();
+        assert_ne!(*plant.state(), s);
+        plant.reset().unwrap();
+        assert_eq!(*plant.state(), s);
+        assert_eq!(plant.stats().resets, 1);
     }
 
     #[test]

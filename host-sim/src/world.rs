@@ -10,6 +10,11 @@
 //! 4. the bus runs to `t_{k+1}` and delivers: the servos apply a command from their next
 //!    cycle, `t_{k+1}` (one frame of latency, [`ServoConfig::latency_cycles`]);
 //! 5. the plant integrates `[t_k, t_{k+1})` in sub-steps, the servo lags advancing with it.
+//!
+//! Nothing that happens to the robot ends the world: a step the plant's model refuses
+//! holds the state (counted in [`WorldStats::plant`]); the IMU then reports a fault on
+//! the bus for the next period (see [`MockImu::set_plant_held`]), and [`World::reset`]
+//! puts the robot back on its feet.
 
 use biped_firmware::protocol::{CanFrame, Message, TorqueCommand};
 use biped_model::{FootForces, JointTorques, ModelError, State, Vec2};
@@ -20,7 +25,7 @@ use crate::devices::{
     imu_truth, ImuConfig, ImuFaults, ImuStats, ImuTruth, MockImu, MockServo, RxErrors, ServoConfig,
     ServoFaults, ServoStats, Window,
 };
-use crate::plant::{Plant, PlantConfig, Stance};
+use crate::plant::{Plant, PlantConfig, PlantStats, Stance};
 
 /// Index of the IMU among the devices ([`Port::Device`]); the servos are 0..4 in
 /// [`biped_firmware::protocol::Joint::ALL`] order.
@@ -124,6 +129,11 @@ pub struct WorldStats {
     pub invalid_frames: RxErrors,
     /// Error frames (destroyed frames) on the bus.
     pub error_frames: u64,
+    /// The plant: errors (each held the state), resets, touchdowns of every body point.
+    pub plant: PlantStats,
+    /// Periods in which the plant refused a step (the state was held in part or all of
+    /// the period).
+    pub plant_held_periods: u64,
 }
 
 /// The state of one period, for the trace.
@@ -161,6 +171,9 @@ pub struct World {
     invalid_frames: RxErrors,
     error_frames: u64,
     record: PeriodRecord,
+    /// A plant error happened in the period being run.
+    period_held: bool,
+    plant_held_periods: u64,
 }
 
 impl World {
@@ -207,7 +220,21 @@ impl World {
             invalid_frames: RxErrors::default(),
             error_frames: 0,
             record: PeriodRecord::default(),
+            period_held: false,
+            plant_held_periods: 0,
         })
+    }
+
+    /// Puts the robot back in its initial stance at rest, as at time 0; time, the bus,
+    /// the devices' configuration and every counter go on. The servos forget their
+    /// encoder history (the jump is not a joint velocity) and the IMU its plant fault.
+    pub fn reset(&mut self) -> Result<(), ModelError> {
+        for s in &mut self.servos {
+            s.reset_measurement();
+        }
+        self.imu.set_plant_held(false);
+        self.period_held = false;
+        self.plant.reset()
     }
 
     /// Connects the firmware's CAN controller to the bus.
@@ -282,6 +309,8 @@ impl World {
             torque_commands: self.torque_commands,
             invalid_frames: self.invalid_frames,
             error_frames: self.error_frames,
+            plant: *self.plant.stats(),
+            plant_held_periods: self.plant_held_periods,
         }
     }
 
@@ -292,13 +321,20 @@ impl World {
     }
 
     /// Step 1 and 2: events, sensor sampling, bus up to the controller's phase.
+    ///
+    /// The period is always completed: an `Err` says that the plant refused a push or
+    /// could not evaluate its accelerations (the state was held; counted in
+    /// [`WorldStats::plant`]), and the world can go on.
     pub fn begin_period(&mut self) -> Result<(), ModelError> {
         let t = self.time();
+        let mut error = None;
         while let Some(p) = self.cfg.pushes.get(self.pushes_done) {
             if p.time > t + 1e-9 {
                 break;
             }
-            self.plant.push(Vec2::new(p.impulse[0], p.impulse[1]))?;
+            if let Err(e) = self.plant.push(Vec2::new(p.impulse[0], p.impulse[1])) {
+                error.get_or_insert(e);
+            }
             self.pushes_done += 1;
         }
         let (loss, corruption) = self
@@ -311,7 +347,9 @@ impl World {
             .unwrap_or((self.cfg.bus.loss, self.cfg.bus.corruption));
         self.bus.set_injection(loss, corruption);
 
-        self.plant.refresh()?;
+        if let Err(e) = self.plant.refresh() {
+            error.get_or_insert(e);
+        }
         let state = *self.plant.state();
         self.record = PeriodRecord {
             time: t,
@@ -347,7 +385,13 @@ impl World {
         frames.clear();
         self.frames = frames;
         self.run_bus(self.controller_time());
-        Ok(())
+        match error {
+            Some(e) => {
+                self.period_held = true;
+                Err(e)
+            }
+            None => Ok(()),
+        }
     }
 
     /// Step 3, for an external controller: a frame from `port` enters the bus now (at
@@ -358,8 +402,23 @@ impl World {
     }
 
     /// Steps 4 and 5: the firmware's frames go on the bus, the bus runs to the end of the
-    /// period, the plant integrates.
+    /// period, the plant integrates under the servos' moments.
+    ///
+    /// The period is always completed: an `Err` says that the plant refused a sub-step
+    /// (the state was held; counted in [`WorldStats::plant`]), and the world can go on.
     pub fn end_period(&mut self) -> Result<(), ModelError> {
+        self.finish_period(None)
+    }
+
+    /// [`end_period`](Self::end_period) with `torques` applied at the joints directly
+    /// instead of the servos' moments (which still run, unused): actuators outside the
+    /// servo model, or inputs no `TorqueCommand` can carry (NaN, huge values) for tests
+    /// of the plant's robustness.
+    pub fn end_period_with_torques(&mut self, torques: &JointTorques) -> Result<(), ModelError> {
+        self.finish_period(Some(torques))
+    }
+
+    fn finish_period(&mut self, direct: Option<&JointTorques>) -> Result<(), ModelError> {
         if let Some(fw) = &self.firmware {
             let mut tx = std::mem::take(&mut self.frames);
             tx.clear();
@@ -377,21 +436,35 @@ impl World {
         let n = self.cfg.substeps.max(1);
         let h = self.cfg.period / f64::from(n);
         let mut sum = [0.0f32; 4];
+        let mut error = None;
         for k in 0..n {
             let ts = t0 + f64::from(k) * h;
             let mut m = [0.0f32; 4];
             for (mi, s) in m.iter_mut().zip(self.servos.iter_mut()) {
                 *mi = s.advance(ts, h);
             }
+            if let Some(d) = direct {
+                m = d.to_array();
+            }
             for (a, b) in sum.iter_mut().zip(m) {
                 *a += b;
             }
-            self.plant.substep(&JointTorques::from_array(m))?;
+            if let Err(e) = self.plant.substep(&JointTorques::from_array(m)) {
+                error.get_or_insert(e);
+            }
         }
         self.record.applied = JointTorques::from_array(sum.map(|x| x / n as f32));
         self.record.command = self.last_command;
         self.tick += 1;
-        Ok(())
+        let held = self.period_held || error.is_some();
+        self.period_held = false;
+        self.plant_held_periods += u64::from(held);
+        // The IMU measures a held plant as a fault, from the next period's sample.
+        self.imu.set_plant_held(held);
+        match error {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
     }
 
     fn run_bus(&mut self, until: f64) {

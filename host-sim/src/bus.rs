@@ -9,7 +9,7 @@
 //! whenever the bus falls idle the lowest identifier among the nodes' queue heads wins,
 //! so a low-priority flood only takes the bus time the others leave idle.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use biped_firmware::protocol::frame::{CAN_EFF_MASK, CAN_SFF_MASK};
@@ -112,11 +112,16 @@ enum QueueOrder {
     Fifo,
 }
 
+/// One node: its counters, how many frames it has waiting, and, for a FIFO node, the
+/// queue itself. The priority nodes' frames wait together in [`Bus::mailboxes`]: with
+/// lowest-identifier-first both within a node and across nodes, one set picks the same
+/// winner as per-node heads would, at the cost of the old single queue.
 #[derive(Debug)]
-struct NodeQueue {
+struct Node {
     port: Port,
     order: QueueOrder,
-    frames: VecDeque<Pending>,
+    waiting: usize,
+    fifo: VecDeque<Pending>,
     /// [`QueueOrder::Fifo`]: the first this many frames are counted as deferred (a FIFO's
     /// frames are ready in queue order, so the deferred ones are a prefix; this keeps the
     /// end-of-period accounting of a long flood queue from rescanning it).
@@ -124,88 +129,46 @@ struct NodeQueue {
     stats: NodeStats,
 }
 
-impl NodeQueue {
+impl Node {
     fn new(port: Port) -> Self {
         let order = match port {
             Port::Device(_) | Port::Firmware => QueueOrder::Priority,
             Port::Client(_) | Port::Bridge => QueueOrder::Fifo,
         };
-        NodeQueue {
+        Node {
             port,
             order,
-            frames: VecDeque::new(),
+            waiting: 0,
+            fifo: VecDeque::new(),
             deferred_prefix: 0,
             stats: NodeStats::default(),
         }
     }
 
-    /// Removes the frame at `at` (as returned by [`head`](Self::head)).
-    fn remove(&mut self, at: usize) {
-        if self.frames.remove(at).is_some() {
-            self.stats.sent += 1;
-            if self.order == QueueOrder::Fifo {
-                self.deferred_prefix = self.deferred_prefix.saturating_sub(1);
-            }
-        }
-    }
-
-    /// Marks the frames queued by `until` that are still waiting as deferred (once
+    /// Marks the FIFO's frames queued by `until` that are still waiting as deferred (once
     /// each); returns how many were newly marked.
-    fn mark_deferred(&mut self, until: f64) -> u64 {
+    fn mark_fifo_deferred(&mut self, until: f64) -> u64 {
         let mut n = 0;
-        let skip = match self.order {
-            QueueOrder::Fifo => self.deferred_prefix,
-            QueueOrder::Priority => 0,
-        };
-        for p in self.frames.iter_mut().skip(skip) {
+        for p in self.fifo.iter_mut().skip(self.deferred_prefix) {
             if p.queued > until {
-                if self.order == QueueOrder::Fifo {
-                    break;
-                }
-                continue;
+                break;
             }
-            if !p.deferred {
-                p.deferred = true;
-                n += 1;
-                if self.order == QueueOrder::Fifo {
-                    self.deferred_prefix += 1;
-                }
-            }
+            p.deferred = true;
+            n += 1;
         }
-        self.stats.deferred += n;
-        n
+        self.deferred_prefix += n;
+        self.stats.deferred += n as u64;
+        n as u64
     }
+}
 
-    /// The frame this node puts up for arbitration at `now`: its position in the queue
-    /// and its arbitration key and submission order.
-    fn head(&self, now: f64) -> Option<(usize, (u64, u64))> {
-        match self.order {
-            QueueOrder::Fifo => self
-                .frames
-                .front()
-                .filter(|p| p.queued <= now)
-                .map(|p| (0, (arbitration_key(&p.frame), p.order))),
-            QueueOrder::Priority => self
-                .frames
-                .iter()
-                .enumerate()
-                .filter(|(_, p)| p.queued <= now)
-                .map(|(i, p)| (i, (arbitration_key(&p.frame), p.order)))
-                .min_by_key(|&(_, k)| k),
-        }
-    }
-
-    /// When this node next has a frame to send (s).
-    fn earliest(&self) -> f64 {
-        match self.order {
-            QueueOrder::Fifo => self.frames.front().map_or(f64::INFINITY, |p| p.queued),
-            QueueOrder::Priority => self
-                .frames
-                .iter()
-                .map(|p| p.queued)
-                .fold(f64::INFINITY, f64::min),
-        }
-    }
+/// Where the frame that wins arbitration waits.
+#[derive(Debug, Clone, Copy)]
+enum Winner {
+    /// In [`Bus::mailboxes`], at this position.
+    Mailbox(usize),
+    /// At the head of this node's FIFO.
+    Fifo(usize),
 }
 
 /// A frame as it left the bus.
@@ -224,7 +187,11 @@ pub struct Delivery {
 #[derive(Debug, Clone, Copy)]
 struct Pending {
     frame: CanFrame,
+    /// [`arbitration_key`] of the frame, computed once.
+    key: u64,
     origin: Port,
+    /// Index of the origin in [`Bus::nodes`].
+    node: usize,
     queued: f64,
     order: u64,
     deferred: bool,
@@ -253,8 +220,11 @@ pub fn arbitration_key(frame: &CanFrame) -> u64 {
 pub struct Bus {
     cfg: BusConfig,
     rng: StdRng,
-    nodes: Vec<NodeQueue>,
-    node_index: BTreeMap<Port, usize>,
+    /// In order of first submission; found by a linear search (a handful of nodes, the
+    /// devices first: cheaper than a map).
+    nodes: Vec<Node>,
+    /// The waiting frames of every [`QueueOrder::Priority`] node.
+    mailboxes: Vec<Pending>,
     pending: usize,
     order: u64,
     free_at: f64,
@@ -270,7 +240,7 @@ impl Bus {
             rng: StdRng::seed_from_u64(cfg.seed ^ 0xB05_B05),
             cfg,
             nodes: Vec::new(),
-            node_index: BTreeMap::new(),
+            mailboxes: Vec::new(),
             pending: 0,
             order: 0,
             free_at: 0.0,
@@ -308,9 +278,9 @@ impl Bus {
 
     /// One node's counters (zero if it never submitted).
     pub fn node(&self, port: Port) -> NodeStats {
-        self.node_index
-            .get(&port)
-            .and_then(|&i| self.nodes.get(i))
+        self.nodes
+            .iter()
+            .find(|n| n.port == port)
             .map(|n| n.stats)
             .unwrap_or_default()
     }
@@ -320,37 +290,44 @@ impl Bus {
     /// `overflow`), as a CAN controller with every mailbox busy would; the other nodes'
     /// queues are not affected.
     pub fn submit(&mut self, frame: CanFrame, origin: Port, t: f64) {
-        let i = match self.node_index.get(&origin) {
-            Some(&i) => i,
+        let i = match self.nodes.iter().position(|n| n.port == origin) {
+            Some(i) => i,
             None => {
-                self.nodes.push(NodeQueue::new(origin));
-                let i = self.nodes.len() - 1;
-                self.node_index.insert(origin, i);
-                i
+                self.nodes.push(Node::new(origin));
+                self.nodes.len() - 1
             }
         };
         let Some(node) = self.nodes.get_mut(i) else {
             return;
         };
-        if node.frames.len() >= NODE_QUEUE_CAPACITY {
+        if node.waiting >= NODE_QUEUE_CAPACITY {
             node.stats.refused += 1;
             self.stats.overflow += 1;
             return;
         }
-        // A FIFO cannot send a frame before the one ahead of it: it is ready no earlier.
-        let queued = match (node.order, node.frames.back()) {
-            (QueueOrder::Fifo, Some(last)) => t.max(last.queued),
-            _ => t,
-        };
-        node.frames.push_back(Pending {
+        let mut p = Pending {
+            key: arbitration_key(&frame),
             frame,
             origin,
-            queued,
+            node: i,
+            queued: t,
             order: self.order,
             deferred: false,
-        });
+        };
+        match node.order {
+            QueueOrder::Priority => self.mailboxes.push(p),
+            QueueOrder::Fifo => {
+                // A FIFO cannot send a frame before the one ahead of it: it is ready no
+                // earlier.
+                if let Some(last) = node.fifo.back() {
+                    p.queued = p.queued.max(last.queued);
+                }
+                node.fifo.push_back(p);
+            }
+        }
+        node.waiting += 1;
         node.stats.queued += 1;
-        node.stats.max_depth = node.stats.max_depth.max(node.frames.len() as u64);
+        node.stats.max_depth = node.stats.max_depth.max(node.waiting as u64);
         self.pending += 1;
         self.order += 1;
     }
@@ -365,24 +342,37 @@ impl Bus {
             // The bus is next free at `now`; if nobody is waiting then, jump to the
             // earliest queued frame.
             let mut now = self.free_at;
+            let fifo_heads = self.nodes.iter().filter_map(|n| n.fifo.front());
             let earliest = self
-                .nodes
+                .mailboxes
                 .iter()
-                .map(NodeQueue::earliest)
+                .chain(fifo_heads)
+                .map(|p| p.queued)
                 .fold(f64::INFINITY, f64::min);
             if earliest > now {
                 now = earliest;
             }
-            let Some((node, at, _)) = self
-                .nodes
-                .iter()
-                .enumerate()
-                .filter_map(|(n, q)| q.head(now).map(|(i, k)| (n, i, k)))
-                .min_by_key(|&(_, _, k)| k)
-            else {
+            let mut best: Option<((u64, u64), Winner)> = None;
+            for (i, p) in self.mailboxes.iter().enumerate() {
+                if p.queued <= now && best.is_none_or(|(k, _)| (p.key, p.order) < k) {
+                    best = Some(((p.key, p.order), Winner::Mailbox(i)));
+                }
+            }
+            for (i, n) in self.nodes.iter().enumerate() {
+                if let Some(p) = n.fifo.front() {
+                    if p.queued <= now && best.is_none_or(|(k, _)| (p.key, p.order) < k) {
+                        best = Some(((p.key, p.order), Winner::Fifo(i)));
+                    }
+                }
+            }
+            let Some((_, winner)) = best else {
                 break;
             };
-            let Some(p) = self.nodes.get(node).and_then(|q| q.frames.get(at)).copied() else {
+            let p = match winner {
+                Winner::Mailbox(i) => self.mailboxes.get(i).copied(),
+                Winner::Fifo(i) => self.nodes.get(i).and_then(|n| n.fifo.front()).copied(),
+            };
+            let Some(p) = p else {
                 break;
             };
             let nbits = bits::frame_bits(&p.frame);
@@ -391,8 +381,20 @@ impl Bus {
                 self.count_deferred(until);
                 break;
             }
-            if let Some(q) = self.nodes.get_mut(node) {
-                q.remove(at);
+            match winner {
+                Winner::Mailbox(i) => {
+                    self.mailboxes.swap_remove(i);
+                }
+                Winner::Fifo(i) => {
+                    if let Some(n) = self.nodes.get_mut(i) {
+                        n.fifo.pop_front();
+                        n.deferred_prefix = n.deferred_prefix.saturating_sub(1);
+                    }
+                }
+            }
+            if let Some(n) = self.nodes.get_mut(p.node) {
+                n.waiting -= 1;
+                n.stats.sent += 1;
             }
             self.pending -= 1;
             self.free_at = end;
@@ -407,8 +409,17 @@ impl Bus {
 
     fn count_deferred(&mut self, until: f64) {
         // A frame queued by `until` that is still waiting misses its period; count it once.
-        for q in &mut self.nodes {
-            self.stats.deferred += q.mark_deferred(until);
+        for p in &mut self.mailboxes {
+            if p.queued <= until && !p.deferred {
+                p.deferred = true;
+                self.stats.deferred += 1;
+                if let Some(n) = self.nodes.get_mut(p.node) {
+                    n.stats.deferred += 1;
+                }
+            }
+        }
+        for n in &mut self.nodes {
+            self.stats.deferred += n.mark_fifo_deferred(until);
         }
     }
 

@@ -330,24 +330,48 @@ impl Plant {
         e
     }
 
-    /// Records the touchdowns of the sub-step just taken.
+    /// Records the touchdowns of the sub-step just taken. Heights first (every sub-step);
+    /// a point's velocity only when it touches down.
     fn record_touchdowns(&mut self) {
         let ground = self.cfg.ground.ground_height;
-        let points = self.contact_points();
-        for ((was, imp), (_, p)) in self
-            .touching
-            .iter_mut()
-            .zip(self.stats.impacts.iter_mut())
-            .zip(points)
-        {
-            let now = p.pos.y < ground;
-            if now && !*was {
-                let speed = (p.vel.x * p.vel.x + p.vel.y * p.vel.y).sqrt();
-                imp.touchdowns += 1;
-                imp.last_speed = speed;
-                imp.max_speed = imp.max_speed.max(speed);
+        let t = self.model.trig_terms(&self.state.q);
+        let [left, right] = self.model.feet(&t, &self.state);
+        let p = &self.cfg.params;
+        let y0 = self.state.q[idx::Y0];
+        let hip = y0 - p.r0 * t.alpha.cos;
+        let heights = [
+            left.pos.y,
+            right.pos.y,
+            y0,
+            hip,
+            hip - p.l1 * t.thigh_l.cos,
+            hip - p.l1 * t.thigh_r.cos,
+        ];
+        for (i, y) in heights.into_iter().enumerate() {
+            let now = y < ground;
+            let was = self.touching.get(i).copied().unwrap_or(now);
+            if now && !was {
+                let vel = match i {
+                    0 => left.vel,
+                    1 => right.vel,
+                    _ => {
+                        let b = BodyPoint::ALL
+                            .get(i - 2)
+                            .copied()
+                            .unwrap_or(BodyPoint::Torso);
+                        self.model.body_point(&t, &self.state, b).vel
+                    }
+                };
+                let speed = (vel.x * vel.x + vel.y * vel.y).sqrt();
+                if let Some(imp) = self.stats.impacts.get_mut(i) {
+                    imp.touchdowns += 1;
+                    imp.last_speed = speed;
+                    imp.max_speed = imp.max_speed.max(speed);
+                }
             }
-            *was = now;
+            if let Some(w) = self.touching.get_mut(i) {
+                *w = now;
+            }
         }
     }
 

@@ -42,4 +42,13 @@ pub trait Controller {
     fn counters(&self) -> serde_json::Value {
         serde_json::Value::Null
     }
+
+    /// Counters of the controller's own CAN link, `(name, value)`, for `< stats >`.
+    fn link_counters(&self) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
+
+    /// Starts over, as after a power cycle, when the robot was put back in its initial
+    /// state ([`World::reset`]). Nothing by default.
+    fn reset(&mut self) {}
 }

@@ -40,6 +40,7 @@ pub type SimCanHal = CanHal<SimCan, SimClock, 8>;
 pub struct FirmwareController {
     robot: Robot,
     hal: SimCanHal,
+    params: biped_model::Params,
     can: SimCan,
     clock: SimClock,
     last_fault: Option<(String, f64)>,
@@ -48,18 +49,24 @@ pub struct FirmwareController {
 impl FirmwareController {
     /// The firmware with its default configuration, asked to stand.
     pub fn new(world: &WorldConfig) -> Result<Self, String> {
-        let mut robot = Robot::new(Config::DEFAULT, world.plant.params)
-            .map_err(|e| format!("invalid parameters: {e:?}"))?;
-        robot.request_stand();
         let can = SimCan::new(64, 8);
         let clock = SimClock::default();
         Ok(FirmwareController {
             hal: CanHal::new(can.clone(), clock.clone()),
-            robot,
+            robot: Self::boot(world.plant.params)?,
+            params: world.plant.params,
             can,
             clock,
             last_fault: None,
         })
+    }
+
+    /// A freshly started `Robot`, asked to stand.
+    fn boot(params: biped_model::Params) -> Result<Robot, String> {
+        let mut robot = Robot::new(Config::DEFAULT, params)
+            .map_err(|e| format!("invalid parameters: {e:?}"))?;
+        robot.request_stand();
+        Ok(robot)
     }
 
     /// The firmware.
@@ -109,6 +116,26 @@ impl Controller for FirmwareController {
             Mode::Idle => 0,
             Mode::Stand => 1,
             Mode::Safe => 2,
+        }
+    }
+
+    fn link_counters(&self) -> Vec<(&'static str, u64)> {
+        let c = self.hal.link().counters();
+        vec![
+            ("rx_frames", u64::from(c.rx_frames)),
+            ("seq_lost", u64::from(c.seq_lost)),
+            ("tx_dropped", u64::from(c.tx_dropped)),
+            ("tx_sent", u64::from(c.tx_sent)),
+        ]
+    }
+
+    fn reset(&mut self) {
+        // The same parameters were valid at construction: booting again cannot fail,
+        // but if it did the running firmware would go on, which is the safe choice.
+        if let Ok(robot) = Self::boot(self.params) {
+            self.robot = robot;
+            self.hal = CanHal::new(self.can.clone(), self.clock.clone());
+            self.last_fault = None;
         }
     }
 

@@ -178,6 +178,10 @@ struct ServeArgs {
     /// Frames queued per client before further ones are dropped.
     #[arg(long, default_value_t = 8192)]
     queue: usize,
+    /// Most socketcand clients connected at once (at least 1); more are refused with
+    /// `< error too many clients >`.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
+    max_clients: u32,
     /// Print the counters on stdout every this many simulated seconds.
     #[arg(long)]
     stats_every: Option<f64>,
@@ -246,6 +250,7 @@ fn main() -> ExitCode {
             let server = ServerConfig {
                 bind: SocketAddr::new(a.host, a.port),
                 queue_capacity: a.queue,
+                max_clients: a.max_clients as usize,
                 flood: a.flood,
                 echo: a.echo,
                 ..ServerConfig::default()

@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use crate::bus::Port;
 use crate::controller::Controller;
+use crate::plant::CONTACT_POINT_NAMES;
 use crate::socketcand::{Server, ServerConfig, ServerStats};
 use crate::world::{World, WorldConfig, WorldStats};
 
@@ -51,8 +52,41 @@ pub struct ServeReport {
     pub server: ServerStats,
 }
 
+/// The name of a bus node in `< stats >` keys: `servo_hip_left`.., `imu`, `firmware`,
+/// `client_N`, `bridge`.
+pub fn node_name(port: Port) -> String {
+    match port {
+        Port::Device(crate::world::IMU_DEVICE) => "imu".into(),
+        Port::Device(i) => match biped_firmware::protocol::Joint::from_index(i) {
+            Some(j) => format!("servo_{}", joint_name(j)),
+            None => format!("device_{i}"),
+        },
+        Port::Firmware => "firmware".into(),
+        Port::Client(n) => format!("client_{n}"),
+        Port::Bridge => "bridge".into(),
+    }
+}
+
+fn joint_name(j: biped_firmware::protocol::Joint) -> &'static str {
+    use biped_firmware::protocol::Joint;
+    match j {
+        Joint::HipLeft => "hip_left",
+        Joint::HipRight => "hip_right",
+        Joint::KneeLeft => "knee_left",
+        Joint::KneeRight => "knee_right",
+    }
+}
+
 /// `key=value` pairs of the world's (and the in-process controller's) counters, for
 /// `< stats >`.
+///
+/// Besides the bus, device and protocol counters: `plant_errors`, `plant_last_error`
+/// (a [`crate::plant::error_name`] or `none`), `plant_held_periods`, `plant_resets`;
+/// per contact point `impact_POINT_count`, `impact_POINT_max_speed`,
+/// `impact_POINT_last_speed` (m/s); the frames each bus node's transmit queue refused,
+/// `bus_refused_NODE` (every device and the firmware always, clients once they sent),
+/// their sum `bus_refused`, and `control_refused` over the devices and the firmware; the
+/// in-process firmware's link counters `firmware_link_*`.
 pub fn stats_text(world: &World, controller: Option<&dyn Controller>) -> String {
     let s = world.stats();
     let e = s.invalid_frames;
@@ -79,18 +113,68 @@ pub fn stats_text(world: &World, controller: Option<&dyn Controller>) -> String 
         e.other,
         s.device_rx_errors.total(),
         s.imu.samples_sent,
-    ) + &controller
-        .map(|c| {
-            let st = c.status();
-            format!(
-                " controller_mode={} controller_fault={}",
-                st.mode,
-                st.fault
-                    .map(|(r, t)| format!("{}@{t:.3}", r.replace(' ', "")))
-                    .unwrap_or_else(|| "none".into())
-            )
-        })
-        .unwrap_or_default()
+    ) + &plant_and_bus_text(world)
+        + &controller
+            .map(|c| {
+                c.link_counters()
+                    .iter()
+                    .map(|(k, v)| format!(" firmware_link_{k}={v}"))
+                    .collect::<String>()
+            })
+            .unwrap_or_default()
+        + &controller
+            .map(|c| {
+                let st = c.status();
+                format!(
+                    " controller_mode={} controller_fault={}",
+                    st.mode,
+                    st.fault
+                        .map(|(r, t)| format!("{}@{t:.3}", r.replace(' ', "")))
+                        .unwrap_or_else(|| "none".into())
+                )
+            })
+            .unwrap_or_default()
+}
+
+fn plant_and_bus_text(world: &World) -> String {
+    use std::fmt::Write as _;
+    let s = world.stats();
+    let p = &s.plant;
+    let mut out = format!(
+        " plant_errors={} plant_last_error={} plant_held_periods={} plant_resets={}",
+        p.errors,
+        p.last_error.unwrap_or("none"),
+        s.plant_held_periods,
+        p.resets
+    );
+    for (name, i) in CONTACT_POINT_NAMES.iter().zip(&p.impacts) {
+        let _ = write!(
+            out,
+            " impact_{name}_count={} impact_{name}_max_speed={:.3} impact_{name}_last_speed={:.3}",
+            i.touchdowns, i.max_speed, i.last_speed
+        );
+    }
+    let bus = world.bus();
+    let control = (0..=crate::world::IMU_DEVICE)
+        .map(Port::Device)
+        .chain([Port::Firmware]);
+    let mut control_refused = 0;
+    for port in control {
+        let n = bus.node(port).refused;
+        control_refused += n;
+        let _ = write!(out, " bus_refused_{}={n}", node_name(port));
+    }
+    for (port, n) in bus.node_stats() {
+        if matches!(port, Port::Client(_) | Port::Bridge) {
+            let _ = write!(out, " bus_refused_{}={}", node_name(port), n.refused);
+        }
+    }
+    let _ = write!(
+        out,
+        " bus_refused={} control_refused={control_refused}",
+        s.bus.overflow
+    );
+    out
 }
 
 #[cfg(feature = "socketcan")]
@@ -232,9 +316,17 @@ pub fn serve(
                 break;
             }
         }
-        world
-            .begin_period()
-            .map_err(|e| io::Error::other(format!("plant: {e:?}")))?;
+        if server.take_reset_requests() > 0 {
+            // A failed reset (it cannot fail from a valid initial state) is counted as
+            // a plant error like any other; serving goes on.
+            let _ = world.reset();
+            if let Some(c) = controller.as_mut() {
+                c.reset();
+            }
+        }
+        // A plant error holds the state and is reported in `< stats >` and on the bus
+        // (the IMU's fault); it never ends the server.
+        let _ = world.begin_period();
         broadcast(&mut world, &server, &mut bridge);
         if opts.pace == Pace::Lockstep {
             loop {
@@ -256,9 +348,7 @@ pub fn serve(
         if let Some(c) = controller.as_mut() {
             c.tick(world.controller_time_us());
         }
-        world
-            .end_period()
-            .map_err(|e| io::Error::other(format!("plant: {e:?}")))?;
+        let _ = world.end_period();
         broadcast(&mut world, &server, &mut bridge);
         if world.tick() % 20 == 0 {
             server.set_sim_stats(stats_text(&world, controller.as_deref()));

@@ -18,8 +18,10 @@
 //!   as socketcand prints them; python-can makes an error frame of it);
 //! - `< echo >` -> `< echo >`; any other command -> `< error unknown command >`.
 //!
-//! Extension: `< stats >` -> `< stats key=value ... >` with the server's and the
-//! simulation's counters (python-can ignores such a reply with a warning).
+//! Extensions: `< stats >` -> `< stats key=value ... >` with the server's and the
+//! simulation's counters (python-can ignores such a reply with a warning); `< reset >`
+//! -> `< ok >`, and the simulation puts the robot back in its initial standing state at
+//! the start of its next period ([`Server::take_reset_requests`]).
 //!
 //! Hub: a client's frames go to every other client at once (stamped with the current
 //! simulated time) and into the simulation, whose devices see them on the bus.
@@ -158,6 +160,8 @@ struct Shared {
     time_us: AtomicU64,
     stop: AtomicBool,
     inbound: SyncSender<Inbound>,
+    /// `< reset >` commands not yet taken by the simulation.
+    reset_requests: AtomicU64,
 }
 
 impl Shared {
@@ -213,6 +217,7 @@ impl Server {
             time_us: AtomicU64::new(0),
             stop: AtomicBool::new(false),
             inbound: tx,
+            reset_requests: AtomicU64::new(0),
         });
         let s = shared.clone();
         thread::Builder::new()
@@ -251,6 +256,12 @@ impl Server {
     /// Waits up to `timeout` for a frame from a client.
     pub fn recv_timeout(&self, timeout: Duration) -> Option<Inbound> {
         self.inbound.recv_timeout(timeout).ok()
+    }
+
+    /// How many `< reset >` commands arrived since the last call (the simulation acts
+    /// on any number as on one).
+    pub fn take_reset_requests(&self) -> u64 {
+        self.shared.reset_requests.swap(0, Ordering::AcqRel)
     }
 
     /// Sets the simulation's part of the `< stats >` reply (`key=value` pairs).
@@ -491,6 +502,8 @@ pub enum Command {
     Echo,
     /// `< stats >` (extension).
     Stats,
+    /// `< reset >` (extension): the robot back in its initial standing state.
+    Reset,
     /// `< send ... >` with a syntax error.
     BadSend,
     /// Anything else.
@@ -515,6 +528,7 @@ pub fn parse_command(body: &str) -> Command {
         Some("rawmode") if words.next().is_none() => Command::RawMode,
         Some("echo") if words.next().is_none() => Command::Echo,
         Some("stats") if words.next().is_none() => Command::Stats,
+        Some("reset") if words.next().is_none() => Command::Reset,
         Some("send") => parse_send(words).map_or(Command::BadSend, Command::Send),
         _ => Command::Unknown,
     }
@@ -669,6 +683,11 @@ fn reader(stream: &mut TcpStream, id: u64, tx: SyncSender<Out>, ready: &AtomicU8
                     counters.commands.fetch_add(1, Ordering::Relaxed);
                     replies.push(Out::Text(stats_reply(shared)));
                 }
+                (_, Command::Reset) => {
+                    counters.commands.fetch_add(1, Ordering::Relaxed);
+                    shared.reset_requests.fetch_add(1, Ordering::AcqRel);
+                    replies.push(Out::Text("< ok >".into()));
+                }
                 (_, Command::BadSend) | (State::NoBus | State::Bus, Command::Send(_)) => {
                     // socketcand ignores a malformed send (it only logs it).
                     counters.malformed.fetch_add(1, Ordering::Relaxed);
@@ -775,6 +794,8 @@ mod tests {
             assert_eq!(parse_command(bad), Command::BadSend, "{bad}");
         }
         assert_eq!(parse_command("open can0"), Command::Open("can0".into()));
+        assert_eq!(parse_command(" reset "), Command::Reset);
+        assert_eq!(parse_command("reset now"), Command::Unknown);
         assert_eq!(parse_command("bcmmode"), Command::Unknown);
         assert_eq!(parse_command(""), Command::Unknown);
     }

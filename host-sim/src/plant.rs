@@ -15,6 +15,14 @@ use biped_model::{
 };
 use serde::Serialize;
 
+/// Largest change of any generalised velocity over one integration step (m/s, rad/s)
+/// taken without splitting it ([`Plant::substep`]). Standing, pushed or landing, the
+/// robot's velocities change by well under 1 per 0.25 ms sub-step.
+pub const CALM_VELOCITY_CHANGE: f32 = 5.0;
+
+/// Most halvings of a sub-step ([`Plant::substep`]): 0.25 ms down to 15.6 µs.
+pub const MAX_SPLITS: u32 = 4;
+
 /// Number of points whose touchdowns are recorded: both feet and the [`BodyPoint`]s.
 pub const CONTACT_POINTS: usize = 2 + BODY_POINTS;
 
@@ -130,7 +138,7 @@ impl Default for JointStops {
         JointStops {
             hip: (-2.0, 2.0),
             // Never quite straight: the straight knee is a singular pose of the model.
-            knee: (0.05, 2.8),
+            knee: (0.15, 2.8),
             stiffness: 2000.0,
             damping: 20.0,
         }
@@ -428,36 +436,67 @@ impl Plant {
     /// ([`stats`](Self::stats)) and returned; time goes on either way, and the next
     /// sub-step starts from the held state.
     pub fn substep(&mut self, torques: &JointTorques) -> Result<(), ModelError> {
-        let dt = self.cfg.substep;
-        let stops = self.cfg.stops.moments(&self.state);
+        let dt = self.cfg.substep as f32;
+        let step = self.integrate(&self.state, torques, dt, MAX_SPLITS);
+        self.time += self.cfg.substep;
+        self.fresh = false;
+        match step {
+            Ok((state, total)) => {
+                self.state = state;
+                self.torques = total;
+                self.record_touchdowns();
+                Ok(())
+            }
+            Err(e) => Err(self.fail(e)),
+        }
+    }
+
+    /// One step of `dt` from `s` under the actuators' `torques` plus the joint stops'
+    /// moments at `s`, held; the state after it and the moments applied. A step whose
+    /// velocities change by more than [`CALM_VELOCITY_CHANGE`] (or that the model
+    /// refuses) is taken again as two halves, each with the stops at its own start, down
+    /// to `splits` halvings: the joint stops are explicit springs, and near the model's
+    /// singular pose (legs straight in line with the torso) the inertia they act on
+    /// vanishes, so at the full step they would throw a flailing robot apart. A standing
+    /// or walking robot never comes near the limit, so its steps are exactly the plain
+    /// ones.
+    fn integrate(
+        &self,
+        s: &State,
+        torques: &JointTorques,
+        dt: f32,
+        splits: u32,
+    ) -> Result<(State, JointTorques), ModelError> {
+        let stops = self.cfg.stops.moments(s);
         let mut m = torques.to_array();
         for (a, b) in m.iter_mut().zip(stops) {
             *a += b;
         }
         let total = JointTorques::from_array(m);
         let step = match self.cfg.friction {
-            FrictionScheme::Explicit => self.cfg.integrator.step(
-                &self.model,
-                Some(&self.cfg.ground),
-                &self.state,
-                &total,
-                dt as f32,
-            ),
+            FrictionScheme::Explicit => {
+                self.cfg
+                    .integrator
+                    .step(&self.model, Some(&self.cfg.ground), s, &total, dt)
+            }
             FrictionScheme::Implicit => {
                 self.model
-                    .step_with_body_contact(&self.cfg.ground, &self.state, &total, dt as f32)
+                    .step_with_body_contact(&self.cfg.ground, s, &total, dt)
             }
         };
-        self.time += dt;
-        self.fresh = false;
+        let calm = |next: &State| {
+            next.qd
+                .iter()
+                .zip(&s.qd)
+                .all(|(a, b)| (a - b).abs() <= CALM_VELOCITY_CHANGE)
+        };
         match step {
-            Ok(step) => {
-                self.state = step.state;
-                self.torques = total;
-                self.record_touchdowns();
-                Ok(())
+            Ok(step) if splits == 0 || calm(&step.state) => Ok((step.state, total)),
+            Err(e) if splits == 0 => Err(e),
+            _ => {
+                let (mid, _) = self.integrate(s, torques, 0.5 * dt, splits - 1)?;
+                self.integrate(&mid, torques, 0.5 * dt, splits - 1)
             }
-            Err(e) => Err(self.fail(e)),
         }
     }
 

@@ -316,3 +316,84 @@ fn a_flood_on_0x7ff_leaves_the_control_frames_alone() {
         assert!(n.sent >= periods, "{port:?}: {n:?}");
     }
 }
+
+#[test]
+fn bang_bang_full_torque_never_breaks_the_plant() {
+    // Every joint driven at the wire's full torque, the sign flipping every 25 ms: the
+    // robot is thrown about and slammed into the floor, again and again, for 10 s.
+    let mut w = World::new(WorldConfig::default()).expect("world");
+    let mut held = 0u32;
+    let mut first_error = None;
+    let mut lowest = (f32::MAX, "");
+    for k in 0..10_000u32 {
+        let sign = if (k / 25) % 2 == 0 { 1.0 } else { -1.0 };
+        let t = TorqueCommand::MAX_TORQUE_NM * sign;
+        let cmd = TorqueCommand::new([t, -t, t, -t], (k & 0xF) as u8, true).expect("command");
+        let a = w.begin_period();
+        w.submit(Message::TorqueCommand(cmd).to_frame(), Port::Client(1));
+        let b = w.end_period();
+        if a.is_err() || b.is_err() {
+            held += 1;
+            first_error.get_or_insert((k, *w.plant().state()));
+        }
+        assert!(finite(&w), "period {k}");
+        let l = lowest_point(&w);
+        if l.0 < lowest.0 {
+            lowest = l;
+        }
+    }
+    println!(
+        "bang-bang 10 s: {held} periods held, lowest point {:.4} m ({}), impacts {:?}",
+        lowest.0,
+        lowest.1,
+        w.stats().plant.impacts
+    );
+    assert_eq!(held, 0, "first error {first_error:?}");
+    assert!(lowest.0 >= -0.03, "{lowest:?}");
+}
+
+#[test]
+fn a_babbling_client_against_the_firmware_never_breaks_the_plant() {
+    // A client sends 3000 full-torque TorqueCommands (the sign flipping every 200) over
+    // 30 ms, fighting the firmware's own: the robot is thrown over and lands flat, legs
+    // nearly in line with the torso (close to the model's singular pose). At some start
+    // times this ended in a blow-up (velocities of hundreds of rad/s, then
+    // NonFiniteResult at every step); it must not at any.
+    let mut worst = (f32::MAX, 0u32);
+    for start in 300..330u32 {
+        let cfg = WorldConfig::default();
+        let mut fw = FirmwareController::new(&cfg).expect("firmware");
+        let mut w = World::new(cfg).expect("world");
+        fw.attach(&mut w);
+        for k in 0..2500u32 {
+            let a = w.begin_period();
+            if (start..start + 30).contains(&k) {
+                for i in (k - start) * 100..(k - start + 1) * 100 {
+                    let t = if (i / 200) % 2 == 0 { 80.0 } else { -80.0 };
+                    let cmd =
+                        TorqueCommand::new([t, -t, t, -t], (i & 0xF) as u8, true).expect("command");
+                    w.submit(Message::TorqueCommand(cmd).to_frame(), Port::Client(1));
+                }
+            }
+            fw.tick(w.controller_time_us());
+            let b = w.end_period();
+            assert!(
+                a.is_ok() && b.is_ok(),
+                "start {start}, period {k}: {a:?} {b:?}"
+            );
+            let l = lowest_point(&w).0;
+            if l < worst.0 {
+                worst = (l, start);
+            }
+        }
+        assert!(
+            w.plant().kinematics().hip.pos.y < 0.45,
+            "start {start}: did not fall"
+        );
+    }
+    println!(
+        "babbling client, 30 start times: no plant error, lowest point {:.4} m (start {})",
+        worst.0, worst.1
+    );
+    assert!(worst.0 >= -0.03, "{worst:?}");
+}

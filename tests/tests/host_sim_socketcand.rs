@@ -161,3 +161,21 @@ fn a_slow_client_drops_frames_without_blocking() {
     assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
     assert!(srv.stats().frames_dropped > 100_000, "{:?}", srv.stats());
 }
+
+#[test]
+fn reset_is_acknowledged_and_handed_to_the_simulation() {
+    let server = Server::start(ServerConfig::default()).expect("server");
+    let mut c = Client::connect(&server);
+    assert_eq!(c.recv_once(), "< hi >");
+    // Before a bus is open too: it is a command to the simulator, not to the bus.
+    c.send("< reset >");
+    assert_eq!(c.element(), "< ok >");
+    c.send("< reset >< reset >");
+    assert_eq!(c.element(), "< ok >");
+    assert_eq!(c.element(), "< ok >");
+    assert_eq!(server.take_reset_requests(), 3);
+    assert_eq!(server.take_reset_requests(), 0);
+    c.send("< reset now >");
+    assert_eq!(c.element(), "< error unknown command >");
+    assert_eq!(server.take_reset_requests(), 0);
+}

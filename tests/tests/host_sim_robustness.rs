@@ -397,3 +397,59 @@ fn a_babbling_client_against_the_firmware_never_breaks_the_plant() {
     );
     assert!(worst.0 >= -0.03, "{worst:?}");
 }
+
+#[test]
+fn a_held_plant_shows_on_the_bus_as_an_imu_fault() {
+    use biped_firmware::protocol::{FaultCode, Node, NodeState};
+    let mut w = World::new(WorldConfig::default()).expect("world");
+    // The IMU's Status and the flags of its samples, from the frames of one period.
+    let imu_view = |w: &mut World| {
+        let mut status = None;
+        let mut flagged = None;
+        for d in w.drain_outbox() {
+            match Message::parse(&d.frame) {
+                Ok(Message::Status {
+                    node: Node::Imu,
+                    status: s,
+                }) => status = Some((s.state, s.fault)),
+                Ok(Message::ImuSample(s)) => {
+                    flagged = Some(s.flags().gyro_fault && s.flags().accel_fault)
+                }
+                _ => {}
+            }
+        }
+        (status, flagged)
+    };
+    for _ in 0..5 {
+        w.begin_period().expect("plant");
+        w.end_period().expect("plant");
+    }
+    let _ = imu_view(&mut w);
+    // A period the plant refuses (NaN moments): held, counted, and the next period's IMU
+    // reports a fault at once.
+    let held = *w.plant().state();
+    w.begin_period().expect("plant");
+    let nan = JointTorques {
+        hip_left: f32::NAN,
+        ..JointTorques::ZERO
+    };
+    assert!(w.end_period_with_torques(&nan).is_err());
+    assert_eq!(*w.plant().state(), held);
+    let _ = imu_view(&mut w);
+    w.begin_period().expect("plant");
+    w.end_period().expect("plant");
+    assert_eq!(
+        imu_view(&mut w),
+        (Some((NodeState::Fault, FaultCode::SensorFault)), Some(true))
+    );
+    let s = w.stats();
+    assert_eq!((s.plant_held_periods, s.plant.errors), (1, 4));
+    assert_eq!(s.plant.last_error, Some("NonFiniteInput(JointTorque)"));
+    // A clean period clears it: the IMU says so at once.
+    w.begin_period().expect("plant");
+    w.end_period().expect("plant");
+    assert_eq!(
+        imu_view(&mut w),
+        (Some((NodeState::Operational, FaultCode::None)), Some(false))
+    );
+}

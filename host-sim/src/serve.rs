@@ -81,7 +81,8 @@ fn joint_name(j: biped_firmware::protocol::Joint) -> &'static str {
 /// `< stats >`.
 ///
 /// Besides the bus, device and protocol counters: `plant_errors`, `plant_last_error`
-/// (a [`crate::plant::error_name`] or `none`), `plant_held_periods`, `plant_resets`;
+/// (a [`crate::plant::error_name`] or `none`), `plant_held_periods`, `plant_resets`,
+/// `hip_height` and `torso_height` (m, true);
 /// per contact point `impact_POINT_count`, `impact_POINT_max_speed`,
 /// `impact_POINT_last_speed` (m/s); the frames each bus node's transmit queue refused,
 /// `bus_refused_NODE` (every device and the firmware always, clients once they sent),
@@ -140,12 +141,16 @@ fn plant_and_bus_text(world: &World) -> String {
     use std::fmt::Write as _;
     let s = world.stats();
     let p = &s.plant;
+    let k = world.plant().kinematics();
     let mut out = format!(
-        " plant_errors={} plant_last_error={} plant_held_periods={} plant_resets={}",
+        " plant_errors={} plant_last_error={} plant_held_periods={} plant_resets={} \
+         hip_height={:.4} torso_height={:.4}",
         p.errors,
         p.last_error.unwrap_or("none"),
         s.plant_held_periods,
-        p.resets
+        p.resets,
+        k.hip.pos.y,
+        k.torso.pos.y,
     );
     for (name, i) in CONTACT_POINT_NAMES.iter().zip(&p.impacts) {
         let _ = write!(

@@ -36,7 +36,7 @@ impl Clock for SimClock {
 /// The firmware's own CAN HAL on the simulated CAN controller.
 pub type SimCanHal = CanHal<SimCan, SimClock, 8>;
 
-/// The firmware's `Robot` on a [`LinkHal`].
+/// The firmware's `Robot` on its own CAN HAL over the simulated bus ([`SimCanHal`]).
 pub struct FirmwareController {
     robot: Robot,
     hal: SimCanHal,

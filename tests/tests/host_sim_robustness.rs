@@ -145,7 +145,7 @@ fn garbage_torques_never_end_the_run() {
     }
     let s = w.stats();
     println!(
-        "garbage torques 20 s: {errored_periods} periods with a plant error ({} errors, last {:?}),          {moved_periods} periods moved, lowest point {:.3} m",
+        "garbage torques 20 s: {errored_periods} periods with a plant error ({} errors, last {:?}), {moved_periods} periods moved, lowest point {:.3} m",
         s.plant.errors,
         s.plant.last_error,
         lowest_point(&w).0

@@ -253,6 +253,10 @@ struct ServeArgs {
     /// Frames queued per client before further ones are dropped, 1 ..= 1048576.
     #[arg(long, default_value_t = 8192, value_parser = queue_length)]
     queue: usize,
+    /// Most socketcand clients connected at once, 1 ..= 4096; more are refused with
+    /// `< error too many clients >`.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    max_clients: u32,
     /// Print the counters on stdout every this many simulated seconds, 0.001 ..= 1e9.
     #[arg(long, value_parser = real(Min::Closed(1e-3), MAX_SERVE_S, "s"))]
     stats_every: Option<f64>,
@@ -325,6 +329,7 @@ fn main() -> ExitCode {
             let server = ServerConfig {
                 bind: SocketAddr::new(a.host, a.port),
                 queue_capacity: a.queue,
+                max_clients: a.max_clients as usize,
                 flood: a.flood,
                 echo: a.echo,
                 ..ServerConfig::default()

@@ -3,83 +3,166 @@
 
 use super::ProtocolError;
 
-/// A node on the bus, by its node id (the low byte of its `Status` and `Heartbeat` ids,
-/// CANopen style: node 0 is not used).
+/// Defines a fieldless `#[repr(u8)]` enum of wire codes from one list of variants
+/// (documentation, code and, optionally, the name in the DBC), with what every wire enum
+/// of the protocol has:
 ///
-/// Servos are nodes 1..=4, the same numbers as their [`Joint`]s; the IMU is node 5; nodes
-/// 6..=9 are kept free for more sensors (e.g. foot contacts) so that the servos and
-/// sensors stay contiguous; the main MCU is node 0x0A.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum Node {
-    /// Left hip servo (node 1).
-    HipLeftServo = 1,
-    /// Right hip servo (node 2).
-    HipRightServo = 2,
-    /// Left knee servo (node 3).
-    KneeLeftServo = 3,
-    /// Right knee servo (node 4).
-    KneeRightServo = 4,
-    /// Torso IMU (node 5).
-    Imu = 5,
-    /// Main MCU: estimator and controller (node 0x0A).
-    Mcu = 0x0A,
+/// - `COUNT` and `ALL` (every variant, in list order);
+/// - the code getter and the checked conversion from a code, under the names and with
+///   the result type given (e.g. `fn from_code(code: u8) -> Result<Self, ProtocolError>
+///   = Ok else Err(..)`: the variant is wrapped in `Ok`, any other code gives the
+///   `else` expression);
+/// - `index` / `from_index`, the dense position in `ALL`;
+/// - with DBC names: `dbc_name`, `DBC_VALUES` (the `VAL_` table) and `dbc_comment` (the
+///   variant's documentation as one line).
+macro_rules! wire_enum {
+    (
+        $(#[$attr:meta])*
+        pub enum $name:ident {
+            $(#[doc = $code_doc:literal])+
+            fn $code:ident(self) -> u8;
+            $(#[doc = $from_doc:literal])+
+            fn $from:ident($arg:ident: u8) -> $ret:ty = $wrap:ident else $fallback:expr;
+            $(
+                $(#[doc = $doc:literal])+
+                $variant:ident = $value:literal, $dbc:literal;
+            )+
+        }
+    ) => {
+        wire_enum! {
+            $(#[$attr])*
+            pub enum $name {
+                $(#[doc = $code_doc])+
+                fn $code(self) -> u8;
+                $(#[doc = $from_doc])+
+                fn $from($arg: u8) -> $ret = $wrap else $fallback;
+                $( $(#[doc = $doc])+ $variant = $value; )+
+            }
+        }
+
+        impl $name {
+            /// Name in the DBC (`BU_` list or `VAL_` table).
+            pub const fn dbc_name(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $dbc,)+
+                }
+            }
+
+            /// The DBC's `VAL_` table: every code and its [`dbc_name`](Self::dbc_name).
+            pub const DBC_VALUES: &'static [(i32, &'static str)] = &[$(($value, $dbc)),+];
+
+            /// The variant's documentation as one line: its comment in the DBC.
+            pub const fn dbc_comment(self) -> &'static str {
+                match self {
+                    $(Self::$variant => concat!($($doc),+).trim_ascii(),)+
+                }
+            }
+        }
+    };
+
+    (
+        $(#[$attr:meta])*
+        pub enum $name:ident {
+            $(#[doc = $code_doc:literal])+
+            fn $code:ident(self) -> u8;
+            $(#[doc = $from_doc:literal])+
+            fn $from:ident($arg:ident: u8) -> $ret:ty = $wrap:ident else $fallback:expr;
+            $(
+                $(#[doc = $doc:literal])+
+                $variant:ident = $value:literal;
+            )+
+        }
+    ) => {
+        $(#[$attr])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+        #[repr(u8)]
+        pub enum $name {
+            $( $(#[doc = $doc])+ $variant = $value, )+
+        }
+
+        impl $name {
+            /// Number of variants.
+            pub const COUNT: usize = Self::ALL.len();
+
+            /// Every variant, in [`index`](Self::index) order.
+            pub const ALL: [$name; [$($value),+].len()] = [$(Self::$variant),+];
+
+            $(#[doc = $code_doc])+
+            pub const fn $code(self) -> u8 {
+                self as u8
+            }
+
+            $(#[doc = $from_doc])+
+            pub const fn $from($arg: u8) -> $ret {
+                match $arg {
+                    $($value => $wrap(Self::$variant),)+
+                    _ => $fallback,
+                }
+            }
+
+            /// Dense index 0..[`COUNT`](Self::COUNT), the position in [`ALL`](Self::ALL),
+            /// for per-variant tables.
+            pub const fn index(self) -> usize {
+                // The same variants without codes count 0, 1, 2, ...
+                enum Dense {
+                    $($variant),+
+                }
+                match self {
+                    $(Self::$variant => Dense::$variant as usize,)+
+                }
+            }
+
+            /// The variant at this index of [`ALL`](Self::ALL).
+            pub const fn from_index(index: usize) -> Option<Self> {
+                let mut rest: &[Self] = &Self::ALL;
+                let mut skip = index;
+                while let [first, tail @ ..] = rest {
+                    if skip == 0 {
+                        return Some(*first);
+                    }
+                    skip -= 1;
+                    rest = tail;
+                }
+                None
+            }
+        }
+    };
+}
+
+wire_enum! {
+    /// A node on the bus, by its node id (the low byte of its `Status` and `Heartbeat` ids,
+    /// CANopen style: node 0 is not used).
+    ///
+    /// Servos are nodes 1..=4, the same numbers as their [`Joint`]s; the IMU is node 5; nodes
+    /// 6..=9 are kept free for more sensors (e.g. foot contacts) so that the servos and
+    /// sensors stay contiguous; the main MCU is node 0x0A.
+    pub enum Node {
+        /// The node id, 1..=5 or 0x0A.
+        fn id(self) -> u8;
+        /// The node with this id.
+        fn from_id(id: u8) -> Option<Node> = Some else None;
+
+        /// Left hip servo (node 1, joint 1).
+        HipLeftServo = 1, "SERVO_HIP_LEFT";
+        /// Right hip servo (node 2, joint 2).
+        HipRightServo = 2, "SERVO_HIP_RIGHT";
+        /// Left knee servo (node 3, joint 3).
+        KneeLeftServo = 3, "SERVO_KNEE_LEFT";
+        /// Right knee servo (node 4, joint 4).
+        KneeRightServo = 4, "SERVO_KNEE_RIGHT";
+        /// Torso IMU (node 5).
+        Imu = 5, "IMU";
+        /// Main MCU (node 0x0A): estimator and controller.
+        Mcu = 0x0A, "MCU";
+    }
 }
 
 impl Node {
-    /// Number of nodes.
-    pub const COUNT: usize = 6;
-
-    /// Every node, in [`index`](Self::index) order.
-    pub const ALL: [Node; Node::COUNT] = [
-        Node::HipLeftServo,
-        Node::HipRightServo,
-        Node::KneeLeftServo,
-        Node::KneeRightServo,
-        Node::Imu,
-        Node::Mcu,
-    ];
-
-    /// The node id, 1..=5 or 0x0A.
-    pub const fn id(self) -> u8 {
-        self as u8
-    }
-
-    /// The node with this id.
-    pub const fn from_id(id: u8) -> Option<Node> {
-        match id {
-            1 => Some(Node::HipLeftServo),
-            2 => Some(Node::HipRightServo),
-            3 => Some(Node::KneeLeftServo),
-            4 => Some(Node::KneeRightServo),
-            5 => Some(Node::Imu),
-            0x0A => Some(Node::Mcu),
-            _ => None,
-        }
-    }
-
-    /// Dense index 0..[`COUNT`](Self::COUNT), for per-node tables.
-    pub const fn index(self) -> usize {
-        match self {
-            Node::HipLeftServo => 0,
-            Node::HipRightServo => 1,
-            Node::KneeLeftServo => 2,
-            Node::KneeRightServo => 3,
-            Node::Imu => 4,
-            Node::Mcu => 5,
-        }
-    }
-
-    /// The joint this node drives, if it is a servo.
+    /// The joint this node drives, if it is a servo (a servo's node id is its joint's
+    /// number).
     pub const fn joint(self) -> Option<Joint> {
-        match self {
-            Node::HipLeftServo => Some(Joint::HipLeft),
-            Node::HipRightServo => Some(Joint::HipRight),
-            Node::KneeLeftServo => Some(Joint::KneeLeft),
-            Node::KneeRightServo => Some(Joint::KneeRight),
-            Node::Imu | Node::Mcu => None,
-        }
+        Joint::from_number(self.id())
     }
 
     /// Identifier of this node's `Status` message, 0x300 + node id.
@@ -91,86 +174,37 @@ impl Node {
     pub const fn heartbeat_id(self) -> u16 {
         super::heartbeat::ID_BASE + self.id() as u16
     }
-
-    /// Name in the DBC's `BU_` list.
-    pub const fn dbc_name(self) -> &'static str {
-        match self {
-            Node::HipLeftServo => "SERVO_HIP_LEFT",
-            Node::HipRightServo => "SERVO_HIP_RIGHT",
-            Node::KneeLeftServo => "SERVO_KNEE_LEFT",
-            Node::KneeRightServo => "SERVO_KNEE_RIGHT",
-            Node::Imu => "IMU",
-            Node::Mcu => "MCU",
-        }
-    }
 }
 
-/// A driven joint, numbered 1..=4 on the bus (its servo's node id and the low digit of
-/// its `JointFeedback` id, 0x120 + number).
-///
-/// Angles and torques follow the model's conventions (`biped_model` `Coords`, `JointTorques`):
-/// a hip angle is `beta`, the thigh relative to the torso's downward extension,
-/// counter-clockwise positive; a knee angle is `gamma`, the shank relative to the thigh,
-/// clockwise positive; a positive torque drives its joint's angle up.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum Joint {
-    /// Left hip, `betaL` (joint 1).
-    HipLeft = 1,
-    /// Right hip, `betaR` (joint 2).
-    HipRight = 2,
-    /// Left knee, `gammaL` (joint 3).
-    KneeLeft = 3,
-    /// Right knee, `gammaR` (joint 4).
-    KneeRight = 4,
+wire_enum! {
+    /// A driven joint, numbered 1..=4 on the bus (its servo's node id and the low digit of
+    /// its `JointFeedback` id, 0x120 + number).
+    ///
+    /// Angles and torques follow the model's conventions (`biped_model` `Coords`, `JointTorques`):
+    /// a hip angle is `beta`, the thigh relative to the torso's downward extension,
+    /// counter-clockwise positive; a knee angle is `gamma`, the shank relative to the thigh,
+    /// clockwise positive; a positive torque drives its joint's angle up.
+    ///
+    /// [`ALL`](Self::ALL) is `[hip_left, hip_right, knee_left, knee_right]`, the order of
+    /// `JointTorques::to_array` in the model, and [`index`](Self::index) is `number - 1`.
+    pub enum Joint {
+        /// The joint number on the bus, 1..=4.
+        fn number(self) -> u8;
+        /// The joint with this number.
+        fn from_number(number: u8) -> Option<Joint> = Some else None;
+
+        /// Left hip, `betaL` (joint 1).
+        HipLeft = 1;
+        /// Right hip, `betaR` (joint 2).
+        HipRight = 2;
+        /// Left knee, `gammaL` (joint 3).
+        KneeLeft = 3;
+        /// Right knee, `gammaR` (joint 4).
+        KneeRight = 4;
+    }
 }
 
 impl Joint {
-    /// Number of joints.
-    pub const COUNT: usize = 4;
-
-    /// Every joint, in [`index`](Self::index) order: `[hip_left, hip_right, knee_left,
-    /// knee_right]`, the order of `JointTorques::to_array` in the model.
-    pub const ALL: [Joint; Joint::COUNT] = [
-        Joint::HipLeft,
-        Joint::HipRight,
-        Joint::KneeLeft,
-        Joint::KneeRight,
-    ];
-
-    /// The joint number on the bus, 1..=4.
-    pub const fn number(self) -> u8 {
-        self as u8
-    }
-
-    /// The joint with this number.
-    pub const fn from_number(number: u8) -> Option<Joint> {
-        match number {
-            1 => Some(Joint::HipLeft),
-            2 => Some(Joint::HipRight),
-            3 => Some(Joint::KneeLeft),
-            4 => Some(Joint::KneeRight),
-            _ => None,
-        }
-    }
-
-    /// Index 0..4 into per-joint arrays (`number - 1`).
-    pub const fn index(self) -> usize {
-        self as usize - 1
-    }
-
-    /// The joint at this index of [`ALL`](Self::ALL).
-    pub const fn from_index(index: usize) -> Option<Joint> {
-        match index {
-            0 => Some(Joint::HipLeft),
-            1 => Some(Joint::HipRight),
-            2 => Some(Joint::KneeLeft),
-            3 => Some(Joint::KneeRight),
-            _ => None,
-        }
-    }
-
     /// Identifier of this joint's `JointFeedback`, 0x120 + number (0x121..=0x124).
     pub const fn feedback_id(self) -> u16 {
         super::joint_feedback::ID_BASE + self.number() as u16
@@ -196,146 +230,60 @@ impl Joint {
     }
 }
 
-/// A node's operating state, in `Status` and `Heartbeat` byte 0.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum NodeState {
-    /// Booting or self-testing; outputs off (a servo is limp).
-    Init = 0,
-    /// Working normally.
-    Operational = 1,
-    /// Working with a non-fatal problem (the `fault` field says which), e.g. a servo
-    /// limiting torque or the MCU running on a briefly stale sensor.
-    Degraded = 2,
-    /// Stopped by a fault (the `fault` field says which); outputs off until reset.
-    Fault = 3,
-    /// Deliberately in the safe state: outputs off (servos limp), e.g. disabled by the
-    /// MCU or after a fall. Left only by an explicit enable.
-    Safe = 4,
+wire_enum! {
+    /// A node's operating state, in `Status` and `Heartbeat` byte 0.
+    pub enum NodeState {
+        /// The wire code.
+        fn code(self) -> u8;
+        /// The state with this wire code.
+        fn from_code(code: u8) -> Result<NodeState, ProtocolError> =
+            Ok else Err(ProtocolError::InvalidNodeState(code));
+
+        /// Booting or self-testing; outputs off (a servo is limp).
+        Init = 0, "Init";
+        /// Working normally.
+        Operational = 1, "Operational";
+        /// Working with a non-fatal problem (the `fault` field says which), e.g. a servo
+        /// limiting torque or the MCU running on a briefly stale sensor.
+        Degraded = 2, "Degraded";
+        /// Stopped by a fault (the `fault` field says which); outputs off until reset.
+        Fault = 3, "Fault";
+        /// Deliberately in the safe state: outputs off (servos limp), e.g. disabled by the
+        /// MCU or after a fall. Left only by an explicit enable.
+        Safe = 4, "Safe";
+    }
 }
 
-impl NodeState {
-    /// The wire code.
-    pub const fn code(self) -> u8 {
-        self as u8
+wire_enum! {
+    /// The most important active fault of a node, in `Status` byte 1.
+    pub enum FaultCode {
+        /// The wire code.
+        fn code(self) -> u8;
+        /// The fault with this wire code.
+        fn from_code(code: u8) -> Result<FaultCode, ProtocolError> =
+            Ok else Err(ProtocolError::InvalidFaultCode(code));
+
+        /// No fault.
+        None = 0, "None";
+        /// Servo: motor current above its limit.
+        OverCurrent = 1, "OverCurrent";
+        /// Servo (or any node): temperature above its limit.
+        OverTemperature = 2, "OverTemperature";
+        /// Servo: joint encoder read failed or is implausible.
+        EncoderError = 3, "EncoderError";
+        /// Servo: no valid `TorqueCommand` within its timeout, so it went limp.
+        CommandTimeout = 4, "CommandTimeout";
+        /// MCU: a sensor's frames stopped arriving (too old to use).
+        SensorStale = 5, "SensorStale";
+        /// MCU: a sensor value outside its plausible range.
+        SensorOutOfRange = 6, "SensorOutOfRange";
+        /// IMU or MCU: a sensor reported a fault (IMU `GYRO_FAULT`/`ACCEL_FAULT`).
+        SensorFault = 7, "SensorFault";
+        /// MCU: a fall was detected; all servos disabled.
+        Fall = 8, "Fall";
+        /// MCU: the control loop missed its period.
+        Overrun = 9, "Overrun";
+        /// Any node: CAN bus errors (error-passive or bus-off seen).
+        BusError = 10, "BusError";
     }
-
-    /// The state with this wire code.
-    pub const fn from_code(code: u8) -> Result<NodeState, ProtocolError> {
-        match code {
-            0 => Ok(NodeState::Init),
-            1 => Ok(NodeState::Operational),
-            2 => Ok(NodeState::Degraded),
-            3 => Ok(NodeState::Fault),
-            4 => Ok(NodeState::Safe),
-            _ => Err(ProtocolError::InvalidNodeState(code)),
-        }
-    }
-
-    /// Name in the DBC's `VAL_` table.
-    pub const fn dbc_name(self) -> &'static str {
-        match self {
-            NodeState::Init => "Init",
-            NodeState::Operational => "Operational",
-            NodeState::Degraded => "Degraded",
-            NodeState::Fault => "Fault",
-            NodeState::Safe => "Safe",
-        }
-    }
-
-    /// Every state, in code order.
-    pub const ALL: [NodeState; 5] = [
-        NodeState::Init,
-        NodeState::Operational,
-        NodeState::Degraded,
-        NodeState::Fault,
-        NodeState::Safe,
-    ];
-}
-
-/// The most important active fault of a node, in `Status` byte 1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum FaultCode {
-    /// No fault.
-    None = 0,
-    /// Servo: motor current above its limit.
-    OverCurrent = 1,
-    /// Servo (or any node): temperature above its limit.
-    OverTemperature = 2,
-    /// Servo: joint encoder read failed or is implausible.
-    EncoderError = 3,
-    /// Servo: no valid `TorqueCommand` within its timeout, so it went limp.
-    CommandTimeout = 4,
-    /// MCU: a sensor's frames stopped arriving (too old to use).
-    SensorStale = 5,
-    /// MCU: a sensor value outside its plausible range.
-    SensorOutOfRange = 6,
-    /// IMU or MCU: a sensor reported a fault (IMU `GYRO_FAULT`/`ACCEL_FAULT`).
-    SensorFault = 7,
-    /// MCU: a fall was detected; all servos disabled.
-    Fall = 8,
-    /// MCU: the control loop missed its period.
-    Overrun = 9,
-    /// Any node: CAN bus errors (error-passive or bus-off seen).
-    BusError = 10,
-}
-
-impl FaultCode {
-    /// The wire code.
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// The fault with this wire code.
-    pub const fn from_code(code: u8) -> Result<FaultCode, ProtocolError> {
-        match code {
-            0 => Ok(FaultCode::None),
-            1 => Ok(FaultCode::OverCurrent),
-            2 => Ok(FaultCode::OverTemperature),
-            3 => Ok(FaultCode::EncoderError),
-            4 => Ok(FaultCode::CommandTimeout),
-            5 => Ok(FaultCode::SensorStale),
-            6 => Ok(FaultCode::SensorOutOfRange),
-            7 => Ok(FaultCode::SensorFault),
-            8 => Ok(FaultCode::Fall),
-            9 => Ok(FaultCode::Overrun),
-            10 => Ok(FaultCode::BusError),
-            _ => Err(ProtocolError::InvalidFaultCode(code)),
-        }
-    }
-
-    /// Name in the DBC's `VAL_` table.
-    pub const fn dbc_name(self) -> &'static str {
-        match self {
-            FaultCode::None => "None",
-            FaultCode::OverCurrent => "OverCurrent",
-            FaultCode::OverTemperature => "OverTemperature",
-            FaultCode::EncoderError => "EncoderError",
-            FaultCode::CommandTimeout => "CommandTimeout",
-            FaultCode::SensorStale => "SensorStale",
-            FaultCode::SensorOutOfRange => "SensorOutOfRange",
-            FaultCode::SensorFault => "SensorFault",
-            FaultCode::Fall => "Fall",
-            FaultCode::Overrun => "Overrun",
-            FaultCode::BusError => "BusError",
-        }
-    }
-
-    /// Every fault code, in code order.
-    pub const ALL: [FaultCode; 11] = [
-        FaultCode::None,
-        FaultCode::OverCurrent,
-        FaultCode::OverTemperature,
-        FaultCode::EncoderError,
-        FaultCode::CommandTimeout,
-        FaultCode::SensorStale,
-        FaultCode::SensorOutOfRange,
-        FaultCode::SensorFault,
-        FaultCode::Fall,
-        FaultCode::Overrun,
-        FaultCode::BusError,
-    ];
 }

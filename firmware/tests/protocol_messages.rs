@@ -641,3 +641,87 @@ fn bus_budget() {
     .sum();
     assert_eq!(period_ns, 670_000);
 }
+
+/// The bits of a payload (up to 8 bytes) as one little-endian word.
+fn payload_word(data: &[u8]) -> u64 {
+    let mut bytes = [0u8; 8];
+    bytes[..data.len()].copy_from_slice(data);
+    u64::from_le_bytes(bytes)
+}
+
+/// The bits a signal occupies.
+fn span(signal: &biped_firmware::protocol::SignalSpec) -> u64 {
+    ((1u64 << signal.len) - 1) << signal.start
+}
+
+#[test]
+fn signal_lists_give_the_field_constants_and_tables() {
+    use biped_firmware::protocol::{heartbeat, imu_sample, joint_feedback, status};
+    let tables = [
+        (torque_command::SIGNALS, torque_command::DLC),
+        (imu_sample::SIGNALS, imu_sample::DLC),
+        (joint_feedback::SIGNALS, joint_feedback::DLC),
+        (status::SIGNALS, status::DLC),
+        (heartbeat::SIGNALS, heartbeat::DLC),
+    ];
+    for (signals, dlc) in tables {
+        // In bit order, as the list is written.
+        assert!(signals.windows(2).all(|w| w[0].start < w[1].start));
+        assert!(signals.iter().all(|s| !s.comment.is_empty()));
+        assert!(signals
+            .iter()
+            .all(|s| u32::from(s.start) + u32::from(s.len) <= 8 * u32::from(dlc)));
+    }
+    assert_eq!(imu_sample::SIGNALS[4], imu_sample::field::GYRO_FAULT);
+    assert_eq!(
+        imu_sample::field::GYRO_Z.comment,
+        "Torso angular rate about the out-of-plane axis, counter-clockwise positive \
+         (= -d(alpha)/dt of the model)."
+    );
+    assert_eq!(status::field::TEMPERATURE.raw_min, -128);
+    assert_eq!(status::field::STATE.values, NodeState::DBC_VALUES);
+    assert_eq!(
+        torque_command::field::ENABLE.values,
+        [(0, "Limp"), (1, "Apply")]
+    );
+    // Reserved bits are fields but not DBC signals.
+    assert!(!torque_command::SIGNALS.contains(&torque_command::field::RESERVED));
+    assert!(!imu_sample::SIGNALS.contains(&imu_sample::field::RESERVED));
+}
+
+#[test]
+fn generated_accessors_write_only_their_own_bits() {
+    use biped_firmware::protocol::{imu_sample, joint_feedback};
+    // Each flag setter sets exactly its field's bit and its getter reads it back.
+    let mut data = [0u8; 7];
+    let mut imu = ImuSamplePacket::new_unchecked(&mut data[..]);
+    imu.set_accel_fault(true);
+    assert!(imu.accel_fault() && !imu.gyro_fault() && !imu.saturated());
+    assert_eq!(
+        payload_word(imu.into_inner()),
+        span(&imu_sample::field::ACCEL_FAULT)
+    );
+
+    let mut data = [0u8; 5];
+    let mut joint = JointFeedbackPacket::new_unchecked(&mut data[..]);
+    joint.set_torque_limited(true);
+    joint.set_velocity_raw(-1);
+    assert!(joint.torque_limited() && !joint.fault() && !joint.cmd_timeout());
+    assert_eq!(joint.velocity_raw(), -1);
+    assert_eq!(
+        payload_word(joint.into_inner()),
+        span(&joint_feedback::field::TORQUE_LIMITED) | span(&joint_feedback::field::VELOCITY)
+    );
+
+    let mut data = [0u8; 7];
+    let mut command = TorqueCommandPacket::new_unchecked(&mut data[..]);
+    command.set_knee_right_raw(i16::MIN);
+    assert_eq!(command.knee_right_raw(), -2047, "signed codes saturate");
+    assert_eq!(command.torque_raw(Joint::KneeRight), -2047);
+    command.set_seq(0x13);
+    assert_eq!(command.seq(), 3, "unsigned codes wrap, as a counter does");
+    command.set_reserved(0xFF);
+    assert_eq!(command.reserved(), 7);
+    assert_eq!(command.hip_left_raw(), 0);
+    assert!(!command.enable());
+}

@@ -1,12 +1,8 @@
 //! `Heartbeat`, ids 0x700 + node id (as CANopen's NMT heartbeat), DLC 2, every node at
 //! 10 Hz: proof of life, independent of the node's application traffic.
 //!
-//! | byte | signal | type | meaning |
-//! |---|---|---|---|
-//! | 0 | `state` | u8 | [`NodeState`] |
-//! | 1 | `counter` | u8 | +1 per heartbeat, wraps |
+//! Signals and layout: [`field`].
 
-use super::signal::SignalSpec;
 use super::{NodeState, ProtocolError};
 
 /// Identifier of node `n` is `ID_BASE + n` (see [`Node`](super::Node)).
@@ -14,47 +10,20 @@ pub const ID_BASE: u16 = 0x700;
 /// Data length.
 pub const DLC: u8 = 2;
 
-/// Field layout.
-pub mod field {
-    use crate::protocol::signal::SignalSpec;
+signals! {
+    /// Field layout.
+    pub mod field {}
 
-    /// [`NodeState`](crate::protocol::NodeState) code.
-    pub const STATE: SignalSpec = SignalSpec::unsigned("state", 0, 8, "");
-    /// Counter, +1 per heartbeat modulo 256.
-    pub const COUNTER: SignalSpec = SignalSpec::unsigned("counter", 8, 8, "");
-}
-
-/// Every signal, in bit order, as in the DBC.
-pub const SIGNALS: &[SignalSpec] = &[field::STATE, field::COUNTER];
-
-payload_packet! {
     /// A read/write view of a `Heartbeat` payload. Never panics: on a buffer shorter than
     /// [`DLC`] missing bits read as 0 and writes to them are dropped;
     /// [`new_checked`](Self::new_checked) refuses such a buffer.
-    HeartbeatPacket
-}
+    packet HeartbeatPacket;
 
-impl<T: AsRef<[u8]>> HeartbeatPacket<T> {
-    /// The `state` code.
-    pub fn state(&self) -> u8 {
-        field::STATE.read_raw(self.buffer.as_ref()) as u8
-    }
-
-    /// The counter.
-    pub fn counter(&self) -> u8 {
-        field::COUNTER.read_raw(self.buffer.as_ref()) as u8
-    }
-}
-
-impl<T: AsRef<[u8]> + AsMut<[u8]>> HeartbeatPacket<T> {
-    /// Sets the `state` code.
-    pub fn set_state(&mut self, code: u8) {
-        field::STATE.write_raw(self.buffer.as_mut(), code.into());
-    }
-
-    /// Sets the counter.
-    pub fn set_counter(&mut self, counter: u8) {
-        field::COUNTER.write_raw(self.buffer.as_mut(), counter.into());
+    signals {
+        /// Node state.
+        STATE = unsigned("state", 0, 8, "").with_values(NodeState::DBC_VALUES) => state -> u8, set_state(u8);
+        /// +1 per heartbeat modulo 256.
+        COUNTER = unsigned("counter", 8, 8, "") => counter -> u8, set_counter(u8);
     }
 }
 

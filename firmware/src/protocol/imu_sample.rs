@@ -1,17 +1,6 @@
-//! `ImuSample`, id 0x110, DLC 7, IMU → MCU, every control period (1 ms).
-//!
-//! | bits | signal | type | scaling |
-//! |---|---|---|---|
-//! | 0..16 | `gyro_z` | i16 | 0.001 rad/s, ±32.767 rad/s |
-//! | 16..32 | `accel_x` | i16 | 0.002 m/s², ±65.534 m/s² |
-//! | 32..48 | `accel_y` | i16 | 0.002 m/s² |
-//! | 48..52 | `seq` | u4 | wraps 15 → 0 |
-//! | 52 | `gyro_fault` | flag | |
-//! | 53 | `accel_fault` | flag | |
-//! | 54 | `saturated` | flag | |
-//! | 55 | reserved | | must be 0 |
+//! `ImuSample`, id 0x110, DLC 7, IMU → MCU, every control period (1 ms). Signals and
+//! layout: [`field`]; bit 55 is reserved and must be 0.
 
-use super::signal::SignalSpec;
 use super::ProtocolError;
 
 /// Identifier.
@@ -19,39 +8,37 @@ pub const ID: u16 = 0x110;
 /// Data length.
 pub const DLC: u8 = 7;
 
-/// Field layout and scaling.
-pub mod field {
-    use crate::protocol::signal::SignalSpec;
+signals! {
+    /// Field layout and scaling (±32.767 rad/s, ±65.534 m/s²).
+    pub mod field {}
 
-    /// Torso angular rate about the out-of-plane axis (rad/s), counter-clockwise positive
-    /// (the model's torso angle `alpha` is clockwise, so this is `-alpha_dot`).
-    pub const GYRO_Z: SignalSpec = SignalSpec::signed("gyro_z", 0, 16, 0.001, "rad/s");
-    /// Specific force along the torso's forward axis (m/s²).
-    pub const ACCEL_X: SignalSpec = SignalSpec::signed("accel_x", 16, 16, 0.002, "m/s^2");
-    /// Specific force along the torso's upward axis (m/s²): about +9.81 standing upright.
-    pub const ACCEL_Y: SignalSpec = SignalSpec::signed("accel_y", 32, 16, 0.002, "m/s^2");
-    /// Sequence counter, +1 per sample modulo 16.
-    pub const SEQ: SignalSpec = SignalSpec::unsigned("seq", 48, 4, "");
-    /// The gyro reported a fault; `gyro_z` is not to be used.
-    pub const GYRO_FAULT: SignalSpec = SignalSpec::flag("gyro_fault", 52);
-    /// The accelerometer reported a fault; `accel_x`/`accel_y` are not to be used.
-    pub const ACCEL_FAULT: SignalSpec = SignalSpec::flag("accel_fault", 53);
-    /// A reading was clipped, by the sensor or to the wire range.
-    pub const SATURATED: SignalSpec = SignalSpec::flag("saturated", 54);
-    /// Reserved bit 55: 0. Not a DBC signal.
-    pub const RESERVED: SignalSpec = SignalSpec::flag("reserved", 55);
+    /// A read/write view of an `ImuSample` payload with wire-level (integer code) accessors.
+    /// Never panics: on a buffer shorter than [`DLC`] missing bits read as 0 and writes to
+    /// them are dropped; [`new_checked`](Self::new_checked) refuses such a buffer.
+    packet ImuSamplePacket;
+
+    signals {
+        /// Torso angular rate about the out-of-plane axis, counter-clockwise positive
+        /// (= -d(alpha)/dt of the model).
+        GYRO_Z = signed("gyro_z", 0, 16, 0.001, "rad/s") => gyro_z_raw -> i16, set_gyro_z_raw(i16);
+        /// Specific force along the torso forward axis.
+        ACCEL_X = signed("accel_x", 16, 16, 0.002, "m/s^2") => accel_x_raw -> i16, set_accel_x_raw(i16);
+        /// Specific force along the torso upward axis (about +9.81 upright at rest).
+        ACCEL_Y = signed("accel_y", 32, 16, 0.002, "m/s^2") => accel_y_raw -> i16, set_accel_y_raw(i16);
+        /// Sequence counter, +1 per sample modulo 16.
+        SEQ = unsigned("seq", 48, 4, "") => seq -> u8, set_seq(u8);
+        /// Gyro fault: gyro_z unusable.
+        GYRO_FAULT = flag("gyro_fault", 52) => gyro_fault -> bool, set_gyro_fault(bool);
+        /// Accelerometer fault: accel_x/accel_y unusable.
+        ACCEL_FAULT = flag("accel_fault", 53) => accel_fault -> bool, set_accel_fault(bool);
+        /// A reading was clipped (by the sensor or to the wire range).
+        SATURATED = flag("saturated", 54) => saturated -> bool, set_saturated(bool);
+    }
+    reserved {
+        /// Reserved bit 55: 0 (a frame with it set is refused). Not a DBC signal.
+        RESERVED = flag("reserved", 55) => reserved -> u8, set_reserved(bool);
+    }
 }
-
-/// Every signal, in bit order (reserved bit excluded), as in the DBC.
-pub const SIGNALS: &[SignalSpec] = &[
-    field::GYRO_Z,
-    field::ACCEL_X,
-    field::ACCEL_Y,
-    field::SEQ,
-    field::GYRO_FAULT,
-    field::ACCEL_FAULT,
-    field::SATURATED,
-];
 
 /// Health flags of an [`ImuSample`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -66,82 +53,23 @@ pub struct ImuFlags {
     pub saturated: bool,
 }
 
-payload_packet! {
-    /// A read/write view of an `ImuSample` payload with wire-level (integer code) accessors.
-    /// Never panics: on a buffer shorter than [`DLC`] missing bits read as 0 and writes to
-    /// them are dropped; [`new_checked`](Self::new_checked) refuses such a buffer.
-    ImuSamplePacket
-}
-
 impl<T: AsRef<[u8]>> ImuSamplePacket<T> {
-    /// `gyro_z` code (0.001 rad/s steps).
-    pub fn gyro_z_raw(&self) -> i16 {
-        field::GYRO_Z.read_raw(self.buffer.as_ref()) as i16
-    }
-
-    /// `accel_x` code (0.002 m/s² steps).
-    pub fn accel_x_raw(&self) -> i16 {
-        field::ACCEL_X.read_raw(self.buffer.as_ref()) as i16
-    }
-
-    /// `accel_y` code (0.002 m/s² steps).
-    pub fn accel_y_raw(&self) -> i16 {
-        field::ACCEL_Y.read_raw(self.buffer.as_ref()) as i16
-    }
-
-    /// The sequence counter, 0..=15.
-    pub fn seq(&self) -> u8 {
-        field::SEQ.read_raw(self.buffer.as_ref()) as u8
-    }
-
     /// The flags.
     pub fn flags(&self) -> ImuFlags {
-        let data = self.buffer.as_ref();
         ImuFlags {
-            gyro_fault: field::GYRO_FAULT.read_raw(data) != 0,
-            accel_fault: field::ACCEL_FAULT.read_raw(data) != 0,
-            saturated: field::SATURATED.read_raw(data) != 0,
+            gyro_fault: self.gyro_fault(),
+            accel_fault: self.accel_fault(),
+            saturated: self.saturated(),
         }
-    }
-
-    /// The reserved bit 55 (0 when valid).
-    pub fn reserved(&self) -> u8 {
-        field::RESERVED.read_raw(self.buffer.as_ref()) as u8
     }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> ImuSamplePacket<T> {
-    /// Sets the `gyro_z` code, saturated to ±32767.
-    pub fn set_gyro_z_raw(&mut self, raw: i16) {
-        field::GYRO_Z.write_raw(self.buffer.as_mut(), raw.into());
-    }
-
-    /// Sets the `accel_x` code, saturated to ±32767.
-    pub fn set_accel_x_raw(&mut self, raw: i16) {
-        field::ACCEL_X.write_raw(self.buffer.as_mut(), raw.into());
-    }
-
-    /// Sets the `accel_y` code, saturated to ±32767.
-    pub fn set_accel_y_raw(&mut self, raw: i16) {
-        field::ACCEL_Y.write_raw(self.buffer.as_mut(), raw.into());
-    }
-
-    /// Sets the sequence counter (modulo 16).
-    pub fn set_seq(&mut self, seq: u8) {
-        field::SEQ.write_raw(self.buffer.as_mut(), (seq & 0x0F).into());
-    }
-
     /// Sets the flags.
     pub fn set_flags(&mut self, flags: ImuFlags) {
-        let data = self.buffer.as_mut();
-        field::GYRO_FAULT.write_raw(data, flags.gyro_fault.into());
-        field::ACCEL_FAULT.write_raw(data, flags.accel_fault.into());
-        field::SATURATED.write_raw(data, flags.saturated.into());
-    }
-
-    /// Sets the reserved bit (only tests have a reason to make it non-zero).
-    pub fn set_reserved(&mut self, bit: bool) {
-        field::RESERVED.write_raw(self.buffer.as_mut(), bit.into());
+        self.set_gyro_fault(flags.gyro_fault);
+        self.set_accel_fault(flags.accel_fault);
+        self.set_saturated(flags.saturated);
     }
 }
 

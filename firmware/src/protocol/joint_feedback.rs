@@ -1,17 +1,8 @@
 //! `JointFeedback`, ids 0x121..=0x124 (0x120 + joint number), DLC 5, servo → MCU, every
 //! control period (1 ms).
 //!
-//! | bits | signal | type | scaling |
-//! |---|---|---|---|
-//! | 0..16 | `angle` | i16 | 0.0001 rad, ±3.2767 rad |
-//! | 16..32 | `velocity` | i16 | 0.002 rad/s, ±65.534 rad/s |
-//! | 32..36 | `seq` | u4 | wraps 15 → 0 |
-//! | 36 | `fault` | flag | |
-//! | 37 | `cmd_timeout` | flag | |
-//! | 38 | `torque_limited` | flag | |
-//! | 39 | `disabled` | flag | |
+//! Signals and layout: [`field`].
 
-use super::signal::SignalSpec;
 use super::ProtocolError;
 
 /// Identifier of joint `n` is `ID_BASE + n` (n = 1..=4, see [`Joint`](super::Joint)).
@@ -19,38 +10,33 @@ pub const ID_BASE: u16 = 0x120;
 /// Data length.
 pub const DLC: u8 = 5;
 
-/// Field layout and scaling.
-pub mod field {
-    use crate::protocol::signal::SignalSpec;
+signals! {
+    /// Field layout and scaling (±3.2767 rad, ±65.534 rad/s).
+    pub mod field {}
 
-    /// Joint angle (rad) in the model's convention for that joint (`beta` for a hip,
-    /// `gamma` for a knee; see [`Joint`](crate::protocol::Joint)).
-    pub const ANGLE: SignalSpec = SignalSpec::signed("angle", 0, 16, 0.0001, "rad");
-    /// Joint angular velocity (rad/s), same sign as the angle.
-    pub const VELOCITY: SignalSpec = SignalSpec::signed("velocity", 16, 16, 0.002, "rad/s");
-    /// Sequence counter, +1 per frame modulo 16.
-    pub const SEQ: SignalSpec = SignalSpec::unsigned("seq", 32, 4, "");
-    /// Hardware fault (over-current, over-temperature, encoder); the servo's `Status`
-    /// says which.
-    pub const FAULT: SignalSpec = SignalSpec::flag("fault", 36);
-    /// No valid command recently: the servo went limp.
-    pub const CMD_TIMEOUT: SignalSpec = SignalSpec::flag("cmd_timeout", 37);
-    /// The last command was saturated to the servo's torque limit.
-    pub const TORQUE_LIMITED: SignalSpec = SignalSpec::flag("torque_limited", 38);
-    /// Output stage off (limp): commanded `enable` 0, or not yet enabled.
-    pub const DISABLED: SignalSpec = SignalSpec::flag("disabled", 39);
+    /// A read/write view of a `JointFeedback` payload with wire-level (integer code)
+    /// accessors. Never panics: on a buffer shorter than [`DLC`] missing bits read as 0 and
+    /// writes to them are dropped; [`new_checked`](Self::new_checked) refuses such a buffer.
+    packet JointFeedbackPacket;
+
+    signals {
+        /// Joint angle in the model convention (hip: beta, counter-clockwise; knee: gamma,
+        /// clockwise).
+        ANGLE = signed("angle", 0, 16, 0.0001, "rad") => angle_raw -> i16, set_angle_raw(i16);
+        /// Joint angular velocity, same sign as the angle.
+        VELOCITY = signed("velocity", 16, 16, 0.002, "rad/s") => velocity_raw -> i16, set_velocity_raw(i16);
+        /// Sequence counter, +1 per frame modulo 16.
+        SEQ = unsigned("seq", 32, 4, "") => seq -> u8, set_seq(u8);
+        /// Hardware fault: over-current, over-temperature or encoder (Status says which).
+        FAULT = flag("fault", 36) => fault -> bool, set_fault(bool);
+        /// No valid TorqueCommand recently: the servo went limp.
+        CMD_TIMEOUT = flag("cmd_timeout", 37) => cmd_timeout -> bool, set_cmd_timeout(bool);
+        /// The command was saturated to the servo torque limit.
+        TORQUE_LIMITED = flag("torque_limited", 38) => torque_limited -> bool, set_torque_limited(bool);
+        /// Output stage off (limp).
+        DISABLED = flag("disabled", 39) => disabled -> bool, set_disabled(bool);
+    }
 }
-
-/// Every signal, in bit order, as in the DBC.
-pub const SIGNALS: &[SignalSpec] = &[
-    field::ANGLE,
-    field::VELOCITY,
-    field::SEQ,
-    field::FAULT,
-    field::CMD_TIMEOUT,
-    field::TORQUE_LIMITED,
-    field::DISABLED,
-];
 
 /// Health flags of a [`JointFeedback`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -66,64 +52,25 @@ pub struct JointFlags {
     pub disabled: bool,
 }
 
-payload_packet! {
-    /// A read/write view of a `JointFeedback` payload with wire-level (integer code)
-    /// accessors. Never panics: on a buffer shorter than [`DLC`] missing bits read as 0 and
-    /// writes to them are dropped; [`new_checked`](Self::new_checked) refuses such a buffer.
-    JointFeedbackPacket
-}
-
 impl<T: AsRef<[u8]>> JointFeedbackPacket<T> {
-    /// `angle` code (0.0001 rad steps).
-    pub fn angle_raw(&self) -> i16 {
-        field::ANGLE.read_raw(self.buffer.as_ref()) as i16
-    }
-
-    /// `velocity` code (0.002 rad/s steps).
-    pub fn velocity_raw(&self) -> i16 {
-        field::VELOCITY.read_raw(self.buffer.as_ref()) as i16
-    }
-
-    /// The sequence counter, 0..=15.
-    pub fn seq(&self) -> u8 {
-        field::SEQ.read_raw(self.buffer.as_ref()) as u8
-    }
-
     /// The flags.
     pub fn flags(&self) -> JointFlags {
-        let data = self.buffer.as_ref();
         JointFlags {
-            fault: field::FAULT.read_raw(data) != 0,
-            cmd_timeout: field::CMD_TIMEOUT.read_raw(data) != 0,
-            torque_limited: field::TORQUE_LIMITED.read_raw(data) != 0,
-            disabled: field::DISABLED.read_raw(data) != 0,
+            fault: self.fault(),
+            cmd_timeout: self.cmd_timeout(),
+            torque_limited: self.torque_limited(),
+            disabled: self.disabled(),
         }
     }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> JointFeedbackPacket<T> {
-    /// Sets the `angle` code, saturated to ±32767.
-    pub fn set_angle_raw(&mut self, raw: i16) {
-        field::ANGLE.write_raw(self.buffer.as_mut(), raw.into());
-    }
-
-    /// Sets the `velocity` code, saturated to ±32767.
-    pub fn set_velocity_raw(&mut self, raw: i16) {
-        field::VELOCITY.write_raw(self.buffer.as_mut(), raw.into());
-    }
-
-    /// Sets the sequence counter (modulo 16).
-    pub fn set_seq(&mut self, seq: u8) {
-        field::SEQ.write_raw(self.buffer.as_mut(), (seq & 0x0F).into());
-    }
-
     /// Sets the flags.
     pub fn set_flags(&mut self, flags: JointFlags) {
-        let data = self.buffer.as_mut();
-        field::FAULT.write_raw(data, flags.fault.into());
-        field::CMD_TIMEOUT.write_raw(data, flags.cmd_timeout.into());
-        field::TORQUE_LIMITED.write_raw(data, flags.torque_limited.into());
-        field::DISABLED.write_raw(data, flags.disabled.into());
+        self.set_fault(flags.fault);
+        self.set_cmd_timeout(flags.cmd_timeout);
+        self.set_torque_limited(flags.torque_limited);
+        self.set_disabled(flags.disabled);
     }
 }
 

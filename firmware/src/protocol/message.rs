@@ -257,6 +257,7 @@ const fn joint_feedback_spec(joint: Joint) -> MessageSpec {
         receivers: MCU_ONLY,
         cycle_time_ms: CONTROL_PERIOD_MS,
         signals: joint_feedback::SIGNALS,
+        comment: "Joint {joint} feedback from its servo, every 1 ms.",
     }
 }
 
@@ -283,6 +284,7 @@ const fn status_spec(node: Node) -> MessageSpec {
         receivers: peers(node),
         cycle_time_ms: HOUSEKEEPING_PERIOD_MS,
         signals: status::SIGNALS,
+        comment: "Status of {node}, every 100 ms and at once on a change of state or fault.",
     }
 }
 
@@ -302,11 +304,12 @@ const fn heartbeat_spec(node: Node) -> MessageSpec {
         receivers: peers(node),
         cycle_time_ms: HOUSEKEEPING_PERIOD_MS,
         signals: heartbeat::SIGNALS,
+        comment: "Heartbeat of {node}, every 100 ms (CANopen style).",
     }
 }
 
-/// Every message of the protocol (18 identifiers), in identifier order, exactly as
-/// `biped.dbc` describes them (checked by `tests/protocol_dbc.rs`).
+/// Every message of the protocol (18 identifiers), in identifier order: the table that
+/// `biped.dbc` is generated from (by [`dbc::write`](super::dbc::write)).
 pub const MESSAGES: &[MessageSpec] = &[
     MessageSpec {
         name: "TorqueCommand",
@@ -316,6 +319,10 @@ pub const MESSAGES: &[MessageSpec] = &[
         receivers: SERVOS,
         cycle_time_ms: CONTROL_PERIOD_MS,
         signals: torque_command::SIGNALS,
+        comment: "Joint torques for one 1 ms control period, all four joints in one frame so \
+                  every servo applies the same period's command. Torques 12-bit, 0.04 N m, \
+                  range +-81.88 N m (the firmware saturates at 80 N m). Bits 53..55 reserved, \
+                  0: a servo refuses a frame with any set (and times out to limp).",
     },
     MessageSpec {
         name: "ImuSample",
@@ -325,6 +332,8 @@ pub const MESSAGES: &[MessageSpec] = &[
         receivers: MCU_ONLY,
         cycle_time_ms: CONTROL_PERIOD_MS,
         signals: imu_sample::SIGNALS,
+        comment: "Torso IMU sample, torso frame: x forward, y along the torso upward, z out \
+                  of plane. Bit 55 reserved, 0.",
     },
     joint_feedback_spec(Joint::HipLeft),
     joint_feedback_spec(Joint::HipRight),

@@ -42,3 +42,145 @@ macro_rules! payload_packet {
         }
     };
 }
+
+/// An integer type a packet accessor reads a signal's code as and writes it from.
+pub(crate) trait Code: Copy {
+    /// The code read from the wire, which fits the type (the field is no wider).
+    fn from_code(raw: i32) -> Self;
+    /// The code to write.
+    fn into_code(self) -> i32;
+}
+
+macro_rules! impl_code {
+    ($($ty:ty),+) => {$(
+        impl Code for $ty {
+            fn from_code(raw: i32) -> Self {
+                // Truncation is exact: a field read as this type is at most as wide.
+                raw as $ty
+            }
+            fn into_code(self) -> i32 {
+                i32::from(self)
+            }
+        }
+    )+};
+}
+
+impl_code!(u8, i8, u16, i16);
+
+impl Code for bool {
+    fn from_code(raw: i32) -> Self {
+        raw != 0
+    }
+    fn into_code(self) -> i32 {
+        i32::from(self)
+    }
+}
+
+/// Defines a message's signals from one list: the `field` module (one [`SignalSpec`]
+/// constant per signal, documented with its layout), `SIGNALS` (the DBC's signals, in
+/// list order) and the packet `$packet` (see [`payload_packet!`]) with one getter and one
+/// setter of the integer code per signal.
+///
+/// Each entry is
+///
+/// ```text
+/// /// Comment: the DBC's `CM_ SG_` text and the constant's documentation (ASCII).
+/// CONST = ctor(name, start, ...) .adjust(...)* => getter -> Type, setter(Type);
+/// ```
+///
+/// where `ctor` is a [`SignalSpec`] constructor (`signed`, `unsigned`, `flag`) and the
+/// optional adjustments are its `with_*` methods. Entries under `reserved` get constants
+/// and accessors but are not DBC signals (and their documentation is not a comment).
+/// Setters write with [`SignalSpec::write_code`]: unsigned codes wrap, signed ones
+/// saturate. Items written in `pub mod field { ... }` go into that module, which sees
+/// the parent module's names. Expects `DLC` and `ProtocolError` in scope.
+macro_rules! signals {
+    (
+        $(#[$field_attr:meta])*
+        pub mod field { $($field_item:item)* }
+
+        $(#[$packet_attr:meta])*
+        packet $packet:ident;
+
+        signals {
+            $(
+                $(#[doc = $doc:literal])+
+                $name:ident = $ctor:ident($($arg:expr),+ $(,)?) $(.$adj:ident($($adj_arg:expr),*))*
+                    => $get:ident -> $get_ty:ty, $set:ident($set_ty:ty);
+            )+
+        }
+        $(
+            reserved {
+                $(
+                    $(#[doc = $rdoc:literal])+
+                    $rname:ident = $rctor:ident($($rarg:expr),+ $(,)?)
+                        => $rget:ident -> $rget_ty:ty, $rset:ident($rset_ty:ty);
+                )+
+            }
+        )?
+    ) => {
+        $(#[$field_attr])*
+        pub mod field {
+            #[allow(unused_imports)]
+            use super::*;
+            use $crate::protocol::SignalSpec;
+
+            $($field_item)*
+
+            $(
+                $(#[doc = $doc])+
+                #[doc = ""]
+                #[doc = concat!("Layout: `", stringify!($ctor($($arg),+)), "`.")]
+                pub const $name: SignalSpec = SignalSpec::$ctor($($arg),+)
+                    $(.$adj($($adj_arg),*))*
+                    .with_comment(concat!($($doc),+).trim_ascii());
+            )+
+            $($(
+                $(#[doc = $rdoc])+
+                #[doc = ""]
+                #[doc = concat!("Layout: `", stringify!($rctor($($rarg),+)), "`.")]
+                pub const $rname: SignalSpec = SignalSpec::$rctor($($rarg),+);
+            )+)?
+        }
+
+        /// Every signal of the message, in bit order, as the DBC lists them (reserved
+        /// bits excluded).
+        pub const SIGNALS: &[$crate::protocol::SignalSpec] = &[$(field::$name),+];
+
+        payload_packet! {
+            $(#[$packet_attr])*
+            $packet
+        }
+
+        signals!(@accessors $packet; $($name, $get, $get_ty, $set, $set_ty;)+
+            $($($rname, $rget, $rget_ty, $rset, $rset_ty;)+)?);
+    };
+
+    (@accessors $packet:ident; $($name:ident, $get:ident, $get_ty:ty, $set:ident, $set_ty:ty;)+) => {
+        impl<T: AsRef<[u8]>> $packet<T> {
+            $(
+                #[doc = concat!("The [`field::", stringify!($name), "`] code.")]
+                pub fn $get(&self) -> $get_ty {
+                    $crate::protocol::packet::Code::from_code(
+                        field::$name.read_raw(self.buffer.as_ref()),
+                    )
+                }
+            )+
+        }
+
+        impl<T: AsRef<[u8]> + AsMut<[u8]>> $packet<T> {
+            $(
+                #[doc = concat!(
+                    "Sets the [`field::", stringify!($name), "`] code (an unsigned code ",
+                    "modulo 2^len, a signed one saturated to its range)."
+                )]
+                pub fn $set(&mut self, code: $set_ty) {
+                    field::$name.write_code(
+                        self.buffer.as_mut(),
+                        $crate::protocol::packet::Code::into_code(code),
+                    );
+                }
+            )+
+        }
+    };
+}

@@ -1,5 +1,5 @@
-//! The layout and scaling of every signal, as data: the single source that the packet
-//! accessors use and that `tests/protocol_dbc.rs` checks `biped.dbc` against.
+//! The layout and scaling of every signal, as data: the single source of the packet
+//! accessors, the `SIGNALS` tables and the generated `biped.dbc` (see [`dbc`](super::dbc)).
 
 use super::bits;
 use super::node::Node;
@@ -28,6 +28,11 @@ pub struct SignalSpec {
     pub raw_max: i32,
     /// Unit as written in the DBC (ASCII: `N.m`, `rad`, `rad/s`, `m/s^2`, `degC`, or empty).
     pub unit: &'static str,
+    /// What the signal means, one line of ASCII: the DBC's `CM_ SG_` comment and the
+    /// first paragraph of its `field` constant's documentation.
+    pub comment: &'static str,
+    /// Names of particular codes, the DBC's `VAL_` table (empty if none).
+    pub values: &'static [(i32, &'static str)],
 }
 
 impl SignalSpec {
@@ -50,6 +55,8 @@ impl SignalSpec {
             raw_min: -(half as i32),
             raw_max: half as i32,
             unit,
+            comment: "",
+            values: &[],
         }
     }
 
@@ -70,12 +77,30 @@ impl SignalSpec {
                 (1i32 << len) - 1
             },
             unit,
+            comment: "",
+            values: &[],
         }
     }
 
     /// A one-bit flag (0 or 1).
     pub const fn flag(name: &'static str, bit: u8) -> Self {
         Self::unsigned(name, bit, 1, "")
+    }
+
+    /// The same signal with the smallest code `raw_min` (e.g. to admit a signed field's
+    /// most negative code as a marker).
+    pub const fn with_raw_min(self, raw_min: i32) -> Self {
+        SignalSpec { raw_min, ..self }
+    }
+
+    /// The same signal with this [`comment`](Self::comment).
+    pub const fn with_comment(self, comment: &'static str) -> Self {
+        SignalSpec { comment, ..self }
+    }
+
+    /// The same signal with this value table ([`values`](Self::values)).
+    pub const fn with_values(self, values: &'static [(i32, &'static str)]) -> Self {
+        SignalSpec { values, ..self }
     }
 
     /// Physical value of [`raw_min`](Self::raw_min).
@@ -110,6 +135,23 @@ impl SignalSpec {
             u32::from(self.len).min(32),
             raw as i64 as u64,
         );
+    }
+
+    /// Writes a code as a packet setter does: an unsigned code (a counter, a flag, a
+    /// reserved field) modulo 2^len, the way the field wraps on the wire; a signed code
+    /// saturated to `raw_min..=raw_max` as [`write_raw`](Self::write_raw) does.
+    pub fn write_code(&self, data: &mut [u8], raw: i32) {
+        if self.signed {
+            self.write_raw(data, raw);
+        } else {
+            // `bits::set` keeps the low `len` bits: the code modulo 2^len.
+            bits::set(
+                data,
+                u32::from(self.start),
+                u32::from(self.len).min(32),
+                raw as u32 as u64,
+            );
+        }
     }
 
     /// The code for a physical value: rounded to the nearest step, saturated to the range.
@@ -162,6 +204,10 @@ pub struct MessageSpec {
     pub cycle_time_ms: u16,
     /// Its signals, in bit order.
     pub signals: &'static [SignalSpec],
+    /// What the message is, one line of ASCII: the DBC's `CM_ BO_` comment. For a message
+    /// that each of several nodes sends, `{node}` stands for the sender (`node 1
+    /// (SERVO_HIP_LEFT)`) and `{joint}` for the number of the joint it drives.
+    pub comment: &'static str,
 }
 
 impl MessageSpec {
@@ -202,6 +248,17 @@ mod tests {
         s.write_raw(&mut d, 99);
         assert_eq!(d, [0xF0]);
         assert_eq!(s.read_raw(&d), 15);
+        s.write_code(&mut d, 17);
+        assert_eq!(s.read_raw(&d), 1, "a setter's unsigned code wraps");
+        s.write_code(&mut d, -1);
+        assert_eq!(s.read_raw(&d), 15);
+        let signed = SignalSpec::signed("x", 0, 8, 1.0, "");
+        signed.write_code(&mut d, -200);
+        assert_eq!(
+            signed.read_raw(&d),
+            -127,
+            "a setter's signed code saturates"
+        );
     }
 
     #[test]

@@ -4,15 +4,7 @@
 //! command: there is no instant at which some joints run the new command and others the
 //! old one.
 //!
-//! | bits | signal | type | scaling |
-//! |---|---|---|---|
-//! | 0..12 | `hip_left` | i12 | 0.04 N m, ±81.88 N m |
-//! | 12..24 | `hip_right` | i12 | 0.04 N m |
-//! | 24..36 | `knee_left` | i12 | 0.04 N m |
-//! | 36..48 | `knee_right` | i12 | 0.04 N m |
-//! | 48..52 | `seq` | u4 | wraps 15 → 0 |
-//! | 52 | `enable` | flag | 1 apply torque; 0 limp (safe state) |
-//! | 53..56 | reserved | | must be 0 |
+//! Signals and layout: [`field`]; bits 53..56 are reserved and must be 0.
 //!
 //! The range covers the firmware's 80 N m saturation (`ControllerConfig::hip_torque_limit_nm`,
 //! `knee_torque_limit_nm`) with a little margin; 0.04 N m steps are 0.05 % of it.
@@ -25,39 +17,37 @@ pub const ID: u16 = 0x100;
 /// Data length.
 pub const DLC: u8 = 7;
 
-/// Field layout and scaling.
-pub mod field {
-    use crate::protocol::signal::SignalSpec;
+signals! {
+    /// Field layout and scaling (torques ±81.88 N m).
+    pub mod field {
+        /// Newton metres per code of every torque.
+        pub const TORQUE_FACTOR: f32 = 0.04;
+    }
 
-    /// Newton metres per code of every torque.
-    pub const TORQUE_FACTOR: f32 = 0.04;
+    /// A read/write view of a `TorqueCommand` payload with wire-level (integer code) accessors.
+    /// Never panics: on a buffer shorter than [`DLC`] missing bits read as 0 and writes to
+    /// them are dropped; [`new_checked`](Self::new_checked) refuses such a buffer.
+    packet TorqueCommandPacket;
 
-    /// Left hip torque (N m), positive drives `betaL` up.
-    pub const HIP_LEFT: SignalSpec = SignalSpec::signed("hip_left", 0, 12, TORQUE_FACTOR, "N.m");
-    /// Right hip torque (N m).
-    pub const HIP_RIGHT: SignalSpec = SignalSpec::signed("hip_right", 12, 12, TORQUE_FACTOR, "N.m");
-    /// Left knee torque (N m), positive drives `gammaL` up.
-    pub const KNEE_LEFT: SignalSpec = SignalSpec::signed("knee_left", 24, 12, TORQUE_FACTOR, "N.m");
-    /// Right knee torque (N m).
-    pub const KNEE_RIGHT: SignalSpec =
-        SignalSpec::signed("knee_right", 36, 12, TORQUE_FACTOR, "N.m");
-    /// Sequence counter, +1 per command modulo 16.
-    pub const SEQ: SignalSpec = SignalSpec::unsigned("seq", 48, 4, "");
-    /// 1 = apply the torques; 0 = go limp (the safe state; torques are ignored).
-    pub const ENABLE: SignalSpec = SignalSpec::flag("enable", 52);
-    /// Reserved bits 53..56: 0. Not a DBC signal.
-    pub const RESERVED: SignalSpec = SignalSpec::unsigned("reserved", 53, 3, "");
+    signals {
+        /// Left hip torque, positive drives betaL (thigh vs torso, counter-clockwise) up.
+        HIP_LEFT = signed("hip_left", 0, 12, TORQUE_FACTOR, "N.m") => hip_left_raw -> i16, set_hip_left_raw(i16);
+        /// Right hip torque, positive drives betaR up.
+        HIP_RIGHT = signed("hip_right", 12, 12, TORQUE_FACTOR, "N.m") => hip_right_raw -> i16, set_hip_right_raw(i16);
+        /// Left knee torque, positive drives gammaL (shank vs thigh, clockwise) up.
+        KNEE_LEFT = signed("knee_left", 24, 12, TORQUE_FACTOR, "N.m") => knee_left_raw -> i16, set_knee_left_raw(i16);
+        /// Right knee torque, positive drives gammaR up.
+        KNEE_RIGHT = signed("knee_right", 36, 12, TORQUE_FACTOR, "N.m") => knee_right_raw -> i16, set_knee_right_raw(i16);
+        /// Sequence counter, +1 per command modulo 16.
+        SEQ = unsigned("seq", 48, 4, "") => seq -> u8, set_seq(u8);
+        /// 1 = apply torque; 0 = servos go limp (safe state).
+        ENABLE = flag("enable", 52).with_values(&[(0, "Limp"), (1, "Apply")]) => enable -> bool, set_enable(bool);
+    }
+    reserved {
+        /// Reserved bits 53..56: 0 (a frame with any set is refused). Not a DBC signal.
+        RESERVED = unsigned("reserved", 53, 3, "") => reserved -> u8, set_reserved(u8);
+    }
 }
-
-/// Every signal, in bit order (reserved bits excluded), as in the DBC.
-pub const SIGNALS: &[SignalSpec] = &[
-    field::HIP_LEFT,
-    field::HIP_RIGHT,
-    field::KNEE_LEFT,
-    field::KNEE_RIGHT,
-    field::SEQ,
-    field::ENABLE,
-];
 
 /// The torque field of a joint.
 const fn torque_field(joint: Joint) -> &'static SignalSpec {
@@ -69,54 +59,18 @@ const fn torque_field(joint: Joint) -> &'static SignalSpec {
     }
 }
 
-payload_packet! {
-    /// A read/write view of a `TorqueCommand` payload with wire-level (integer code) accessors.
-    /// Never panics: on a buffer shorter than [`DLC`] missing bits read as 0 and writes to
-    /// them are dropped; [`new_checked`](Self::new_checked) refuses such a buffer.
-    TorqueCommandPacket
-}
-
 impl<T: AsRef<[u8]>> TorqueCommandPacket<T> {
     /// A joint's torque code (0.04 N m steps, -2048..=2047 on the wire).
     pub fn torque_raw(&self, joint: Joint) -> i16 {
+        // A 12-bit code always fits an i16.
         torque_field(joint).read_raw(self.buffer.as_ref()) as i16
-    }
-
-    /// The sequence counter, 0..=15.
-    pub fn seq(&self) -> u8 {
-        field::SEQ.read_raw(self.buffer.as_ref()) as u8
-    }
-
-    /// The enable bit.
-    pub fn enable(&self) -> bool {
-        field::ENABLE.read_raw(self.buffer.as_ref()) != 0
-    }
-
-    /// The reserved bits 53..56 (0 when valid).
-    pub fn reserved(&self) -> u8 {
-        field::RESERVED.read_raw(self.buffer.as_ref()) as u8
     }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> TorqueCommandPacket<T> {
     /// Sets a joint's torque code, saturated to ±2047.
     pub fn set_torque_raw(&mut self, joint: Joint, raw: i16) {
-        torque_field(joint).write_raw(self.buffer.as_mut(), raw.into());
-    }
-
-    /// Sets the sequence counter (modulo 16).
-    pub fn set_seq(&mut self, seq: u8) {
-        field::SEQ.write_raw(self.buffer.as_mut(), (seq & 0x0F).into());
-    }
-
-    /// Sets the enable bit.
-    pub fn set_enable(&mut self, enable: bool) {
-        field::ENABLE.write_raw(self.buffer.as_mut(), enable.into());
-    }
-
-    /// Sets the reserved bits (only tests have a reason to make them non-zero).
-    pub fn set_reserved(&mut self, bits: u8) {
-        field::RESERVED.write_raw(self.buffer.as_mut(), (bits & 0x07).into());
+        torque_field(joint).write_code(self.buffer.as_mut(), raw.into());
     }
 }
 

@@ -1,8 +1,14 @@
-//! Keeps `biped.dbc` and the Rust protocol in agreement: every message's id, DLC, sender,
-//! receivers and cycle time, and every signal's layout, signedness, scaling, range and
-//! unit, against `protocol::MESSAGES`; the `VAL_` tables against `NodeState` and
-//! `FaultCode`; and frames emitted by the Rust code decoded by a generic, DBC-driven
-//! decoder give the physical values they were built from.
+//! Keeps `biped.dbc` and the Rust protocol in agreement. The DBC is generated from
+//! `protocol::MESSAGES` by `protocol::dbc::write`; the snapshot test here compares that
+//! text with the committed `firmware/biped.dbc`. After a change to the protocol, rewrite
+//! the file with
+//!
+//!     BIPED_REGENERATE_DBC=1 cargo test -p biped-firmware --test protocol_dbc
+//!
+//! and commit it (Python `cantools` reads it in `tests/python`). The other checks are on
+//! the table itself: every signal fits its message's DLC and none overlap, the value
+//! tables are the enums', and frames emitted by the Rust code, decoded generically from
+//! the table's layout and scaling alone, give the physical values they were built from.
 //!
 //! Set `BIPED_DUMP_FRAMES=<path>` to also write those frames and their expected values as
 //! JSON lines, for a check with Python `cantools`.
@@ -10,291 +16,202 @@
 use std::collections::BTreeMap;
 
 use biped_firmware::protocol::{
-    FaultCode, Heartbeat, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message, Node,
-    NodeState, Status, TorqueCommand, MESSAGES,
+    dbc, FaultCode, Heartbeat, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
+    MessageSpec, Node, NodeState, SignalSpec, Status, TorqueCommand, MESSAGES,
 };
 
-const DBC: &str = include_str!("../biped.dbc");
+const DBC_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/biped.dbc");
 
-#[derive(Debug)]
-struct DbcSignal {
-    name: String,
-    start: u32,
-    len: u32,
-    little_endian: bool,
-    signed: bool,
-    factor: f64,
-    offset: f64,
-    min: f64,
-    max: f64,
-    unit: String,
-    receivers: Vec<String>,
+fn generated_dbc() -> String {
+    let mut text = String::new();
+    dbc::write(&mut text).expect("a String takes any text");
+    text
 }
 
-#[derive(Debug)]
-struct DbcMessage {
-    id: u32,
-    name: String,
-    dlc: u32,
-    sender: String,
-    signals: Vec<DbcSignal>,
-    cycle_time_ms: Option<u32>,
-}
-
-#[derive(Debug, Default)]
-struct Dbc {
-    nodes: Vec<String>,
-    messages: BTreeMap<u32, DbcMessage>,
-    /// (message id, signal) -> value -> label
-    values: BTreeMap<(u32, String), BTreeMap<i64, String>>,
-}
-
-/// `"text" rest` -> (text, rest)
-fn quoted(s: &str) -> (&str, &str) {
-    let s = s.trim_start();
-    let s = s.strip_prefix('"').expect("opening quote");
-    let end = s.find('"').expect("closing quote");
-    (&s[..end], &s[end + 1..])
-}
-
-/// Parses `SG_ name : start|len@1- (factor,offset) [min|max] "unit" rx1,rx2`.
-fn parse_signal(line: &str) -> DbcSignal {
-    let rest = line.trim().strip_prefix("SG_ ").expect("SG_");
-    let (name, rest) = rest.split_once(':').expect("':' after the signal name");
-    let name = name.trim();
-    assert!(
-        !name.contains(' '),
-        "multiplexed signal {name} not supported"
-    );
-    let rest = rest.trim_start();
-    let (layout, rest) = rest.split_once(' ').expect("layout");
-    let (start, rest_layout) = layout.split_once('|').expect("start|len");
-    let (len, order_sign) = rest_layout.split_once('@').expect("@");
-    let little_endian = order_sign.starts_with('1');
-    let signed = order_sign.ends_with('-');
-    let rest = rest.trim_start();
-    let scaling = &rest[rest.find('(').expect("(") + 1..rest.find(')').expect(")")];
-    let (factor, offset) = scaling.split_once(',').expect("factor,offset");
-    let rest = &rest[rest.find(')').unwrap() + 1..];
-    let range = &rest[rest.find('[').expect("[") + 1..rest.find(']').expect("]")];
-    let (min, max) = range.split_once('|').expect("min|max");
-    let rest = &rest[rest.find(']').unwrap() + 1..];
-    let (unit, rest) = quoted(rest);
-    DbcSignal {
-        name: name.to_string(),
-        start: start.parse().expect("start bit"),
-        len: len.parse().expect("length"),
-        little_endian,
-        signed,
-        factor: factor.parse().expect("factor"),
-        offset: offset.parse().expect("offset"),
-        min: min.parse().expect("min"),
-        max: max.parse().expect("max"),
-        unit: unit.to_string(),
-        receivers: rest
-            .trim()
-            .split(',')
-            .map(|r| r.trim().to_string())
-            .collect(),
-    }
-}
-
-/// A minimal DBC reader: `BU_`, `BO_`/`SG_`, `BA_ "GenMsgCycleTime"` and `VAL_` lines.
-/// Comments (`CM_`) may span lines; they are skipped up to their closing `";`.
-fn parse_dbc(text: &str) -> Dbc {
-    let mut dbc = Dbc::default();
-    let mut current: Option<u32> = None;
-    let mut in_comment = false;
-    for line in text.lines() {
-        let trimmed = line.trim();
-        if in_comment {
-            in_comment = !trimmed.ends_with("\";");
-            continue;
-        }
-        if trimmed.starts_with("CM_ ") {
-            in_comment = !trimmed.ends_with("\";");
-            continue;
-        }
-        if let Some(rest) = trimmed.strip_prefix("BU_:") {
-            dbc.nodes = rest.split_whitespace().map(str::to_string).collect();
-        } else if let Some(rest) = trimmed.strip_prefix("BO_ ") {
-            let (id, rest) = rest.split_once(' ').expect("BO_ id");
-            let (name, rest) = rest.split_once(':').expect("BO_ name:");
-            let mut words = rest.split_whitespace();
-            let dlc = words.next().expect("DLC").parse().expect("DLC number");
-            let sender = words.next().expect("sender").to_string();
-            let id: u32 = id.parse().expect("BO_ id number");
-            let previous = dbc.messages.insert(
-                id,
-                DbcMessage {
-                    id,
-                    name: name.trim().to_string(),
-                    dlc,
-                    sender,
-                    signals: Vec::new(),
-                    cycle_time_ms: None,
-                },
-            );
-            assert!(previous.is_none(), "duplicate BO_ {id}");
-            current = Some(id);
-        } else if trimmed.starts_with("SG_ ") {
-            let id = current.expect("SG_ outside a BO_");
-            let signal = parse_signal(trimmed);
-            dbc.messages.get_mut(&id).unwrap().signals.push(signal);
-        } else if let Some(rest) = trimmed.strip_prefix("BA_ \"GenMsgCycleTime\" BO_ ") {
-            let mut words = rest.trim_end_matches(';').split_whitespace();
-            let id: u32 = words.next().unwrap().parse().unwrap();
-            let cycle: u32 = words.next().unwrap().parse().unwrap();
-            dbc.messages
-                .get_mut(&id)
-                .expect("cycle time of a known message")
-                .cycle_time_ms = Some(cycle);
-        } else if let Some(rest) = trimmed.strip_prefix("VAL_ ") {
-            let rest = rest.trim_end_matches(';').trim();
-            let (id, rest) = rest.split_once(' ').unwrap();
-            let (signal, mut rest) = rest.split_once(' ').unwrap();
-            let mut table = BTreeMap::new();
-            while !rest.trim().is_empty() {
-                let (value, after) = rest.trim_start().split_once(' ').unwrap();
-                let (label, after) = quoted(after);
-                table.insert(value.parse().unwrap(), label.to_string());
-                rest = after;
-            }
-            dbc.values
-                .insert((id.parse().unwrap(), signal.to_string()), table);
-        } else {
-            current = if trimmed.is_empty() { None } else { current };
-        }
-    }
-    dbc
-}
-
-fn close(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0)
-}
-
+/// The committed `biped.dbc` is exactly what `dbc::write` generates from the table.
+/// `BIPED_REGENERATE_DBC=1 cargo test -p biped-firmware --test protocol_dbc` rewrites
+/// the file instead of comparing (then commit it).
 #[test]
-fn dbc_nodes_are_the_protocol_nodes() {
-    let dbc = parse_dbc(DBC);
-    let mut ours: Vec<String> = Node::ALL.iter().map(|n| n.dbc_name().to_string()).collect();
-    let mut theirs = dbc.nodes.clone();
-    ours.sort();
-    theirs.sort();
-    assert_eq!(ours, theirs);
-}
-
-#[test]
-fn dbc_messages_match_the_code() {
-    let dbc = parse_dbc(DBC);
-    assert_eq!(dbc.messages.len(), MESSAGES.len(), "message count");
-    for spec in MESSAGES {
-        let m = dbc
-            .messages
-            .get(&u32::from(spec.id))
-            .unwrap_or_else(|| panic!("{} ({:#x}) missing from the DBC", spec.name, spec.id));
-        assert_eq!(m.id, u32::from(spec.id));
-        assert_eq!(m.name, spec.name, "name of {:#x}", spec.id);
-        assert_eq!(m.dlc, u32::from(spec.dlc), "DLC of {}", spec.name);
-        assert_eq!(m.sender, spec.sender.dbc_name(), "sender of {}", spec.name);
-        assert_eq!(
-            m.cycle_time_ms,
-            Some(u32::from(spec.cycle_time_ms)),
-            "cycle time of {}",
-            spec.name
+fn dbc_file_is_generated_from_the_table() {
+    let generated = generated_dbc();
+    if std::env::var_os("BIPED_REGENERATE_DBC").is_some_and(|v| v == "1") {
+        std::fs::write(DBC_PATH, &generated).expect("write biped.dbc");
+        return;
+    }
+    let committed = std::fs::read_to_string(DBC_PATH).expect("read biped.dbc");
+    if committed != generated {
+        let first_difference = committed
+            .lines()
+            .zip(generated.lines())
+            .position(|(a, b)| a != b)
+            .unwrap_or_else(|| committed.lines().count().min(generated.lines().count()));
+        panic!(
+            "firmware/biped.dbc is not what protocol::dbc::write generates (first difference \
+             at line {}: {:?} vs generated {:?}); regenerate it with \
+             `BIPED_REGENERATE_DBC=1 cargo test -p biped-firmware --test protocol_dbc`",
+            first_difference + 1,
+            committed.lines().nth(first_difference),
+            generated.lines().nth(first_difference),
         );
+    }
+}
+
+/// Every message, node and signal of the table is in the generated text, with the
+/// numbers a DBC reader needs, and every line is one of the DBC's statements.
+#[test]
+fn generated_dbc_describes_every_message() {
+    let text = generated_dbc();
+    let nodes: Vec<&str> = Node::ALL.iter().map(|n| n.dbc_name()).collect();
+    assert!(text.contains(&format!("\nBU_: {}\n", nodes.join(" "))));
+    for spec in MESSAGES {
+        let sender = spec.sender.dbc_name();
+        let header = format!("\nBO_ {} {}: {} {sender}\n", spec.id, spec.name, spec.dlc);
+        let block_start = text
+            .find(&header)
+            .unwrap_or_else(|| panic!("{header:?} missing"));
+        let block = &text[block_start + header.len()..];
+        let block = &block[..block.find("\n\n").expect("a blank line ends a message")];
+        let lines: Vec<&str> = block.lines().collect();
         assert_eq!(
-            m.signals.len(),
+            lines.len(),
             spec.signals.len(),
-            "signal count of {}",
+            "{}: one SG_ per signal",
             spec.name
         );
         let receivers: Vec<&str> = spec.receivers.iter().map(|n| n.dbc_name()).collect();
+        for (line, signal) in lines.iter().zip(spec.signals) {
+            let sign = if signal.signed { '-' } else { '+' };
+            let prefix = format!(
+                " SG_ {} : {}|{}@1{sign} (",
+                signal.name, signal.start, signal.len
+            );
+            assert!(line.starts_with(&prefix), "{line:?} vs {prefix:?}");
+            assert!(
+                line.ends_with(&format!("\"{}\" {}", signal.unit, receivers.join(","))),
+                "{line:?}: unit and receivers"
+            );
+        }
+        assert!(text.contains(&format!(
+            "BA_ \"GenMsgCycleTime\" BO_ {} {};\n",
+            spec.id, spec.cycle_time_ms
+        )));
+    }
+    const STATEMENTS: [&str; 11] = [
+        "VERSION ", "NS_ :", "\t", "BS_:", "BU_: ", "BO_ ", " SG_ ", "CM_ ", "BA_DEF", "BA_ ",
+        "VAL_ ",
+    ];
+    for line in text.lines().filter(|l| !l.is_empty()) {
+        assert!(
+            STATEMENTS.iter().any(|s| line.starts_with(s)),
+            "unexpected line {line:?}"
+        );
+    }
+}
+
+/// The DBC's numbers are exact decimals, not f32 noise: `[-81.88|81.88]`, not
+/// `81.880005`; and a writer that fails stops the output with its error.
+#[test]
+fn dbc_numbers_are_exact_and_write_errors_propagate() {
+    let text = generated_dbc();
+    assert!(text.contains(" SG_ hip_left : 0|12@1- (0.04,0) [-81.88|81.88] \"N.m\" "));
+    assert!(text.contains(" SG_ angle : 0|16@1- (0.0001,0) [-3.2767|3.2767] \"rad\" MCU\n"));
+    assert!(text.contains(" SG_ temperature : 48|8@1- (1,0) [-128|127] \"degC\" MCU\n"));
+    assert!(text.contains("VAL_ 769 temperature -128 \"NotMeasured\" ;\n"));
+
+    struct FailAfter(usize);
+    impl core::fmt::Write for FailAfter {
+        fn write_str(&mut self, s: &str) -> core::fmt::Result {
+            self.0 = self.0.checked_sub(s.len()).ok_or(core::fmt::Error)?;
+            Ok(())
+        }
+    }
+    for budget in [0, 1, 100, text.len() / 2, text.len() - 1] {
+        assert!(
+            dbc::write(&mut FailAfter(budget)).is_err(),
+            "budget {budget}"
+        );
+    }
+    assert!(dbc::write(&mut FailAfter(text.len())).is_ok());
+}
+
+fn spans(signal: &SignalSpec) -> u64 {
+    ((1u64 << signal.len) - 1) << signal.start
+}
+
+#[test]
+fn every_signal_fits_its_message_and_none_overlap() {
+    for spec in MESSAGES {
+        let mut used = 0u64;
         for s in spec.signals {
-            let d = m
-                .signals
-                .iter()
-                .find(|d| d.name == s.name)
-                .unwrap_or_else(|| panic!("{}.{} missing from the DBC", spec.name, s.name));
             let what = format!("{}.{}", spec.name, s.name);
-            assert!(d.little_endian, "{what}: must be @1 (Intel)");
-            assert_eq!(d.start, u32::from(s.start), "{what}: start bit");
-            assert_eq!(d.len, u32::from(s.len), "{what}: length");
-            assert_eq!(d.signed, s.signed, "{what}: signedness");
-            assert_eq!(d.factor as f32, s.factor, "{what}: factor");
-            assert_eq!(d.offset as f32, s.offset, "{what}: offset");
-            assert!(
-                close(d.min, f64::from(s.raw_min) * d.factor + d.offset),
-                "{what}: min {} vs raw_min {}",
-                d.min,
-                s.raw_min
-            );
-            assert!(
-                close(d.max, f64::from(s.raw_max) * d.factor + d.offset),
-                "{what}: max {} vs raw_max {}",
-                d.max,
-                s.raw_max
-            );
-            assert!(
-                (d.min as f32 - s.min()).abs() <= 1e-5 * s.min().abs().max(1.0),
-                "{what}: min()"
-            );
-            assert_eq!(d.unit, s.unit, "{what}: unit");
-            assert_eq!(d.receivers, receivers, "{what}: receivers");
+            assert!((1..=32).contains(&s.len), "{what}: length");
             assert!(
                 u32::from(s.start) + u32::from(s.len) <= 8 * u32::from(spec.dlc),
                 "{what}: fits in the DLC"
             );
+            assert_eq!(used & spans(s), 0, "{what} overlaps");
+            used |= spans(s);
+            assert!(s.raw_min <= s.raw_max, "{what}: range");
+            assert!(!s.comment.is_empty(), "{what}: comment");
         }
-        // No two signals of a message overlap.
-        let mut used = 0u64;
-        for s in spec.signals {
-            let bits = ((1u64 << s.len) - 1) << s.start;
-            assert_eq!(used & bits, 0, "{}.{} overlaps", spec.name, s.name);
-            used |= bits;
-        }
+        let names: std::collections::BTreeSet<&str> = spec.signals.iter().map(|s| s.name).collect();
+        assert_eq!(
+            names.len(),
+            spec.signals.len(),
+            "{}: unique names",
+            spec.name
+        );
+        assert!(!spec.comment.is_empty(), "{}: comment", spec.name);
     }
 }
 
 #[test]
-fn dbc_value_tables_match_the_enums() {
-    let dbc = parse_dbc(DBC);
-    let states: BTreeMap<i64, String> = NodeState::ALL
+fn value_tables_are_the_enums() {
+    let states: Vec<(i32, &str)> = NodeState::ALL
         .iter()
-        .map(|s| (i64::from(s.code()), s.dbc_name().to_string()))
+        .map(|s| (i32::from(s.code()), s.dbc_name()))
         .collect();
-    let faults: BTreeMap<i64, String> = FaultCode::ALL
+    let faults: Vec<(i32, &str)> = FaultCode::ALL
         .iter()
-        .map(|f| (i64::from(f.code()), f.dbc_name().to_string()))
+        .map(|f| (i32::from(f.code()), f.dbc_name()))
         .collect();
+    let table = |spec: &MessageSpec, name: &str| -> Vec<(i32, &'static str)> {
+        let signal = spec
+            .signals
+            .iter()
+            .find(|s| s.name == name)
+            .expect("signal");
+        signal.values.to_vec()
+    };
     for node in Node::ALL {
         for id in [node.status_id(), node.heartbeat_id()] {
-            assert_eq!(
-                dbc.values.get(&(u32::from(id), "state".to_string())),
-                Some(&states),
-                "state table of {id:#x}"
-            );
+            let spec = MESSAGES.iter().find(|m| m.id == id).expect("message");
+            assert_eq!(table(spec, "state"), states, "state table of {id:#x}");
         }
-        assert_eq!(
-            dbc.values
-                .get(&(u32::from(node.status_id()), "fault".to_string())),
-            Some(&faults)
-        );
+        let status = MESSAGES.iter().find(|m| m.id == node.status_id()).unwrap();
+        assert_eq!(table(status, "fault"), faults);
     }
     for code in 0..=255u8 {
         assert_eq!(
             NodeState::from_code(code).is_ok(),
-            states.contains_key(&i64::from(code))
+            states.iter().any(|(c, _)| *c == i32::from(code))
         );
         assert_eq!(
             FaultCode::from_code(code).is_ok(),
-            faults.contains_key(&i64::from(code))
+            faults.iter().any(|(c, _)| *c == i32::from(code))
         );
     }
 }
 
-/// Decodes a payload with nothing but the DBC: name -> physical value.
-fn dbc_decode(message: &DbcMessage, data: &[u8]) -> BTreeMap<String, f64> {
-    assert_eq!(data.len() as u32, message.dlc, "{}: DLC", message.name);
+/// Decodes a payload from the table's layout and scaling alone (not the packet
+/// accessors): name -> physical value.
+fn table_decode(message: &MessageSpec, data: &[u8]) -> BTreeMap<String, f64> {
+    assert_eq!(
+        data.len(),
+        usize::from(message.dlc),
+        "{}: DLC",
+        message.name
+    );
     let mut word = [0u8; 8];
     word[..data.len()].copy_from_slice(data);
     let word = u64::from_le_bytes(word);
@@ -308,7 +225,8 @@ fn dbc_decode(message: &DbcMessage, data: &[u8]) -> BTreeMap<String, f64> {
             } else {
                 raw as i64
             };
-            (s.name.clone(), raw as f64 * s.factor + s.offset)
+            let value = raw as f64 * f64::from(s.factor) + f64::from(s.offset);
+            (s.name.to_string(), value)
         })
         .collect()
 }
@@ -474,15 +392,14 @@ fn sample_messages() -> Vec<Message> {
 
 #[test]
 fn dbc_decoder_reads_what_the_code_emits() {
-    let dbc = parse_dbc(DBC);
     let mut dump = String::new();
     for message in sample_messages() {
         let frame = message.to_frame();
-        let spec = dbc
-            .messages
-            .get(&u32::from(message.id()))
-            .expect("message in the DBC");
-        let decoded = dbc_decode(spec, frame.data());
+        let spec = MESSAGES
+            .iter()
+            .find(|m| m.id == message.id())
+            .expect("message in the table");
+        let decoded = table_decode(spec, frame.data());
         let expected = expected(&message);
         assert_eq!(decoded.len(), expected.len(), "{}", spec.name);
         let mut json_values = Vec::new();
@@ -491,7 +408,7 @@ fn dbc_decoder_reads_what_the_code_emits() {
             assert!(
                 // Half a step of rounding, plus f32 representation error of the input.
                 (got - value).abs() <= tolerance + 2e-6 * value.abs().max(1.0),
-                "{}.{name}: DBC decodes {got}, built from {value}",
+                "{}.{name}: the table decodes {got}, built from {value}",
                 spec.name
             );
             json_values.push(format!("\"{name}\": {value}"));

@@ -3,8 +3,20 @@
 //! Classical CAN, 1 Mbit/s, standard 11-bit identifiers only, no remote frames. Signals
 //! are little-endian bit fields numbered as in a DBC `@1` signal (bit `n` is bit `n % 8`
 //! of byte `n / 8`; a signal's start bit is its least significant bit), scaled integers,
-//! `physical = code × factor`. `firmware/biped.dbc` describes the same and is checked
-//! against [`MESSAGES`] by `tests/protocol_dbc.rs`.
+//! `physical = code × factor`.
+//!
+//! Each signal is written once, as one line of its message's `signals!` list (e.g.
+//! [`imu_sample`]): the line gives the [`SignalSpec`] in the message's `field` module,
+//! its entry in the message's `SIGNALS` and the packet's code getter and setter, while
+//! the message's `parse`/`emit` (physical values, validation) stay hand-written.
+//! [`MESSAGES`] collects every message, and `firmware/biped.dbc` is generated from it by
+//! [`dbc::write`]; `tests/protocol_dbc.rs` fails when the committed file differs, and
+//!
+//! ```text
+//! BIPED_REGENERATE_DBC=1 cargo test -p biped-firmware --test protocol_dbc
+//! ```
+//!
+//! rewrites it.
 //!
 //! Layered as smoltcp's `wire` module: a `*Packet<T: AsRef<[u8]>>` is a thin accessor of
 //! integer codes over payload bytes; the message type (the "repr") holds physical values
@@ -62,6 +74,7 @@ mod bits;
 #[macro_use]
 mod packet;
 pub mod budget;
+pub mod dbc;
 mod error;
 pub mod frame;
 pub mod heartbeat;

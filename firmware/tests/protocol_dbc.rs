@@ -152,8 +152,18 @@ fn every_signal_fits_its_message_and_none_overlap() {
             assert_eq!(used & spans(s), 0, "{what} overlaps");
             used |= spans(s);
             assert!(s.raw_min <= s.raw_max, "{what}: range");
-            assert!(!s.comment.is_empty(), "{what}: comment");
         }
+        assert_eq!(
+            spec.signal_docs.len(),
+            spec.signals.len(),
+            "{}: one doc per signal",
+            spec.name
+        );
+        assert!(
+            spec.signal_docs.iter().all(|d| !d.comment.is_empty()),
+            "{}: every signal has a comment",
+            spec.name
+        );
         let names: std::collections::BTreeSet<&str> = spec.signals.iter().map(|s| s.name).collect();
         assert_eq!(
             names.len(),
@@ -176,12 +186,12 @@ fn value_tables_are_the_enums() {
         .map(|f| (i32::from(f.code()), f.dbc_name()))
         .collect();
     let table = |spec: &MessageSpec, name: &str| -> Vec<(i32, &'static str)> {
-        let signal = spec
+        let at = spec
             .signals
             .iter()
-            .find(|s| s.name == name)
+            .position(|s| s.name == name)
             .expect("signal");
-        signal.values.to_vec()
+        spec.signal_docs[at].values.to_vec()
     };
     for node in Node::ALL {
         for id in [node.status_id(), node.heartbeat_id()] {

@@ -664,26 +664,36 @@ fn signal_lists_give_the_field_constants_and_tables() {
         (status::SIGNALS, status::DLC),
         (heartbeat::SIGNALS, heartbeat::DLC),
     ];
-    for (signals, dlc) in tables {
-        // In bit order, as the list is written.
+    let docs = [
+        torque_command::SIGNAL_DOCS,
+        imu_sample::SIGNAL_DOCS,
+        joint_feedback::SIGNAL_DOCS,
+        status::SIGNAL_DOCS,
+        heartbeat::SIGNAL_DOCS,
+    ];
+    for ((signals, dlc), docs) in tables.into_iter().zip(docs) {
+        // In bit order, as the list is written; one doc per signal.
         assert!(signals.windows(2).all(|w| w[0].start < w[1].start));
-        assert!(signals.iter().all(|s| !s.comment.is_empty()));
+        assert_eq!(docs.len(), signals.len());
+        assert!(docs.iter().all(|d| !d.comment.is_empty()));
         assert!(signals
             .iter()
             .all(|s| u32::from(s.start) + u32::from(s.len) <= 8 * u32::from(dlc)));
     }
     assert_eq!(imu_sample::SIGNALS[4], imu_sample::field::GYRO_FAULT);
     assert_eq!(
-        imu_sample::field::GYRO_Z.comment,
+        imu_sample::SIGNAL_DOCS[0].comment,
         "Torso angular rate about the out-of-plane axis, counter-clockwise positive \
          (= -d(alpha)/dt of the model)."
     );
     assert_eq!(status::field::TEMPERATURE.raw_min, -128);
-    assert_eq!(status::field::STATE.values, NodeState::DBC_VALUES);
+    assert_eq!(status::SIGNAL_DOCS[0].values, NodeState::DBC_VALUES);
+    assert_eq!(status::SIGNAL_DOCS[4].values, [(-128, "NotMeasured")]);
     assert_eq!(
-        torque_command::field::ENABLE.values,
+        torque_command::SIGNAL_DOCS[5].values,
         [(0, "Limp"), (1, "Apply")]
     );
+    assert!(imu_sample::SIGNAL_DOCS[1].values.is_empty());
     // Reserved bits are fields but not DBC signals.
     assert!(!torque_command::SIGNALS.contains(&torque_command::field::RESERVED));
     assert!(!imu_sample::SIGNALS.contains(&imu_sample::field::RESERVED));

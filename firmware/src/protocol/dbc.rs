@@ -13,7 +13,7 @@
 
 use core::fmt::{self, Write};
 
-use super::signal::{MessageSpec, SignalSpec};
+use super::signal::{MessageSpec, SignalDoc, SignalSpec};
 use super::{Node, MESSAGES};
 
 /// The file's general comment (`CM_ "..."`).
@@ -59,9 +59,9 @@ pub fn write(out: &mut impl Write) -> fmt::Result {
         write!(out, "CM_ BO_ {} \"", message.id)?;
         write_message_comment(out, message)?;
         out.write_str("\";\n")?;
-        for signal in message.signals.iter().filter(|s| !s.comment.is_empty()) {
+        for (signal, doc) in documented(message).filter(|(_, doc)| !doc.comment.is_empty()) {
             write!(out, "CM_ SG_ {} {} ", message.id, signal.name)?;
-            write_quoted(out, signal.comment)?;
+            write_quoted(out, doc.comment)?;
             out.write_str(";\n")?;
         }
     }
@@ -76,9 +76,9 @@ pub fn write(out: &mut impl Write) -> fmt::Result {
     }
 
     for message in MESSAGES {
-        for signal in message.signals.iter().filter(|s| !s.values.is_empty()) {
+        for (signal, doc) in documented(message).filter(|(_, doc)| !doc.values.is_empty()) {
             write!(out, "VAL_ {} {}", message.id, signal.name)?;
-            for (code, name) in signal.values {
+            for (code, name) in doc.values {
                 write!(out, " {code} ")?;
                 write_quoted(out, name)?;
             }
@@ -86,6 +86,12 @@ pub fn write(out: &mut impl Write) -> fmt::Result {
         }
     }
     Ok(())
+}
+
+/// Each signal of `message` with its [`SignalDoc`] (`signals!` makes the two lists the
+/// same length).
+fn documented(message: &MessageSpec) -> impl Iterator<Item = (&SignalSpec, &SignalDoc)> {
+    message.signals.iter().zip(message.signal_docs)
 }
 
 /// `BO_ id name: dlc sender` and its `SG_` lines, then a blank line.

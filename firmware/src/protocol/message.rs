@@ -257,6 +257,7 @@ const fn joint_feedback_spec(joint: Joint) -> MessageSpec {
         receivers: MCU_ONLY,
         cycle_time_ms: CONTROL_PERIOD_MS,
         signals: joint_feedback::SIGNALS,
+        signal_docs: joint_feedback::SIGNAL_DOCS,
         comment: "Joint {joint} feedback from its servo, every 1 ms.",
     }
 }
@@ -284,6 +285,7 @@ const fn status_spec(node: Node) -> MessageSpec {
         receivers: peers(node),
         cycle_time_ms: HOUSEKEEPING_PERIOD_MS,
         signals: status::SIGNALS,
+        signal_docs: status::SIGNAL_DOCS,
         comment: "Status of {node}, every 100 ms and at once on a change of state or fault.",
     }
 }
@@ -304,6 +306,7 @@ const fn heartbeat_spec(node: Node) -> MessageSpec {
         receivers: peers(node),
         cycle_time_ms: HOUSEKEEPING_PERIOD_MS,
         signals: heartbeat::SIGNALS,
+        signal_docs: heartbeat::SIGNAL_DOCS,
         comment: "Heartbeat of {node}, every 100 ms (CANopen style).",
     }
 }
@@ -319,6 +322,7 @@ pub const MESSAGES: &[MessageSpec] = &[
         receivers: SERVOS,
         cycle_time_ms: CONTROL_PERIOD_MS,
         signals: torque_command::SIGNALS,
+        signal_docs: torque_command::SIGNAL_DOCS,
         comment: "Joint torques for one 1 ms control period, all four joints in one frame so \
                   every servo applies the same period's command. Torques 12-bit, 0.04 N m, \
                   range +-81.88 N m (the firmware saturates at 80 N m). Bits 53..55 reserved, \
@@ -332,6 +336,7 @@ pub const MESSAGES: &[MessageSpec] = &[
         receivers: MCU_ONLY,
         cycle_time_ms: CONTROL_PERIOD_MS,
         signals: imu_sample::SIGNALS,
+        signal_docs: imu_sample::SIGNAL_DOCS,
         comment: "Torso IMU sample, torso frame: x forward, y along the torso upward, z out \
                   of plane. Bit 55 reserved, 0.",
     },

@@ -97,6 +97,6 @@ pub use link::{CanLink, LinkCounters, SendError, Timestamped};
 pub use message::{message_spec, Message, CONTROL_PERIOD_MS, HOUSEKEEPING_PERIOD_MS, MESSAGES};
 pub use node::{FaultCode, Joint, Node, NodeState};
 pub use seq::{SeqEvent, SeqTracker, SeqWidth};
-pub use signal::{MessageSpec, SignalSpec};
+pub use signal::{MessageSpec, SignalDoc, SignalSpec};
 pub use status::{Status, StatusPacket};
 pub use torque_command::{TorqueCommand, TorqueCommandPacket};

@@ -78,22 +78,24 @@ impl Code for bool {
 
 /// Defines a message's signals from one list: the `field` module (one [`SignalSpec`]
 /// constant per signal, documented with its layout), `SIGNALS` (the DBC's signals, in
-/// list order) and the packet `$packet` (see [`payload_packet!`]) with one getter and one
-/// setter of the integer code per signal.
+/// list order), `SIGNAL_DOCS` (their comments and value tables, in the same order) and
+/// the packet `$packet` (see [`payload_packet!`]) with one getter and one setter of the
+/// integer code per signal.
 ///
 /// Each entry is
 ///
 /// ```text
 /// /// Comment: the DBC's `CM_ SG_` text and the constant's documentation (ASCII).
-/// CONST = ctor(name, start, ...) .adjust(...)* => getter -> Type, setter(Type);
+/// CONST = ctor(name, start, ...) .with_raw_min(..)? => getter -> Type, setter(Type)
+///     (, values = VAL_ table)?;
 /// ```
 ///
-/// where `ctor` is a [`SignalSpec`] constructor (`signed`, `unsigned`, `flag`) and the
-/// optional adjustments are its `with_*` methods. Entries under `reserved` get constants
-/// and accessors but are not DBC signals (and their documentation is not a comment).
-/// Setters write with [`SignalSpec::write_code`]: unsigned codes wrap, signed ones
-/// saturate. Items written in `pub mod field { ... }` go into that module, which sees
-/// the parent module's names. Expects `DLC` and `ProtocolError` in scope.
+/// where `ctor` is a [`SignalSpec`] constructor (`signed`, `unsigned`, `flag`). Entries
+/// under `reserved` get constants and accessors but are not DBC signals (and their
+/// documentation is not a comment). Setters write with [`SignalSpec::write_code`]:
+/// unsigned codes wrap, signed ones saturate. Items written in `pub mod field { ... }`
+/// go into that module, which sees the parent module's names. Expects `DLC` and
+/// `ProtocolError` in scope.
 macro_rules! signals {
     (
         $(#[$field_attr:meta])*
@@ -106,7 +108,7 @@ macro_rules! signals {
             $(
                 $(#[doc = $doc:literal])+
                 $name:ident = $ctor:ident($($arg:expr),+ $(,)?) $(.$adj:ident($($adj_arg:expr),*))*
-                    => $get:ident -> $get_ty:ty, $set:ident($set_ty:ty);
+                    => $get:ident -> $get_ty:ty, $set:ident($set_ty:ty) $(, values = $values:expr)?;
             )+
         }
         $(
@@ -132,8 +134,7 @@ macro_rules! signals {
                 #[doc = ""]
                 #[doc = concat!("Layout: `", stringify!($ctor($($arg),+)), "`.")]
                 pub const $name: SignalSpec = SignalSpec::$ctor($($arg),+)
-                    $(.$adj($($adj_arg),*))*
-                    .with_comment(concat!($($doc),+).trim_ascii());
+                    $(.$adj($($adj_arg),*))*;
             )+
             $($(
                 $(#[doc = $rdoc])+
@@ -147,6 +148,14 @@ macro_rules! signals {
         /// bits excluded).
         pub const SIGNALS: &[$crate::protocol::SignalSpec] = &[$(field::$name),+];
 
+        /// The DBC's comment and value table of each of [`SIGNALS`], in the same order.
+        pub const SIGNAL_DOCS: &[$crate::protocol::SignalDoc] = &[$(
+            $crate::protocol::SignalDoc {
+                comment: concat!($($doc),+).trim_ascii(),
+                values: signals!(@values $($values)?),
+            }
+        ),+];
+
         payload_packet! {
             $(#[$packet_attr])*
             $packet
@@ -155,6 +164,9 @@ macro_rules! signals {
         signals!(@accessors $packet; $($name, $get, $get_ty, $set, $set_ty;)+
             $($($rname, $rget, $rget_ty, $rset, $rset_ty;)+)?);
     };
+
+    (@values) => { &[] };
+    (@values $values:expr) => { $values };
 
     (@accessors $packet:ident; $($name:ident, $get:ident, $get_ty:ty, $set:ident, $set_ty:ty;)+) => {
         impl<T: AsRef<[u8]>> $packet<T> {

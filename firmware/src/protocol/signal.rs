@@ -28,6 +28,14 @@ pub struct SignalSpec {
     pub raw_max: i32,
     /// Unit as written in the DBC (ASCII: `N.m`, `rad`, `rad/s`, `m/s^2`, `degC`, or empty).
     pub unit: &'static str,
+}
+
+/// What the DBC says about a signal besides its layout. Kept apart from [`SignalSpec`]
+/// so that the firmware, which reads and writes signals through their specs, carries
+/// none of this text in its image: only [`dbc::write`](super::dbc::write) reads it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SignalDoc {
     /// What the signal means, one line of ASCII: the DBC's `CM_ SG_` comment and the
     /// first paragraph of its `field` constant's documentation.
     pub comment: &'static str,
@@ -55,8 +63,6 @@ impl SignalSpec {
             raw_min: -(half as i32),
             raw_max: half as i32,
             unit,
-            comment: "",
-            values: &[],
         }
     }
 
@@ -77,8 +83,6 @@ impl SignalSpec {
                 (1i32 << len) - 1
             },
             unit,
-            comment: "",
-            values: &[],
         }
     }
 
@@ -91,16 +95,6 @@ impl SignalSpec {
     /// most negative code as a marker).
     pub const fn with_raw_min(self, raw_min: i32) -> Self {
         SignalSpec { raw_min, ..self }
-    }
-
-    /// The same signal with this [`comment`](Self::comment).
-    pub const fn with_comment(self, comment: &'static str) -> Self {
-        SignalSpec { comment, ..self }
-    }
-
-    /// The same signal with this value table ([`values`](Self::values)).
-    pub const fn with_values(self, values: &'static [(i32, &'static str)]) -> Self {
-        SignalSpec { values, ..self }
     }
 
     /// Physical value of [`raw_min`](Self::raw_min).
@@ -141,17 +135,14 @@ impl SignalSpec {
     /// reserved field) modulo 2^len, the way the field wraps on the wire; a signed code
     /// saturated to `raw_min..=raw_max` as [`write_raw`](Self::write_raw) does.
     pub fn write_code(&self, data: &mut [u8], raw: i32) {
-        if self.signed {
-            self.write_raw(data, raw);
-        } else {
-            // `bits::set` keeps the low `len` bits: the code modulo 2^len.
-            bits::set(
-                data,
-                u32::from(self.start),
-                u32::from(self.len).min(32),
-                raw as u32 as u64,
-            );
-        }
+        let code = if self.signed { self.limit(raw) } else { raw };
+        // `bits::set` keeps the low `len` bits: an unsigned code modulo 2^len.
+        bits::set(
+            data,
+            u32::from(self.start),
+            u32::from(self.len).min(32),
+            code as i64 as u64,
+        );
     }
 
     /// The code for a physical value: rounded to the nearest step, saturated to the range.
@@ -204,6 +195,8 @@ pub struct MessageSpec {
     pub cycle_time_ms: u16,
     /// Its signals, in bit order.
     pub signals: &'static [SignalSpec],
+    /// What the DBC says about each of [`signals`](Self::signals), in the same order.
+    pub signal_docs: &'static [SignalDoc],
     /// What the message is, one line of ASCII: the DBC's `CM_ BO_` comment. For a message
     /// that each of several nodes sends, `{node}` stands for the sender (`node 1
     /// (SERVO_HIP_LEFT)`) and `{joint}` for the number of the joint it drives.

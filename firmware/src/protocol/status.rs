@@ -24,9 +24,9 @@ signals! {
 
     signals {
         /// Node state.
-        STATE = unsigned("state", 0, 8, "").with_values(NodeState::DBC_VALUES) => state -> u8, set_state(u8);
+        STATE = unsigned("state", 0, 8, "") => state -> u8, set_state(u8), values = NodeState::DBC_VALUES;
         /// Most important active fault.
-        FAULT = unsigned("fault", 8, 8, "").with_values(FaultCode::DBC_VALUES) => fault -> u8, set_fault(u8);
+        FAULT = unsigned("fault", 8, 8, "") => fault -> u8, set_fault(u8), values = FaultCode::DBC_VALUES;
         /// Errors detected since boot, saturating.
         ERROR_COUNT = unsigned("error_count", 16, 16, "") => error_count -> u16, set_error_count(u16);
         /// Node-specific, saturating: MCU control-loop overruns; servo TorqueCommand frames
@@ -35,8 +35,8 @@ signals! {
         /// Board temperature; -128 = not measured.
         TEMPERATURE = signed("temperature", 48, 8, 1.0, "degC")
             .with_raw_min(TEMPERATURE_NOT_MEASURED as i32)
-            .with_values(&[(TEMPERATURE_NOT_MEASURED as i32, "NotMeasured")])
-            => temperature -> i8, set_temperature(i8);
+            => temperature -> i8, set_temperature(i8),
+            values = &[(TEMPERATURE_NOT_MEASURED as i32, "NotMeasured")];
         /// Sequence counter, +1 per Status frame modulo 256.
         SEQ = unsigned("seq", 56, 8, "") => seq -> u8, set_seq(u8);
     }

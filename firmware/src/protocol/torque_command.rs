@@ -41,7 +41,7 @@ signals! {
         /// Sequence counter, +1 per command modulo 16.
         SEQ = unsigned("seq", 48, 4, "") => seq -> u8, set_seq(u8);
         /// 1 = apply torque; 0 = servos go limp (safe state).
-        ENABLE = flag("enable", 52).with_values(&[(0, "Limp"), (1, "Apply")]) => enable -> bool, set_enable(bool);
+        ENABLE = flag("enable", 52) => enable -> bool, set_enable(bool), values = &[(0, "Limp"), (1, "Apply")];
     }
     reserved {
         /// Reserved bits 53..56: 0 (a frame with any set is refused). Not a DBC signal.

@@ -21,7 +21,8 @@ signals! {
 
     signals {
         /// Node state.
-        STATE = unsigned("state", 0, 8, "") => state -> u8, set_state(u8), values = NodeState::DBC_VALUES;
+        STATE = unsigned("state", 0, 8, "")
+            => state -> u8, set_state(u8), values = NodeState::DBC_VALUES;
         /// +1 per heartbeat modulo 256.
         COUNTER = unsigned("counter", 8, 8, "") => counter -> u8, set_counter(u8);
     }

@@ -22,9 +22,11 @@ signals! {
         /// (= -d(alpha)/dt of the model).
         GYRO_Z = signed("gyro_z", 0, 16, 0.001, "rad/s") => gyro_z_raw -> i16, set_gyro_z_raw(i16);
         /// Specific force along the torso forward axis.
-        ACCEL_X = signed("accel_x", 16, 16, 0.002, "m/s^2") => accel_x_raw -> i16, set_accel_x_raw(i16);
+        ACCEL_X = signed("accel_x", 16, 16, 0.002, "m/s^2")
+            => accel_x_raw -> i16, set_accel_x_raw(i16);
         /// Specific force along the torso upward axis (about +9.81 upright at rest).
-        ACCEL_Y = signed("accel_y", 32, 16, 0.002, "m/s^2") => accel_y_raw -> i16, set_accel_y_raw(i16);
+        ACCEL_Y = signed("accel_y", 32, 16, 0.002, "m/s^2")
+            => accel_y_raw -> i16, set_accel_y_raw(i16);
         /// Sequence counter, +1 per sample modulo 16.
         SEQ = unsigned("seq", 48, 4, "") => seq -> u8, set_seq(u8);
         /// Gyro fault: gyro_z unusable.

@@ -24,7 +24,8 @@ signals! {
         /// clockwise).
         ANGLE = signed("angle", 0, 16, 0.0001, "rad") => angle_raw -> i16, set_angle_raw(i16);
         /// Joint angular velocity, same sign as the angle.
-        VELOCITY = signed("velocity", 16, 16, 0.002, "rad/s") => velocity_raw -> i16, set_velocity_raw(i16);
+        VELOCITY = signed("velocity", 16, 16, 0.002, "rad/s")
+            => velocity_raw -> i16, set_velocity_raw(i16);
         /// Sequence counter, +1 per frame modulo 16.
         SEQ = unsigned("seq", 32, 4, "") => seq -> u8, set_seq(u8);
         /// Hardware fault: over-current, over-temperature or encoder (Status says which).
@@ -32,7 +33,8 @@ signals! {
         /// No valid TorqueCommand recently: the servo went limp.
         CMD_TIMEOUT = flag("cmd_timeout", 37) => cmd_timeout -> bool, set_cmd_timeout(bool);
         /// The command was saturated to the servo torque limit.
-        TORQUE_LIMITED = flag("torque_limited", 38) => torque_limited -> bool, set_torque_limited(bool);
+        TORQUE_LIMITED = flag("torque_limited", 38)
+            => torque_limited -> bool, set_torque_limited(bool);
         /// Output stage off (limp).
         DISABLED = flag("disabled", 39) => disabled -> bool, set_disabled(bool);
     }

@@ -132,7 +132,9 @@ macro_rules! signals {
             $(
                 $(#[doc = $doc])+
                 #[doc = ""]
-                #[doc = concat!("Layout: `", stringify!($ctor($($arg),+)), "`.")]
+                #[doc = concat!(
+                    "Layout: `", stringify!($ctor($($arg),+) $(.$adj($($adj_arg),*))*), "`."
+                )]
                 pub const $name: SignalSpec = SignalSpec::$ctor($($arg),+)
                     $(.$adj($($adj_arg),*))*;
             )+
@@ -168,7 +170,9 @@ macro_rules! signals {
     (@values) => { &[] };
     (@values $values:expr) => { $values };
 
-    (@accessors $packet:ident; $($name:ident, $get:ident, $get_ty:ty, $set:ident, $set_ty:ty;)+) => {
+    (@accessors $packet:ident;
+        $($name:ident, $get:ident, $get_ty:ty, $set:ident, $set_ty:ty;)+
+    ) => {
         impl<T: AsRef<[u8]>> $packet<T> {
             $(
                 #[doc = concat!("The [`field::", stringify!($name), "`] code.")]

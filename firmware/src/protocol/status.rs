@@ -24,11 +24,14 @@ signals! {
 
     signals {
         /// Node state.
-        STATE = unsigned("state", 0, 8, "") => state -> u8, set_state(u8), values = NodeState::DBC_VALUES;
+        STATE = unsigned("state", 0, 8, "")
+            => state -> u8, set_state(u8), values = NodeState::DBC_VALUES;
         /// Most important active fault.
-        FAULT = unsigned("fault", 8, 8, "") => fault -> u8, set_fault(u8), values = FaultCode::DBC_VALUES;
+        FAULT = unsigned("fault", 8, 8, "")
+            => fault -> u8, set_fault(u8), values = FaultCode::DBC_VALUES;
         /// Errors detected since boot, saturating.
-        ERROR_COUNT = unsigned("error_count", 16, 16, "") => error_count -> u16, set_error_count(u16);
+        ERROR_COUNT = unsigned("error_count", 16, 16, "")
+            => error_count -> u16, set_error_count(u16);
         /// Node-specific, saturating: MCU control-loop overruns; servo TorqueCommand frames
         /// missed (sequence gaps); IMU samples sent saturated.
         DETAIL = unsigned("detail", 32, 16, "") => detail -> u16, set_detail(u16);

@@ -31,17 +31,22 @@ signals! {
 
     signals {
         /// Left hip torque, positive drives betaL (thigh vs torso, counter-clockwise) up.
-        HIP_LEFT = signed("hip_left", 0, 12, TORQUE_FACTOR, "N.m") => hip_left_raw -> i16, set_hip_left_raw(i16);
+        HIP_LEFT = signed("hip_left", 0, 12, TORQUE_FACTOR, "N.m")
+            => hip_left_raw -> i16, set_hip_left_raw(i16);
         /// Right hip torque, positive drives betaR up.
-        HIP_RIGHT = signed("hip_right", 12, 12, TORQUE_FACTOR, "N.m") => hip_right_raw -> i16, set_hip_right_raw(i16);
+        HIP_RIGHT = signed("hip_right", 12, 12, TORQUE_FACTOR, "N.m")
+            => hip_right_raw -> i16, set_hip_right_raw(i16);
         /// Left knee torque, positive drives gammaL (shank vs thigh, clockwise) up.
-        KNEE_LEFT = signed("knee_left", 24, 12, TORQUE_FACTOR, "N.m") => knee_left_raw -> i16, set_knee_left_raw(i16);
+        KNEE_LEFT = signed("knee_left", 24, 12, TORQUE_FACTOR, "N.m")
+            => knee_left_raw -> i16, set_knee_left_raw(i16);
         /// Right knee torque, positive drives gammaR up.
-        KNEE_RIGHT = signed("knee_right", 36, 12, TORQUE_FACTOR, "N.m") => knee_right_raw -> i16, set_knee_right_raw(i16);
+        KNEE_RIGHT = signed("knee_right", 36, 12, TORQUE_FACTOR, "N.m")
+            => knee_right_raw -> i16, set_knee_right_raw(i16);
         /// Sequence counter, +1 per command modulo 16.
         SEQ = unsigned("seq", 48, 4, "") => seq -> u8, set_seq(u8);
         /// 1 = apply torque; 0 = servos go limp (safe state).
-        ENABLE = flag("enable", 52) => enable -> bool, set_enable(bool), values = &[(0, "Limp"), (1, "Apply")];
+        ENABLE = flag("enable", 52)
+            => enable -> bool, set_enable(bool), values = &[(0, "Limp"), (1, "Apply")];
     }
     reserved {
         /// Reserved bits 53..56: 0 (a frame with any set is refused). Not a DBC signal.

@@ -73,6 +73,9 @@ pub fn error_name(e: &ModelError) -> &'static str {
         ModelError::NonFiniteInput(InputKind::JointTorque) => "NonFiniteInput(JointTorque)",
         ModelError::NonFiniteInput(InputKind::FootForce) => "NonFiniteInput(FootForce)",
         ModelError::NonFiniteInput(InputKind::Step) => "NonFiniteInput(Step)",
+        ModelError::NonFiniteInput(InputKind::GeneralizedForce) => {
+            "NonFiniteInput(GeneralizedForce)"
+        }
         ModelError::NotPositiveDefinite(_) => "NotPositiveDefinite",
         ModelError::NonFiniteResult => "NonFiniteResult",
     }

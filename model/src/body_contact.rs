@@ -19,7 +19,7 @@
 //! the way it is at a foot.
 
 use crate::contact::GroundContact;
-use crate::dynamics::{check_inputs, check_state};
+use crate::dynamics::{check_inputs, check_state, trig_values};
 use crate::error::{all_finite, InputKind, ModelError};
 use crate::integrate::Step;
 use crate::kinematics::Point;
@@ -190,8 +190,8 @@ impl<T: Trig> Model<T> {
     }
 
     /// `q''` with an extra generalised force `extra` (N, N m) on the right-hand side:
-    /// solves `A q'' = b(q', M, F) + extra`. The inputs are assumed finite (as for
-    /// [`Model::forward_dynamics_unchecked`]); the result is checked.
+    /// solves `A q'' = b(q', M, F) + extra`. Every input is tested (a non-finite trig term
+    /// is a position), and the result too.
     pub fn forward_dynamics_generalized(
         &self,
         t: &TrigTerms,
@@ -200,6 +200,16 @@ impl<T: Trig> Model<T> {
         f: &FootForces,
         extra: &Coords,
     ) -> Result<Coords, ModelError> {
+        if !all_finite(&trig_values(t)) {
+            return Err(ModelError::NonFiniteInput(InputKind::Position));
+        }
+        if !all_finite(qd) {
+            return Err(ModelError::NonFiniteInput(InputKind::Velocity));
+        }
+        check_inputs(m, f)?;
+        if !all_finite(extra) {
+            return Err(ModelError::NonFiniteInput(InputKind::GeneralizedForce));
+        }
         let mut b = self.rhs(t, qd, m, f);
         for (bi, e) in b.iter_mut().zip(extra) {
             *bi += e;

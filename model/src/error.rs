@@ -30,6 +30,8 @@ pub enum InputKind {
     JointTorque,
     /// Foot forces `F`.
     FootForce,
+    /// An extra generalised force added to the right-hand side (N, N m).
+    GeneralizedForce,
     /// The integrator's step `dt`, or contact parameters.
     Step,
 }

@@ -16,9 +16,9 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use biped_model::trig::{Minimax, Trig};
 use biped_model::{
-    idx, Energy, FootForces, GroundContact, ImplicitFriction, Integrator, InverseDynamics,
-    JointTorques, Kinematics, Ldl, MassMatrix, Model, ModelError, Params, Point, SinCos, State,
-    Step, TrigTerms, Vec2,
+    idx, BodyPoint, Energy, FootForces, GroundContact, ImplicitFriction, Integrator,
+    InverseDynamics, JointTorques, Kinematics, Ldl, MassMatrix, Model, ModelError, Params, Point,
+    SinCos, State, Step, TrigTerms, Vec2,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -757,6 +757,45 @@ fn one_input(g: &mut Gen, tally: &mut Tally, rabbit: &Model) {
             || integ.step(&model, ground_opt, &s, &m, dt_step),
         );
     }
+
+    // Whole-body contact: plain building blocks (only a panic is a problem) and the
+    // checked dynamics and step.
+    let extra = g.coords(-1e4, 1e4);
+    let force = Vec2::new(g.field(-1e4, 1e4), g.field(-1e4, 1e4));
+    for point in BodyPoint::ALL {
+        tally.plain(
+            "Model::body_point_jacobian",
+            || format!("{t:?} {point:?}"),
+            || {
+                let j = model.body_point_jacobian(&t, point);
+                let mut q = [0.0; 7];
+                j.add_generalized_force(force, &mut q);
+                (j.velocity(&s.qd), q)
+            },
+        );
+        tally.plain(
+            "Model::body_point",
+            || format!("{t:?} {s:?} {point:?}"),
+            || model.body_point(&t, &s, point),
+        );
+    }
+    tally.plain(
+        "Model::body_contact",
+        || format!("{ground:?} {t:?} {s:?}"),
+        || model.body_contact(&ground, &t, &s),
+    );
+    tally.checked(
+        "Model::forward_dynamics_generalized",
+        inputs_finite!(&t, &s.qd, &m, &f, &extra),
+        || format!("{t:?} {s:?} {m:?} {f:?} {extra:?}"),
+        || model.forward_dynamics_generalized(&t, &s.qd, &m, &f, &extra),
+    );
+    tally.checked(
+        "Model::step_with_body_contact",
+        inputs_finite!(&ground, &s, &m, &dt_step),
+        || format!("{ground:?} {s:?} {m:?} dt {dt_step:e}"),
+        || model.step_with_body_contact(&ground, &s, &m, dt_step),
+    );
 }
 
 /// The campaign for `n` inputs from `seed`; panics are caught, their messages kept.

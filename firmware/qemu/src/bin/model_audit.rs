@@ -18,8 +18,8 @@ use core::ptr::{addr_of, addr_of_mut, read_volatile, write_volatile};
 
 use biped_model::trig::{Libm, Micromath, Minimax, Trig};
 use biped_model::{
-    FootForces, GroundContact, Integrator, JointTorques, Model, ModelError, Params, Point, State,
-    TrigTerms, Vec2,
+    BodyPoint, FootForces, GroundContact, Integrator, JointTorques, Model, ModelError, Params,
+    Point, State, TrigTerms, Vec2,
 };
 use biped_qemu::exit;
 use cortex_m_rt::entry;
@@ -317,6 +317,26 @@ fn audit<T: Trig>(tally: &mut Tally) {
             });
         }
     }
+
+    // Whole-body contact.
+    for point in BodyPoint::ALL {
+        let j = model.body_point_jacobian(&t, point);
+        let mut q = s.qd;
+        j.add_generalized_force(impulse, &mut q);
+        tally.plain((j.velocity(&s.qd), q));
+        tally.plain(model.body_point(&t, &s, point));
+    }
+    let body = model.body_contact(&ground, &t, &s);
+    tally.plain(body);
+    tally.checked(
+        model.forward_dynamics_generalized(&t, &s.qd, &m, &f, &body.generalized),
+        |q| *q,
+    );
+    tally.checked(model.step_with_body_contact(&ground, &s, &m, c.dt), |r| {
+        let s = state14(&r.state);
+        let f = forces4(&r.foot_forces);
+        core::array::from_fn::<f32, 18, _>(|i| if i < 14 { s[i] } else { f[i - 14] })
+    });
 
     // Plain data.
     tally.plain(JointTorques::from_array(m.to_array()));

@@ -63,8 +63,16 @@ cargo test -p biped-firmware --features sim
 step "firmware random campaigns, long (protocol decoders, CanLink, Robot on hostile HALs; about 1 minute)"
 cargo test -p biped-firmware --test campaign -- --ignored --nocapture --test-threads 1
 
-step "SocketCAN backend (runs only where a vcan interface exists; says so otherwise)"
-cargo test -p biped-tests --features socketcan --test host_sim_socketcan -- --nocapture
+step "SocketCAN backend on vcan0 (where the kernel has vcan)"
+cargo build -p biped-tests --features socketcan --tests
+if [ ! -e /sys/class/net/vcan0 ] && [ "$(id -u)" -eq 0 ]; then
+    { modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0; } 2>/dev/null || true
+fi
+if [ -e /sys/class/net/vcan0 ]; then
+    cargo test -p biped-tests --features socketcan --test host_sim_socketcan -- --ignored
+else
+    echo "NOT RUN: the SocketCAN bridge test (host_sim_socketcan): this kernel has no vcan0"
+fi
 
 # --- Cortex-M4F cross-builds ---------------------------------------------------------
 step "cross-build biped-model for thumbv7em-none-eabihf, every backend"

@@ -1,21 +1,20 @@
-//! The SocketCAN bridge on a real `vcan0` (feature `socketcan`). Runs only where the
-//! kernel has vcan: it uses `vcan0` if it exists, else tries to create it
-//! (`ip link add dev vcan0 type vcan`, needs root), and otherwise says plainly that it
-//! did not run. Run it with `--nocapture` to see that line:
-//! `cargo test -p biped-tests --features socketcan --test host_sim_socketcan -- --nocapture`.
+//! The SocketCAN bridge on a real `vcan0` (feature `socketcan`). Ignored by default: it
+//! needs a kernel with vcan and the interface up, which `tests/run-all.sh` sets up where it
+//! can (and otherwise says that it did not run this test, instead of counting it as a pass).
+//! Run by hand where `vcan0` exists:
+//! `cargo test -p biped-tests --features socketcan --test host_sim_socketcan -- --ignored`.
+//! Run without `vcan0`, it fails, saying so: a test that cannot run never passes.
 
+#[cfg(feature = "socketcan")]
 #[test]
+#[ignore = "needs a vcan0 interface (tests/run-all.sh runs it where one exists)"]
 fn socketcan_bridge_on_vcan0() {
-    #[cfg(not(feature = "socketcan"))]
-    println!("NOT RUN: SocketCAN bridge test: built without `--features socketcan`");
-    #[cfg(feature = "socketcan")]
     imp::run();
 }
 
 #[cfg(feature = "socketcan")]
 mod imp {
     use std::path::Path;
-    use std::process::Command;
     use std::time::{Duration, Instant};
 
     use biped_firmware::protocol::{Message, TorqueCommand};
@@ -26,30 +25,12 @@ mod imp {
 
     const IFACE: &str = "vcan0";
 
-    fn vcan_available() -> bool {
-        let dev = Path::new("/sys/class/net").join(IFACE);
-        if dev.exists() {
-            return true;
-        }
-        let made = Command::new("ip")
-            .args(["link", "add", "dev", IFACE, "type", "vcan"])
-            .status()
-            .is_ok_and(|s| s.success())
-            && Command::new("ip")
-                .args(["link", "set", "up", IFACE])
-                .status()
-                .is_ok_and(|s| s.success());
-        made && dev.exists()
-    }
-
     pub fn run() {
-        if !vcan_available() {
-            println!(
-                "NOT RUN: SocketCAN bridge test: no {IFACE} here and none could be created \
-                 (this kernel has no SocketCAN/vcan support, or not root)"
-            );
-            return;
-        }
+        assert!(
+            Path::new("/sys/class/net").join(IFACE).exists(),
+            "no {IFACE} here: create it first (modprobe vcan; ip link add dev {IFACE} type vcan; \
+             ip link set up {IFACE})"
+        );
         let mut bridge = Bridge::open(IFACE).expect("open the bridge's socket");
         let peer = CanSocket::open(IFACE).expect("open the peer's socket");
         peer.set_nonblocking(true).expect("nonblocking");

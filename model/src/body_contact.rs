@@ -21,11 +21,11 @@
 use crate::contact::GroundContact;
 use crate::dynamics::{check_inputs, check_state, trig_values};
 use crate::error::{all_finite, InputKind, ModelError};
-use crate::integrate::Step;
+use crate::integrate::{rk4, Step};
 use crate::kinematics::Point;
 use crate::params::Model;
 use crate::trig::{Trig, TrigTerms};
-use crate::types::{idx, Coords, FootForces, JointTorques, State, Vec2, DOF};
+use crate::types::{idx, Coords, FootForces, JointTorques, State, Vec2};
 
 /// Number of [`BodyPoint`]s.
 pub const BODY_POINTS: usize = 4;
@@ -288,55 +288,11 @@ impl<T: Trig> Model<T> {
     }
 }
 
-/// `x + h k`, elementwise.
-#[inline(always)]
-fn axpy(x: &Coords, h: f32, k: &Coords) -> Coords {
-    let mut out = *x;
-    for (o, k) in out.iter_mut().zip(k) {
-        *o += h * k;
-    }
-    out
-}
-
-/// One classical RK4 step, the same arithmetic as the model's integrator (so that the
-/// results agree bit for bit when no body point touches).
-#[inline(always)]
-fn rk4(
-    s: &State,
-    dt: f32,
-    a1: &Coords,
-    mut accel: impl FnMut(&State) -> Result<Coords, ModelError>,
-) -> Result<State, ModelError> {
-    let h2 = 0.5 * dt;
-    let s2 = State {
-        q: axpy(&s.q, h2, &s.qd),
-        qd: axpy(&s.qd, h2, a1),
-    };
-    let a2 = accel(&s2)?;
-    let s3 = State {
-        q: axpy(&s.q, h2, &s2.qd),
-        qd: axpy(&s.qd, h2, &a2),
-    };
-    let a3 = accel(&s3)?;
-    let s4 = State {
-        q: axpy(&s.q, dt, &s3.qd),
-        qd: axpy(&s.qd, dt, &a3),
-    };
-    let a4 = accel(&s4)?;
-    let h6 = dt / 6.0;
-    let mut q = s.q;
-    let mut qd = s.qd;
-    for i in 0..DOF {
-        q[i] += h6 * (s.qd[i] + 2.0 * (s2.qd[i] + s3.qd[i]) + s4.qd[i]);
-        qd[i] += h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i]);
-    }
-    Ok(State { q, qd })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::trig::Minimax;
+    use crate::types::DOF;
     use crate::{Integrator, Params};
 
     fn model() -> Model<Minimax> {

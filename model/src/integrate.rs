@@ -319,9 +319,10 @@ fn axpy(x: &Coords, h: f32, k: &Coords) -> Coords {
 }
 
 /// One classical RK4 step from `s` with first-stage accelerations `a1` and `accel` for
-/// the other three stages.
+/// the other three stages (also the whole-body contact step's, so that the two agree bit
+/// for bit while no body point touches).
 #[inline(always)]
-fn rk4(
+pub(crate) fn rk4(
     s: &State,
     dt: f32,
     a1: &Coords,

@@ -19,7 +19,7 @@
 //! the way it is at a foot.
 
 use crate::contact::GroundContact;
-use crate::dynamics::{check_inputs, check_state, trig_values};
+use crate::dynamics::{check_inputs, check_solve_inputs, check_state};
 use crate::error::{all_finite, InputKind, ModelError};
 use crate::integrate::{rk4, Step};
 use crate::kinematics::Point;
@@ -200,13 +200,7 @@ impl<T: Trig> Model<T> {
         f: &FootForces,
         extra: &Coords,
     ) -> Result<Coords, ModelError> {
-        if !all_finite(&trig_values(t)) {
-            return Err(ModelError::NonFiniteInput(InputKind::Position));
-        }
-        if !all_finite(qd) {
-            return Err(ModelError::NonFiniteInput(InputKind::Velocity));
-        }
-        check_inputs(m, f)?;
+        check_solve_inputs(t, qd, m, f)?;
         if !all_finite(extra) {
             return Err(ModelError::NonFiniteInput(InputKind::GeneralizedForce));
         }

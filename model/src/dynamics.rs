@@ -40,7 +40,7 @@ pub(crate) fn check_trig(t: &TrigTerms) -> Result<(), ModelError> {
 
 /// The 22 values of trig terms.
 #[inline(always)]
-pub(crate) fn trig_values(t: &TrigTerms) -> [f32; 22] {
+fn trig_values(t: &TrigTerms) -> [f32; 22] {
     let v = [
         t.alpha,
         t.beta_l,
@@ -60,6 +60,21 @@ pub(crate) fn trig_values(t: &TrigTerms) -> [f32; 22] {
         o[1] = sc.cos;
     }
     out
+}
+
+/// The inputs of a solve from precomputed trig terms, tested one by one for the exact
+/// error: the terms (a non-finite one is a position), the rates, the moments and forces.
+pub(crate) fn check_solve_inputs(
+    t: &TrigTerms,
+    qd: &Coords,
+    m: &JointTorques,
+    f: &FootForces,
+) -> Result<(), ModelError> {
+    check_trig(t)?;
+    if !all_finite(qd) {
+        return Err(ModelError::NonFiniteInput(InputKind::Velocity));
+    }
+    check_inputs(m, f)
 }
 
 pub(crate) fn check_inputs(m: &JointTorques, f: &FootForces) -> Result<(), ModelError> {
@@ -155,11 +170,7 @@ impl<T: Trig> Model<T> {
         m: &JointTorques,
         f: &FootForces,
     ) -> Result<Coords, ModelError> {
-        check_trig(t)?;
-        if !all_finite(qd) {
-            return Err(ModelError::NonFiniteInput(InputKind::Velocity));
-        }
-        check_inputs(m, f)?;
+        check_solve_inputs(t, qd, m, f)?;
         self.forward_dynamics_slow_unchecked(t, qd, m, f)
     }
 

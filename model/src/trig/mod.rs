@@ -8,9 +8,9 @@
 //! - [`Minimax`]: f32-only range reduction plus minimax polynomials, always available,
 //!   no dependency. Accurate to a few ulp over the whole f32 range and cheap on an FPU
 //!   without f64: the embedded choice.
-//! - [`Libm`] (feature `libm`): the `libm` crate. Accurate, but `sinf` computes in f64,
+//! - `Libm` (feature `libm`): the `libm` crate. Accurate, but `sinf` computes in f64,
 //!   which a Cortex-M4F does in software.
-//! - [`Micromath`] (feature `micromath`): fast approximations good to about 2e-3.
+//! - `Micromath` (feature `micromath`): fast approximations good to about 2e-3.
 //!
 //! [`DefaultTrig`], what [`crate::Model::new`] uses, is always [`Minimax`]. The features
 //! `libm` and `micromath` only add their backends' types: enabling one anywhere in a build

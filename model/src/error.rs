@@ -50,6 +50,9 @@ pub enum ModelError {
     NotPositiveDefinite(u8),
     /// The computation overflowed: the result would not be finite.
     NonFiniteResult,
+    /// No pose of the leg puts its foot at the target (inverse kinematics, or a stance
+    /// taller than the leg).
+    OutOfReach,
 }
 
 impl core::fmt::Display for ModelError {
@@ -64,6 +67,7 @@ impl core::fmt::Display for ModelError {
                 write!(f, "mass matrix not positive definite (pivot {i})")
             }
             ModelError::NonFiniteResult => write!(f, "result is not finite"),
+            ModelError::OutOfReach => write!(f, "target out of the leg's reach"),
         }
     }
 }

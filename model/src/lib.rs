@@ -3,8 +3,8 @@
 //! `A(q) q'' = b(q, q', M, F)` for `q = [x0, y0, alpha, betaL, betaR, gammaL, gammaR]`
 //! with point masses `m0` (torso), `m1` (thighs) and `m2` (shanks): the mass matrix and
 //! right-hand side, a hand-unrolled LDL^T solve, forward and inverse dynamics,
-//! kinematics, energy, ground contact and fixed-step integrators. `#![no_std]`, no
-//! allocation, f32, no panics on any input. Every function that returns a `Result`
+//! kinematics, leg inverse kinematics and standing postures, energy, ground contact and
+//! fixed-step integrators. `#![no_std]`, no allocation, f32, no panics on any input. Every function that returns a `Result`
 //! validates what it takes and returns finite values or a [`ModelError`]. The building
 //! blocks that return plain values (`rhs`, `mass_matrix`, `feet`, the contact law, the
 //! trig backends, ...) leave validation to those, but never panic either, and a NaN that
@@ -42,8 +42,10 @@ pub mod integrate;
 pub mod kinematics;
 pub mod ldl;
 pub mod mass_matrix;
+pub mod math;
 pub mod params;
 pub mod rhs;
+pub mod stance;
 pub mod trig;
 pub mod types;
 
@@ -56,5 +58,6 @@ pub use kinematics::{Energy, Kinematics, LegPoints, Point};
 pub use ldl::Ldl;
 pub use mass_matrix::MassMatrix;
 pub use params::{Model, Params};
+pub use stance::{LegAngles, Stance};
 pub use trig::{SinCos, Trig, TrigTerms};
 pub use types::{idx, Coords, FootForces, JointTorques, State, Vec2, DOF};

@@ -17,8 +17,8 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use biped_model::trig::{Minimax, Trig};
 use biped_model::{
     idx, Energy, FootForces, GroundContact, ImplicitFriction, Integrator, InverseDynamics,
-    JointTorques, Kinematics, Ldl, MassMatrix, Model, ModelError, Params, Point, SinCos, State,
-    Step, TrigTerms, Vec2,
+    JointTorques, Kinematics, Ldl, LegAngles, MassMatrix, Model, ModelError, Params, Point, SinCos,
+    Stance, State, Step, TrigTerms, Vec2,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -268,6 +268,16 @@ impl Values for State {
     fn values(&self, out: &mut Vec<f32>) {
         self.q.values(out);
         self.qd.values(out);
+    }
+}
+impl Values for LegAngles {
+    fn values(&self, out: &mut Vec<f32>) {
+        out.extend([self.beta, self.gamma]);
+    }
+}
+impl Values for Stance {
+    fn values(&self, out: &mut Vec<f32>) {
+        out.extend([self.hip_height, self.half_stance, self.alpha]);
     }
 }
 impl Values for JointTorques {
@@ -674,6 +684,33 @@ fn one_input(g: &mut Gen, tally: &mut Tally, rabbit: &Model) {
     if let Some(e) = tally.checked("Model::energy", inputs_finite!(&s), sf, || model.energy(&s)) {
         tally.plain("Energy::total", sf, || e.total());
     }
+
+    // Leg inverse kinematics and standing postures, scaled to the leg: targets in and
+    // out of reach.
+    let reach = model.params().l1 + model.params().l2;
+    let target = Vec2::new(reach * g.field(-0.8, 0.8), reach * g.field(-1.1, 0.0));
+    let alpha = g.field(-1.0, 1.0);
+    let tf = || format!("{:?} {target:?} alpha {alpha}", model.params());
+    tally.checked(
+        "Model::leg_ik",
+        inputs_finite!(&target, &alpha),
+        tf,
+        || model.leg_ik(target, alpha),
+    );
+    tally.plain("Model::leg_ik_nearest", tf, || {
+        model.leg_ik_nearest(target, alpha)
+    });
+    let stance = Stance {
+        hip_height: reach * g.field(0.3, 1.05),
+        half_stance: reach * g.field(0.0, 0.3),
+        alpha: g.field(-0.5, 0.5),
+    };
+    tally.checked(
+        "Model::standing_state",
+        inputs_finite!(&stance, &ground),
+        || format!("{:?} {stance:?} {ground:?}", model.params()),
+        || model.standing_state(&stance, &ground),
+    );
 
     // Contact: the law on its own (never a panic; a NaN height is never "no contact").
     let gf = || format!("{ground:?} {feet:?}");

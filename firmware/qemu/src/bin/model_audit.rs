@@ -18,8 +18,8 @@ use core::ptr::{addr_of, addr_of_mut, read_volatile, write_volatile};
 
 use biped_model::trig::{Libm, Micromath, Minimax, Trig};
 use biped_model::{
-    FootForces, GroundContact, Integrator, JointTorques, Model, ModelError, Params, Point, State,
-    TrigTerms, Vec2,
+    FootForces, GroundContact, Integrator, JointTorques, Model, ModelError, Params, Point, Stance,
+    State, TrigTerms, Vec2,
 };
 use biped_qemu::exit;
 use cortex_m_rt::entry;
@@ -42,10 +42,14 @@ struct Inputs {
     tangential: [f32; 2],
     impulse: [f32; 2],
     angle: f32,
+    /// Leg inverse kinematics target from the hip (m): x, y.
+    foot: [f32; 2],
+    /// Standing posture: hip height (m), half stance (m), torso angle (rad).
+    stance: [f32; 3],
 }
 
 /// Number of f32 fields of [`Inputs`].
-const FIELDS: usize = 9 + 5 + 7 + 7 + 4 + 4 + 7 + 1 + 2 + 2 + 1;
+const FIELDS: usize = 9 + 5 + 7 + 7 + 4 + 4 + 7 + 1 + 2 + 2 + 1 + 2 + 3;
 
 impl Inputs {
     fn fields_mut(&mut self) -> [&mut f32; FIELDS] {
@@ -61,6 +65,8 @@ impl Inputs {
             tangential,
             impulse,
             angle,
+            foot,
+            stance,
         } = self;
         let mut it = params
             .iter_mut()
@@ -73,7 +79,9 @@ impl Inputs {
             .chain(core::iter::once(dt))
             .chain(tangential.iter_mut())
             .chain(impulse.iter_mut())
-            .chain(core::iter::once(angle));
+            .chain(core::iter::once(angle))
+            .chain(foot.iter_mut())
+            .chain(stance.iter_mut());
         core::array::from_fn(|_| match it.next() {
             Some(v) => v,
             // The chain has exactly FIELDS items; this arm is never taken.
@@ -96,6 +104,8 @@ const ORDINARY: Inputs = Inputs {
     tangential: [10.0, -10.0],
     impulse: [2.0, 0.5],
     angle: 0.7,
+    foot: [0.1, -0.7],
+    stance: [0.74, 0.12, 0.05],
 };
 
 /// The values each field is replaced by in turn.
@@ -282,6 +292,18 @@ fn audit<T: Trig>(tally: &mut Tally) {
     if let Some(e) = tally.checked(model.energy(&s), |e| [e.kinetic, e.potential, e.total()]) {
         tally.plain(e.total());
     }
+
+    // Leg inverse kinematics and standing postures.
+    let target = Vec2::new(c.foot[0], c.foot[1]);
+    tally.checked(model.leg_ik(target, c.angle), |a| [a.beta, a.gamma]);
+    tally.plain(model.leg_ik_nearest(target, c.angle));
+    let [hip_height, half_stance, alpha] = c.stance;
+    let stance = Stance {
+        hip_height,
+        half_stance,
+        alpha,
+    };
+    tally.checked(model.standing_state(&stance, &ground), state14);
 
     // Contact.
     tally.plain(ground.depth(&feet[0]));

@@ -4,9 +4,9 @@
 //! 1. Hip target: upright torso, `hip_height` above the feet, shifted so that the centre
 //!    of mass moves over the feet midpoint, against the CoM velocity (a capture-point-like
 //!    term).
-//! 2. Posture reference: 2-link inverse kinematics from the hip target to the *measured*
-//!    feet, torso upright, so the reference is one the robot reaches without moving its
-//!    feet. With both feet planted the legs and the ground form a closed chain: holding the
+//! 2. Posture reference: 2-link inverse kinematics ([`Model::leg_ik_nearest`]) from the
+//!    hip target to the *measured* feet, torso upright, so the reference is one the robot
+//!    reaches without moving its feet. With both feet planted the legs and the ground form a closed chain: holding the
 //!    four joints at that reference holds the hip and the torso angle, so the joint
 //!    feedback is the balance feedback.
 //! 3. Feed-forward: the model's inverse dynamics at the measured posture with `q'' = 0`
@@ -21,7 +21,7 @@ use biped_model::{idx, FootForces, JointTorques, Model, ModelError, State, Trig,
 use crate::config::ControllerConfig;
 use crate::estimator::Estimate;
 use crate::hal::{Joint, SensorError};
-use crate::math::{atan2, clamp, clamp_abs, sqrt};
+use crate::math::{clamp, clamp_abs};
 
 /// Operating mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -103,36 +103,6 @@ pub struct StandOutput {
     pub hip_target: Vec2,
 }
 
-/// Thigh and shank angles of one leg from 2-link inverse kinematics.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct LegAngles {
-    /// Hip angle `beta` (rad).
-    pub beta: f32,
-    /// Knee angle `gamma` (rad), not negative (the knee bends one way).
-    pub gamma: f32,
-}
-
-/// 2-link inverse kinematics: the hip and knee angles that put the foot at `foot - hip`
-/// (m, world frame) from the hip with the torso at `alpha`. Out-of-reach targets give the
-/// nearest pose (leg straight along the line to the target); never NaN for finite input.
-pub fn leg_ik(l1: f32, l2: f32, hip_to_foot: Vec2, alpha: f32) -> LegAngles {
-    let d = hip_to_foot;
-    let r2 = d.x * d.x + d.y * d.y;
-    // Law of cosines: |d|^2 = l1^2 + l2^2 + 2 l1 l2 cos(gamma).
-    let c = clamp((r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0);
-    let gamma = atan2(sqrt(1.0 - c * c), c);
-    let (sg, cg) = biped_model::trig::Minimax::sin_cos(gamma);
-    // The foot is at -(l1 u(th1) + l2 u(th1 + gamma)) from the hip, u(th) = (sin, cos):
-    // the direction of -d is th1 plus the angle the shank adds.
-    let phi = atan2(-d.x, -d.y);
-    let thigh = phi - atan2(l2 * sg, l1 + l2 * cg);
-    LegAngles {
-        beta: alpha - thigh,
-        gamma,
-    }
-}
-
 impl ControllerConfig {
     fn torque_limit(&self, j: Joint) -> f32 {
         if j.is_hip() {
@@ -193,8 +163,9 @@ pub fn stand<T: Trig>(
     let hip_target = Vec2::new(k.hip.pos.x + shift, ground + cfg.hip_height_m);
 
     // 2. Posture reference to the measured feet, torso upright.
-    let leg_l = leg_ik(p.l1, p.l2, left.pos - hip_target, 0.0);
-    let leg_r = leg_ik(p.l1, p.l2, right.pos - hip_target, 0.0);
+    // The nearest pose if a foot is out of reach: aim as far as the leg goes.
+    let leg_l = model.leg_ik_nearest(left.pos - hip_target, 0.0);
+    let leg_r = model.leg_ik_nearest(right.pos - hip_target, 0.0);
     let reference = [leg_l.beta, leg_r.beta, leg_l.gamma, leg_r.gamma];
 
     // 3. Feed-forward: hold the measured posture against gravity with the weight on the
@@ -272,29 +243,4 @@ pub fn stand<T: Trig>(
         non_finite,
         hip_target,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use biped_model::{Params, State};
-
-    #[test]
-    fn ik_round_trips_through_the_model_kinematics() {
-        let model = Model::new(Params::RABBIT).expect("valid");
-        for (alpha, beta, gamma) in [(0.0, 0.3, 0.6), (0.1, -0.4, 1.2), (-0.2, 0.9, 0.2)] {
-            let mut s = State::default();
-            s.q[idx::ALPHA] = alpha;
-            s.q[idx::BETA_L] = beta;
-            s.q[idx::GAMMA_L] = gamma;
-            let k = model.kinematics(&s).expect("finite");
-            let a = leg_ik(0.4, 0.4, k.left.foot.pos - k.hip.pos, alpha);
-            assert!((a.beta - beta).abs() < 1e-4, "{a:?} vs {beta}");
-            assert!((a.gamma - gamma).abs() < 1e-3, "{a:?} vs {gamma}");
-        }
-        let far = leg_ik(0.4, 0.4, Vec2::new(0.0, -2.0), 0.0);
-        assert!(far.gamma.abs() < 1e-3 && far.beta.abs() < 1e-3);
-        let zero = leg_ik(0.4, 0.4, Vec2::ZERO, 0.0);
-        assert!(zero.beta.is_finite() && zero.gamma.is_finite());
-    }
 }

@@ -23,22 +23,23 @@ use biped_model::{
     idx, GroundContact, Integrator, JointTorques, Model, ModelError, Params, State, Trig, Vec2,
 };
 
-use crate::controller::leg_ik;
 use crate::hal::{
     ActuatorError, Actuators, Clock, ImuSample, Joint, JointSample, JointStatus, SensorError,
     Sensors, TorqueCommand,
 };
+use crate::protocol::{imu_sample, joint_feedback, torque_command};
+use crate::robot::Robot;
 
 /// `JointFeedback` angle LSB (rad), as the protocol encodes it.
-pub const ANGLE_LSB_RAD: f32 = 1e-4;
+pub const ANGLE_LSB_RAD: f32 = joint_feedback::field::ANGLE.factor;
 /// `JointFeedback` velocity LSB (rad/s).
-pub const VELOCITY_LSB_RAD_S: f32 = 2e-3;
+pub const VELOCITY_LSB_RAD_S: f32 = joint_feedback::field::VELOCITY.factor;
 /// `ImuSample` gyro LSB (rad/s).
-pub const GYRO_LSB_RAD_S: f32 = 1e-3;
+pub const GYRO_LSB_RAD_S: f32 = imu_sample::field::GYRO_Z.factor;
 /// `ImuSample` accelerometer LSB (m/s^2).
-pub const ACCEL_LSB_M_S2: f32 = 2e-3;
-/// `ImuSample` accelerometer full scale (m/s^2): 32767 codes.
-pub const ACCEL_FULL_SCALE_M_S2: f32 = 65.534;
+pub const ACCEL_LSB_M_S2: f32 = imu_sample::field::ACCEL_X.factor;
+/// `ImuSample` accelerometer full scale (m/s^2): its largest code.
+pub const ACCEL_FULL_SCALE_M_S2: f32 = imu_sample::field::ACCEL_X.max();
 /// Samples the servo's velocity differencing spans.
 const VELOCITY_WINDOW: usize = 5;
 
@@ -228,50 +229,6 @@ impl SimHal {
         Ok(sim)
     }
 
-    /// A standing pose: feet at `x = +-half_stance` (left forward), both sunk to carry
-    /// half the weight, hip `hip_height` above the ground and placed so that the centre
-    /// of mass is over the feet midpoint `x = 0`, torso at `alpha`; at rest.
-    pub fn standing_pose(
-        params: &Params,
-        ground: &GroundContact,
-        hip_height: f32,
-        half_stance: f32,
-        alpha: f32,
-    ) -> State {
-        let sink = 0.5 * params.total_mass() * params.g / ground.stiffness.max(1.0);
-        let foot_y = ground.ground_height - sink;
-        let mut hip = Vec2::new(0.0, ground.ground_height + hip_height);
-        let mut s = State::default();
-        let model = Model::<Minimax>::with_trig(*params).ok();
-        // The CoM's offset from the hip depends on the pose: a few fixed-point rounds.
-        for _ in 0..4 {
-            let left = leg_ik(
-                params.l1,
-                params.l2,
-                Vec2::new(half_stance, foot_y) - hip,
-                alpha,
-            );
-            let right = leg_ik(
-                params.l1,
-                params.l2,
-                Vec2::new(-half_stance, foot_y) - hip,
-                alpha,
-            );
-            let (sa, ca) = Minimax::sin_cos(alpha);
-            s.q[idx::X0] = hip.x + params.r0 * sa;
-            s.q[idx::Y0] = hip.y + params.r0 * ca;
-            s.q[idx::ALPHA] = alpha;
-            s.q[idx::BETA_L] = left.beta;
-            s.q[idx::BETA_R] = right.beta;
-            s.q[idx::GAMMA_L] = left.gamma;
-            s.q[idx::GAMMA_R] = right.gamma;
-            if let Some(com) = model.as_ref().and_then(|m| m.kinematics(&s).ok()) {
-                hip.x -= com.com.pos.x;
-            }
-        }
-        s
-    }
-
     /// The true state.
     pub fn truth(&self) -> &State {
         &self.state
@@ -302,13 +259,19 @@ impl SimHal {
         self.impulse = Some(impulse);
     }
 
-    /// Makes the command received last act immediately, without the one-period delay, and
-    /// resamples the sensors as if at rest: for starting a run as if the robot had been
-    /// held standing (a freshly built plant with disabled servos would fold at once).
-    pub fn apply_now(&mut self) {
+    /// Starts `robot` standing as if it had been held there: a freshly built plant with
+    /// its servos disabled would fold at once, so the first Stand tick's command acts
+    /// immediately (without the one-period delay), the sensors are resampled as if at
+    /// rest, and the robot is reset and asked to stand again so that its estimator starts
+    /// from those samples. Afterwards, tick the robot and [`step`](Self::step) the plant.
+    pub fn start_held<const N: usize>(&mut self, robot: &mut Robot<N>) {
+        robot.request_stand();
+        robot.tick(self);
         self.applied = self.pending;
         self.mean_accel = Vec2::ZERO;
         self.sample();
+        robot.reset();
+        robot.request_stand();
     }
 
     /// Advances one control period, then samples the sensors at the new time.
@@ -472,7 +435,7 @@ impl Actuators for SimHal {
         }
         let mut q = [0.0f32; 4];
         for (o, v) in q.iter_mut().zip(t) {
-            *o = quantise(v, crate::protocol::torque_command::field::TORQUE_FACTOR);
+            *o = quantise(v, torque_command::field::TORQUE_FACTOR);
         }
         self.pending = TorqueCommand {
             torques: JointTorques::from_array(q),

@@ -4,7 +4,7 @@
 
 use biped_firmware::sim::{SimConfig, SimHal};
 use biped_firmware::{Config, Mode, Robot};
-use biped_model::{idx, GroundContact, Params, Vec2};
+use biped_model::{idx, GroundContact, Model, Params, Stance, Vec2};
 
 /// Standing criteria, checked on every tick after the first `SETTLE` ticks.
 const MAX_TILT_RAD: f32 = 0.15;
@@ -36,13 +36,14 @@ impl Run {
 fn start(alpha0: f32, seed: u64) -> (Robot<64>, SimHal) {
     let params = Params::RABBIT;
     let cfg = Config::DEFAULT;
-    let mut initial = SimHal::standing_pose(
-        &params,
-        &GroundContact::DEFAULT,
-        cfg.controller.hip_height_m,
-        0.12,
-        alpha0,
-    );
+    let stance = Stance {
+        hip_height: cfg.controller.hip_height_m,
+        half_stance: 0.12,
+        alpha: alpha0,
+    };
+    let mut initial = Model::new(params)
+        .and_then(|m| m.standing_state(&stance, &GroundContact::DEFAULT))
+        .expect("reachable stance");
     // A slight perturbation of the velocities too.
     initial.qd[idx::X0] = 0.05;
     initial.qd[idx::ALPHA] = -0.1;
@@ -50,15 +51,9 @@ fn start(alpha0: f32, seed: u64) -> (Robot<64>, SimHal) {
         seed,
         ..SimConfig::DEFAULT
     };
-    let sim = SimHal::new(sim_cfg, params, initial).expect("valid start");
+    let mut sim = SimHal::new(sim_cfg, params, initial).expect("valid start");
     let mut robot = Robot::new(cfg, params).expect("valid params");
-    robot.request_stand();
-    // Start as if held standing: the first command acts at once.
-    let mut sim = sim;
-    robot.tick(&mut sim);
-    sim.apply_now();
-    robot.reset();
-    robot.request_stand();
+    sim.start_held(&mut robot);
     (robot, sim)
 }
 

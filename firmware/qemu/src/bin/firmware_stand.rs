@@ -8,7 +8,7 @@
 
 use biped_firmware::sim::{SimConfig, SimHal};
 use biped_firmware::{Config, Mode, Robot};
-use biped_model::{idx, GroundContact, Params};
+use biped_model::{idx, GroundContact, Model, Params, Stance};
 use biped_qemu::{exit, hprintln, instructions, peak_stack, stack_used_by};
 use cortex_m_rt::entry;
 
@@ -19,13 +19,17 @@ fn main() -> ! {
     biped_qemu::init();
     let params = Params::RABBIT;
     let cfg = Config::DEFAULT;
-    let mut initial = SimHal::standing_pose(
-        &params,
-        &GroundContact::DEFAULT,
-        cfg.controller.hip_height_m,
-        0.12,
-        0.02,
-    );
+    let stance = Stance {
+        hip_height: cfg.controller.hip_height_m,
+        half_stance: 0.12,
+        alpha: 0.02,
+    };
+    let Ok(mut initial) =
+        Model::new(params).and_then(|m| m.standing_state(&stance, &GroundContact::DEFAULT))
+    else {
+        hprintln!("sim: stance out of reach");
+        exit(2)
+    };
     initial.qd[idx::X0] = 0.02;
     let Ok(mut sim) = SimHal::new(SimConfig::DEFAULT, params, initial) else {
         hprintln!("sim: invalid start");
@@ -35,12 +39,7 @@ fn main() -> ! {
         hprintln!("robot: invalid params");
         exit(2)
     };
-    robot.request_stand();
-    // Start as if held standing: the first command acts at once.
-    robot.tick(&mut sim);
-    sim.apply_now();
-    robot.reset();
-    robot.request_stand();
+    sim.start_held(&mut robot);
 
     // Instructions per tick, u16 to keep RAM small (a tick is well under 65k).
     let mut samples = [0u16; TICKS];

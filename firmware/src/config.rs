@@ -5,11 +5,11 @@
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct SensorLimits {
-    /// Largest believable gyro rate (rad/s).
+    /// Largest believable gyro rate (rad/s). The accelerometer has no such limit: a
+    /// reading at full scale is clipped (an impact can do it), which the estimator's gate
+    /// ([`EstimatorConfig::accel_gate_m_s2`]) keeps out of the tilt; only a non-finite
+    /// one is a fault.
     pub gyro_rad_s: f32,
-    /// Accelerometer full scale (m/s^2): a reading beyond it is clipped, and then not used
-    /// for the tilt (the estimator's gate); only a non-finite one is a fault.
-    pub accel_m_s2: f32,
     /// Largest believable joint angle magnitude (rad).
     pub joint_angle_rad: f32,
     /// Largest believable joint velocity magnitude (rad/s).
@@ -64,9 +64,6 @@ pub struct ControllerConfig {
     /// CoM-velocity feedback (s): the hip target moves against the CoM velocity by this
     /// times the velocity, a capture-point-like term (`1/omega0` is the capture point).
     pub com_velocity_gain_s: f32,
-    /// Friction coefficient assumed when choosing tangential foot forces (below the
-    /// floor's, for margin).
-    pub friction: f32,
     /// Torque saturation at each hip (N m).
     pub hip_torque_limit_nm: f32,
     /// Torque saturation at each knee (N m).
@@ -116,9 +113,8 @@ impl Config {
         clock_stall_ticks: 3,
         health_period_ticks: 100,
         sensors: SensorLimits {
-            // The wire ranges of `ImuSample` (16-bit codes of 1e-3 rad/s, 2e-3 m/s^2).
-            gyro_rad_s: 32.767,
-            accel_m_s2: 65.534,
+            // The wire range of `ImuSample`: a rate at full scale is clipped, not believed.
+            gyro_rad_s: crate::protocol::ImuSample::MAX_GYRO_RAD_S,
             joint_angle_rad: 3.2,
             joint_velocity_rad_s: 40.0,
             stale_periods: 3,
@@ -144,7 +140,6 @@ impl Config {
             knee_kd_nm_s_rad: 2.0,
             com_gain: 1.0,
             com_velocity_gain_s: 0.3,
-            friction: 0.5,
             hip_torque_limit_nm: 80.0,
             knee_torque_limit_nm: 80.0,
             hip_range_rad: (-1.5, 1.5),
@@ -172,7 +167,6 @@ impl Config {
 
         let s = &self.sensors;
         positive(s.gyro_rad_s, "sensors.gyro_rad_s")?;
-        positive(s.accel_m_s2, "sensors.accel_m_s2")?;
         positive(s.joint_angle_rad, "sensors.joint_angle_rad")?;
         positive(s.joint_velocity_rad_s, "sensors.joint_velocity_rad_s")?;
         check_count(s.stale_periods, "sensors.stale_periods")?;
@@ -201,7 +195,6 @@ impl Config {
         not_negative(c.knee_kd_nm_s_rad, "controller.knee_kd_nm_s_rad")?;
         not_negative(c.com_gain, "controller.com_gain")?;
         not_negative(c.com_velocity_gain_s, "controller.com_velocity_gain_s")?;
-        positive(c.friction, "controller.friction")?;
         torque_limit(c.hip_torque_limit_nm, "controller.hip_torque_limit_nm")?;
         torque_limit(c.knee_torque_limit_nm, "controller.knee_torque_limit_nm")?;
         ordered(c.hip_range_rad, "controller.hip_range_rad")?;

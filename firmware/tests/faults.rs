@@ -583,7 +583,6 @@ fn an_invalid_config_is_refused_naming_the_field() {
         (|c| c.clock_stall_ticks = 0, "clock_stall_ticks"),
         (|c| c.health_period_ticks = 0, "health_period_ticks"),
         (|c| c.sensors.gyro_rad_s = f32::NAN, "sensors.gyro_rad_s"),
-        (|c| c.sensors.accel_m_s2 = 0.0, "sensors.accel_m_s2"),
         (
             |c| c.sensors.joint_angle_rad = f32::INFINITY,
             "sensors.joint_angle_rad",
@@ -650,7 +649,6 @@ fn an_invalid_config_is_refused_naming_the_field() {
             |c| c.controller.com_velocity_gain_s = -0.1,
             "controller.com_velocity_gain_s",
         ),
-        (|c| c.controller.friction = 0.0, "controller.friction"),
         (
             |c| c.controller.hip_torque_limit_nm = f32::NAN,
             "controller.hip_torque_limit_nm",

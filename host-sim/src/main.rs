@@ -139,7 +139,8 @@ struct WorldArgs {
     /// one control period.
     #[arg(long, default_value_t = 10.0, value_parser = real(Min::Closed(1.0), 60_000.0, "ms"))]
     servo_timeout_ms: f64,
-    /// Servo torque limit (N m), > 0 and at most 1000 (the wire carries +-81.88).
+    /// Servo torque limit (N m), > 0 and at most 1000 (it may exceed what a `TorqueCommand`
+    /// carries).
     #[arg(long, default_value_t = 100.0, value_parser = real(Min::Open(0.0), 1000.0, "N m"))]
     servo_torque_limit: f64,
     /// Scale of the IMU noise and bias (0 = ideal IMU, up to quantisation), at most 100.

@@ -75,6 +75,7 @@ pub fn error_name(e: &ModelError) -> &'static str {
         ModelError::NonFiniteInput(InputKind::Step) => "NonFiniteInput(Step)",
         ModelError::NotPositiveDefinite(_) => "NotPositiveDefinite",
         ModelError::NonFiniteResult => "NonFiniteResult",
+        ModelError::OutOfReach => "OutOfReach",
     }
 }
 
@@ -87,15 +88,13 @@ pub struct PlantConfig {
     pub ground: GroundContact,
     /// Integration sub-step (s). [`GroundContact::DEFAULT`] wants at most 0.5 ms.
     pub substep: f64,
-    /// The scheme.
-    pub integrator: Integrator,
-    /// How the friction at the feet is integrated.
-    pub friction: FrictionScheme,
+    /// The integration scheme, and with it how the friction at the feet is integrated.
+    pub integrator: PlantIntegrator,
     /// Mechanical joint stops.
     pub stops: JointStops,
 }
 
-/// How the tangential (friction) force at the feet is integrated.
+/// How the plant integrates, above all the tangential (friction) force at the feet.
 ///
 /// The contact law's friction is viscous below the slip velocity: `-mu Fn vx / v_slip`,
 /// about 12 000 N s/m per foot standing with [`GroundContact::DEFAULT`]. Against the
@@ -104,7 +103,7 @@ pub struct PlantConfig {
 /// integrator chatters there (a bounded limit cycle at the step rate that corrupts the
 /// foot forces and the torso acceleration an IMU would see).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FrictionScheme {
+pub enum PlantIntegrator {
     /// The model's [`Integrator::Rk4ImplicitFriction`] with contact at every body point
     /// ([`Model::step_with_body_contact`]): at the start of each sub-step the
     /// two feet's friction forces solve the backward-Euler condition `Ft = -b vx(t + h)`
@@ -112,10 +111,10 @@ pub enum FrictionScheme {
     /// `mu Fn`, and are held over the sub-step (limited to `mu Fn` of each stage). Stable
     /// at any step. The normal force stays the explicit spring-damper at every stage.
     Implicit,
-    /// The model's own integrator with the contact law evaluated at every stage
+    /// The model's integrator `.0` with the contact law evaluated at every stage
     /// ([`Integrator::step`]): faithful, but needs sub-steps of ~30 µs while standing.
     /// Contact at the feet only: for comparisons with the model, not for falls.
-    Explicit,
+    Explicit(Integrator),
 }
 
 /// Mechanical end stops of the joints: a stiff one-sided spring-damper beyond each range,
@@ -178,80 +177,9 @@ impl Default for PlantConfig {
             params: Params::RABBIT,
             ground: GroundContact::DEFAULT,
             substep: 0.25e-3,
-            integrator: Integrator::Rk4,
-            friction: FrictionScheme::Implicit,
+            integrator: PlantIntegrator::Implicit,
             stops: JointStops::default(),
         }
-    }
-}
-
-/// A standing posture: the feet on the ground at `x = +-half_stance` (left forward), the
-/// hip `hip_height` above the ground and placed so that the centre of mass is over the
-/// feet's midpoint, the torso at `alpha`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stance {
-    /// Height of the hip above the ground (m).
-    pub hip_height: f32,
-    /// Half the distance between the feet (m).
-    pub half_stance: f32,
-    /// Torso angle from the vertical, clockwise (rad).
-    pub alpha: f32,
-}
-
-impl Default for Stance {
-    fn default() -> Self {
-        Stance {
-            hip_height: 0.74,
-            half_stance: 0.10,
-            alpha: 0.0,
-        }
-    }
-}
-
-/// Two-link inverse kinematics of one leg: `(beta, gamma)` that put the foot at `(dx, -h)`
-/// from the hip with the knee forward (`gamma > 0`), for torso angle `alpha`. `None` if
-/// the point is out of reach.
-pub fn leg_ik(p: &Params, alpha: f32, dx: f32, h: f32) -> Option<(f32, f32)> {
-    let d2 = dx * dx + h * h;
-    let cos_g = (d2 - p.l1 * p.l1 - p.l2 * p.l2) / (2.0 * p.l1 * p.l2);
-    if !(-1.0..=1.0).contains(&cos_g) {
-        return None;
-    }
-    let gamma = cos_g.acos();
-    // The foot lies along -(sin phi, cos phi) from the hip, phi clockwise from the vertical.
-    let phi = (-dx).atan2(h);
-    let delta = (p.l2 * gamma.sin()).atan2(p.l1 + p.l2 * gamma.cos());
-    let thigh = phi - delta;
-    Some((alpha - thigh, gamma))
-}
-
-impl Stance {
-    /// The state of this stance at rest, the feet sunk to the static equilibrium depth of
-    /// the contact springs (half the weight on each foot).
-    pub fn state(&self, p: &Params, ground: &GroundContact) -> Option<State> {
-        let model = Model::<Minimax>::with_trig(*p).ok()?;
-        let sink = 0.5 * p.total_mass() * p.g / ground.stiffness;
-        let hip_y = ground.ground_height + self.hip_height - sink;
-        let mut hip_x = 0.0f32;
-        let mut s = State::default();
-        // The centre of mass's offset from the hip depends on the pose: a few rounds.
-        for _ in 0..6 {
-            let h = self.hip_height;
-            let (bl, gl) = leg_ik(p, self.alpha, self.half_stance - hip_x, h)?;
-            let (br, gr) = leg_ik(p, self.alpha, -self.half_stance - hip_x, h)?;
-            let mut q: Coords = [0.0; 7];
-            q[idx::X0] = hip_x + p.r0 * self.alpha.sin();
-            q[idx::Y0] = hip_y + p.r0 * self.alpha.cos();
-            q[idx::ALPHA] = self.alpha;
-            q[idx::BETA_L] = bl;
-            q[idx::BETA_R] = br;
-            q[idx::GAMMA_L] = gl;
-            q[idx::GAMMA_R] = gr;
-            s = State { q, qd: [0.0; 7] };
-            let com = model.kinematics(&s).ok()?.com.pos.x;
-            hip_x -= com;
-        }
-        Some(s)
     }
 }
 
@@ -473,13 +401,11 @@ impl Plant {
             *a += b;
         }
         let total = JointTorques::from_array(m);
-        let step = match self.cfg.friction {
-            FrictionScheme::Explicit => {
-                self.cfg
-                    .integrator
-                    .step(&self.model, Some(&self.cfg.ground), s, &total, dt)
+        let step = match self.cfg.integrator {
+            PlantIntegrator::Explicit(integrator) => {
+                integrator.step(&self.model, Some(&self.cfg.ground), s, &total, dt)
             }
-            FrictionScheme::Implicit => {
+            PlantIntegrator::Implicit => {
                 self.model
                     .step_with_body_contact(&self.cfg.ground, s, &total, dt)
             }
@@ -532,15 +458,15 @@ impl Plant {
     }
 
     fn evaluate(&mut self) -> Result<(), ModelError> {
-        match self.cfg.friction {
-            FrictionScheme::Explicit => {
+        match self.cfg.integrator {
+            PlantIntegrator::Explicit(_) => {
                 let (qdd, f) =
                     self.model
                         .accelerations(Some(&self.cfg.ground), &self.state, &self.torques)?;
                 self.qdd = qdd;
                 self.foot_forces = f;
             }
-            FrictionScheme::Implicit => {
+            PlantIntegrator::Implicit => {
                 let t = self.model.trig_terms(&self.state.q);
                 let h = self.cfg.substep as f32;
                 let held = self.model.implicit_friction(
@@ -582,11 +508,19 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use biped_model::Stance;
+
+    /// The default stance of `cfg`'s robot on its ground, at rest.
+    fn standing(cfg: &PlantConfig) -> State {
+        Model::<Minimax>::with_trig(cfg.params)
+            .and_then(|m| m.standing_state(&Stance::default(), &cfg.ground))
+            .unwrap()
+    }
 
     #[test]
     fn stance_puts_feet_on_the_ground() {
         let cfg = PlantConfig::default();
-        let s = Stance::default().state(&cfg.params, &cfg.ground).unwrap();
+        let s = standing(&cfg);
         let plant = Plant::new(cfg, s).unwrap();
         let k = plant.kinematics();
         let sink = 0.5 * cfg.params.total_mass() * cfg.params.g / cfg.ground.stiffness;
@@ -609,7 +543,7 @@ mod tests {
         // The generalised force of a unit horizontal foot force is J_x^T: compare the
         // implicit-friction Jacobian with the model's own rhs difference.
         let cfg = PlantConfig::default();
-        let s = Stance::default().state(&cfg.params, &cfg.ground).unwrap();
+        let s = standing(&cfg);
         let plant = Plant::new(cfg, s).unwrap();
         let m = plant.model();
         let t = m.trig_terms(&s.q);
@@ -640,12 +574,12 @@ mod tests {
 
     /// Largest torso acceleration and largest sub-step-to-sub-step change of it over
     /// 0.4 s at rest under the static joint torques.
-    fn chatter(friction: FrictionScheme) -> (f32, f32) {
+    fn chatter(integrator: PlantIntegrator) -> (f32, f32) {
         let cfg = PlantConfig {
-            friction,
+            integrator,
             ..PlantConfig::default()
         };
-        let s = Stance::default().state(&cfg.params, &cfg.ground).unwrap();
+        let s = standing(&cfg);
         let mut plant = Plant::new(cfg, s).unwrap();
         let f = FootForces {
             left: Vec2::new(0.0, 156.96),
@@ -675,18 +609,18 @@ mod tests {
     fn standing_still_reads_clean_accelerations() {
         // Held by its static joint torques, the robot at rest has a torso acceleration
         // near zero, sub-step after sub-step: no friction chatter.
-        let (a, da) = chatter(FrictionScheme::Implicit);
+        let (a, da) = chatter(PlantIntegrator::Implicit);
         assert!(a < 0.3 && da < 0.05, "implicit: {a} {da}");
         // The explicit scheme at the same 0.25 ms step chatters (this is why the
         // implicit one is the default).
-        let (a, da) = chatter(FrictionScheme::Explicit);
+        let (a, da) = chatter(PlantIntegrator::Explicit(Integrator::Rk4));
         assert!(a > 2.0 || da > 1.0, "explicit: {a} {da}");
     }
 
     #[test]
     fn a_refused_substep_holds_the_state_and_is_counted() {
         let cfg = PlantConfig::default();
-        let s = Stance::default().state(&cfg.params, &cfg.ground).unwrap();
+        let s = standing(&cfg);
         let mut plant = Plant::new(cfg, s).unwrap();
         let nan = JointTorques {
             knee_left: f32::NAN,
@@ -714,7 +648,7 @@ mod tests {
     #[test]
     fn zero_torque_collapses() {
         let cfg = PlantConfig::default();
-        let s = Stance::default().state(&cfg.params, &cfg.ground).unwrap();
+        let s = standing(&cfg);
         let mut plant = Plant::new(cfg, s).unwrap();
         let y0 = plant.state().q[idx::Y0];
         for _ in 0..2000 {

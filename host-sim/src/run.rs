@@ -21,10 +21,12 @@ use crate::scenario::{Scenario, ScenarioParams};
 use crate::trace::{PlotBuffer, RunningStats, TraceRow, TraceWriter};
 use crate::world::{World, WorldConfig, WorldStats};
 
-/// Fall thresholds for the verdict (the firmware's own defaults).
-pub const FALL_TILT_RAD: f32 = 0.6;
-/// Hip height above the ground below which the robot has fallen (m).
-pub const FALL_HIP_HEIGHT_M: f32 = 0.45;
+/// Torso tilt beyond which the robot has fallen (rad), for the verdict: the firmware's
+/// own default threshold.
+pub const FALL_TILT_RAD: f32 = biped_firmware::Config::DEFAULT.controller.fall_tilt_rad;
+/// Hip height above the ground below which the robot has fallen (m): the firmware's own
+/// default threshold.
+pub const FALL_HIP_HEIGHT_M: f32 = biped_firmware::Config::DEFAULT.controller.fall_hip_height_m;
 /// The longest run (s of simulated time): a day. The memory is flat, but the trace is
 /// about 0.4 MB per simulated second at `--trace-every 1`.
 pub const MAX_DURATION_S: f64 = 86_400.0;

@@ -17,7 +17,8 @@
 //! puts the robot back on its feet.
 
 use biped_firmware::protocol::{CanFrame, Message, TorqueCommand};
-use biped_model::{FootForces, JointTorques, ModelError, State, Vec2};
+use biped_model::trig::Minimax;
+use biped_model::{FootForces, JointTorques, Model, ModelError, Stance, State, Vec2};
 use serde::Serialize;
 
 use crate::bus::{Bus, BusConfig, BusStats, Delivery, EndpointStats, Port, SimCan};
@@ -25,7 +26,7 @@ use crate::devices::{
     imu_truth, ImuConfig, ImuFaults, ImuStats, ImuTruth, MockImu, MockServo, RxErrors, ServoConfig,
     ServoFaults, ServoStats, Window,
 };
-use crate::plant::{Plant, PlantConfig, PlantStats, Stance};
+use crate::plant::{Plant, PlantConfig, PlantStats};
 
 /// Index of the IMU among the devices ([`Port::Device`]); the servos are 0..4 in
 /// [`biped_firmware::protocol::Joint::ALL`] order.
@@ -181,10 +182,8 @@ impl World {
     pub fn new(cfg: WorldConfig) -> Result<Self, ModelError> {
         let mut plant_cfg = cfg.plant;
         plant_cfg.substep = cfg.period / f64::from(cfg.substeps.max(1));
-        let state = cfg
-            .stance
-            .state(&plant_cfg.params, &plant_cfg.ground)
-            .ok_or(ModelError::NonFiniteInput(biped_model::InputKind::Position))?;
+        let state = Model::<Minimax>::with_trig(plant_cfg.params)?
+            .standing_state(&cfg.stance, &plant_cfg.ground)?;
         let plant = Plant::new(plant_cfg, state)?;
         let servos = biped_firmware::protocol::Joint::ALL
             .iter()

@@ -11,8 +11,8 @@ use biped_firmware::{
 use biped_model::{Params, Vec2};
 use criterion::{criterion_group, criterion_main, Criterion};
 
-/// A standing pose: hip 0.74 m above the feet, feet 0.24 m apart.
-const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
+#[path = "../tests/common/pose.rs"]
+mod pose;
 
 struct Fixed {
     now: u64,
@@ -68,7 +68,7 @@ fn tick(c: &mut Criterion) {
             accel: Vec2::new(0.0, 9.81),
             ..ImuSample::default()
         },
-        joints: POSE.map(|a| JointSample {
+        joints: pose::standing_joint_angles().map(|a| JointSample {
             angle: a,
             ..JointSample::default()
         }),

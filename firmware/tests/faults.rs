@@ -9,8 +9,8 @@ use biped_firmware::{
 };
 use biped_model::{Params, Vec2};
 
-/// A standing pose (hip 0.74 m above the feet, feet 0.24 m apart), at rest.
-const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
+#[path = "common/pose.rs"]
+mod pose;
 const PERIOD: u64 = 1000;
 
 struct Scripted {
@@ -47,7 +47,7 @@ impl Scripted {
             tick_cost_us: 100,
             reads: 0,
             imu: Ok(imu),
-            joints: POSE.map(joint),
+            joints: pose::standing_joint_angles().map(joint),
             fresh: true,
             imu_fresh: true,
             readings: std::collections::VecDeque::new(),

@@ -691,12 +691,9 @@ fn one_input(g: &mut Gen, tally: &mut Tally, rabbit: &Model) {
     let target = Vec2::new(reach * g.field(-0.8, 0.8), reach * g.field(-1.1, 0.0));
     let alpha = g.field(-1.0, 1.0);
     let tf = || format!("{:?} {target:?} alpha {alpha}", model.params());
-    tally.checked(
-        "Model::leg_ik",
-        inputs_finite!(&target, &alpha),
-        tf,
-        || model.leg_ik(target, alpha),
-    );
+    tally.checked("Model::leg_ik", inputs_finite!(&target, &alpha), tf, || {
+        model.leg_ik(target, alpha)
+    });
     tally.plain("Model::leg_ik_nearest", tf, || {
         model.leg_ik_nearest(target, alpha)
     });

@@ -7,13 +7,13 @@
 //! frame sent at the end of one period reaches the servos in the next. Sensors:
 //! - joints: a 14-bit-per-turn encoder; the velocity is the quantised angle differenced
 //!   over a short window and low-passed (as a servo would); both then quantised to the
-//!   `JointFeedback` LSBs (1e-4 rad, 2e-3 rad/s);
+//!   `JointFeedback` LSBs ([`ANGLE_LSB_RAD`], [`VELOCITY_LSB_RAD_S`]);
 //! - IMU at the torso mass: gyro `-alpha'` plus a constant bias and white noise; specific
 //!   force from the true torso acceleration (the mean of the sub-steps' `q''` from the
 //!   model's forward dynamics over the period, as an anti-aliasing filter would give: the
 //!   instantaneous value rings at the stiff contact's frequency) minus gravity, rotated
 //!   into the torso frame, plus white noise; clipped to full scale and quantised to the
-//!   `ImuSample` LSBs (1e-3 rad/s, 2e-3 m/s^2).
+//!   `ImuSample` LSBs ([`GYRO_LSB_RAD_S`], [`ACCEL_LSB_M_S2`]).
 //!
 //! Noise comes from a xorshift PRNG (no `std`), Gaussian by the sum of four uniforms.
 //! [`SimHal::push`] applies an impulse at the torso via [`Model::torso_impulse`].

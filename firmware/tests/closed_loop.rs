@@ -185,3 +185,46 @@ fn largest_push_survived() {
         assert!(lo >= 5.0);
     }
 }
+
+/// The simulated sensors and servos work on the wire's grid: every sample the sim HAL
+/// reports, and every torque it applies, survives the protocol's encode and decode
+/// unchanged and within range (a copied LSB that drifted from the `SignalSpec`s, as a
+/// 0.02 N m torque step once did, fails here).
+#[test]
+fn sim_sensors_and_servos_work_on_the_wire_grid() {
+    use biped_firmware::protocol::{imu_sample, joint_feedback, torque_command, SignalSpec};
+    use biped_firmware::{Joint, Sensors};
+
+    let on_grid = |spec: &SignalSpec, v: f32, what: &str| {
+        let back = spec.decode(spec.encode(v));
+        assert_eq!(back, v, "{what} {v} is not a {} code", spec.name);
+        assert!(!spec.clips(v), "{what} {v} beyond the wire range");
+    };
+    let (mut robot, mut sim) = start(0.05, 4);
+    for k in 0..3000u32 {
+        if k == 1000 {
+            // A hard push: large rates and accelerations.
+            sim.push(Vec2::new(6.0, 0.0));
+        }
+        robot.tick(&mut sim);
+        sim.step();
+        let imu = sim.imu().expect("sim IMU");
+        on_grid(&imu_sample::field::GYRO_Z, imu.gyro_z, "gyro");
+        on_grid(&imu_sample::field::ACCEL_X, imu.accel.x, "accel x");
+        on_grid(&imu_sample::field::ACCEL_Y, imu.accel.y, "accel y");
+        for j in Joint::ALL {
+            let s = sim.joint(j).expect("sim joint");
+            on_grid(&joint_feedback::field::ANGLE, s.angle, "angle");
+            on_grid(&joint_feedback::field::VELOCITY, s.velocity, "velocity");
+        }
+        for (t, spec) in sim.applied().torques.to_array().into_iter().zip([
+            torque_command::field::HIP_LEFT,
+            torque_command::field::HIP_RIGHT,
+            torque_command::field::KNEE_LEFT,
+            torque_command::field::KNEE_RIGHT,
+        ]) {
+            on_grid(&spec, t, "torque");
+        }
+    }
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+}

@@ -508,12 +508,12 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use biped_model::Stance;
+    use crate::world::DEFAULT_STANCE;
 
     /// The default stance of `cfg`'s robot on its ground, at rest.
     fn standing(cfg: &PlantConfig) -> State {
         Model::<Minimax>::with_trig(cfg.params)
-            .and_then(|m| m.standing_state(&Stance::default(), &cfg.ground))
+            .and_then(|m| m.standing_state(&DEFAULT_STANCE, &cfg.ground))
             .unwrap()
     }
 

@@ -63,6 +63,14 @@ pub struct Faults {
     pub bus: Vec<BusFault>,
 }
 
+/// The initial posture of [`WorldConfig::default`]: the hip at the firmware's standing
+/// height above the feet, the feet 0.2 m apart, the torso upright.
+pub const DEFAULT_STANCE: Stance = Stance {
+    hip_height: biped_firmware::Config::DEFAULT.controller.hip_height_m,
+    half_stance: 0.10,
+    alpha: 0.0,
+};
+
 /// Everything about the world.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldConfig {
@@ -96,7 +104,7 @@ impl Default for WorldConfig {
     fn default() -> Self {
         WorldConfig {
             plant: PlantConfig::default(),
-            stance: Stance::default(),
+            stance: DEFAULT_STANCE,
             period: 1e-3,
             substeps: 4,
             controller_phase: 0.6e-3,

@@ -32,18 +32,6 @@ pub struct Stance {
     pub alpha: f32,
 }
 
-impl Default for Stance {
-    /// Hip 0.74 m above the feet (the firmware's default standing height), feet 0.2 m
-    /// apart, torso upright.
-    fn default() -> Self {
-        Stance {
-            hip_height: 0.74,
-            half_stance: 0.10,
-            alpha: 0.0,
-        }
-    }
-}
-
 /// Rounds of the fixed-point iteration that puts the centre of mass over the feet: its
 /// offset from the hip depends on the pose; the error shrinks by about 10x a round.
 const COM_ROUNDS: usize = 6;
@@ -248,9 +236,14 @@ mod tests {
     #[test]
     fn a_stance_out_of_reach_or_on_a_bad_ground_is_refused() {
         let m = model();
+        let ok = Stance {
+            hip_height: 0.74,
+            half_stance: 0.1,
+            alpha: 0.0,
+        };
         let tall = Stance {
             hip_height: 0.9,
-            ..Stance::default()
+            ..ok
         };
         assert_eq!(
             m.standing_state(&tall, &GroundContact::DEFAULT),
@@ -260,10 +253,10 @@ mod tests {
             stiffness: 0.0,
             ..GroundContact::DEFAULT
         };
-        assert!(m.standing_state(&Stance::default(), &soft).is_err());
+        assert!(m.standing_state(&ok, &soft).is_err());
         let nan = Stance {
             alpha: f32::NAN,
-            ..Stance::default()
+            ..ok
         };
         assert_eq!(
             m.standing_state(&nan, &GroundContact::DEFAULT),

@@ -4,7 +4,7 @@
 
 use biped_firmware::sim::{SimConfig, SimHal};
 use biped_firmware::{Config, Mode, Robot};
-use biped_model::{idx, GroundContact, Params, Vec2};
+use biped_model::{idx, GroundContact, Model, Params, Stance, Vec2};
 
 /// Standing criteria, checked on every tick after the first `SETTLE` ticks.
 const MAX_TILT_RAD: f32 = 0.15;
@@ -36,13 +36,14 @@ impl Run {
 fn start(alpha0: f32, seed: u64) -> (Robot<64>, SimHal) {
     let params = Params::RABBIT;
     let cfg = Config::DEFAULT;
-    let mut initial = SimHal::standing_pose(
-        &params,
-        &GroundContact::DEFAULT,
-        cfg.controller.hip_height_m,
-        0.12,
-        alpha0,
-    );
+    let stance = Stance {
+        hip_height: cfg.controller.hip_height_m,
+        half_stance: 0.12,
+        alpha: alpha0,
+    };
+    let mut initial = Model::new(params)
+        .and_then(|m| m.standing_state(&stance, &GroundContact::DEFAULT))
+        .expect("reachable stance");
     // A slight perturbation of the velocities too.
     initial.qd[idx::X0] = 0.05;
     initial.qd[idx::ALPHA] = -0.1;
@@ -50,15 +51,9 @@ fn start(alpha0: f32, seed: u64) -> (Robot<64>, SimHal) {
         seed,
         ..SimConfig::DEFAULT
     };
-    let sim = SimHal::new(sim_cfg, params, initial).expect("valid start");
+    let mut sim = SimHal::new(sim_cfg, params, initial).expect("valid start");
     let mut robot = Robot::new(cfg, params).expect("valid params");
-    robot.request_stand();
-    // Start as if held standing: the first command acts at once.
-    let mut sim = sim;
-    robot.tick(&mut sim);
-    sim.apply_now();
-    robot.reset();
-    robot.request_stand();
+    sim.start_held(&mut robot);
     (robot, sim)
 }
 
@@ -189,4 +184,47 @@ fn largest_push_survived() {
         println!("largest push survived, direction {dir:+}: {lo:.2} N s");
         assert!(lo >= 5.0);
     }
+}
+
+/// The simulated sensors and servos work on the wire's grid: every sample the sim HAL
+/// reports, and every torque it applies, survives the protocol's encode and decode
+/// unchanged and within range (a copied LSB that drifted from the `SignalSpec`s, as a
+/// 0.02 N m torque step once did, fails here).
+#[test]
+fn sim_sensors_and_servos_work_on_the_wire_grid() {
+    use biped_firmware::protocol::{imu_sample, joint_feedback, torque_command, SignalSpec};
+    use biped_firmware::{Joint, Sensors};
+
+    let on_grid = |spec: &SignalSpec, v: f32, what: &str| {
+        let back = spec.decode(spec.encode(v));
+        assert_eq!(back, v, "{what} {v} is not a {} code", spec.name);
+        assert!(!spec.clips(v), "{what} {v} beyond the wire range");
+    };
+    let (mut robot, mut sim) = start(0.05, 4);
+    for k in 0..3000u32 {
+        if k == 1000 {
+            // A hard push: large rates and accelerations.
+            sim.push(Vec2::new(6.0, 0.0));
+        }
+        robot.tick(&mut sim);
+        sim.step();
+        let imu = sim.imu().expect("sim IMU");
+        on_grid(&imu_sample::field::GYRO_Z, imu.gyro_z, "gyro");
+        on_grid(&imu_sample::field::ACCEL_X, imu.accel.x, "accel x");
+        on_grid(&imu_sample::field::ACCEL_Y, imu.accel.y, "accel y");
+        for j in Joint::ALL {
+            let s = sim.joint(j).expect("sim joint");
+            on_grid(&joint_feedback::field::ANGLE, s.angle, "angle");
+            on_grid(&joint_feedback::field::VELOCITY, s.velocity, "velocity");
+        }
+        for (t, spec) in sim.applied().torques.to_array().into_iter().zip([
+            torque_command::field::HIP_LEFT,
+            torque_command::field::HIP_RIGHT,
+            torque_command::field::KNEE_LEFT,
+            torque_command::field::KNEE_RIGHT,
+        ]) {
+            on_grid(&spec, t, "torque");
+        }
+    }
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
 }

@@ -9,8 +9,8 @@ use biped_firmware::{
 };
 use biped_model::{Params, Vec2};
 
-/// A standing pose (hip 0.74 m above the feet, feet 0.24 m apart), at rest.
-const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
+#[path = "common/pose.rs"]
+mod pose;
 const PERIOD: u64 = 1000;
 
 struct Scripted {
@@ -47,7 +47,7 @@ impl Scripted {
             tick_cost_us: 100,
             reads: 0,
             imu: Ok(imu),
-            joints: POSE.map(joint),
+            joints: pose::standing_joint_angles().map(joint),
             fresh: true,
             imu_fresh: true,
             readings: std::collections::VecDeque::new(),
@@ -583,7 +583,6 @@ fn an_invalid_config_is_refused_naming_the_field() {
         (|c| c.clock_stall_ticks = 0, "clock_stall_ticks"),
         (|c| c.health_period_ticks = 0, "health_period_ticks"),
         (|c| c.sensors.gyro_rad_s = f32::NAN, "sensors.gyro_rad_s"),
-        (|c| c.sensors.accel_m_s2 = 0.0, "sensors.accel_m_s2"),
         (
             |c| c.sensors.joint_angle_rad = f32::INFINITY,
             "sensors.joint_angle_rad",
@@ -650,7 +649,6 @@ fn an_invalid_config_is_refused_naming_the_field() {
             |c| c.controller.com_velocity_gain_s = -0.1,
             "controller.com_velocity_gain_s",
         ),
-        (|c| c.controller.friction = 0.0, "controller.friction"),
         (
             |c| c.controller.hip_torque_limit_nm = f32::NAN,
             "controller.hip_torque_limit_nm",

@@ -17,7 +17,8 @@
 //! puts the robot back on its feet.
 
 use biped_firmware::protocol::{CanFrame, Message, TorqueCommand};
-use biped_model::{FootForces, JointTorques, ModelError, State, Vec2};
+use biped_model::trig::Minimax;
+use biped_model::{FootForces, JointTorques, Model, ModelError, Stance, State, Vec2};
 use serde::Serialize;
 
 use crate::bus::{Bus, BusConfig, BusStats, Delivery, EndpointStats, Port, SimCan};
@@ -25,7 +26,7 @@ use crate::devices::{
     imu_truth, ImuConfig, ImuFaults, ImuStats, ImuTruth, MockImu, MockServo, RxErrors, ServoConfig,
     ServoFaults, ServoStats, Window,
 };
-use crate::plant::{Plant, PlantConfig, PlantStats, Stance};
+use crate::plant::{Plant, PlantConfig, PlantStats};
 
 /// Index of the IMU among the devices ([`Port::Device`]); the servos are 0..4 in
 /// [`biped_firmware::protocol::Joint::ALL`] order.
@@ -62,6 +63,14 @@ pub struct Faults {
     pub bus: Vec<BusFault>,
 }
 
+/// The initial posture of [`WorldConfig::default`]: the hip at the firmware's standing
+/// height above the feet, the feet 0.2 m apart, the torso upright.
+pub const DEFAULT_STANCE: Stance = Stance {
+    hip_height: biped_firmware::Config::DEFAULT.controller.hip_height_m,
+    half_stance: 0.10,
+    alpha: 0.0,
+};
+
 /// Everything about the world.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldConfig {
@@ -95,7 +104,7 @@ impl Default for WorldConfig {
     fn default() -> Self {
         WorldConfig {
             plant: PlantConfig::default(),
-            stance: Stance::default(),
+            stance: DEFAULT_STANCE,
             period: 1e-3,
             substeps: 4,
             controller_phase: 0.6e-3,
@@ -181,10 +190,8 @@ impl World {
     pub fn new(cfg: WorldConfig) -> Result<Self, ModelError> {
         let mut plant_cfg = cfg.plant;
         plant_cfg.substep = cfg.period / f64::from(cfg.substeps.max(1));
-        let state = cfg
-            .stance
-            .state(&plant_cfg.params, &plant_cfg.ground)
-            .ok_or(ModelError::NonFiniteInput(biped_model::InputKind::Position))?;
+        let state = Model::<Minimax>::with_trig(plant_cfg.params)?
+            .standing_state(&cfg.stance, &plant_cfg.ground)?;
         let plant = Plant::new(plant_cfg, state)?;
         let servos = biped_firmware::protocol::Joint::ALL
             .iter()

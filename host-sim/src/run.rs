@@ -364,26 +364,27 @@ fn posture(world: &World) -> (f32, bool) {
     (k.hip.pos.y - g, body_down)
 }
 
-/// Runs a closed loop and writes `trace.csv`, `summary.json` and `plot.svg` into the
-/// output folder, replacing a previous run's only when this one has succeeded.
-pub fn run(
-    world_cfg: WorldConfig,
-    opts: &RunOptions,
-    mut controller: Box<dyn Controller>,
-) -> Result<Summary, RunError> {
-    opts.validate(world_cfg.period)?;
-    let seed = world_cfg.seed;
-    let mut world = World::new(world_cfg).map_err(RunError::World)?;
-    controller.attach(&mut world);
-    let mut out = OutputDir::open(&opts.out)?;
-    let trace_path = out.path("trace.csv");
-    let (file, trace_tmp) = out.create("trace.csv")?;
-    let trace_err = |action, e| PathError {
-        for_file: Some(trace_path.clone()),
-        ..PathError::new(action, &trace_tmp, e)
-    };
-    let mut csv = TraceWriter::new(file).map_err(|e| trace_err("writing", e))?;
+/// What the period loop measured.
+struct LoopOutcome {
+    errors: ErrorAccumulator,
+    max_tilt: f64,
+    min_hip: f64,
+    max_exc: f64,
+    fell_at: Option<f64>,
+    max_tick_us: f64,
+    wall: f64,
+    cpu: f64,
+}
 
+/// Runs the periods of a closed loop, handing every period's row to `trace` and to
+/// `plot` when there is one (a sweep's run has neither: it needs only the verdict).
+fn closed_loop(
+    world: &mut World,
+    controller: &mut dyn Controller,
+    opts: &RunOptions,
+    mut trace: impl FnMut(u64, &TraceRow) -> Result<(), RunError>,
+    mut plot_rows: Option<&mut PlotBuffer>,
+) -> Result<LoopOutcome, RunError> {
     let period = world.config().period;
     let ticks = (opts.duration / period).round() as u64;
     let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
@@ -400,9 +401,10 @@ pub fn run(
     };
 
     let x_start = f64::from(world.plant().state().q[idx::X0]);
-    let mut plot_rows = PlotBuffer::default();
-    for p in &world.config().pushes {
-        plot_rows.mark_event(p.time);
+    if let Some(p) = plot_rows.as_deref_mut() {
+        for push in &world.config().pushes {
+            p.mark_event(push.time);
+        }
     }
     let mut errors = ErrorAccumulator::default();
     let mut max_tilt = 0.0f64;
@@ -435,19 +437,23 @@ pub fn run(
         let rec = *world.record();
         let tilt = f64::from(rec.state.q[idx::ALPHA].abs());
         max_tilt = max_tilt.max(tilt);
-        let (hip, body_down) = posture(&world);
+        let (hip, body_down) = posture(world);
         min_hip = min_hip.min(f64::from(hip));
         max_exc = max_exc.max((f64::from(rec.state.q[idx::X0]) - x_start).abs());
         let down = tilt > f64::from(FALL_TILT_RAD) || hip < FALL_HIP_HEIGHT_M || body_down;
         if down && fell_at.is_none() {
             fell_at = Some(rec.time);
-            plot_rows.mark_event(rec.time);
+            if let Some(p) = plot_rows.as_deref_mut() {
+                p.mark_event(rec.time);
+            }
         }
         if last_mode != Some(mode) {
             // A fault latches with a mode change: only then is the status worth asking.
             if last_mode.is_some() {
-                if let Some((_, t)) = controller.status().fault {
-                    plot_rows.mark_event(t);
+                if let (Some((_, t)), Some(p)) =
+                    (controller.status().fault, plot_rows.as_deref_mut())
+                {
+                    p.mark_event(t);
                 }
             }
             last_mode = Some(mode);
@@ -461,10 +467,10 @@ pub fn run(
             estimate,
             mode,
         };
-        if k % opts.trace_every == 0 {
-            csv.write_row(&row).map_err(|e| trace_err("writing", e))?;
+        trace(k, &row)?;
+        if let Some(p) = plot_rows.as_deref_mut() {
+            p.push(row);
         }
-        plot_rows.push(row);
         if let Some(b) = &bar {
             if k % 100 == 0 {
                 b.set_position(k);
@@ -476,13 +482,117 @@ pub fn run(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    Ok(LoopOutcome {
+        errors,
+        max_tilt,
+        min_hip,
+        max_exc,
+        fell_at,
+        max_tick_us,
+        wall,
+        cpu,
+    })
+}
+
+/// The summary of a finished loop.
+fn summarize(
+    world: &World,
+    controller: &dyn Controller,
+    opts: &RunOptions,
+    o: &LoopOutcome,
+    trace_rows: u64,
+    files: Vec<String>,
+) -> Summary {
+    let sim_time = world.time();
+    let stats = world.stats();
+    Summary {
+        scenario: opts.scenario,
+        params: opts.params,
+        seed: world.config().seed,
+        sim_time,
+        wall_time: o.wall,
+        speed_x_realtime: if o.wall > 0.0 { sim_time / o.wall } else { 0.0 },
+        cpu_time: o.cpu,
+        speed_x_realtime_cpu: if o.cpu > 0.0 { sim_time / o.cpu } else { 0.0 },
+        trace_rows,
+        stood: o.fell_at.is_none(),
+        fell_at: o.fell_at,
+        max_tilt_rad: o.max_tilt,
+        max_tilt_deg: o.max_tilt.to_degrees(),
+        min_hip_height: o.min_hip,
+        max_torso_excursion: o.max_exc,
+        estimator_rms: o.errors.finish(),
+        controller: controller.status(),
+        controller_counters: controller.counters(),
+        bus_load: world.bus().mean_load(sim_time),
+        bus_peak_load: stats.bus.peak_load,
+        frames_lost: stats.bus.lost,
+        world: stats,
+        max_controller_tick_us: o.max_tick_us,
+        files,
+    }
+}
+
+/// Runs a closed loop like [`run`] and returns its summary alone: no trace, no plot, no
+/// files (`trace_rows` 0, `files` empty). What a sweep's runs use.
+pub fn simulate(
+    world_cfg: WorldConfig,
+    opts: &RunOptions,
+    mut controller: Box<dyn Controller>,
+) -> Result<Summary, RunError> {
+    opts.validate(world_cfg.period)?;
+    let mut world = World::new(world_cfg).map_err(RunError::World)?;
+    controller.attach(&mut world);
+    let outcome = closed_loop(&mut world, controller.as_mut(), opts, |_, _| Ok(()), None)?;
+    Ok(summarize(
+        &world,
+        controller.as_ref(),
+        opts,
+        &outcome,
+        0,
+        Vec::new(),
+    ))
+}
+
+/// Runs a closed loop and writes `trace.csv`, `summary.json` and `plot.svg` into the
+/// output folder, replacing a previous run's only when this one has succeeded.
+pub fn run(
+    world_cfg: WorldConfig,
+    opts: &RunOptions,
+    mut controller: Box<dyn Controller>,
+) -> Result<Summary, RunError> {
+    opts.validate(world_cfg.period)?;
+    let seed = world_cfg.seed;
+    let mut world = World::new(world_cfg).map_err(RunError::World)?;
+    controller.attach(&mut world);
+    let mut out = OutputDir::open(&opts.out)?;
+    let trace_path = out.path("trace.csv");
+    let (file, trace_tmp) = out.create("trace.csv")?;
+    let trace_err = |action, e| PathError {
+        for_file: Some(trace_path.clone()),
+        ..PathError::new(action, &trace_tmp, e)
+    };
+    let mut csv = TraceWriter::new(file).map_err(|e| trace_err("writing", e))?;
+
+    let mut plot_rows = PlotBuffer::default();
+    let outcome = closed_loop(
+        &mut world,
+        controller.as_mut(),
+        opts,
+        |k, row| {
+            if k % opts.trace_every == 0 {
+                csv.write_row(row).map_err(|e| trace_err("writing", e))?;
+            }
+            Ok(())
+        },
+        Some(&mut plot_rows),
+    )?;
     let trace_rows = csv.rows();
     let file = csv.finish().map_err(|e| trace_err("writing", e))?;
     file.sync_all().map_err(|e| trace_err("syncing", e))?;
     drop(file);
 
     let sim_time = world.time();
-    let stats = world.stats();
     let title = format!(
         "biped-sim run: {} ({:.1} s, seed {})",
         opts.scenario.name(),
@@ -496,7 +606,7 @@ pub fn run(
         .filter(|p| p.time < sim_time)
         .map(|p| (p.time, format!("push {:.1} N s", p.impulse[0])))
         .collect();
-    if let Some(f) = fell_at {
+    if let Some(f) = outcome.fell_at {
         events.push((f, "fell".into()));
     }
     if let Some((r, t)) = controller.status().fault {
@@ -513,35 +623,18 @@ pub fn run(
     let plot_path = out.path("plot.svg");
     out.write("plot.svg", svg.as_bytes())?;
     let summary_path = out.path("summary.json");
-    let summary = Summary {
-        scenario: opts.scenario,
-        params: opts.params,
-        seed,
-        sim_time,
-        wall_time: wall,
-        speed_x_realtime: if wall > 0.0 { sim_time / wall } else { 0.0 },
-        cpu_time: cpu,
-        speed_x_realtime_cpu: if cpu > 0.0 { sim_time / cpu } else { 0.0 },
+    let files = [&trace_path, &summary_path, &plot_path]
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    let summary = summarize(
+        &world,
+        controller.as_ref(),
+        opts,
+        &outcome,
         trace_rows,
-        stood: fell_at.is_none(),
-        fell_at,
-        max_tilt_rad: max_tilt,
-        max_tilt_deg: max_tilt.to_degrees(),
-        min_hip_height: min_hip,
-        max_torso_excursion: max_exc,
-        estimator_rms: errors.finish(),
-        controller: controller.status(),
-        controller_counters: controller.counters(),
-        bus_load: world.bus().mean_load(sim_time),
-        bus_peak_load: stats.bus.peak_load,
-        frames_lost: stats.bus.lost,
-        world: stats,
-        max_controller_tick_us: max_tick_us,
-        files: [&trace_path, &summary_path, &plot_path]
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect(),
-    };
+        files,
+    );
     let json = serde_json::to_string_pretty(&summary).map_err(|e| {
         RunError::Io(PathError::new(
             "encoding",

@@ -18,5 +18,6 @@ pub mod serve;
 #[cfg(feature = "socketcan")]
 pub mod socketcan_bridge;
 pub mod socketcand;
+pub mod sweep;
 pub mod trace;
 pub mod world;

@@ -12,6 +12,8 @@ use biped_host_sim::run::{run, RunError, RunOptions, MAX_DURATION_S};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
 use biped_host_sim::serve::{serve, Pace, ServeOptions};
 use biped_host_sim::socketcand::ServerConfig;
+use biped_host_sim::sweep::spec::{Shard, SweepFlags, SweepSpec};
+use biped_host_sim::sweep::{merge, run_sweep, SweepError};
 use biped_host_sim::world::WorldConfig;
 use clap::{value_parser, Args, Parser, Subcommand};
 
@@ -104,6 +106,10 @@ enum Command {
     /// The plant and the mock devices on a socketcand server for an external controller
     /// (python-can's `socketcand` interface), optionally with the firmware in the loop.
     Serve(ServeArgs),
+    /// Many runs over a grid or random sample of scenario parameters and seeds, on every
+    /// core: runs.csv (one row per run), summary.json (survival) and map.svg (survival
+    /// over push time and magnitude); `--shard K/N` for one slice, `sweep merge` to join.
+    Sweep(SweepArgs),
 }
 
 /// Options of the simulated world.
@@ -159,6 +165,13 @@ struct WorldArgs {
 
 impl WorldArgs {
     fn config(&self, default: Scenario) -> (WorldConfig, ScenarioParams, Scenario) {
+        let (mut cfg, params, scenario) = self.base_config(default);
+        scenario.apply(&params, &mut cfg);
+        (cfg, params, scenario)
+    }
+
+    /// The world before the scenario's events, its parameters and the scenario.
+    fn base_config(&self, default: Scenario) -> (WorldConfig, ScenarioParams, Scenario) {
         let scenario = self.scenario.unwrap_or(default);
         let mut cfg = WorldConfig {
             seed: self.seed,
@@ -192,7 +205,6 @@ impl WorldArgs {
             push_time: self.push_time,
             fault_time: self.fault_time,
         };
-        scenario.apply(&params, &mut cfg);
         (cfg, params, scenario)
     }
 }
@@ -216,6 +228,133 @@ struct RunArgs {
     /// Keep simulating this long after a fall (s).
     #[arg(long, default_value_t = 1.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
     after_fall: f64,
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    command: Option<SweepCommand>,
+    #[command(flatten)]
+    world: WorldArgs,
+    /// A grid axis, NAME=LO:HI:POINTS (POINTS values from LO to HI, both included);
+    /// repeatable, the first varying slowest. NAME: push-ns, push-time, fault-time,
+    /// imu-noise, bus-loss, servo-tau-ms, torso-mass-error.
+    #[arg(long, value_name = "NAME=LO:HI:POINTS")]
+    grid: Vec<String>,
+    /// A randomly sampled parameter, NAME=LO:HI (uniform); repeatable.
+    #[arg(long, value_name = "NAME=LO:HI")]
+    sample: Vec<String>,
+    /// Random samples of the --sample parameters (at each grid point).
+    #[arg(long, default_value_t = 1)]
+    samples: u64,
+    /// Seed of the random sampling.
+    #[arg(long, default_value_t = 1)]
+    sample_seed: u64,
+    /// Seeds per parameter point: seed, seed + 1, ... (--seed is the first).
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Simulated time of each run (s), 0.001 ..= 86400.
+    #[arg(long, default_value_t = 4.0, value_parser = real(Min::Closed(1e-3), MAX_DURATION_S, "s"))]
+    duration: f64,
+    /// Keep simulating this long after a fall (s).
+    #[arg(long, default_value_t = 0.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
+    after_fall: f64,
+    /// Worker threads, 1 ..= 1024 [default: every core].
+    #[arg(long, value_parser = value_parser!(u32).range(1..=1024))]
+    jobs: Option<u32>,
+    /// Run only the slice K/N (runs i with i % N == K, K from 0); merge with `sweep merge`.
+    #[arg(long, default_value = "0/1")]
+    shard: String,
+    /// Output directory.
+    #[arg(long, default_value = "sweep-out")]
+    out: PathBuf,
+}
+
+#[derive(Subcommand)]
+enum SweepCommand {
+    /// Combines every shard's folder of one sweep into the table, summary and map one
+    /// machine would write.
+    Merge {
+        /// Output directory.
+        #[arg(long, default_value = "sweep-out")]
+        out: PathBuf,
+        /// The shards' output folders, in any order.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+    },
+}
+
+/// `biped-sim sweep` and `biped-sim sweep merge`.
+fn sweep(a: SweepArgs) -> ExitCode {
+    let usage = |e: SweepError| {
+        eprintln!("biped-sim: {e}");
+        match e {
+            SweepError::Spec(_) => ExitCode::from(2),
+            _ => ExitCode::FAILURE,
+        }
+    };
+    if let Some(SweepCommand::Merge { out, shards }) = a.command {
+        return match merge(&shards, &out) {
+            Ok(stats) => {
+                println!(
+                    "merged {} shards: {} runs, {} stood, {} fell, {} errors\n  output: {}",
+                    shards.len(),
+                    stats.runs,
+                    stats.stood,
+                    stats.fell,
+                    stats.errors,
+                    out.display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => usage(e),
+        };
+    }
+    let (base, params, scenario) = a.world.base_config(Scenario::Push);
+    let flags = SweepFlags {
+        scenario,
+        base,
+        params,
+        duration: a.duration,
+        after_fall: a.after_fall,
+        grid: a.grid,
+        sample: a.sample,
+        samples: a.samples,
+        sample_seed: a.sample_seed,
+        seeds: a.seeds,
+    };
+    let spec = match SweepSpec::new(flags) {
+        Ok(s) => s,
+        Err(e) => return usage(e.into()),
+    };
+    let shard = match Shard::parse(&a.shard) {
+        Ok(s) => s,
+        Err(e) => return usage(e.into()),
+    };
+    let jobs = a.jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |j| j as usize,
+    );
+    match run_sweep(&spec, shard, jobs, &a.out) {
+        Ok((stats, tp)) => {
+            let survival = stats
+                .survival_fraction
+                .map_or_else(|| "none finished".to_string(), |f| format!("{:.1} %", 100.0 * f));
+            println!(
+                "sweep {} (shard {shard}): {} runs, {} stood, {} fell, {} errors: survival {survival}\n  {}\n  output: {}",
+                spec.design.scenario,
+                stats.runs,
+                stats.stood,
+                stats.fell,
+                stats.errors,
+                tp.text(),
+                a.out.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => usage(e),
+    }
 }
 
 #[derive(Args)]
@@ -306,6 +445,7 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Sweep(a) => sweep(a),
         Command::Serve(a) => {
             let (cfg, _, _) = a.world.config(Scenario::Stand);
             let pace = if a.lockstep {

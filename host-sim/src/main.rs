@@ -264,7 +264,7 @@ struct SweepArgs {
     #[arg(long, value_parser = value_parser!(u32).range(1..=1024))]
     jobs: Option<u32>,
     /// Run only the slice K/N (runs i with i % N == K, K from 0); merge with `sweep merge`.
-    #[arg(long, default_value = "0/1")]
+    #[arg(long, default_value = "0/1", allow_hyphen_values = true)]
     shard: String,
     /// Output directory.
     #[arg(long, default_value = "sweep-out")]

@@ -338,9 +338,10 @@ fn sweep(a: SweepArgs) -> ExitCode {
     );
     match run_sweep(&spec, shard, jobs, &a.out) {
         Ok((stats, tp)) => {
-            let survival = stats
-                .survival_fraction
-                .map_or_else(|| "none finished".to_string(), |f| format!("{:.1} %", 100.0 * f));
+            let survival = stats.survival_fraction.map_or_else(
+                || "none finished".to_string(),
+                |f| format!("{:.1} %", 100.0 * f),
+            );
             println!(
                 "sweep {} (shard {shard}): {} runs, {} stood, {} fell, {} errors: survival {survival}\n  {}\n  output: {}",
                 spec.design.scenario,

@@ -161,9 +161,9 @@ impl TableOut {
     fn finish(mut self, design: &Design, shard: Option<Shard>) -> Result<Statistics, SweepError> {
         self.csv.flush().map_err(|e| self.io_err("writing", e))?;
         let (csv, tmp) = (self.csv, self.csv_tmp.clone());
-        let file = csv.into_inner().map_err(|e| {
-            SweepError::Io(PathError::new("writing", &tmp, e.into_error()))
-        })?;
+        let file = csv
+            .into_inner()
+            .map_err(|e| SweepError::Io(PathError::new("writing", &tmp, e.into_error())))?;
         file.sync_all()
             .map_err(|e| SweepError::Io(PathError::new("syncing", &tmp, e)))?;
         let mut heading = format!(
@@ -255,11 +255,13 @@ pub fn run_sweep(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
-        .map_err(|e| SweepError::Spec(SpecError {
-            flag: "--jobs".into(),
-            value: jobs.to_string(),
-            reason: format!("cannot start that many threads: {e}"),
-        }))?;
+        .map_err(|e| {
+            SweepError::Spec(SpecError {
+                flag: "--jobs".into(),
+                value: jobs.to_string(),
+                reason: format!("cannot start that many threads: {e}"),
+            })
+        })?;
     let design = &spec.design;
     let mut table = TableOut::open(out, design)?;
     let start = Instant::now();
@@ -348,7 +350,10 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<Statistics, SweepError> {
             Some(_) => {}
         }
         let Some(slot) = slots.get_mut(shard.index as usize) else {
-            return Err(SweepError::Merge(format!("{}: shard {shard}", dir.display())));
+            return Err(SweepError::Merge(format!(
+                "{}: shard {shard}",
+                dir.display()
+            )));
         };
         if let Some(other) = slot {
             return Err(SweepError::Merge(format!(
@@ -396,10 +401,7 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<Statistics, SweepError> {
         };
         let at = |s: &ShardIn| format!("{}/runs.csv line {}", s.dir.display(), s.line_no);
         let Some(line) = next_line(s)? else {
-            return Err(SweepError::Merge(format!(
-                "{}: ends before run {i}",
-                at(s)
-            )));
+            return Err(SweepError::Merge(format!("{}: ends before run {i}", at(s))));
         };
         let row = RunRow::parse(&line, &params)
             .map_err(|e| SweepError::Merge(format!("{}: {e}", at(s))))?;

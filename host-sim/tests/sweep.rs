@@ -20,7 +20,10 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn sim(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("start biped-sim")
+    Command::new(BIN)
+        .args(args)
+        .output()
+        .expect("start biped-sim")
 }
 
 fn ok(args: &[&str]) -> String {
@@ -148,20 +151,37 @@ fn hostile_spec_values_are_refused_by_name() {
         (&["--grid", "fault-time=0.5:1:3"], "--grid"),
         (&["--grid", "bus-loss=0:1.5:3"], "--grid"),
         (&["--grid", "torso-mass-error=-1:0:3"], "--grid"),
-        (&["--grid", "push-ns=0:1:2", "--grid", "push-ns=0:1:2"], "--grid"),
         (
-            &["--grid", "push-ns=0:1:100000", "--grid", "push-time=0:1:100000"],
+            &["--grid", "push-ns=0:1:2", "--grid", "push-ns=0:1:2"],
+            "--grid",
+        ),
+        (
+            &[
+                "--grid",
+                "push-ns=0:1:100000",
+                "--grid",
+                "push-time=0:1:100000",
+            ],
             "--grid",
         ),
         (&["--sample", "imu-noise=3:0"], "--sample"),
         (&["--sample", "imu-noise=0:nan"], "--sample"),
         (&["--sample", "imu-noise=0:1e300"], "--sample"),
-        (&["--sample", "push-ns=0:1", "--grid", "push-ns=0:1:2"], "--sample"),
-        (&["--sample", "imu-noise=0:1", "--samples", "0"], "--samples"),
+        (
+            &["--sample", "push-ns=0:1", "--grid", "push-ns=0:1:2"],
+            "--sample",
+        ),
+        (
+            &["--sample", "imu-noise=0:1", "--samples", "0"],
+            "--samples",
+        ),
         (&["--samples", "5"], "--samples"),
         (&["--seeds", "0"], "--seeds"),
         (&["--seeds=-1"], "--seeds"),
-        (&["--seed", "18446744073709551615", "--seeds", "2"], "--seed"),
+        (
+            &["--seed", "18446744073709551615", "--seeds", "2"],
+            "--seed",
+        ),
         (&["--shard", "4/4"], "--shard"),
         (&["--shard", "1/0"], "--shard"),
         (&["--shard", "-1/4"], "--shard"),
@@ -178,7 +198,10 @@ fn hostile_spec_values_are_refused_by_name() {
         let r = sim(&args);
         let err = String::from_utf8_lossy(&r.stderr);
         assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(&format!("'{flag}")), "{args:?} must name {flag}: {err}");
+        assert!(
+            err.contains(&format!("'{flag}")),
+            "{args:?} must name {flag}: {err}"
+        );
         assert!(!err.contains("panicked"), "{args:?}: {err}");
         assert!(!out.join("runs.csv").exists(), "{args:?} left a table");
     }
@@ -204,7 +227,12 @@ fn merge_refuses_shards_that_are_not_one_sweep() {
     let m = merged.to_str().expect("utf-8");
     let p = |d: &PathBuf| d.to_str().expect("utf-8").to_string();
     let refuse = |dirs: &[&PathBuf], what: &str| {
-        let mut args = vec!["sweep".to_string(), "merge".into(), "--out".into(), m.into()];
+        let mut args = vec![
+            "sweep".to_string(),
+            "merge".into(),
+            "--out".into(),
+            m.into(),
+        ];
         args.extend(dirs.iter().map(|d| p(d)));
         let r = Command::new(BIN).args(&args).output().expect("run");
         let err = String::from_utf8_lossy(&r.stderr);
@@ -221,8 +249,11 @@ fn merge_refuses_shards_that_are_not_one_sweep() {
     lines.swap(1, 2);
     fs::write(s2.join("runs.csv"), lines.join("\n") + "\n").expect("write");
     refuse(&[&s0, &s1, &s2], "expected run 2");
-    fs::write(s2.join("runs.csv"), csv.lines().take(2).collect::<Vec<_>>().join("\n") + "\n")
-        .expect("write");
+    fs::write(
+        s2.join("runs.csv"),
+        csv.lines().take(2).collect::<Vec<_>>().join("\n") + "\n",
+    )
+    .expect("write");
     refuse(&[&s0, &s1, &s2], "ends before run");
     fs::write(s2.join("runs.csv"), csv.clone() + "garbage\n").expect("write");
     refuse(&[&s0, &s1, &s2], "rows beyond");
@@ -275,12 +306,26 @@ fn every_run_is_in_exactly_one_shard() {
                 sum += runs.len() as u64;
             }
             assert_eq!(sum, total);
-            assert!(seen.iter().all(|&n| n == 1), "{total} runs over {count} shards");
+            assert!(
+                seen.iter().all(|&n| n == 1),
+                "{total} runs over {count} shards"
+            );
         }
     }
     // Parsing: K counts from 0 and stays below N.
     assert_eq!(Shard::parse("3/4"), Ok(Shard { index: 3, count: 4 }));
-    for bad in ["4/4", "0/0", "1", "a/b", "-1/2", "1/-2", "", "/", "1/2/3", "0/2000000"] {
+    for bad in [
+        "4/4",
+        "0/0",
+        "1",
+        "a/b",
+        "-1/2",
+        "1/-2",
+        "",
+        "/",
+        "1/2/3",
+        "0/2000000",
+    ] {
         assert!(Shard::parse(bad).is_err(), "{bad}");
     }
 }
@@ -299,7 +344,11 @@ fn run_points_cover_the_grid_with_every_seed_and_stay_in_range() {
         assert_eq!(p.values, d.point(i - i % 4).values);
         points.insert((p.values[0].to_bits(), p.values[1].to_bits(), p.seed));
     }
-    assert_eq!(points.len() as u64, d.runs, "every run is its own point and seed");
+    assert_eq!(
+        points.len() as u64,
+        d.runs,
+        "every run is its own point and seed"
+    );
     assert_eq!(d.point(0).values[0], -10.0);
     assert_eq!(d.point(d.runs - 1).values[0], 10.0);
 }
@@ -338,7 +387,12 @@ fn a_row_reads_back_exactly() {
         assert_eq!(back.values, r.values);
         assert_eq!(back.run, r.run);
     }
-    for bad in ["", "1,2", "x,1,0,0,stood,,1,1,1,1,Stand,,0,0,", "1,1,0,0,maybe,,1,1,1,1,Stand,,0,0,"] {
+    for bad in [
+        "",
+        "1,2",
+        "x,1,0,0,stood,,1,1,1,1,Stand,,0,0,",
+        "1,1,0,0,maybe,,1,1,1,1,Stand,,0,0,",
+    ] {
         assert!(RunRow::parse(bad, &params).is_err(), "{bad}");
     }
 }

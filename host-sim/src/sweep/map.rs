@@ -19,7 +19,10 @@ fn color(f: f64) -> String {
     let (r, g) = if f < 0.5 {
         (215.0, 48.0 + (207.0 - 48.0) * f * 2.0)
     } else {
-        (215.0 - (215.0 - 26.0) * (f - 0.5) * 2.0, 207.0 - (207.0 - 152.0) * (f - 0.5) * 2.0)
+        (
+            215.0 - (215.0 - 26.0) * (f - 0.5) * 2.0,
+            207.0 - (207.0 - 152.0) * (f - 0.5) * 2.0,
+        )
     };
     format!("#{:02x}{:02x}{:02x}", r as u8, g as u8, 60)
 }
@@ -69,8 +72,18 @@ pub fn render(stats: &Statistics, heading: &str) -> String {
     );
     for y in 0..ny {
         for x in 0..nx {
-            let runs = stats.map_runs.get(y).and_then(|r| r.get(x)).copied().unwrap_or(0);
-            let stood = stats.map_stood.get(y).and_then(|r| r.get(x)).copied().unwrap_or(0);
+            let runs = stats
+                .map_runs
+                .get(y)
+                .and_then(|r| r.get(x))
+                .copied()
+                .unwrap_or(0);
+            let stood = stats
+                .map_stood
+                .get(y)
+                .and_then(|r| r.get(x))
+                .copied()
+                .unwrap_or(0);
             // Row 0 at the bottom: the y axis grows upward.
             let (px, py) = (LEFT + x as f64 * cw, TOP + (ny - 1 - y) as f64 * ch);
             let (fill, text) = if runs == 0 {

@@ -180,13 +180,18 @@ pub struct SampledAxis {
 }
 
 fn parse_real(flag: &str, whole: &str, what: &str, s: &str) -> Result<f64, SpecError> {
-    let v: f64 = s.trim().parse().map_err(|_| {
-        SpecError::new(flag, whole, format!("{what} '{s}' is not a number"))
-    })?;
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| SpecError::new(flag, whole, format!("{what} '{s}' is not a number")))?;
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(SpecError::new(flag, whole, format!("{what} must be finite")))
+        Err(SpecError::new(
+            flag,
+            whole,
+            format!("{what} must be finite"),
+        ))
     }
 }
 
@@ -229,9 +234,10 @@ impl GridAxis {
         };
         let lo = parse_real(F, s, "LO", lo)?;
         let hi = parse_real(F, s, "HI", hi)?;
-        let points: u64 = n.trim().parse().map_err(|_| {
-            SpecError::new(F, s, format!("POINTS '{n}' must be a whole number"))
-        })?;
+        let points: u64 = n
+            .trim()
+            .parse()
+            .map_err(|_| SpecError::new(F, s, format!("POINTS '{n}' must be a whole number")))?;
         if !(1..=MAX_POINTS).contains(&points) {
             return Err(SpecError::new(
                 F,
@@ -547,7 +553,8 @@ impl SweepSpec {
             Scenario::Stand => None,
         };
         if let Some((flag, p, t)) = fixed_time {
-            if !seen.contains(&p) && !(t.is_finite() && t >= 0.0 && t < d) {
+            let inside = t.is_finite() && t >= 0.0 && t < d;
+            if !seen.contains(&p) && !inside {
                 return Err(SpecError::new(
                     flag,
                     t,
@@ -592,7 +599,9 @@ impl SweepSpec {
                 SpecError::new(
                     "--grid",
                     f.grid.join(" "),
-                    format!("the sweep would exceed {MAX_RUNS} runs (grid points x samples x seeds)"),
+                    format!(
+                        "the sweep would exceed {MAX_RUNS} runs (grid points x samples x seeds)"
+                    ),
                 )
             })?;
         let fingerprint = format!(

@@ -389,7 +389,10 @@ impl Statistics {
         if v.fault.is_some() {
             self.controller_faults += 1;
         }
-        self.max_tilt_deg = Some(self.max_tilt_deg.map_or(v.max_tilt_deg, |m| m.max(v.max_tilt_deg)));
+        self.max_tilt_deg = Some(
+            self.max_tilt_deg
+                .map_or(v.max_tilt_deg, |m| m.max(v.max_tilt_deg)),
+        );
         let done = self.stood + self.fell;
         self.survival_fraction = Some(self.stood as f64 / done as f64);
         self.mean_fall_time_s = (self.fell > 0).then(|| self.fall_time_sum / self.fell as f64);

@@ -26,7 +26,7 @@ use serde::Serialize;
 
 use crate::firmware::FirmwareController;
 use crate::output::{OutputDir, PathError};
-use crate::run::{simulate, RunOptions};
+use crate::run::{simulate, thread_cpu_time, RunOptions};
 use spec::{Design, Shard, SpecError, SweepSpec};
 use table::{header, Outcome, RunRow, Statistics, Verdict};
 
@@ -83,20 +83,36 @@ pub struct Throughput {
     pub sim_time: f64,
     /// CPU time of all runs' loops, summed over threads (s).
     pub cpu_time: f64,
+    /// CPU time of the one thread that writes the rows and the files, outside the pool
+    /// (s): the serial part, which bounds the speed-up on more cores (Amdahl).
+    pub serial_cpu_time: f64,
+    /// The longest run of each chunk summed (CPU s): at worst, each chunk ends with that
+    /// run alone on one core while the others wait for the next chunk.
+    pub chunk_tail_cpu_time: f64,
 }
 
 impl Throughput {
     /// One line for the terminal.
     pub fn text(&self) -> String {
         let per = |a: f64, b: f64| if b > 0.0 { a / b } else { 0.0 };
+        let serial = per(self.serial_cpu_time, self.cpu_time + self.serial_cpu_time);
+        let amdahl = 1.0 / (serial + (1.0 - serial) / 2.0);
+        // Greedy scheduling of a chunk on 2 cores ends at most half its longest run
+        // after the ideal split.
+        let one = self.cpu_time + self.serial_cpu_time;
+        let worst = per(
+            one,
+            self.cpu_time / 2.0 + self.chunk_tail_cpu_time / 2.0 + self.serial_cpu_time,
+        );
         format!(
-            "{} runs on {} threads in {:.2} s wall: {:.1} runs/s, {:.0}x real time in all, {:.0}x real time per core (CPU of the run loops)",
+            "{} runs on {} threads in {:.2} s wall: {:.1} runs/s, {:.0}x real time in all, {:.0}x real time per core (CPU of the run loops); serial part {:.2} % of the CPU time: 2 cores give {worst:.2}x to {amdahl:.2}x the throughput of 1 (from the measured CPU times, whatever the host's load)",
             self.runs,
             self.jobs,
             self.wall_time,
             per(self.runs as f64, self.wall_time),
             per(self.sim_time, self.wall_time),
-            per(self.sim_time, self.cpu_time)
+            per(self.sim_time, self.cpu_time),
+            100.0 * serial,
         )
     }
 }
@@ -275,16 +291,21 @@ pub fn run_sweep(
         // An indexed parallel collect keeps the index order, whatever the timing.
         let rows: Vec<(RunRow, f64, f64)> =
             pool.install(|| chunk.par_iter().map(|&i| run_one(spec, i)).collect());
+        let serial_start = thread_cpu_time();
+        tp.chunk_tail_cpu_time += rows.iter().map(|r| r.2).fold(0.0, f64::max);
         for (row, sim, cpu) in &rows {
             table.push(row)?;
             tp.runs += 1;
             tp.sim_time += sim;
             tp.cpu_time += cpu;
         }
+        tp.serial_cpu_time += thread_cpu_time() - serial_start;
     }
-    tp.wall_time = start.elapsed().as_secs_f64();
+    let serial_start = thread_cpu_time();
     let shard = (shard != Shard::ALL).then_some(shard);
     let stats = table.finish(design, shard)?;
+    tp.serial_cpu_time += thread_cpu_time() - serial_start;
+    tp.wall_time = start.elapsed().as_secs_f64();
     Ok((stats, tp))
 }
 

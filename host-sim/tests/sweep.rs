@@ -396,3 +396,58 @@ fn a_row_reads_back_exactly() {
         assert!(RunRow::parse(bad, &params).is_err(), "{bad}");
     }
 }
+
+#[test]
+fn a_sweep_run_is_the_run_command_without_its_files() {
+    use biped_host_sim::firmware::FirmwareController;
+    use biped_host_sim::run::{run, RunOptions};
+    use biped_host_sim::scenario::{Scenario, ScenarioParams};
+    use biped_host_sim::sweep::run_one;
+    use biped_host_sim::sweep::spec::{SweepFlags, SweepSpec};
+    use biped_host_sim::world::WorldConfig;
+
+    let spec = SweepSpec::new(SweepFlags {
+        scenario: Scenario::Push,
+        base: WorldConfig::default(),
+        params: ScenarioParams::default(),
+        duration: 2.0,
+        after_fall: 0.0,
+        grid: vec!["push-ns=-9:9:3".into(), "push-time=0.5:1:2".into()],
+        sample: vec![],
+        samples: 1,
+        sample_seed: 1,
+        seeds: 1,
+    })
+    .expect("a valid spec");
+    let root = scratch("same-as-run");
+    let mut verdicts = Vec::new();
+    for i in 0..spec.design.runs {
+        let (row, _, _) = run_one(&spec, i);
+        let point = spec.design.point(i);
+        let (cfg, params, _) = spec.world(&point);
+        let opts = RunOptions {
+            duration: 2.0,
+            out: root.join(i.to_string()),
+            trace_every: 1,
+            progress: false,
+            stop_after_fall: Some(0.0),
+            scenario: Scenario::Push,
+            params,
+        };
+        let fw = FirmwareController::new(&cfg).expect("firmware");
+        let s = run(cfg, &opts, Box::new(fw)).expect("run");
+        let Outcome::Done(v) = row.outcome else {
+            panic!("run {i}: {:?}", row.outcome);
+        };
+        assert_eq!(v.fell_at, s.fell_at, "run {i}");
+        assert_eq!(v.sim_time, s.sim_time, "run {i}");
+        assert_eq!(v.max_tilt_deg, s.max_tilt_deg, "run {i}");
+        assert_eq!(v.min_hip_height, s.min_hip_height, "run {i}");
+        assert_eq!(v.max_torso_excursion, s.max_torso_excursion, "run {i}");
+        assert_eq!(v.mode, s.controller.mode, "run {i}");
+        verdicts.push(v.fell_at.is_some());
+    }
+    // +-9 N s falls, 0 stands: both verdicts are compared.
+    assert!(verdicts.contains(&true) && verdicts.contains(&false), "{verdicts:?}");
+    let _ = fs::remove_dir_all(&root);
+}

@@ -297,7 +297,10 @@ fn sweep(a: SweepArgs) -> ExitCode {
     if let Some(SweepCommand::Merge { out, shards }) = a.command {
         return match merge(&shards, &out) {
             Ok(stats) => {
-                println!(
+                use std::io::Write as _;
+                // A closed stdout (e.g. `| head`) is not an error of the merge.
+                let _ = writeln!(
+                    std::io::stdout().lock(),
                     "merged {} shards: {} runs, {} stood, {} fell, {} errors\n  output: {}",
                     shards.len(),
                     stats.runs,
@@ -342,7 +345,10 @@ fn sweep(a: SweepArgs) -> ExitCode {
                 || "none finished".to_string(),
                 |f| format!("{:.1} %", 100.0 * f),
             );
-            println!(
+            use std::io::Write as _;
+            // A closed stdout (e.g. `| head`) is not an error of the sweep.
+            let _ = writeln!(
+                std::io::stdout().lock(),
                 "sweep {} (shard {shard}): {} runs, {} stood, {} fell, {} errors: survival {survival}\n  {}\n  output: {}",
                 spec.design.scenario,
                 stats.runs,

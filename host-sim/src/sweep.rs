@@ -324,6 +324,9 @@ fn read_summary(dir: &Path) -> Result<(Design, Option<Shard>), SweepError> {
         serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
     let design: Design = serde_json::from_value(v.get("design").cloned().unwrap_or_default())
         .map_err(|e| bad(format!("no sweep design in it: {e}")))?;
+    design
+        .validate()
+        .map_err(|e| bad(format!("its sweep design is not one a sweep writes: {e}")))?;
     let shard: Option<Shard> = serde_json::from_value(v.get("shard").cloned().unwrap_or_default())
         .map_err(|e| bad(format!("its shard is not K/N: {e}")))?;
     Ok((design, shard))

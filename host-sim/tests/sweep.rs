@@ -257,6 +257,12 @@ fn merge_refuses_shards_that_are_not_one_sweep() {
     refuse(&[&s0, &s1, &s2], "ends before run");
     fs::write(s2.join("runs.csv"), csv.clone() + "garbage\n").expect("write");
     refuse(&[&s0, &s1, &s2], "rows beyond");
+    let summary = fs::read_to_string(s2.join("summary.json")).expect("summary");
+    // A design no sweep writes (it would ask for a map of 10^12 cells).
+    let huge = summary.replacen("\"points\": 5", "\"points\": 1000000000000", 1);
+    assert_ne!(huge, summary);
+    fs::write(s2.join("summary.json"), huge).expect("write");
+    refuse(&[&s2, &s0, &s1], "not one a sweep writes");
     fs::write(s2.join("summary.json"), "{ not json").expect("write");
     refuse(&[&s0, &s1, &s2], "not JSON");
     let _ = fs::remove_dir_all(&root);
@@ -333,6 +339,11 @@ fn every_run_is_in_exactly_one_shard() {
 #[test]
 fn run_points_cover_the_grid_with_every_seed_and_stay_in_range() {
     let d = design(21 * 3 * 4);
+    d.validate().expect("a valid design");
+    assert!(
+        design(21 * 3 * 4 + 1).validate().is_err(),
+        "runs must be the product"
+    );
     let mut points = std::collections::BTreeSet::new();
     for i in 0..d.runs {
         let p = d.point(i);
@@ -448,6 +459,9 @@ fn a_sweep_run_is_the_run_command_without_its_files() {
         verdicts.push(v.fell_at.is_some());
     }
     // +-9 N s falls, 0 stands: both verdicts are compared.
-    assert!(verdicts.contains(&true) && verdicts.contains(&false), "{verdicts:?}");
+    assert!(
+        verdicts.contains(&true) && verdicts.contains(&false),
+        "{verdicts:?}"
+    );
     let _ = fs::remove_dir_all(&root);
 }

@@ -397,6 +397,54 @@ fn splitmix(mut z: u64) -> u64 {
 }
 
 impl Design {
+    /// Checks a design read back from a file (`sweep merge`): the bounds a spec's flags
+    /// are held to, and `runs` the product of the axes, samples and seeds. What is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        for a in &self.grid {
+            let (lo, hi) = a.param.range();
+            let ok = (1..=MAX_POINTS).contains(&a.points)
+                && a.lo.is_finite()
+                && a.hi.is_finite()
+                && lo <= a.lo
+                && a.lo <= a.hi
+                && a.hi <= hi
+                && (a.points == 1) == (a.lo == a.hi);
+            if !ok {
+                return Err(format!("grid axis {} is out of range", a.param.name()));
+            }
+        }
+        for a in &self.sample {
+            let (lo, hi) = a.param.range();
+            if !(a.lo.is_finite() && a.hi.is_finite() && lo <= a.lo && a.lo < a.hi && a.hi <= hi) {
+                return Err(format!("sampled axis {} is out of range", a.param.name()));
+            }
+        }
+        let params = self.params();
+        if params
+            .iter()
+            .enumerate()
+            .any(|(i, p)| params[..i].contains(p))
+        {
+            return Err("a parameter is swept twice".into());
+        }
+        if !(1..=MAX_SAMPLES).contains(&self.samples) || !(1..=MAX_SEEDS).contains(&self.seeds) {
+            return Err("samples or seeds out of range".into());
+        }
+        let runs = self
+            .grid
+            .iter()
+            .map(|a| a.points)
+            .chain([self.samples, self.seeds])
+            .try_fold(1u64, |acc, n| acc.checked_mul(n).filter(|&r| r <= MAX_RUNS));
+        if runs != Some(self.runs) {
+            return Err(format!(
+                "runs {} is not grid points x samples x seeds",
+                self.runs
+            ));
+        }
+        Ok(())
+    }
+
     /// The swept parameters in table order: grid axes, then sampled ones.
     pub fn params(&self) -> Vec<Param> {
         self.grid

@@ -26,6 +26,7 @@ use crate::math::{atan2, clamp, clamp_abs, sqrt};
 /// Operating mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum Mode {
     /// Outputs disabled, waiting for a stand request and healthy sensors.
     #[default]
@@ -39,6 +40,7 @@ pub enum Mode {
 /// Why the robot went to [`Mode::Safe`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum FaultReason {
     /// The IMU read failed.
     ImuUnavailable(SensorError),
@@ -82,7 +84,12 @@ pub enum FaultReason {
     /// Too many overruns in a row.
     Overruns,
     /// The model refused the estimated state (see the error).
-    Model(ModelError),
+    Model(
+        // `ModelError` belongs to the model crate, which has no `serde` feature: its
+        // message names it.
+        #[cfg_attr(feature = "serde", serde(serialize_with = "crate::serialize_display"))]
+        ModelError,
+    ),
     /// A computed torque was not finite (a guard: it should not happen).
     NonFiniteTorque,
 }

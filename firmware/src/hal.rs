@@ -12,6 +12,7 @@ use biped_model::{JointTorques, Vec2};
 /// `[betaL, betaR, gammaL, gammaR]` in the model's coordinates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum Joint {
     /// Left hip, coordinate `betaL`.
     HipLeft,
@@ -112,6 +113,7 @@ impl TorqueCommand {
 /// Why a sensor read gave no sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum SensorError {
     /// Nothing has been received from this sensor yet.
     NoSample,

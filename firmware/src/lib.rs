@@ -31,6 +31,16 @@ pub mod sim;
 pub mod telemetry;
 
 pub use config::{Config, ConfigError};
+
+/// Serialises a value by its `Display` text (for types of crates without a `serde`
+/// feature).
+#[cfg(feature = "serde")]
+fn serialize_display<T: core::fmt::Display, S: serde::Serializer>(
+    value: &T,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
+    serializer.collect_str(value)
+}
 pub use controller::{FaultReason, Mode};
 pub use hal::{
     extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuSample, Joint, JointSample,

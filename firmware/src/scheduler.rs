@@ -9,6 +9,7 @@
 /// Counters and the latest timing figures. All counters saturate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct SchedulerStats {
     /// Ticks started.
     pub ticks: u32,

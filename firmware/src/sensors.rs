@@ -11,6 +11,7 @@ use crate::math::within;
 /// Error counters of the sensor and actuator paths. All saturate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ErrorCounters {
     /// IMU reads that failed.
     pub imu_unavailable: u32,

@@ -56,6 +56,7 @@ impl<T> Timestamped<T> {
 /// `wrapping_sub`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct LinkCounters {
     /// Frames read from the bus.
     pub rx_frames: u32,

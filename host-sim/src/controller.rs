@@ -1,18 +1,28 @@
 //! What runs the robot in a closed loop: the in-process firmware (through its CAN HAL on
-//! a [`SimCan`](crate::bus::SimCan)), or nothing (external controllers over socketcand).
+//! a simulated CAN endpoint), or nothing (external controllers over socketcand).
 
+use biped_firmware::{FaultReason, Mode};
 use biped_model::State;
 use serde::Serialize;
 
 use crate::world::World;
 
+/// A fault the controller latched, and when.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LatchedFault {
+    /// Why.
+    pub reason: FaultReason,
+    /// When, on the controller's clock (s).
+    pub time: f64,
+}
+
 /// The controller's own view, for the trace and the summary.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ControllerStatus {
-    /// Operating mode, as the controller names it.
-    pub mode: String,
-    /// A latched fault, if any, and when (s).
-    pub fault: Option<(String, f64)>,
+    /// Operating mode.
+    pub mode: Mode,
+    /// The first fault latched since the start (or the last reset), if any.
+    pub fault: Option<LatchedFault>,
     /// Control-loop overruns the controller counted.
     pub overruns: u64,
     /// Periods the controller's scheduler saw missed.
@@ -35,10 +45,11 @@ pub trait Controller {
     /// Its mode, faults and counters.
     fn status(&self) -> ControllerStatus;
 
-    /// A numeric mode code for the trace.
-    fn mode_code(&self) -> u8;
+    /// Its operating mode now (cheaper than [`status`](Self::status), asked every
+    /// period).
+    fn mode(&self) -> Mode;
 
-    /// Human-readable counters (for the summary).
+    /// Its counters, by name, for the summary (`null` by default).
     fn counters(&self) -> serde_json::Value {
         serde_json::Value::Null
     }

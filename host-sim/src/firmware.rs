@@ -13,7 +13,7 @@ use biped_firmware::{Config, Mode, Robot};
 use biped_model::State;
 
 use crate::bus::SimCan;
-use crate::controller::{Controller, ControllerStatus};
+use crate::controller::{Controller, ControllerStatus, LatchedFault};
 use crate::world::{World, WorldConfig};
 
 /// The firmware's clock: the simulated time of the current tick (µs), set by the loop.
@@ -43,7 +43,7 @@ pub struct FirmwareController {
     params: biped_model::Params,
     can: SimCan,
     clock: SimClock,
-    last_fault: Option<(String, f64)>,
+    last_fault: Option<LatchedFault>,
 }
 
 impl FirmwareController {
@@ -91,7 +91,10 @@ impl Controller for FirmwareController {
         self.robot.tick(&mut self.hal);
         if self.last_fault.is_none() {
             if let Some(f) = self.robot.fault() {
-                self.last_fault = Some((format!("{:?}", f.reason), f.time_us as f64 * 1e-6));
+                self.last_fault = Some(LatchedFault {
+                    reason: f.reason,
+                    time: f.time_us as f64 * 1e-6,
+                });
             }
         }
     }
@@ -103,20 +106,16 @@ impl Controller for FirmwareController {
     fn status(&self) -> ControllerStatus {
         let s = self.robot.scheduler();
         ControllerStatus {
-            mode: format!("{:?}", self.robot.mode()),
-            fault: self.last_fault.clone(),
+            mode: self.robot.mode(),
+            fault: self.last_fault,
             overruns: u64::from(s.overruns),
             missed_periods: u64::from(s.missed_periods),
             ticks: u64::from(s.ticks),
         }
     }
 
-    fn mode_code(&self) -> u8 {
-        match self.robot.mode() {
-            Mode::Idle => 0,
-            Mode::Stand => 1,
-            Mode::Safe => 2,
-        }
+    fn mode(&self) -> Mode {
+        self.robot.mode()
     }
 
     fn link_counters(&self) -> Vec<(&'static str, u64)> {
@@ -140,11 +139,10 @@ impl Controller for FirmwareController {
     }
 
     fn counters(&self) -> serde_json::Value {
-        let c = self.hal.link().counters();
-        let e = self.robot.counters();
         serde_json::json!({
-            "link": format!("{c:?}"),
-            "robot": format!("{e:?}"),
+            "link": self.hal.link().counters(),
+            "robot": self.robot.counters(),
+            "scheduler": self.robot.scheduler(),
         })
     }
 }

@@ -11,6 +11,7 @@ use std::io;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use biped_firmware::Mode;
 use biped_model::{idx, ModelError, State};
 use serde::Serialize;
 
@@ -307,11 +308,11 @@ impl Summary {
         ));
         let c = &self.controller;
         s.push_str(&format!(
-            "  controller: mode {}, fault {}, overruns {}, missed periods {}, max tick {:.1} us (host)\n",
+            "  controller: mode {:?}, fault {}, overruns {}, missed periods {}, max tick {:.1} us (host)\n",
             c.mode,
             c.fault
                 .as_ref()
-                .map(|(r, t)| format!("{r} at {t:.3} s"))
+                .map(|f| format!("{:?} at {:.3} s", f.reason, f.time))
                 .unwrap_or_else(|| "none".into()),
             c.overruns,
             c.missed_periods,
@@ -428,7 +429,7 @@ pub fn run(
             max_tick_us = dt;
         }
         let estimate = controller.estimate();
-        let mode = controller.mode_code();
+        let mode = controller.mode();
         world.end_period().map_err(plant_error(world.time()))?;
         // Nobody listens to the bus's deliveries in a run: drop them, or they pile up.
         drop(world.drain_outbox());
@@ -446,14 +447,14 @@ pub fn run(
         if last_mode != Some(mode) {
             // A fault latches with a mode change: only then is the status worth asking.
             if last_mode.is_some() {
-                if let Some((_, t)) = controller.status().fault {
-                    plot_rows.mark_event(t);
+                if let Some(fault) = controller.status().fault {
+                    plot_rows.mark_event(fault.time);
                 }
             }
             last_mode = Some(mode);
         }
-        // Compare while the controller is standing (mode 1) and the robot is up.
-        if let (Some(e), None, 1) = (&estimate, fell_at, mode) {
+        // Compare while the controller is standing and the robot is up.
+        if let (Some(e), None, Mode::Stand) = (&estimate, fell_at, mode) {
             errors.add(&rec.state, e);
         }
         let row = TraceRow {
@@ -499,8 +500,8 @@ pub fn run(
     if let Some(f) = fell_at {
         events.push((f, "fell".into()));
     }
-    if let Some((r, t)) = controller.status().fault {
-        events.push((t, r));
+    if let Some(fault) = controller.status().fault {
+        events.push((fault.time, format!("{:?}", fault.reason)));
     }
     let svg = plot::render(
         &plot_rows.series(),

@@ -127,10 +127,10 @@ pub fn stats_text(world: &World, controller: Option<&dyn Controller>) -> String 
             .map(|c| {
                 let st = c.status();
                 format!(
-                    " controller_mode={} controller_fault={}",
+                    " controller_mode={:?} controller_fault={}",
                     st.mode,
                     st.fault
-                        .map(|(r, t)| format!("{}@{t:.3}", r.replace(' ', "")))
+                        .map(|f| format!("{:?}@{:.3}", f.reason, f.time).replace(' ', ""))
                         .unwrap_or_else(|| "none".into())
                 )
             })

@@ -5,6 +5,7 @@
 use std::collections::VecDeque;
 use std::io::{self, Write};
 
+use biped_firmware::Mode;
 use biped_model::State;
 
 use crate::world::PeriodRecord;
@@ -16,8 +17,17 @@ pub struct TraceRow {
     pub record: PeriodRecord,
     /// The controller's estimate, if any.
     pub estimate: Option<State>,
-    /// Controller mode code.
-    pub mode: u8,
+    /// The controller's mode.
+    pub mode: Mode,
+}
+
+/// The trace's `mode` column: 0 idle, 1 standing, 2 safe (faulted).
+pub fn mode_code(mode: Mode) -> u8 {
+    match mode {
+        Mode::Idle => 0,
+        Mode::Stand => 1,
+        Mode::Safe => 2,
+    }
 }
 
 /// Appends `v` with `decimals` (at most 9) digits after the point: the fast path of
@@ -149,7 +159,7 @@ impl<W: Write> TraceWriter<W> {
         put(line, rec.imu.accel_x, 4);
         put(line, rec.imu.accel_y, 4);
         line.push(b',');
-        line.push(b'0' + r.mode.min(9));
+        line.push(b'0' + mode_code(r.mode));
         line.push(b'\n');
         self.out.write_all(line)?;
         self.rows += 1;
@@ -379,7 +389,7 @@ mod tests {
                 ..PeriodRecord::default()
             },
             estimate: None,
-            mode: 1,
+            mode: Mode::Stand,
         }
     }
 

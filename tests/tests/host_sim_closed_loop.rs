@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 use biped_firmware::protocol::{self, CanLink, Joint, Message};
+use biped_firmware::{FaultReason, Mode};
 use biped_host_sim::bus::SimCan;
 use biped_host_sim::firmware::FirmwareController;
 use biped_host_sim::run::{run, RunOptions, Summary};
@@ -50,7 +51,7 @@ fn firmware_stands_through_the_can_hal() {
     print!("{}", s.text());
     assert!(s.stood, "{}", s.text());
     assert!(s.max_tilt_deg < 2.0, "{}", s.text());
-    assert_eq!(s.controller.mode, "Stand");
+    assert_eq!(s.controller.mode, Mode::Stand);
     assert!(s.estimator_rms.alpha < 0.01, "{:?}", s.estimator_rms);
     assert!(s.estimator_rms.joint_angle < 1e-3, "{:?}", s.estimator_rms);
     // Every period: one command, one IMU sample, four feedback frames, on a bus
@@ -59,6 +60,28 @@ fn firmware_stands_through_the_can_hal() {
     assert_eq!(s.world.imu.samples_sent, 4000);
     assert!(s.bus_load > 0.5 && s.bus_load < 0.75, "{}", s.bus_load);
     assert_eq!(s.world.invalid_frames.total(), 0);
+}
+
+/// The firmware's counters reach `summary.json` as objects with one number per counter
+/// (not as a `Debug` string), and its mode and fault as typed values.
+#[test]
+fn the_summary_holds_the_firmware_counters_as_json_objects() {
+    let s = run_scenario(Scenario::ServoFault, 4.5);
+    let json = serde_json::to_value(&s).expect("summary");
+    let counters = &json["controller_counters"];
+    println!("{}", serde_json::to_string(counters).expect("counters"));
+    let link = &counters["link"];
+    assert!(link["rx_frames"].as_u64().expect("rx_frames") > 4000, "{link}");
+    // Every command it sent, and its own housekeeping frames.
+    let tx_sent = link["tx_sent"].as_u64().expect("tx_sent");
+    assert!(tx_sent >= s.world.torque_commands, "{link}");
+    assert!(counters["robot"]["servo_fault"].as_u64().expect("servo_fault") > 0, "{counters}");
+    assert_eq!(counters["scheduler"]["ticks"].as_u64(), Some(4500), "{counters}");
+    assert_eq!(json["controller"]["mode"], "Safe");
+    assert_eq!(
+        json["controller"]["fault"]["reason"],
+        serde_json::json!({ "ServoFault": "KneeRight" })
+    );
 }
 
 #[test]
@@ -73,9 +96,10 @@ fn firmware_recovers_from_the_default_push() {
 fn firmware_detects_a_servo_fault() {
     let s = run_scenario(Scenario::ServoFault, 6.0);
     print!("{}", s.text());
-    let (reason, t) = s.controller.fault.clone().expect("fault latched");
-    assert!(reason.contains("KneeRight"), "{reason}");
+    let fault = s.controller.fault.expect("fault latched");
+    assert_eq!(fault.reason, FaultReason::ServoFault(biped_firmware::Joint::KneeRight));
     let p = ScenarioParams::default();
+    let t = fault.time;
     assert!(t >= p.fault_time + 2.0 && t < p.fault_time + 2.01, "{t}");
 }
 

@@ -7,6 +7,7 @@
 use std::collections::HashMap;
 
 use biped_firmware::protocol::{CanFrame, Message, TorqueCommand};
+use biped_firmware::Mode;
 use biped_host_sim::bus::Port;
 use biped_host_sim::controller::Controller;
 use biped_host_sim::firmware::FirmwareController;
@@ -257,7 +258,7 @@ fn a_flood_on_0x7ff_leaves_the_control_frames_alone() {
     println!(
         "flood: {flood_sent} frames on 0x7FF offered, {flood_out} sent in the idle bus time, \
          {} refused; control: {commands} commands and {imu_frames} IMU frames of {periods} periods; \
-         firmware {}, hip {:.3} m; bus load {:.1} %",
+         firmware {:?}, hip {:.3} m; bus load {:.1} %",
         s.bus.overflow,
         fw.status().mode,
         w.plant().kinematics().hip.pos.y,
@@ -281,7 +282,7 @@ fn a_flood_on_0x7ff_leaves_the_control_frames_alone() {
     );
     // The robot stands and not one control frame was refused or lost: the firmware's
     // and the servos' sequence counters saw no gap.
-    assert_eq!(fw.status().mode, "Stand");
+    assert_eq!(fw.status().mode, Mode::Stand);
     assert_eq!((link.seq_lost, link.tx_dropped), (0, 0), "{link:?}");
     assert!(s.servos.iter().all(|x| x.seq_lost == 0), "{:?}", s.servos);
     // CAN does not preempt: a flood frame that started in idle bus time just before the

@@ -9,11 +9,12 @@ use std::sync::Arc;
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::hal::Clock;
 use biped_firmware::protocol::LinkCounters;
-use biped_firmware::{Config, Mode, Robot};
+use biped_firmware::{Config, Mode, Robot, RobotError};
 use biped_model::State;
 
 use crate::bus::SimCan;
 use crate::controller::{Controller, ControllerStatus, LatchedFault};
+use crate::error::SimError;
 use crate::world::{World, WorldConfig};
 
 /// The firmware's clock: the simulated time of the current tick (µs), set by the loop.
@@ -48,7 +49,7 @@ pub struct FirmwareController {
 
 impl FirmwareController {
     /// The firmware with its default configuration, asked to stand.
-    pub fn new(world: &WorldConfig) -> Result<Self, String> {
+    pub fn new(world: &WorldConfig) -> Result<Self, SimError> {
         let can = SimCan::new(64, 8);
         let clock = SimClock::default();
         Ok(FirmwareController {
@@ -62,9 +63,8 @@ impl FirmwareController {
     }
 
     /// A freshly started `Robot`, asked to stand.
-    fn boot(params: biped_model::Params) -> Result<Robot, String> {
-        let mut robot = Robot::new(Config::DEFAULT, params)
-            .map_err(|e| format!("invalid parameters: {e:?}"))?;
+    fn boot(params: biped_model::Params) -> Result<Robot, RobotError> {
+        let mut robot = Robot::new(Config::DEFAULT, params)?;
         robot.request_stand();
         Ok(robot)
     }
@@ -144,5 +144,33 @@ impl Controller for FirmwareController {
             "robot": self.robot.counters(),
             "scheduler": self.robot.scheduler(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use biped_model::{ModelError, ParamName};
+
+    use super::*;
+
+    /// Parameters the model refuses reach the caller as a typed error that names the
+    /// parameter, not as a string.
+    #[test]
+    fn invalid_parameters_are_a_typed_error() {
+        let mut cfg = WorldConfig::default();
+        cfg.plant.params.m0 = -1.0;
+        let Err(e) = FirmwareController::new(&cfg) else {
+            panic!("a negative torso mass was accepted");
+        };
+        assert!(
+            matches!(
+                e,
+                SimError::Firmware(RobotError::Model(ModelError::InvalidParameter(
+                    ParamName::M0
+                )))
+            ),
+            "{e:?}"
+        );
+        assert!(e.to_string().starts_with("firmware: invalid model parameters"), "{e}");
     }
 }

@@ -7,6 +7,7 @@ pub mod bits;
 pub mod bus;
 pub mod controller;
 pub mod devices;
+pub mod error;
 pub mod firmware;
 pub mod noise;
 pub mod output;

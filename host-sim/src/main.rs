@@ -274,7 +274,7 @@ fn main() -> ExitCode {
             let controller: Box<dyn Controller> = match FirmwareController::new(&cfg) {
                 Ok(c) => Box::new(c),
                 Err(e) => {
-                    eprintln!("biped-sim: firmware: {e}");
+                    eprintln!("biped-sim: {e}");
                     return ExitCode::FAILURE;
                 }
             };
@@ -319,7 +319,7 @@ fn main() -> ExitCode {
                 match FirmwareController::new(&cfg) {
                     Ok(c) => Some(Box::new(c)),
                     Err(e) => {
-                        eprintln!("biped-sim: firmware: {e}");
+                        eprintln!("biped-sim: {e}");
                         return ExitCode::FAILURE;
                     }
                 }

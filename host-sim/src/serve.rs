@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use crate::bus::Port;
 use crate::controller::Controller;
+use crate::error::SimError;
 use crate::plant::CONTACT_POINT_NAMES;
 use crate::socketcand::{Server, ServerConfig, ServerStats};
 use crate::world::{World, WorldConfig, WorldStats};
@@ -188,11 +189,14 @@ type Bridge = crate::socketcan_bridge::Bridge;
 type Bridge = ();
 
 #[cfg(feature = "socketcan")]
-fn open_bridge(iface: Option<&str>) -> io::Result<Option<Bridge>> {
+fn open_bridge(iface: Option<&str>) -> Result<Option<Bridge>, SimError> {
     match iface {
         None => Ok(None),
         Some(i) => {
-            let b = Bridge::open(i).map_err(|e| io::Error::new(e.kind(), format!("{i}: {e}")))?;
+            let b = Bridge::open(i).map_err(|source| SimError::Bridge {
+                interface: i.to_owned(),
+                source,
+            })?;
             eprintln!("bridging the simulated bus to {i}");
             Ok(Some(b))
         }
@@ -200,12 +204,10 @@ fn open_bridge(iface: Option<&str>) -> io::Result<Option<Bridge>> {
 }
 
 #[cfg(not(feature = "socketcan"))]
-fn open_bridge(iface: Option<&str>) -> io::Result<Option<Bridge>> {
+fn open_bridge(iface: Option<&str>) -> Result<Option<Bridge>, SimError> {
     match iface {
         None => Ok(None),
-        Some(_) => Err(io::Error::other(
-            "built without the `socketcan` feature: rebuild with --features socketcan",
-        )),
+        Some(_) => Err(SimError::SocketcanUnsupported),
     }
 }
 
@@ -288,8 +290,8 @@ pub fn serve(
     server_cfg: ServerConfig,
     opts: &ServeOptions,
     mut controller: Option<Box<dyn Controller>>,
-) -> io::Result<ServeReport> {
-    let mut world = World::new(world_cfg).map_err(|e| io::Error::other(format!("{e:?}")))?;
+) -> Result<ServeReport, SimError> {
+    let mut world = World::new(world_cfg)?;
     if let Some(c) = controller.as_mut() {
         c.attach(&mut world);
     }
@@ -301,7 +303,7 @@ pub fn serve(
         out.flush()?;
     }
     if opts.no_sim {
-        return serve_without_sim(&server, opts, world.stats());
+        return Ok(serve_without_sim(&server, opts, world.stats())?);
     }
     let mut bridged = Vec::new();
     server.set_sim_stats(stats_text(&world, controller.as_deref()));
@@ -395,4 +397,57 @@ pub fn serve(
     )?;
     out.flush()?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use biped_model::{ModelError, ParamName};
+
+    use super::*;
+
+    fn options() -> ServeOptions {
+        ServeOptions {
+            pace: Pace::Unlimited,
+            duration: Some(0.01),
+            stats_every: None,
+            no_sim: false,
+            socketcan: None,
+        }
+    }
+
+    /// A world the model refuses ends `serve` before it binds, with the model's error
+    /// typed.
+    #[test]
+    fn an_invalid_world_is_a_typed_error() {
+        let mut cfg = WorldConfig::default();
+        cfg.plant.params.m0 = -1.0;
+        let server = ServerConfig {
+            bind: "127.0.0.1:0".parse().expect("address"),
+            ..ServerConfig::default()
+        };
+        match serve(cfg, server, &options(), None) {
+            Err(SimError::World(ModelError::InvalidParameter(ParamName::M0))) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// `--socketcan` in a build without the feature is its own error.
+    #[cfg(not(feature = "socketcan"))]
+    #[test]
+    fn socketcan_without_the_feature_is_a_typed_error() {
+        let server = ServerConfig {
+            bind: "127.0.0.1:0".parse().expect("address"),
+            ..ServerConfig::default()
+        };
+        let opts = ServeOptions {
+            socketcan: Some("vcan0".into()),
+            ..options()
+        };
+        match serve(WorldConfig::default(), server, &opts, None) {
+            Err(e @ SimError::SocketcanUnsupported) => {
+                assert!(e.to_string().contains("--features socketcan"), "{e}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
 }

@@ -181,6 +181,8 @@ impl World {
     pub fn new(cfg: WorldConfig) -> Result<Self, ModelError> {
         let mut plant_cfg = cfg.plant;
         plant_cfg.substep = cfg.period / f64::from(cfg.substeps.max(1));
+        // The stance is built from the parameters: name a bad one before it fails there.
+        plant_cfg.params.validate()?;
         let state = cfg
             .stance
             .state(&plant_cfg.params, &plant_cfg.ground)

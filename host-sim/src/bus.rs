@@ -19,6 +19,11 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::bits;
+use crate::time::{secs_from_ns, NS_PER_MS, NS_PER_S};
+
+/// The window of the peak-load figure ([`BusStats::peak_load`]): 1 ms, one control
+/// period (ns).
+pub const LOAD_WINDOW_NS: u64 = NS_PER_MS;
 
 /// Who put a frame on the bus. A frame is delivered to every port but its origin.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
@@ -76,7 +81,7 @@ pub struct BusStats {
     pub deferred: u64,
     /// Largest queueing delay, enqueue to end of transmission (s).
     pub max_latency: f64,
-    /// Busiest 1 ms window seen (fraction of the bit time, 0..=1).
+    /// Busiest [`LOAD_WINDOW_NS`] window seen (fraction of the bit time, 0..=1).
     pub peak_load: f64,
     /// Frames refused because their node's queue already held [`NODE_QUEUE_CAPACITY`]
     /// (all nodes; [`Bus::node_stats`] has them per node).
@@ -147,7 +152,7 @@ impl Node {
 
     /// Marks the FIFO's frames queued by `until` that are still waiting as deferred (once
     /// each); returns how many were newly marked.
-    fn mark_fifo_deferred(&mut self, until: f64) -> u64 {
+    fn mark_fifo_deferred(&mut self, until: u64) -> u64 {
         let mut n = 0;
         for p in self.fifo.iter_mut().skip(self.deferred_prefix) {
             if p.queued > until {
@@ -178,8 +183,8 @@ pub struct Delivery {
     pub frame: CanFrame,
     /// Who sent it.
     pub origin: Port,
-    /// End of transmission (s, simulated time).
-    pub time: f64,
+    /// End of transmission (ns, simulated time).
+    pub time_ns: u64,
     /// The frame was destroyed: `frame` is the SocketCAN error frame reporting it.
     pub lost: bool,
 }
@@ -192,7 +197,8 @@ struct Pending {
     origin: Port,
     /// Index of the origin in [`Bus::nodes`].
     node: usize,
-    queued: f64,
+    /// When it was queued (ns).
+    queued: u64,
     order: u64,
     deferred: bool,
 }
@@ -227,9 +233,13 @@ pub struct Bus {
     mailboxes: Vec<Pending>,
     pending: usize,
     order: u64,
-    free_at: f64,
+    /// When the bus is next idle (ns).
+    free_at: u64,
     stats: BusStats,
-    window_start: f64,
+    /// Largest queueing delay so far (ns): [`BusStats::max_latency`] in seconds.
+    max_latency_ns: u64,
+    /// Start of the current load window (ns).
+    window_start: u64,
     window_bits: u64,
 }
 
@@ -243,9 +253,10 @@ impl Bus {
             mailboxes: Vec::new(),
             pending: 0,
             order: 0,
-            free_at: 0.0,
+            free_at: 0,
             stats: BusStats::default(),
-            window_start: 0.0,
+            max_latency_ns: 0,
+            window_start: 0,
             window_bits: 0,
         }
     }
@@ -285,11 +296,11 @@ impl Bus {
             .unwrap_or_default()
     }
 
-    /// Queues a frame from `origin` for transmission at time `t` (s). A node whose queue
+    /// Queues a frame from `origin` for transmission at time `t` (ns). A node whose queue
     /// holds [`NODE_QUEUE_CAPACITY`] frames refuses more (counted for it and in
     /// `overflow`), as a CAN controller with every mailbox busy would; the other nodes'
     /// queues are not affected.
-    pub fn submit(&mut self, frame: CanFrame, origin: Port, t: f64) {
+    pub fn submit(&mut self, frame: CanFrame, origin: Port, t: u64) {
         let i = match self.nodes.iter().position(|n| n.port == origin) {
             Some(i) => i,
             None => {
@@ -332,12 +343,12 @@ impl Bus {
         self.order += 1;
     }
 
-    /// Runs the bus up to time `until`: every pending frame whose transmission ends by
-    /// then goes out; whenever the bus falls idle, the lowest identifier among the
+    /// Runs the bus up to time `until` (ns): every pending frame whose transmission ends
+    /// by then (inclusive) goes out; whenever the bus falls idle, the lowest identifier among the
     /// nodes' queue heads wins. Frames that do not fit stay queued (and are counted as
     /// deferred once).
-    pub fn run_until(&mut self, until: f64, out: &mut Vec<Delivery>) {
-        let bit_time = 1.0 / f64::from(self.cfg.bitrate.max(1));
+    pub fn run_until(&mut self, until: u64, out: &mut Vec<Delivery>) {
+        let bitrate = u64::from(self.cfg.bitrate.max(1));
         while self.pending > 0 {
             // The bus is next free at `now`; if nobody is waiting then, jump to the
             // earliest queued frame.
@@ -348,7 +359,8 @@ impl Bus {
                 .iter()
                 .chain(fifo_heads)
                 .map(|p| p.queued)
-                .fold(f64::INFINITY, f64::min);
+                .min()
+                .unwrap_or(u64::MAX);
             if earliest > now {
                 now = earliest;
             }
@@ -376,8 +388,10 @@ impl Bus {
                 break;
             };
             let nbits = bits::frame_bits(&p.frame);
-            let end = now + f64::from(nbits) * bit_time;
-            if end > until + 1e-12 {
+            // Rounded up to the nanosecond: exact at every bit rate that divides 1 GHz
+            // (1 Mbit/s, 500, 250, 125 kbit/s).
+            let end = now + (u64::from(nbits) * NS_PER_S).div_ceil(bitrate);
+            if end > until {
                 self.count_deferred(until);
                 break;
             }
@@ -400,14 +414,15 @@ impl Bus {
             self.free_at = end;
             self.account(end, nbits, &p.frame);
             let latency = end - p.queued;
-            if latency > self.stats.max_latency {
-                self.stats.max_latency = latency;
+            if latency > self.max_latency_ns {
+                self.max_latency_ns = latency;
+                self.stats.max_latency = secs_from_ns(latency);
             }
             out.push(self.inject(p, end));
         }
     }
 
-    fn count_deferred(&mut self, until: f64) {
+    fn count_deferred(&mut self, until: u64) {
         // A frame queued by `until` that is still waiting misses its period; count it once.
         for p in &mut self.mailboxes {
             if p.queued <= until && !p.deferred {
@@ -423,29 +438,30 @@ impl Bus {
         }
     }
 
-    fn account(&mut self, end: f64, nbits: u32, frame: &CanFrame) {
+    fn account(&mut self, end: u64, nbits: u32, frame: &CanFrame) {
         self.stats.frames += 1;
         self.stats.bits += u64::from(nbits);
         if !frame.is_error() {
             self.stats.stuff_bits += u64::from(nbits - bits::nominal_bits(frame));
         }
-        // 1 ms load windows, by end time.
-        while end >= self.window_start + 1e-3 {
+        // Load windows, by end time.
+        while end >= self.window_start + LOAD_WINDOW_NS {
             self.close_window();
         }
         self.window_bits += u64::from(nbits);
     }
 
     fn close_window(&mut self) {
-        let load = self.window_bits as f64 / (f64::from(self.cfg.bitrate) * 1e-3);
+        let load =
+            self.window_bits as f64 / (f64::from(self.cfg.bitrate) * secs_from_ns(LOAD_WINDOW_NS));
         if load > self.stats.peak_load {
             self.stats.peak_load = load;
         }
         self.window_bits = 0;
-        self.window_start += 1e-3;
+        self.window_start += LOAD_WINDOW_NS;
     }
 
-    fn inject(&mut self, p: Pending, end: f64) -> Delivery {
+    fn inject(&mut self, p: Pending, end: u64) -> Delivery {
         if self.cfg.loss > 0.0 && self.rng.random_bool(self.cfg.loss.min(1.0)) {
             self.stats.lost += 1;
             let mut data = [0u8; 8];
@@ -454,7 +470,7 @@ impl Bus {
             return Delivery {
                 frame,
                 origin: p.origin,
-                time: end,
+                time_ns: end,
                 lost: true,
             };
         }
@@ -477,17 +493,17 @@ impl Bus {
         Delivery {
             frame,
             origin: p.origin,
-            time: end,
+            time_ns: end,
             lost: false,
         }
     }
 
-    /// Mean bus load over `duration` seconds (fraction of the bit time).
-    pub fn mean_load(&self, duration: f64) -> f64 {
-        if duration <= 0.0 {
+    /// Mean bus load over `duration_ns` (fraction of the bit time).
+    pub fn mean_load(&self, duration_ns: u64) -> f64 {
+        if duration_ns == 0 {
             return 0.0;
         }
-        self.stats.bits as f64 / (f64::from(self.cfg.bitrate) * duration)
+        self.stats.bits as f64 / (f64::from(self.cfg.bitrate) * secs_from_ns(duration_ns))
     }
 }
 
@@ -627,11 +643,11 @@ mod tests {
     #[test]
     fn arbitration_orders_by_id_and_accounts_bits() {
         let mut bus = Bus::new(BusConfig::default());
-        bus.submit(f(0x300, 8), Port::Device(0), 0.0);
-        bus.submit(f(0x121, 5), Port::Device(1), 0.0);
-        bus.submit(f(0x100, 8), Port::Firmware, 0.0);
+        bus.submit(f(0x300, 8), Port::Device(0), 0);
+        bus.submit(f(0x121, 5), Port::Device(1), 0);
+        bus.submit(f(0x100, 8), Port::Firmware, 0);
         let mut out = Vec::new();
-        bus.run_until(1e-3, &mut out);
+        bus.run_until(NS_PER_MS, &mut out);
         let ids: Vec<_> = out.iter().map(|d| d.frame.standard_id().unwrap()).collect();
         assert_eq!(ids, [0x100, 0x121, 0x300]);
         let total: u32 = [f(0x300, 8), f(0x121, 5), f(0x100, 8)]
@@ -639,21 +655,22 @@ mod tests {
             .map(bits::frame_bits)
             .sum();
         assert_eq!(bus.stats().bits, u64::from(total));
-        assert!((out[2].time - f64::from(total) * 1e-6).abs() < 1e-12);
+        // 1 µs a bit at 1 Mbit/s, exactly.
+        assert_eq!(out[2].time_ns, u64::from(total) * 1_000);
     }
 
     #[test]
     fn overload_defers_to_next_period() {
         let mut bus = Bus::new(BusConfig::default());
         for i in 0..12 {
-            bus.submit(f(0x200 + i, 8), Port::Device(0), 0.0);
+            bus.submit(f(0x200 + i, 8), Port::Device(0), 0);
         }
         let mut out = Vec::new();
-        bus.run_until(1e-3, &mut out);
+        bus.run_until(NS_PER_MS, &mut out);
         assert!(out.len() < 12 && out.len() >= 7, "{}", out.len());
         assert!(bus.stats().deferred > 0);
         let first = out.len();
-        bus.run_until(2e-3, &mut out);
+        bus.run_until(2 * NS_PER_MS, &mut out);
         assert_eq!(out.len(), 12, "{first}");
     }
 
@@ -662,17 +679,17 @@ mod tests {
         let mut bus = Bus::new(BusConfig::default());
         let flood = Port::Client(3);
         for _ in 0..NODE_QUEUE_CAPACITY + 10 {
-            bus.submit(f(0x7FF, 8), flood, 0.0);
+            bus.submit(f(0x7FF, 8), flood, 0);
         }
-        bus.submit(f(0x121, 5), Port::Device(0), 0.0);
-        bus.submit(f(0x100, 7), Port::Firmware, 0.0);
+        bus.submit(f(0x121, 5), Port::Device(0), 0);
+        bus.submit(f(0x100, 7), Port::Firmware, 0);
         assert_eq!(bus.node(flood).refused, 10);
         assert_eq!(bus.stats().overflow, 10);
         assert_eq!(bus.node(Port::Device(0)).refused, 0);
         assert_eq!(bus.node(Port::Firmware).refused, 0);
         assert_eq!(bus.pending(), NODE_QUEUE_CAPACITY + 2);
         let mut out = Vec::new();
-        bus.run_until(1e-3, &mut out);
+        bus.run_until(NS_PER_MS, &mut out);
         // The other nodes' frames win arbitration over the flood's queue head.
         let ids: Vec<_> = out.iter().map(|d| d.frame.standard_id().unwrap()).collect();
         assert_eq!(ids[..2], [0x100, 0x121]);
@@ -682,7 +699,7 @@ mod tests {
         // The flood frames still waiting missed their period, each counted once.
         let waiting = (NODE_QUEUE_CAPACITY - (ids.len() - 2)) as u64;
         assert_eq!(bus.node(flood).deferred, waiting);
-        bus.run_until(1e-3, &mut out);
+        bus.run_until(NS_PER_MS, &mut out);
         assert_eq!(bus.node(flood).deferred, waiting);
     }
 
@@ -691,12 +708,12 @@ mod tests {
         // A device's queue offers its lowest identifier (transmit mailboxes); a client's
         // offers its oldest frame (a SocketCAN socket sends in order).
         let mut bus = Bus::new(BusConfig::default());
-        bus.submit(f(0x301, 8), Port::Device(0), 0.0);
-        bus.submit(f(0x121, 5), Port::Device(0), 0.0);
-        bus.submit(f(0x400, 8), Port::Client(1), 0.0);
-        bus.submit(f(0x200, 8), Port::Client(1), 0.0);
+        bus.submit(f(0x301, 8), Port::Device(0), 0);
+        bus.submit(f(0x121, 5), Port::Device(0), 0);
+        bus.submit(f(0x400, 8), Port::Client(1), 0);
+        bus.submit(f(0x200, 8), Port::Client(1), 0);
         let mut out = Vec::new();
-        bus.run_until(1e-3, &mut out);
+        bus.run_until(NS_PER_MS, &mut out);
         let ids: Vec<_> = out.iter().map(|d| d.frame.standard_id().unwrap()).collect();
         assert_eq!(ids, [0x121, 0x301, 0x400, 0x200]);
     }
@@ -711,8 +728,8 @@ mod tests {
             });
             let mut out = Vec::new();
             for k in 0..100 {
-                bus.submit(f(0x121, 5), Port::Device(0), k as f64 * 1e-3);
-                bus.run_until((k + 1) as f64 * 1e-3, &mut out);
+                bus.submit(f(0x121, 5), Port::Device(0), k * NS_PER_MS);
+                bus.run_until((k + 1) * NS_PER_MS, &mut out);
             }
             out.iter().map(|d| d.lost).collect::<Vec<_>>()
         };

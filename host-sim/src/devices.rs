@@ -14,25 +14,32 @@ use biped_model::{idx, State, Vec2};
 use serde::Serialize;
 
 use crate::noise::Gaussian;
+use crate::time::{ns_from_secs, secs_from_ns};
 
-/// A time window `[from, to)` (s).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// A time window `[from_ns, to_ns)` on the simulated timeline (ns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Window {
-    /// Start (s).
-    pub from: f64,
-    /// End (s).
-    pub to: f64,
+    /// Start (ns).
+    pub from_ns: u64,
+    /// End (ns); `u64::MAX` for a window that never ends.
+    pub to_ns: u64,
 }
 
 impl Window {
-    /// `[from, to)`.
-    pub const fn new(from: f64, to: f64) -> Self {
-        Window { from, to }
+    /// `[from_ns, to_ns)`.
+    pub const fn new(from_ns: u64, to_ns: u64) -> Self {
+        Window { from_ns, to_ns }
     }
 
-    /// Whether `t` lies inside.
-    pub fn contains(&self, t: f64) -> bool {
-        t >= self.from && t < self.to
+    /// `[from, to)` given in seconds (rounded to the nanosecond; `to` may be
+    /// `f64::INFINITY`).
+    pub fn from_secs(from: f64, to: f64) -> Self {
+        Window::new(ns_from_secs(from), ns_from_secs(to))
+    }
+
+    /// Whether `t_ns` lies inside.
+    pub fn contains(&self, t_ns: u64) -> bool {
+        t_ns >= self.from_ns && t_ns < self.to_ns
     }
 }
 
@@ -147,13 +154,14 @@ pub struct ServoConfig {
     pub time_constant: f64,
     /// The servo's own torque limit (N m): commands beyond it are clipped and flagged.
     pub torque_limit: f32,
-    /// The servo's control cycle (s); it samples and applies commands on this grid.
-    pub period: f64,
+    /// The servo's control cycle (ns); it samples and applies commands on this grid.
+    pub period_ns: u64,
     /// Cycles from the one in which a command frame arrives to the one that applies it:
     /// 1 = one frame of latency (received during `[t_k, t_k+1)`, applied from `t_k+1`).
     pub latency_cycles: u32,
-    /// No valid command for this long makes the servo go limp with `cmd_timeout` (s).
-    pub timeout: f64,
+    /// No valid command for longer than this makes the servo go limp with
+    /// `cmd_timeout` (ns).
+    pub timeout_ns: u64,
     /// Encoder resolution (bits per turn).
     pub encoder_bits: u32,
     /// Time constant of the low-pass on the differenced encoder velocity (s).
@@ -165,9 +173,9 @@ impl Default for ServoConfig {
         ServoConfig {
             time_constant: 1e-3,
             torque_limit: 100.0,
-            period: 1e-3,
+            period_ns: crate::time::NS_PER_MS,
             latency_cycles: 1,
-            timeout: 10e-3,
+            timeout_ns: 10 * crate::time::NS_PER_MS,
             encoder_bits: 14,
             velocity_filter: 2e-3,
         }
@@ -220,13 +228,14 @@ pub struct MockServo {
     joint: Joint,
     cfg: ServoConfig,
     faults: ServoFaults,
-    /// Commands waiting to take effect: (time at which they apply, command).
-    pending: VecDeque<(f64, Result<TorqueCommand, ProtocolError>)>,
+    /// Commands waiting to take effect: (time at which they apply (ns), command).
+    pending: VecDeque<(u64, Result<TorqueCommand, ProtocolError>)>,
     drive: Drive,
     target: f32,
     limited: bool,
     applied: f32,
-    last_valid: f64,
+    /// When the last valid command took effect (ns), if one ever did.
+    last_valid_ns: Option<u64>,
     seq_tracker: SeqTracker,
     seq: u8,
     prev_counts: Option<i64>,
@@ -249,7 +258,7 @@ impl MockServo {
             target: 0.0,
             limited: false,
             applied: 0.0,
-            last_valid: f64::NEG_INFINITY,
+            last_valid_ns: None,
             seq_tracker: SeqTracker::new(SeqWidth::Bits4),
             seq: 0,
             prev_counts: None,
@@ -282,23 +291,28 @@ impl MockServo {
         self.velocity = 0.0;
     }
 
-    fn faulted(&self, t: f64) -> bool {
-        self.faults.fault.iter().any(|w| w.contains(t))
+    fn faulted(&self, t_ns: u64) -> bool {
+        self.faults.fault.iter().any(|w| w.contains(t_ns))
     }
 
-    fn silent(&self, t: f64) -> bool {
-        self.faults.silent.iter().any(|w| w.contains(t))
+    fn silent(&self, t_ns: u64) -> bool {
+        self.faults.silent.iter().any(|w| w.contains(t_ns))
     }
 
-    fn timed_out(&self, t: f64) -> bool {
-        self.drive != Drive::Boot && t - self.last_valid > self.cfg.timeout + 1e-9
+    fn timed_out(&self, t_ns: u64) -> bool {
+        // A servo that was only ever refused commands (or disabled) has no valid one:
+        // it times out as soon as it leaves `Boot`.
+        self.drive != Drive::Boot
+            && self
+                .last_valid_ns
+                .is_none_or(|last| t_ns.saturating_sub(last) > self.cfg.timeout_ns)
     }
 
-    /// A frame from the bus, whose transmission ended at `t`. Only `TorqueCommand`
+    /// A frame from the bus, whose transmission ended at `t_ns`. Only `TorqueCommand`
     /// (0x100) concerns a servo; frames with other protocol identifiers are ignored,
     /// frames the protocol refuses are counted.
-    pub fn receive(&mut self, frame: &CanFrame, t: f64) {
-        self.receive_parsed(frame, &Message::parse(frame), t);
+    pub fn receive(&mut self, frame: &CanFrame, t_ns: u64) {
+        self.receive_parsed(frame, &Message::parse(frame), t_ns);
     }
 
     /// [`receive`](Self::receive) with the frame already decoded by `Message::parse`.
@@ -306,7 +320,7 @@ impl MockServo {
         &mut self,
         frame: &CanFrame,
         parsed: &Result<Message, ProtocolError>,
-        t: f64,
+        t_ns: u64,
     ) {
         if frame.is_error() {
             return;
@@ -325,15 +339,20 @@ impl MockServo {
                 Err(*e)
             }
         };
-        let cycle = (t / self.cfg.period + 1e-9).floor();
-        let at = (cycle + f64::from(self.cfg.latency_cycles)) * self.cfg.period;
+        // The cycle the frame arrived in, and the one `latency_cycles` later that applies
+        // it. A zero period (invalid) applies at once rather than dividing by zero.
+        let period = self.cfg.period_ns.max(1);
+        let cycle = t_ns / period;
+        let at = cycle
+            .saturating_add(u64::from(self.cfg.latency_cycles))
+            .saturating_mul(period);
         self.pending.push_back((at, parsed));
     }
 
-    /// Applies every received command whose time has come, at `t`.
-    fn update_commands(&mut self, t: f64) {
+    /// Applies every received command whose time has come, at `t_ns`.
+    fn update_commands(&mut self, t_ns: u64) {
         while let Some(&(at, cmd)) = self.pending.front() {
-            if at > t + 1e-9 {
+            if at > t_ns {
                 break;
             }
             self.pending.pop_front();
@@ -343,7 +362,7 @@ impl MockServo {
                     if let SeqEvent::Gap { lost } = self.seq_tracker.observe(c.seq()) {
                         self.stats.seq_lost += u64::from(lost);
                     }
-                    self.last_valid = at;
+                    self.last_valid_ns = Some(at);
                     if c.enable() {
                         let raw = c.torque_nm(self.joint);
                         let lim = self.cfg.torque_limit;
@@ -365,16 +384,16 @@ impl MockServo {
         }
     }
 
-    fn driving(&self, t: f64) -> bool {
-        self.drive == Drive::Enabled && !self.timed_out(t) && !self.faulted(t)
+    fn driving(&self, t_ns: u64) -> bool {
+        self.drive == Drive::Enabled && !self.timed_out(t_ns) && !self.faulted(t_ns)
     }
 
-    /// Advances the output over `[t, t + h)`: takes in due commands, then the first-order
-    /// lag. Returns the mean applied moment over the interval (exact for the held target),
-    /// which is what the plant integrates with.
-    pub fn advance(&mut self, t: f64, h: f64) -> f32 {
-        self.update_commands(t);
-        let target = if self.driving(t) {
+    /// Advances the output over `[t_ns, t_ns + h)`, `h` in seconds: takes in due
+    /// commands, then the first-order lag. Returns the mean applied moment over the
+    /// interval (exact for the held target), which is what the plant integrates with.
+    pub fn advance(&mut self, t_ns: u64, h: f64) -> f32 {
+        self.update_commands(t_ns);
+        let target = if self.driving(t_ns) {
             f64::from(self.target)
         } else {
             0.0
@@ -395,17 +414,12 @@ impl MockServo {
         mean as f32
     }
 
-    /// Samples the joint at `t` (the start of period `tick`, length `period`) and appends
-    /// the frames it sends: `JointFeedback` every period, housekeeping at 10 Hz.
-    pub fn sample(
-        &mut self,
-        state: &State,
-        t: f64,
-        tick: u64,
-        period: f64,
-        out: &mut Vec<CanFrame>,
-    ) {
-        self.update_commands(t);
+    /// Samples the joint at `t_ns` (the start of period `tick`, one servo cycle long)
+    /// and appends the frames it sends: `JointFeedback` every period, housekeeping at
+    /// 10 Hz.
+    pub fn sample(&mut self, state: &State, t_ns: u64, tick: u64, out: &mut Vec<CanFrame>) {
+        let period = secs_from_ns(self.cfg.period_ns);
+        self.update_commands(t_ns);
         let coord = match self.joint {
             Joint::HipLeft => idx::BETA_L,
             Joint::HipRight => idx::BETA_R,
@@ -426,12 +440,12 @@ impl MockServo {
         }
         self.prev_counts = Some(counts);
 
-        let fault = self.faulted(t);
-        let timed_out = self.timed_out(t);
+        let fault = self.faulted(t_ns);
+        let timed_out = self.timed_out(t_ns);
         if timed_out {
             self.stats.timeout_periods += 1;
         }
-        let driving = self.driving(t);
+        let driving = self.driving(t_ns);
         if driving && self.limited {
             self.stats.limited_periods += 1;
         }
@@ -441,7 +455,7 @@ impl MockServo {
             torque_limited: driving && self.limited,
             disabled: !driving,
         };
-        if self.silent(t) {
+        if self.silent(t_ns) {
             return;
         }
         if let Ok(feedback) =
@@ -618,17 +632,17 @@ impl MockImu {
         }
     }
 
-    /// Samples at `t` (start of period `tick`) and appends the frames it sends.
+    /// Samples at `t_ns` (start of period `tick`) and appends the frames it sends.
     pub fn sample(
         &mut self,
         state: &State,
         torso_accel: Vec2,
-        t: f64,
+        t_ns: u64,
         tick: u64,
         out: &mut Vec<CanFrame>,
     ) {
         let truth = imu_truth(state, torso_accel, self.cfg.gravity);
-        let fault = self.plant_held || self.faults.fault.iter().any(|w| w.contains(t));
+        let fault = self.plant_held || self.faults.fault.iter().any(|w| w.contains(t_ns));
         let reading = if fault {
             *self.frozen.get_or_insert(truth)
         } else {
@@ -643,7 +657,7 @@ impl MockImu {
                     + self.noise.sample(self.cfg.accel_noise),
             }
         };
-        if self.faults.dropout.iter().any(|w| w.contains(t)) {
+        if self.faults.dropout.iter().any(|w| w.contains(t_ns)) {
             self.stats.dropped += 1;
         } else {
             let flags = ImuFlags {
@@ -689,6 +703,7 @@ impl MockImu {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::{NS_PER_MS as MS, NS_PER_US as US};
 
     fn cmd(t: [f32; 4], seq: u8, enable: bool) -> CanFrame {
         Message::TorqueCommand(TorqueCommand::new(t, seq, enable).unwrap()).to_frame()
@@ -713,16 +728,16 @@ mod tests {
         let mut s = MockServo::new(Joint::KneeLeft, cfg, Default::default());
         let st = State::default();
         let mut out = Vec::new();
-        s.sample(&st, 0.0, 0, 1e-3, &mut out);
+        s.sample(&st, 0, 0, &mut out);
         let fb = feedback(&out);
         assert!(fb.flags().disabled && !fb.flags().cmd_timeout);
         // Command arrives at 0.7 ms, applies from the next cycle, 1 ms.
-        s.receive(&cmd([0.0, 0.0, 75.0, 0.0], 0, true), 0.7e-3);
-        assert_eq!(s.advance(0.75e-3, 0.25e-3), 0.0);
-        let m = s.advance(1.0e-3, 0.25e-3);
+        s.receive(&cmd([0.0, 0.0, 75.0, 0.0], 0, true), 700 * US);
+        assert_eq!(s.advance(750 * US, 0.25e-3), 0.0);
+        let m = s.advance(MS, 0.25e-3);
         assert!(m > 0.0 && m < 60.0 * 0.25, "{m}");
         for k in 0..40 {
-            s.advance(1.25e-3 + k as f64 * 0.25e-3, 0.25e-3);
+            s.advance(1_250 * US + k * 250 * US, 0.25e-3);
         }
         assert!(
             (s.applied() - 60.0).abs() < 0.1,
@@ -730,15 +745,15 @@ mod tests {
             s.applied()
         );
         out.clear();
-        s.sample(&st, 5e-3, 5, 1e-3, &mut out);
+        s.sample(&st, 5 * MS, 5, &mut out);
         assert!(feedback(&out).flags().torque_limited);
         // No command for more than 10 ms: limp and flagged.
         out.clear();
-        s.sample(&st, 12e-3, 12, 1e-3, &mut out);
+        s.sample(&st, 12 * MS, 12, &mut out);
         let f = feedback(&out).flags();
         assert!(f.cmd_timeout && f.disabled, "{f:?}");
         let before = s.applied();
-        let m = s.advance(12e-3, 0.25e-3);
+        let m = s.advance(12 * MS, 0.25e-3);
         assert!(
             m < before && s.applied() < m,
             "decaying to zero: {before} {m}"
@@ -747,9 +762,9 @@ mod tests {
         let mut bad = [0u8; 7];
         bad.copy_from_slice(cmd([1.0; 4], 1, true).data());
         bad[6] |= 0x80;
-        s.receive(&CanFrame::standard(0x100, &bad).unwrap(), 13e-3);
-        s.receive(&CanFrame::standard(0x100, &bad[..3]).unwrap(), 13e-3);
-        s.receive(&CanFrame::standard(0x555, &bad[..3]).unwrap(), 13e-3);
+        s.receive(&CanFrame::standard(0x100, &bad).unwrap(), 13 * MS);
+        s.receive(&CanFrame::standard(0x100, &bad[..3]).unwrap(), 13 * MS);
+        s.receive(&CanFrame::standard(0x555, &bad[..3]).unwrap(), 13 * MS);
         let e = s.stats().rx_errors;
         assert_eq!((e.bad_payload, e.wrong_length, e.unknown_id), (1, 1, 1));
     }
@@ -771,7 +786,7 @@ mod tests {
         assert!(t.accel_x.abs() < 1e-5 && t.accel_y.abs() < 1e-5);
         let mut imu = MockImu::new(ImuConfig::default(), ImuFaults::default(), 1);
         let mut out = Vec::new();
-        imu.sample(&State::default(), Vec2::ZERO, 0.0, 0, &mut out);
+        imu.sample(&State::default(), Vec2::ZERO, 0, 0, &mut out);
         let s = out
             .iter()
             .find_map(|f| match Message::parse(f) {

@@ -19,5 +19,6 @@ pub mod serve;
 #[cfg(feature = "socketcan")]
 pub mod socketcan_bridge;
 pub mod socketcand;
+pub mod time;
 pub mod trace;
 pub mod world;

@@ -12,6 +12,7 @@ use biped_host_sim::run::{run, RunError, RunOptions, MAX_DURATION_S};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
 use biped_host_sim::serve::{serve, Pace, ServeOptions};
 use biped_host_sim::socketcand::ServerConfig;
+use biped_host_sim::time::ns_from_secs;
 use biped_host_sim::world::WorldConfig;
 use clap::{value_parser, Args, Parser, Subcommand};
 
@@ -166,7 +167,7 @@ impl WorldArgs {
             servo: ServoConfig {
                 time_constant: self.servo_tau_ms * 1e-3,
                 latency_cycles: self.servo_latency,
-                timeout: self.servo_timeout_ms * 1e-3,
+                timeout_ns: ns_from_secs(self.servo_timeout_ms * 1e-3),
                 torque_limit: self.servo_torque_limit as f32,
                 ..ServoConfig::default()
             },

@@ -211,11 +211,11 @@ pub fn render(
         return svg;
     }
     let t = (
-        rows[0].record.time,
+        rows[0].record.time(),
         rows[rows.len() - 1]
             .record
-            .time
-            .max(rows[0].record.time + 1e-3),
+            .time()
+            .max(rows[0].record.time() + 1e-3),
     );
     let pw = W - LEFT - RIGHT;
     let joint_idx = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R];
@@ -244,12 +244,12 @@ pub fn render(
     for (j, &qi) in joint_idx.iter().enumerate() {
         let truth: Vec<_> = rows
             .iter()
-            .map(|r| (r.record.time, f64::from(r.record.state.q[qi])))
+            .map(|r| (r.record.time(), f64::from(r.record.state.q[qi])))
             .collect();
         polyline(&mut svg, &p, &truth, COLORS[j], false, 1.6);
         let est: Vec<_> = rows
             .iter()
-            .filter_map(|r| r.estimate.map(|e| (r.record.time, f64::from(e.q[qi]))))
+            .filter_map(|r| r.estimate.map(|e| (r.record.time(), f64::from(e.q[qi]))))
             .collect();
         polyline(&mut svg, &p, &est, COLORS[j], true, 1.0);
     }
@@ -281,7 +281,7 @@ pub fn render(
     for (j, color) in COLORS.iter().enumerate() {
         let pts: Vec<_> = rows
             .iter()
-            .map(|r| (r.record.time, f64::from(r.record.applied.to_array()[j])))
+            .map(|r| (r.record.time(), f64::from(r.record.applied.to_array()[j])))
             .collect();
         polyline(&mut svg, &p, &pts, color, false, 1.3);
     }
@@ -296,7 +296,7 @@ pub fn render(
         .iter()
         .map(|r| {
             (
-                r.record.time,
+                r.record.time(),
                 f64::from(r.record.state.q[idx::ALPHA]).to_degrees(),
             )
         })
@@ -305,7 +305,7 @@ pub fn render(
         .iter()
         .filter_map(|r| {
             r.estimate
-                .map(|e| (r.record.time, f64::from(e.q[idx::ALPHA]).to_degrees()))
+                .map(|e| (r.record.time(), f64::from(e.q[idx::ALPHA]).to_degrees()))
         })
         .collect();
     let hip: Vec<_> = rows
@@ -313,7 +313,7 @@ pub fn render(
         .map(|r| {
             let s = &r.record.state;
             let h = s.q[idx::Y0] - model.params().r0 * s.q[idx::ALPHA].cos();
-            (r.record.time, f64::from(h) * 100.0 - 74.0)
+            (r.record.time(), f64::from(h) * 100.0 - 74.0)
         })
         .collect();
     let v = range(tilt.iter().chain(hip.iter()).map(|p| p.1));
@@ -460,7 +460,7 @@ fn stick_figures(
             svg,
             r##"<circle cx="{mx:.1}" cy="{my:.1}" r="3" fill="none" stroke="#000"/><text x="{cx:.1}" y="{:.1}" font-size="11" text-anchor="middle">t = {:.2} s</text>"##,
             ground_y + 16.0,
-            r.record.time
+            r.record.time()
         );
     }
 }
@@ -468,12 +468,12 @@ fn stick_figures(
 /// The row of `rows` (in time order, not empty) nearest to `t`; the later on a tie (as
 /// rounding the time to a period would pick).
 fn nearest(rows: &[TraceRow], t: f64) -> &TraceRow {
-    let after = rows.partition_point(|r| r.record.time < t);
+    let after = rows.partition_point(|r| r.record.time() < t);
     match (
         after.checked_sub(1).and_then(|i| rows.get(i)),
         rows.get(after),
     ) {
-        (Some(a), Some(b)) if (b.record.time - t) <= (t - a.record.time) => b,
+        (Some(a), Some(b)) if (b.record.time() - t) <= (t - a.record.time()) => b,
         (Some(a), _) => a,
         (None, Some(b)) => b,
         (None, None) => &rows[0],

@@ -19,6 +19,7 @@ use crate::controller::{Controller, ControllerStatus};
 use crate::output::{OutputDir, PathError};
 use crate::plot;
 use crate::scenario::{Scenario, ScenarioParams};
+use crate::time::{ns_from_secs, secs_from_ns};
 use crate::trace::{PlotBuffer, RunningStats, TraceRow, TraceWriter};
 use crate::world::{World, WorldConfig, WorldStats};
 
@@ -372,7 +373,7 @@ pub fn run(
     opts: &RunOptions,
     mut controller: Box<dyn Controller>,
 ) -> Result<Summary, RunError> {
-    opts.validate(world_cfg.period)?;
+    opts.validate(secs_from_ns(world_cfg.period_ns))?;
     let seed = world_cfg.seed;
     let mut world = World::new(world_cfg).map_err(RunError::World)?;
     controller.attach(&mut world);
@@ -385,8 +386,8 @@ pub fn run(
     };
     let mut csv = TraceWriter::new(file).map_err(|e| trace_err("writing", e))?;
 
-    let period = world.config().period;
-    let ticks = (opts.duration / period).round() as u64;
+    let period_ns = world.config().period_ns.max(1);
+    let ticks = (ns_from_secs(opts.duration) + period_ns / 2) / period_ns;
     let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(ticks);
         b.set_style(
@@ -403,7 +404,7 @@ pub fn run(
     let x_start = f64::from(world.plant().state().q[idx::X0]);
     let mut plot_rows = PlotBuffer::default();
     for p in &world.config().pushes {
-        plot_rows.mark_event(p.time);
+        plot_rows.mark_event(secs_from_ns(p.time_ns));
     }
     let mut errors = ErrorAccumulator::default();
     let mut max_tilt = 0.0f64;
@@ -441,8 +442,8 @@ pub fn run(
         max_exc = max_exc.max((f64::from(rec.state.q[idx::X0]) - x_start).abs());
         let down = tilt > f64::from(FALL_TILT_RAD) || hip < FALL_HIP_HEIGHT_M || body_down;
         if down && fell_at.is_none() {
-            fell_at = Some(rec.time);
-            plot_rows.mark_event(rec.time);
+            fell_at = Some(rec.time());
+            plot_rows.mark_event(rec.time());
         }
         if last_mode != Some(mode) {
             // A fault latches with a mode change: only then is the status worth asking.
@@ -494,8 +495,8 @@ pub fn run(
         .config()
         .pushes
         .iter()
-        .filter(|p| p.time < sim_time)
-        .map(|p| (p.time, format!("push {:.1} N s", p.impulse[0])))
+        .filter(|p| p.time_ns < world.time_ns())
+        .map(|p| (secs_from_ns(p.time_ns), format!("push {:.1} N s", p.impulse[0])))
         .collect();
     if let Some(f) = fell_at {
         events.push((f, "fell".into()));
@@ -533,7 +534,7 @@ pub fn run(
         estimator_rms: errors.finish(),
         controller: controller.status(),
         controller_counters: controller.counters(),
-        bus_load: world.bus().mean_load(sim_time),
+        bus_load: world.bus().mean_load(world.time_ns()),
         bus_peak_load: stats.bus.peak_load,
         frames_lost: stats.bus.lost,
         world: stats,

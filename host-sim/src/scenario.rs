@@ -3,6 +3,7 @@
 use serde::Serialize;
 
 use crate::devices::Window;
+use crate::time::ns_from_secs;
 use crate::world::{BusFault, Push, WorldConfig};
 
 /// A named scenario.
@@ -61,24 +62,58 @@ impl Scenario {
         match self {
             Scenario::Stand => {}
             Scenario::Push => cfg.pushes.push(Push {
-                time: p.push_time,
+                time_ns: ns_from_secs(p.push_time),
                 impulse: [p.push_ns, 0.0],
             }),
             Scenario::SensorFault => {
-                cfg.faults.imu.dropout.push(Window::new(t, t + 0.002));
+                cfg.faults.imu.dropout.push(Window::from_secs(t, t + 0.002));
                 cfg.faults.bus.push(BusFault {
-                    window: Window::new(t + 1.0, t + 2.0),
+                    window: Window::from_secs(t + 1.0, t + 2.0),
                     loss: 0.02,
                     corruption: 0.0,
                 });
-                cfg.faults.imu.dropout.push(Window::new(t + 4.0, t + 4.1));
+                cfg.faults.imu.dropout.push(Window::from_secs(t + 4.0, t + 4.1));
             }
             Scenario::ServoFault => {
-                cfg.faults.servos[1].silent.push(Window::new(t, t + 0.002));
+                cfg.faults.servos[1].silent.push(Window::from_secs(t, t + 0.002));
                 cfg.faults.servos[3]
                     .fault
-                    .push(Window::new(t + 2.0, f64::INFINITY));
+                    .push(Window::from_secs(t + 2.0, f64::INFINITY));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use biped_model::{State, Vec2};
+
+    use super::*;
+    use crate::devices::{ImuConfig, MockImu};
+    use crate::time::NS_PER_MS as MS;
+
+    /// A fault window given in seconds holds exactly the periods inside it: the
+    /// `sensor-fault` scenario's 2 ms IMU dropout at `--fault-time 8.3` drops the samples
+    /// of 8.300 and 8.301 s, not the one of 8.302 s too (in floating seconds,
+    /// `8.3 + 0.002` is above `8302 * 1e-3`, and that sample fell inside).
+    #[test]
+    fn a_fault_window_holds_exactly_its_periods() {
+        let params = ScenarioParams {
+            fault_time: 8.3,
+            ..Default::default()
+        };
+        let mut cfg = WorldConfig::default();
+        Scenario::SensorFault.apply(&params, &mut cfg);
+        let mut imu = MockImu::new(ImuConfig::default(), cfg.faults.imu.clone(), 1);
+        let mut out = Vec::new();
+        let mut dropped = Vec::new();
+        for tick in 8_290..8_320u64 {
+            let before = imu.stats().dropped;
+            imu.sample(&State::default(), Vec2::ZERO, tick * MS, tick, &mut out);
+            if imu.stats().dropped > before {
+                dropped.push(tick);
+            }
+        }
+        assert_eq!(dropped, [8_300, 8_301]);
     }
 }

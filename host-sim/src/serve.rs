@@ -10,6 +10,7 @@ use serde::Serialize;
 use crate::bus::Port;
 use crate::controller::Controller;
 use crate::error::SimError;
+use crate::time::{ns_from_secs, secs_from_ns};
 use crate::plant::CONTACT_POINT_NAMES;
 use crate::socketcand::{Server, ServerConfig, ServerStats};
 use crate::world::{World, WorldConfig, WorldStats};
@@ -24,6 +25,11 @@ pub enum Pace {
     /// One period per valid `TorqueCommand` received from a client.
     Lockstep,
 }
+
+/// Periods between refreshes of the counters that `< stats >` answers with (20 ms of
+/// simulated time at 1 ms): often enough for a polling client, rare enough that the
+/// text costs nothing against the periods themselves.
+pub const SIM_STATS_REFRESH_PERIODS: u64 = 20;
 
 /// `serve` options.
 #[derive(Debug, Clone)]
@@ -104,7 +110,7 @@ pub fn stats_text(world: &World, controller: Option<&dyn Controller>) -> String 
         s.bus.frames,
         s.bus.lost,
         s.bus.corrupted,
-        world.bus().mean_load(world.time()),
+        world.bus().mean_load(world.time_ns()),
         s.torque_commands,
         servo_cmds,
         timeouts,
@@ -275,7 +281,7 @@ fn broadcast(world: &mut World, server: &Server, bridge: &mut Option<Bridge>) {
         if matches!(d.origin, Port::Client(_)) && !d.lost {
             continue;
         }
-        server.broadcast(&d.frame, d.time, None);
+        server.broadcast(&d.frame, secs_from_ns(d.time_ns), None);
     }
 }
 
@@ -315,13 +321,12 @@ pub fn serve(
         }
     }
     let start = Instant::now();
-    let period = world.config().period;
-    let mut next_stats = opts.stats_every;
+    let end_ns = opts.duration.map(ns_from_secs);
+    let stats_every_ns = opts.stats_every.map(ns_from_secs);
+    let mut next_stats_ns = stats_every_ns;
     loop {
-        if let Some(d) = opts.duration {
-            if world.time() >= d - 1e-9 {
-                break;
-            }
+        if end_ns.is_some_and(|end| world.time_ns() >= end) {
+            break;
         }
         if server.take_reset_requests() > 0 {
             // A failed reset (it cannot fail from a valid initial state) is counted as
@@ -357,17 +362,15 @@ pub fn serve(
         }
         let _ = world.end_period();
         broadcast(&mut world, &server, &mut bridge);
-        if world.tick() % 20 == 0 {
+        if world.tick() % SIM_STATS_REFRESH_PERIODS == 0 {
             server.set_sim_stats(stats_text(&world, controller.as_deref()));
         }
-        if let Some(every) = opts.stats_every {
-            if let Some(due) = next_stats {
-                if world.time() >= due {
-                    let mut out = io::stdout().lock();
-                    writeln!(out, "stats {}", stats_text(&world, controller.as_deref()))?;
-                    out.flush()?;
-                    next_stats = Some(due + every);
-                }
+        if let (Some(every), Some(due)) = (stats_every_ns, next_stats_ns) {
+            if world.time_ns() >= due {
+                let mut out = io::stdout().lock();
+                writeln!(out, "stats {}", stats_text(&world, controller.as_deref()))?;
+                out.flush()?;
+                next_stats_ns = Some(due.saturating_add(every));
             }
         }
         match opts.pace {
@@ -380,7 +383,6 @@ pub fn serve(
             }
             _ => {}
         }
-        let _ = period;
     }
     let report = ServeReport {
         sim_time: world.time(),

@@ -122,7 +122,7 @@ impl<W: Write> TraceWriter<W> {
         let line = &mut self.line;
         let rec = &r.record;
         line.clear();
-        push_fixed(line, rec.time, 4);
+        push_fixed(line, rec.time(), 4);
         for v in rec.state.q.iter().chain(rec.state.qd.iter()) {
             put(line, f64::from(*v), 6);
         }
@@ -284,9 +284,9 @@ impl PlotBuffer {
             }
         }
         self.seen += 1;
-        let t = row.record.time;
+        let t = row.record.time();
         for (target, best) in &mut self.targets {
-            if best.is_none_or(|b| (t - *target).abs() < (b.record.time - *target).abs()) {
+            if best.is_none_or(|b| (t - *target).abs() < (b.record.time() - *target).abs()) {
                 *best = Some(row);
             }
         }
@@ -310,9 +310,9 @@ impl PlotBuffer {
                 .recent
                 .iter()
                 .min_by(|a, b| {
-                    (a.record.time - target)
+                    (a.record.time() - target)
                         .abs()
-                        .total_cmp(&(b.record.time - target).abs())
+                        .total_cmp(&(b.record.time() - target).abs())
                 })
                 .copied();
             self.targets.push((target, best));
@@ -334,7 +334,7 @@ impl PlotBuffer {
     pub fn series(&self) -> Vec<TraceRow> {
         let mut out = self.rows.clone();
         if let Some(last) = self.last {
-            if out.last().is_none_or(|r| r.record.time < last.record.time) {
+            if out.last().is_none_or(|r| r.record.time() < last.record.time()) {
                 out.push(last);
             }
         }
@@ -346,8 +346,8 @@ impl PlotBuffer {
     pub fn snapshot_rows(&self) -> Vec<TraceRow> {
         let mut out = self.series();
         out.extend(self.targets.iter().filter_map(|(_, r)| *r));
-        out.sort_by(|a, b| a.record.time.total_cmp(&b.record.time));
-        out.dedup_by(|a, b| a.record.time == b.record.time);
+        out.sort_by(|a, b| a.record.time().total_cmp(&b.record.time()));
+        out.dedup_by(|a, b| a.record.time() == b.record.time());
         out
     }
 }
@@ -385,7 +385,7 @@ mod tests {
     fn row(k: u64) -> TraceRow {
         TraceRow {
             record: PeriodRecord {
-                time: k as f64 * 1e-3,
+                time_ns: k * crate::time::NS_PER_MS,
                 ..PeriodRecord::default()
             },
             estimate: None,
@@ -418,7 +418,7 @@ mod tests {
         assert!(s
             .iter()
             .enumerate()
-            .all(|(k, r)| r.record.time == k as f64 * 1e-3));
+            .all(|(k, r)| r.record.time_ns == k as u64 * crate::time::NS_PER_MS));
     }
 
     #[test]
@@ -439,18 +439,21 @@ mod tests {
         let s = p.series();
         assert!(s.len() > 500 && s.len() <= 1001, "{}", s.len());
         // Evenly spaced from t = 0, and the last period is there.
-        let dt = s[1].record.time - s[0].record.time;
-        assert_eq!(s[0].record.time, 0.0);
+        let dt = s[1].record.time() - s[0].record.time();
+        assert_eq!(s[0].record.time(), 0.0);
         for w in s[..s.len() - 1].windows(2) {
-            assert!((w[1].record.time - w[0].record.time - dt).abs() < 1e-6);
+            assert!((w[1].record.time() - w[0].record.time() - dt).abs() < 1e-6);
         }
-        assert_eq!(s[s.len() - 1].record.time, 3_599_999.0 * 1e-3);
+        assert_eq!(
+            s[s.len() - 1].record.time_ns,
+            3_599_999 * crate::time::NS_PER_MS
+        );
         // The snapshots around the event are exact, however thin the series.
         let snaps = p.snapshot_rows();
         for dt in SNAPSHOT_OFFSETS {
             let t = 2.0 + dt;
             assert!(
-                snaps.iter().any(|r| (r.record.time - t).abs() < 1e-6),
+                snaps.iter().any(|r| (r.record.time() - t).abs() < 1e-6),
                 "no row at {t}"
             );
         }
@@ -466,7 +469,7 @@ mod tests {
             }
         }
         let snaps = p.snapshot_rows();
-        assert!(snaps.iter().any(|r| (r.record.time - 1.98).abs() < 1e-6));
-        assert!(snaps.iter().any(|r| (r.record.time - 2.5).abs() < 1e-6));
+        assert!(snaps.iter().any(|r| (r.record.time() - 1.98).abs() < 1e-6));
+        assert!(snaps.iter().any(|r| (r.record.time() - 2.5).abs() < 1e-6));
     }
 }

@@ -1,7 +1,8 @@
 //! The simulated world: the plant, the mock devices and the bus, advanced one control
 //! period at a time.
 //!
-//! Period `k` runs from `t_k = k * period` to `t_{k+1}`:
+//! Time is integer nanoseconds ([`crate::time`]). Period `k` runs from
+//! `t_k = k * period` to `t_{k+1}`:
 //! 1. scheduled pushes and fault windows take effect; the servos and the IMU sample the
 //!    plant at `t_k` and queue their frames;
 //! 2. the bus runs to the controller's phase `t_k + controller_phase` and delivers;
@@ -26,6 +27,7 @@ use crate::devices::{
     ServoFaults, ServoStats, Window,
 };
 use crate::plant::{Plant, PlantConfig, PlantStats, Stance};
+use crate::time::{secs_from_ns, NS_PER_MS, NS_PER_US};
 
 /// Index of the IMU among the devices ([`Port::Device`]); the servos are 0..4 in
 /// [`biped_firmware::protocol::Joint::ALL`] order.
@@ -34,8 +36,8 @@ pub const IMU_DEVICE: usize = 4;
 /// A push: an impulse at the torso mass.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Push {
-    /// When (s).
-    pub time: f64,
+    /// When (ns): at the start of the first period that begins at or after it.
+    pub time_ns: u64,
     /// Impulse (N s), world frame (x forward, y up).
     pub impulse: [f32; 2],
 }
@@ -69,14 +71,14 @@ pub struct WorldConfig {
     pub plant: PlantConfig,
     /// The initial posture.
     pub stance: Stance,
-    /// Control period (s).
-    pub period: f64,
+    /// Control period (ns).
+    pub period_ns: u64,
     /// Integration sub-steps per period.
     pub substeps: u32,
-    /// When in a period the controller runs, after the sensors sampled at its start (s).
-    pub controller_phase: f64,
-    /// Delay from the controller's tick to its frames entering the bus (s).
-    pub compute_delay: f64,
+    /// When in a period the controller runs, after the sensors sampled at its start (ns).
+    pub controller_phase_ns: u64,
+    /// Delay from the controller's tick to its frames entering the bus (ns).
+    pub compute_delay_ns: u64,
     /// The servos.
     pub servo: ServoConfig,
     /// The IMU.
@@ -96,10 +98,10 @@ impl Default for WorldConfig {
         WorldConfig {
             plant: PlantConfig::default(),
             stance: Stance::default(),
-            period: 1e-3,
+            period_ns: NS_PER_MS,
             substeps: 4,
-            controller_phase: 0.6e-3,
-            compute_delay: 50e-6,
+            controller_phase_ns: 600 * NS_PER_US,
+            compute_delay_ns: 50 * NS_PER_US,
             servo: ServoConfig::default(),
             imu: ImuConfig::default(),
             bus: BusConfig::default(),
@@ -139,8 +141,8 @@ pub struct WorldStats {
 /// The state of one period, for the trace.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PeriodRecord {
-    /// Start of the period (s).
-    pub time: f64,
+    /// Start of the period (ns).
+    pub time_ns: u64,
     /// True state at the start of the period.
     pub state: State,
     /// Mean applied joint moments over the period (N m).
@@ -151,6 +153,13 @@ pub struct PeriodRecord {
     pub imu: ImuTruth,
     /// The latest valid `TorqueCommand` on the bus.
     pub command: Option<TorqueCommand>,
+}
+
+impl PeriodRecord {
+    /// Start of the period (s), for output.
+    pub fn time(&self) -> f64 {
+        secs_from_ns(self.time_ns)
+    }
 }
 
 /// The world.
@@ -180,7 +189,7 @@ impl World {
     /// A world at rest in its stance at time 0.
     pub fn new(cfg: WorldConfig) -> Result<Self, ModelError> {
         let mut plant_cfg = cfg.plant;
-        plant_cfg.substep = cfg.period / f64::from(cfg.substeps.max(1));
+        plant_cfg.substep = secs_from_ns(cfg.period_ns) / f64::from(cfg.substeps.max(1));
         // The stance is built from the parameters: name a bad one before it fails there.
         plant_cfg.params.validate()?;
         let state = cfg
@@ -193,7 +202,7 @@ impl World {
             .zip(cfg.faults.servos.iter())
             .map(|(&j, f)| {
                 let servo = ServoConfig {
-                    period: cfg.period,
+                    period_ns: cfg.period_ns,
                     ..cfg.servo
                 };
                 MockServo::new(j, servo, f.clone())
@@ -203,7 +212,7 @@ impl World {
         let mut bus_cfg = cfg.bus;
         bus_cfg.seed ^= cfg.seed;
         let mut pushes = cfg.pushes.clone();
-        pushes.sort_by(|a, b| a.time.total_cmp(&b.time));
+        pushes.sort_by_key(|p| p.time_ns);
         let cfg = WorldConfig { pushes, ..cfg };
         Ok(World {
             bus: Bus::new(bus_cfg),
@@ -264,19 +273,29 @@ impl World {
         self.tick
     }
 
-    /// Start of the current period (s).
+    /// Start of the current period (ns).
+    pub fn time_ns(&self) -> u64 {
+        self.tick.saturating_mul(self.cfg.period_ns)
+    }
+
+    /// Start of the current period (s), for output.
     pub fn time(&self) -> f64 {
-        self.tick as f64 * self.cfg.period
+        secs_from_ns(self.time_ns())
     }
 
-    /// When the controller runs in the current period (s).
+    /// When the controller runs in the current period (ns).
+    pub fn controller_time_ns(&self) -> u64 {
+        self.time_ns().saturating_add(self.cfg.controller_phase_ns)
+    }
+
+    /// When the controller runs in the current period (s), for output.
     pub fn controller_time(&self) -> f64 {
-        self.time() + self.cfg.controller_phase
+        secs_from_ns(self.controller_time_ns())
     }
 
-    /// The controller's clock for the current period (µs).
+    /// The controller's clock for the current period (µs, as the firmware counts).
     pub fn controller_time_us(&self) -> u64 {
-        (self.controller_time() * 1e6).round() as u64
+        self.controller_time_ns() / NS_PER_US
     }
 
     /// The latest valid `TorqueCommand` seen on the bus.
@@ -328,10 +347,10 @@ impl World {
     /// could not evaluate its accelerations (the state was held; counted in
     /// [`WorldStats::plant`]), and the world can go on.
     pub fn begin_period(&mut self) -> Result<(), ModelError> {
-        let t = self.time();
+        let t = self.time_ns();
         let mut error = None;
         while let Some(p) = self.cfg.pushes.get(self.pushes_done) {
-            if p.time > t + 1e-9 {
+            if p.time_ns > t {
                 break;
             }
             if let Err(e) = self.plant.push(Vec2::new(p.impulse[0], p.impulse[1])) {
@@ -354,7 +373,7 @@ impl World {
         }
         let state = *self.plant.state();
         self.record = PeriodRecord {
-            time: t,
+            time_ns: t,
             state,
             applied: JointTorques::ZERO,
             foot_forces: self.plant.foot_forces(),
@@ -368,7 +387,7 @@ impl World {
         let mut frames = std::mem::take(&mut self.frames);
         for (i, servo) in self.servos.iter_mut().enumerate() {
             frames.clear();
-            servo.sample(&state, t, self.tick, self.cfg.period, &mut frames);
+            servo.sample(&state, t, self.tick, &mut frames);
             for f in &frames {
                 self.bus.submit(*f, Port::Device(i), t);
             }
@@ -386,7 +405,7 @@ impl World {
         }
         frames.clear();
         self.frames = frames;
-        self.run_bus(self.controller_time());
+        self.run_bus(self.controller_time_ns());
         match error {
             Some(e) => {
                 self.period_held = true;
@@ -399,7 +418,7 @@ impl World {
     /// Step 3, for an external controller: a frame from `port` enters the bus now (at
     /// the controller's phase plus the compute delay).
     pub fn submit(&mut self, frame: CanFrame, port: Port) {
-        let t = self.controller_time() + self.cfg.compute_delay;
+        let t = self.controller_time_ns() + self.cfg.compute_delay_ns;
         self.bus.submit(frame, port, t);
     }
 
@@ -425,22 +444,22 @@ impl World {
             let mut tx = std::mem::take(&mut self.frames);
             tx.clear();
             fw.take_transmitted(&mut tx);
-            let t = self.controller_time() + self.cfg.compute_delay;
+            let t = self.controller_time_ns() + self.cfg.compute_delay_ns;
             for f in &tx {
                 self.bus.submit(*f, Port::Firmware, t);
             }
             tx.clear();
             self.frames = tx;
         }
-        let t0 = self.time();
-        let end = t0 + self.cfg.period;
-        self.run_bus(end - 1e-12);
+        let t0 = self.time_ns();
+        // Frames whose transmission ends by the end of the period, inclusive.
+        self.run_bus(t0 + self.cfg.period_ns);
         let n = self.cfg.substeps.max(1);
-        let h = self.cfg.period / f64::from(n);
+        let h = secs_from_ns(self.cfg.period_ns) / f64::from(n);
         let mut sum = [0.0f32; 4];
         let mut error = None;
         for k in 0..n {
-            let ts = t0 + f64::from(k) * h;
+            let ts = t0 + u64::from(k) * self.cfg.period_ns / u64::from(n);
             let mut m = [0.0f32; 4];
             for (mi, s) in m.iter_mut().zip(self.servos.iter_mut()) {
                 *mi = s.advance(ts, h);
@@ -469,10 +488,10 @@ impl World {
         }
     }
 
-    fn run_bus(&mut self, until: f64) {
+    fn run_bus(&mut self, until_ns: u64) {
         let mut out = std::mem::take(&mut self.deliveries);
         out.clear();
-        self.bus.run_until(until, &mut out);
+        self.bus.run_until(until_ns, &mut out);
         for d in &out {
             self.route(d);
         }
@@ -497,7 +516,7 @@ impl World {
         }
         for (i, s) in self.servos.iter_mut().enumerate() {
             if d.origin != Port::Device(i) {
-                s.receive_parsed(&d.frame, &parsed, d.time);
+                s.receive_parsed(&d.frame, &parsed, d.time_ns);
             }
         }
         if d.origin != Port::Device(IMU_DEVICE) {

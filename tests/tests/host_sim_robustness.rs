@@ -12,6 +12,7 @@ use biped_host_sim::bus::Port;
 use biped_host_sim::controller::Controller;
 use biped_host_sim::firmware::FirmwareController;
 use biped_host_sim::plant::CONTACT_POINT_NAMES;
+use biped_host_sim::time::{secs_from_ns, NS_PER_MS};
 use biped_host_sim::world::{Push, World, WorldConfig, IMU_DEVICE};
 use biped_model::{idx, JointTorques};
 
@@ -59,7 +60,7 @@ fn a_fallen_robot_rests_on_the_ground() {
     for (push, name) in [(25.0, "forward"), (-25.0, "backward")] {
         let cfg = WorldConfig {
             pushes: vec![Push {
-                time: 0.2,
+                time_ns: 200 * NS_PER_MS,
                 impulse: [push, 0.0],
             }],
             ..WorldConfig::default()
@@ -217,8 +218,8 @@ fn a_flood_on_0x7ff_leaves_the_control_frames_alone() {
     let mut late = Vec::new();
     let periods = 3000u64;
     for k in 0..periods {
-        let phase = w.controller_time();
-        let period_end = w.time() + w.config().period;
+        let phase = w.controller_time_ns();
+        let period_end = w.time_ns() + w.config().period_ns;
         w.begin_period().expect("plant");
         // 10,000 frames as fast as a client sends them: 1000 per period from 0.5 s.
         if k >= 500 && flood_sent < 10_000 {
@@ -246,10 +247,10 @@ fn a_flood_on_0x7ff_leaves_the_control_frames_alone() {
                     commands += 1;
                     period_end
                 }
-                _ => f64::INFINITY,
+                _ => u64::MAX,
             };
-            if d.time > deadline {
-                late.push((k, id, d.time - deadline));
+            if d.time_ns > deadline {
+                late.push((k, id, secs_from_ns(d.time_ns - deadline)));
             }
         }
     }
@@ -262,7 +263,7 @@ fn a_flood_on_0x7ff_leaves_the_control_frames_alone() {
         s.bus.overflow,
         fw.status().mode,
         w.plant().kinematics().hip.pos.y,
-        100.0 * w.bus().mean_load(w.time()),
+        100.0 * w.bus().mean_load(w.time_ns()),
     );
     for port in (0..=IMU_DEVICE)
         .map(Port::Device)

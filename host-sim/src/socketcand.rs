@@ -26,6 +26,8 @@
 //! Hub: a client's frames go to every other client at once (stamped with the current
 //! simulated time) and into the simulation, whose devices see them on the bus.
 //!
+//! The wire format alone, with no I/O, is [`codec`]; this module is the server.
+//!
 //! Each client has a reader thread (commands in) and a writer thread (frames out) with a
 //! bounded queue: a client that cannot keep up loses frames, counted, and never slows
 //! the simulation. Malformed input, abrupt disconnects and many clients only ever
@@ -40,12 +42,35 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread;
 use std::time::Duration;
 
-use biped_firmware::protocol::frame::{CAN_EFF_MASK, CAN_SFF_MASK};
 use biped_firmware::protocol::CanFrame;
 use serde::Serialize;
 
-/// Longest command accepted (bytes between `<` and `>`); longer input is discarded.
-pub const MAX_COMMAND_LEN: usize = 256;
+pub mod codec;
+
+pub use codec::{
+    format_frame, parse_command, write_time, Command, Element, Framer, MAX_COMMAND_LEN,
+};
+
+/// Client frames and commands waiting for the simulation ([`Server::try_recv`]), all
+/// clients together, before the readers block: a few periods of the busiest traffic
+/// (python-can sends one frame per `send`, the simulation drains them every period).
+pub const INBOUND_QUEUE_CAPACITY: usize = 4096;
+
+/// Bytes a writer gathers from its queue into one `write` (a frame renders to 20..=52
+/// bytes: a thousand or more of them), 4 KiB below [`WRITE_BUFFER_CAPACITY`] so that
+/// the frame or reply that crosses it does not make the buffer grow.
+pub const WRITE_BATCH_BYTES: usize = 60 * 1024;
+
+/// Capacity of a writer's text buffer: one batch of [`WRITE_BATCH_BYTES`] and the
+/// element that crosses it.
+pub const WRITE_BUFFER_CAPACITY: usize = 64 * 1024;
+
+/// Bytes a reader takes from its socket at once.
+pub const READ_CHUNK_BYTES: usize = 4096;
+
+/// The identifier of the `--flood` benchmark's frames: the lowest priority, so that they
+/// never delay a control frame on a shared bus.
+pub const FLOOD_ID: u16 = 0x7FF;
 
 /// Server settings.
 #[derive(Debug, Clone)]
@@ -208,7 +233,7 @@ impl Server {
     pub fn start(cfg: ServerConfig) -> io::Result<Server> {
         let listener = TcpListener::bind(cfg.bind)?;
         let addr = listener.local_addr()?;
-        let (tx, rx) = mpsc::sync_channel(4096);
+        let (tx, rx) = mpsc::sync_channel(INBOUND_QUEUE_CAPACITY);
         let shared = Arc::new(Shared {
             cfg,
             clients: Mutex::new(Vec::new()),
@@ -371,50 +396,12 @@ fn start_client(stream: TcpStream, id: u64, shared: Arc<Shared>) -> io::Result<(
     Ok(())
 }
 
-/// Formats `t` (s) as socketcand's `SECS.USECS`.
-pub fn write_time(out: &mut String, t: f64) {
-    let us = if t.is_finite() && t > 0.0 {
-        (t * 1e6).round() as u64
-    } else {
-        0
-    };
-    let _ = write!(out, "{}.{:06}", us / 1_000_000, us % 1_000_000);
-}
-
-/// Appends the socketcand rendering of a frame (nothing for a remote frame, which
-/// socketcand does not forward either).
-pub fn format_frame(out: &mut String, frame: &CanFrame, t: f64) {
-    const HEX: &[u8; 16] = b"0123456789ABCDEF";
-    if frame.is_error() {
-        let class = frame.can_id() & CAN_EFF_MASK;
-        let _ = write!(out, "< error {class:03X} ");
-        write_time(out, t);
-        out.push_str(" >");
-        return;
-    }
-    if frame.is_remote() {
-        return;
-    }
-    if frame.is_extended() {
-        let _ = write!(out, "< frame {:08X} ", frame.can_id() & CAN_EFF_MASK);
-    } else {
-        let _ = write!(out, "< frame {:03X} ", frame.can_id() & CAN_SFF_MASK);
-    }
-    write_time(out, t);
-    out.push(' ');
-    for b in frame.data() {
-        out.push(HEX[usize::from(b >> 4)] as char);
-        out.push(HEX[usize::from(b & 15)] as char);
-    }
-    out.push_str(" >");
-}
-
 fn flood_frame(i: u64) -> CanFrame {
-    CanFrame::standard(0x7FF, &i.to_le_bytes()).unwrap_or_default()
+    CanFrame::standard(FLOOD_ID, &i.to_le_bytes()).unwrap_or_default()
 }
 
 fn writer(mut stream: TcpStream, rx: Receiver<Out>, ready: Arc<AtomicU8>, shared: Arc<Shared>) {
-    let mut buf = String::with_capacity(64 * 1024);
+    let mut buf = String::with_capacity(WRITE_BUFFER_CAPACITY);
     // Whether `< ok >` of rawmode has gone out: bus frames queued before it (the reader
     // marks the client ready just before queueing it) are dropped, never sent ahead.
     let mut raw = false;
@@ -449,7 +436,7 @@ fn writer(mut stream: TcpStream, rx: Receiver<Out>, ready: Arc<AtomicU8>, shared
                         }
                     }
                 }
-                if buf.len() < 60 * 1024 {
+                if buf.len() < WRITE_BATCH_BYTES {
                     next = rx.try_recv().ok();
                 }
             }
@@ -468,11 +455,11 @@ fn writer(mut stream: TcpStream, rx: Receiver<Out>, ready: Arc<AtomicU8>, shared
 }
 
 fn flood(stream: &mut TcpStream, n: u64, shared: &Shared) -> io::Result<()> {
-    let mut buf = String::with_capacity(64 * 1024);
+    let mut buf = String::with_capacity(WRITE_BUFFER_CAPACITY);
     let mut i = 0;
     while i < n {
         buf.clear();
-        while i < n && buf.len() < 60 * 1024 {
+        while i < n && buf.len() < WRITE_BATCH_BYTES {
             format_frame(&mut buf, &flood_frame(i), i as f64 * 1e-6);
             i += 1;
         }
@@ -489,151 +476,10 @@ enum State {
     Raw,
 }
 
-/// A parsed client command.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Command {
-    /// `< open CH >`.
-    Open(String),
-    /// `< rawmode >`.
-    RawMode,
-    /// `< send ... >`, well formed.
-    Send(CanFrame),
-    /// `< echo >`.
-    Echo,
-    /// `< stats >` (extension).
-    Stats,
-    /// `< reset >` (extension): the robot back in its initial standing state.
-    Reset,
-    /// `< send ... >` with a syntax error.
-    BadSend,
-    /// Anything else.
-    Unknown,
-}
-
-fn parse_hex_u32(s: &str) -> Option<u32> {
-    if s.is_empty() || s.len() > 8 || !s.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return None;
-    }
-    u32::from_str_radix(s, 16).ok()
-}
-
-/// Parses the text between `<` and `>`.
-pub fn parse_command(body: &str) -> Command {
-    let mut words = body.split_ascii_whitespace();
-    match words.next() {
-        Some("open") => match (words.next(), words.next()) {
-            (Some(ch), None) => Command::Open(ch.to_string()),
-            _ => Command::Unknown,
-        },
-        Some("rawmode") if words.next().is_none() => Command::RawMode,
-        Some("echo") if words.next().is_none() => Command::Echo,
-        Some("stats") if words.next().is_none() => Command::Stats,
-        Some("reset") if words.next().is_none() => Command::Reset,
-        Some("send") => parse_send(words).map_or(Command::BadSend, Command::Send),
-        _ => Command::Unknown,
-    }
-}
-
-fn parse_send<'a>(mut words: impl Iterator<Item = &'a str>) -> Option<CanFrame> {
-    let id_str = words.next()?;
-    let id = parse_hex_u32(id_str)?;
-    let len_str = words.next()?;
-    if len_str.is_empty() || len_str.len() > 2 || !len_str.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    let len: usize = len_str.parse().ok()?;
-    if len > 8 {
-        return None;
-    }
-    let mut data = [0u8; 8];
-    let mut n = 0;
-    for w in words {
-        if n >= len || w.len() > 2 {
-            return None;
-        }
-        data[n] = u8::try_from(parse_hex_u32(w)?).ok()?;
-        n += 1;
-    }
-    if n != len {
-        return None;
-    }
-    if id_str.len() == 8 {
-        CanFrame::extended(id, &data[..len]).ok()
-    } else if id <= CAN_SFF_MASK {
-        CanFrame::standard(id as u16, &data[..len]).ok()
-    } else {
-        None
-    }
-}
-
-/// Splits a byte stream into `< ... >` elements, skipping what lies between them.
-#[derive(Debug, Default)]
-pub struct Framer {
-    buf: Vec<u8>,
-    in_element: bool,
-    overflow: bool,
-}
-
-/// One element of the stream.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Element {
-    /// The text between `<` and `>`.
-    Command(String),
-    /// Bytes that were not a well-formed element (stray, too long, not ASCII).
-    Garbage,
-}
-
-impl Framer {
-    /// Feeds bytes; calls `f` for every element completed.
-    pub fn feed(&mut self, bytes: &[u8], mut f: impl FnMut(Element)) {
-        for &b in bytes {
-            if !self.in_element {
-                match b {
-                    b'<' => {
-                        self.in_element = true;
-                        self.overflow = false;
-                        self.buf.clear();
-                    }
-                    b' ' | b'\t' | b'\r' | b'\n' => {}
-                    _ => f(Element::Garbage),
-                }
-                continue;
-            }
-            match b {
-                b'>' => {
-                    self.in_element = false;
-                    if self.overflow {
-                        f(Element::Garbage);
-                    } else {
-                        match std::str::from_utf8(&self.buf) {
-                            Ok(s) if s.is_ascii() => f(Element::Command(s.to_string())),
-                            _ => f(Element::Garbage),
-                        }
-                    }
-                    self.buf.clear();
-                }
-                b'<' => {
-                    // An element inside an element: the first was broken; restart.
-                    f(Element::Garbage);
-                    self.overflow = false;
-                    self.buf.clear();
-                }
-                _ => {
-                    if self.buf.len() < MAX_COMMAND_LEN {
-                        self.buf.push(b);
-                    } else {
-                        self.overflow = true;
-                    }
-                }
-            }
-        }
-    }
-}
-
 fn reader(stream: &mut TcpStream, id: u64, tx: SyncSender<Out>, ready: &AtomicU8, shared: &Shared) {
     let mut framer = Framer::default();
     let mut state = State::NoBus;
-    let mut buf = [0u8; 4096];
+    let mut buf = [0u8; READ_CHUNK_BYTES];
     let counters = &shared.counters;
     loop {
         let n = match stream.read(&mut buf) {
@@ -736,90 +582,4 @@ fn stats_reply(shared: &Shared) -> String {
     }
     out.push_str(" >");
     out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn frames_render_as_socketcand_does() {
-        let mut s = String::new();
-        let f = CanFrame::standard(0x123, &[0xDE, 0xAD, 0x01]).unwrap();
-        format_frame(&mut s, &f, 1.5);
-        assert_eq!(s, "< frame 123 1.500000 DEAD01 >");
-        s.clear();
-        format_frame(&mut s, &CanFrame::standard(0x123, &[]).unwrap(), 1.0);
-        assert_eq!(s, "< frame 123 1.000000  >");
-        s.clear();
-        format_frame(
-            &mut s,
-            &CanFrame::extended(0x1ABCDEF, &[1]).unwrap(),
-            0.000001,
-        );
-        assert_eq!(s, "< frame 01ABCDEF 0.000001 01 >");
-        s.clear();
-        let e = CanFrame::error_frame(0x8, [0; 8]).unwrap();
-        format_frame(&mut s, &e, 2.25);
-        assert_eq!(s, "< error 008 2.250000 >");
-    }
-
-    #[test]
-    fn send_commands_parse_like_socketcand() {
-        // python-can writes bytes without zero padding and the length in hex.
-        let f = parse_command("send 100 8 0 ff a 1 2 3 4 5 ");
-        assert_eq!(
-            f,
-            Command::Send(CanFrame::standard(0x100, &[0, 0xFF, 0xA, 1, 2, 3, 4, 5]).unwrap())
-        );
-        assert_eq!(
-            parse_command("send 0000ABCD 0 "),
-            Command::Send(CanFrame::extended(0xABCD, &[]).unwrap())
-        );
-        assert_eq!(
-            parse_command("send 7FF 0"),
-            Command::Send(CanFrame::standard(0x7FF, &[]).unwrap())
-        );
-        for bad in [
-            "send",
-            "send 800 0",
-            "send 123 9 1 2 3 4 5 6 7 8 9",
-            "send 123 2 1",
-            "send 123 1 1 2",
-            "send 123 1 100",
-            "send xyz 0",
-            "send 123 a 1",
-            "send 3FFFFFFF 0",
-        ] {
-            assert_eq!(parse_command(bad), Command::BadSend, "{bad}");
-        }
-        assert_eq!(parse_command("open can0"), Command::Open("can0".into()));
-        assert_eq!(parse_command(" reset "), Command::Reset);
-        assert_eq!(parse_command("reset now"), Command::Unknown);
-        assert_eq!(parse_command("bcmmode"), Command::Unknown);
-        assert_eq!(parse_command(""), Command::Unknown);
-    }
-
-    #[test]
-    fn framer_resyncs_after_garbage() {
-        let mut fr = Framer::default();
-        let mut got = Vec::new();
-        fr.feed(b"xx< hi >< op", |e| got.push(e));
-        fr.feed(b"en can0 ><", |e| got.push(e));
-        fr.feed(&[b'a'; 300], |e| got.push(e));
-        fr.feed(b">< echo >\xff< \xfe >", |e| got.push(e));
-        assert_eq!(
-            got,
-            [
-                Element::Garbage,
-                Element::Garbage,
-                Element::Command(" hi ".into()),
-                Element::Command(" open can0 ".into()),
-                Element::Garbage,
-                Element::Command(" echo ".into()),
-                Element::Garbage,
-                Element::Garbage,
-            ]
-        );
-    }
 }

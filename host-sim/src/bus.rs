@@ -545,6 +545,16 @@ struct EndpointInner {
     stats: EndpointStats,
 }
 
+/// Receive FIFO entries of the firmware's CAN controller ([`SimCan::firmware`]): ten
+/// periods of the control traffic (five sensor frames a period, and housekeeping), so
+/// that frames survive a tick that polls late.
+pub const FIRMWARE_RX_FIFO_LEN: usize = 64;
+
+/// Transmit mailboxes of the firmware's CAN controller ([`SimCan::firmware`]): the
+/// firmware sends one command a period and its housekeeping now and then; eight leave
+/// room for a burst without ever refusing one.
+pub const FIRMWARE_TX_MAILBOXES: usize = 8;
+
 /// The firmware's CAN controller on the simulated bus: a receive FIFO and transmit
 /// mailboxes, shared with the simulator that moves frames between them and the [`Bus`].
 ///
@@ -556,6 +566,12 @@ pub struct SimCan {
 }
 
 impl SimCan {
+    /// The firmware's controller: [`FIRMWARE_RX_FIFO_LEN`] receive FIFO entries and
+    /// [`FIRMWARE_TX_MAILBOXES`] transmit mailboxes.
+    pub fn firmware() -> Self {
+        SimCan::new(FIRMWARE_RX_FIFO_LEN, FIRMWARE_TX_MAILBOXES)
+    }
+
     /// A controller with `rx_capacity` receive FIFO entries and `tx_capacity` transmit
     /// mailboxes.
     pub fn new(rx_capacity: usize, tx_capacity: usize) -> Self {

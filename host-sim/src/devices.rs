@@ -99,10 +99,16 @@ struct Housekeeping {
     last_state: Option<(NodeState, FaultCode)>,
 }
 
+/// Milliseconds between the housekeeping phases of consecutive node ids: prime to the
+/// 100 ms housekeeping period, so that the nodes' `Status` and `Heartbeat` frames fall in
+/// different milliseconds (node 1 at 17 ms, node 2 at 34 ms, ...).
+const HOUSEKEEPING_PHASE_STEP_MS: u64 = 17;
+
 impl Housekeeping {
     fn new(node: Node) -> Self {
         Housekeeping {
-            phase_ms: (u64::from(node.id()) * 17) % u64::from(HOUSEKEEPING_PERIOD_MS),
+            phase_ms: (u64::from(node.id()) * HOUSEKEEPING_PHASE_STEP_MS)
+                % u64::from(HOUSEKEEPING_PERIOD_MS),
             status_seq: 0,
             heartbeat_counter: 0,
             last_state: None,

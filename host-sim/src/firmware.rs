@@ -34,8 +34,12 @@ impl Clock for SimClock {
     }
 }
 
+/// Frames the firmware's CAN link queues for transmission while the controller's
+/// mailboxes are busy: `CanHal`'s own default.
+pub const FIRMWARE_TX_QUEUE_LEN: usize = 8;
+
 /// The firmware's own CAN HAL on the simulated CAN controller.
-pub type SimCanHal = CanHal<SimCan, SimClock, 8>;
+pub type SimCanHal = CanHal<SimCan, SimClock, FIRMWARE_TX_QUEUE_LEN>;
 
 /// The firmware's `Robot` on its own CAN HAL over the simulated bus ([`SimCanHal`]).
 pub struct FirmwareController {
@@ -50,7 +54,7 @@ pub struct FirmwareController {
 impl FirmwareController {
     /// The firmware with its default configuration, asked to stand.
     pub fn new(world: &WorldConfig) -> Result<Self, SimError> {
-        let can = SimCan::new(64, 8);
+        let can = SimCan::firmware();
         let clock = SimClock::default();
         Ok(FirmwareController {
             hal: CanHal::new(can.clone(), clock.clone()),

@@ -101,6 +101,10 @@ impl RunOptions {
     }
 }
 
+/// Periods between updates of the progress bar: ten a second of simulated time, cheap
+/// against the periods themselves.
+const PROGRESS_EVERY_PERIODS: u64 = 100;
+
 /// Why a run failed. None of these leaves a summary: the output folder keeps the
 /// previous run's files.
 #[derive(Debug)]
@@ -468,7 +472,7 @@ pub fn run(
         }
         plot_rows.push(row);
         if let Some(b) = &bar {
-            if k % 100 == 0 {
+            if k % PROGRESS_EVERY_PERIODS == 0 {
                 b.set_position(k);
             }
         }

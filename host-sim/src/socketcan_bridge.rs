@@ -7,6 +7,11 @@ use std::io;
 use biped_firmware::protocol::CanFrame;
 use socketcan::{CanSocket, EmbeddedFrame, Frame as _, Socket};
 
+/// Most frames taken from the interface in one period ([`Bridge::recv_all`]): a flooded
+/// interface cannot stall the simulation, and 256 a millisecond is more than a 1 Mbit/s
+/// bus carries (about 20).
+pub const MAX_FRAMES_PER_POLL: usize = 256;
+
 /// An open raw CAN socket, non-blocking.
 pub struct Bridge {
     sock: CanSocket,
@@ -63,7 +68,7 @@ impl Bridge {
     /// Reads every frame waiting on the interface.
     pub fn recv_all(&mut self, out: &mut Vec<CanFrame>) {
         // Bounded, so that a flooded interface cannot stall a period.
-        for _ in 0..256 {
+        for _ in 0..MAX_FRAMES_PER_POLL {
             match self.sock.read_frame() {
                 Ok(f) => {
                     if let Some(f) = from_socketcan(&f) {

@@ -538,7 +538,7 @@ mod tests {
     #[test]
     fn sensors_reach_the_firmware_port_before_its_phase() {
         let mut w = World::new(WorldConfig::default()).unwrap();
-        let can = SimCan::new(64, 8);
+        let can = SimCan::firmware();
         w.attach_firmware(can.clone());
         w.begin_period().unwrap();
         // 4 feedback + 1 IMU (+ housekeeping in the first period, on a state change).

@@ -106,7 +106,7 @@ fn firmware_detects_a_servo_fault() {
 #[test]
 fn a_joint_pd_on_the_bus_holds_the_plant_up() {
     let mut w = World::new(WorldConfig::default()).expect("world");
-    let can = SimCan::new(64, 8);
+    let can = SimCan::firmware();
     w.attach_firmware(can.clone());
     let mut link: CanLink<SimCan, 8> = CanLink::new(can);
     let s0 = *w.plant().state();

@@ -45,6 +45,10 @@ cargo clippy -p biped-firmware --all-targets --features sim -- -D warnings
 cargo clippy -p biped-host-sim -p biped-tests --all-targets \
     --features biped-host-sim/socketcan,biped-tests/socketcan -- -D warnings
 
+step "cargo doc (every feature, so that feature-gated items resolve; warnings are errors)"
+# A broken intra-doc link or stray HTML in a doc comment fails here, so docs cannot drift.
+RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace --all-features
+
 step "cargo test (workspace, default features)"
 cargo test --workspace
 

@@ -1,8 +1,9 @@
 //! A simulation HAL (feature `sim`): a small biped-model plant behind the HAL traits, with
 //! sensors synthesised from the true state the way the real ones would report it.
 //!
-//! Each [`SimHal::step`] advances one control period in fixed sub-steps (default 4 of
-//! 0.25 ms, RK4, [`GroundContact::DEFAULT`]). The torque path has a one-period delay: a
+//! Each [`SimHal::step`] advances one control period in fixed sub-steps (default 32 of
+//! 31.25 µs, semi-implicit Euler, [`GroundContact::DEFAULT`]: explicit friction wants
+//! steps under 50 µs). The torque path has a one-period delay: a
 //! command sent during the tick at `t_k` acts over `[t_{k+1}, t_{k+2}]`, as a command
 //! frame sent at the end of one period reaches the servos in the next. Sensors:
 //! - joints: a 14-bit-per-turn encoder; the velocity is the quantised angle differenced
@@ -71,7 +72,8 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    /// 1 kHz, 4 RK4 sub-steps, noise as the issue specifies, 14-bit encoders.
+    /// 1 kHz, 32 semi-implicit Euler sub-steps, noise as the issue specifies, 14-bit
+    /// encoders.
     pub const DEFAULT: SimConfig = SimConfig {
         period_us: 1000,
         substeps: 32,

@@ -3,6 +3,8 @@
 //! accounting and fault injection, a socketcand-compatible TCP server, and closed-loop
 //! runs of the firmware through its CAN HAL.
 
+#![warn(missing_docs)]
+
 pub mod bits;
 pub mod bus;
 pub mod controller;

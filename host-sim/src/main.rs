@@ -36,7 +36,7 @@ enum Min {
 }
 
 /// A parser for a finite real number in `min ..= max` (`unit` for the messages), which
-/// clap reports as "invalid value 'nan' for '--flag <V>': must be finite and ...".
+/// clap reports as "invalid value 'nan' for `--flag <V>`: must be finite and ...".
 fn real(min: Min, max: f64, unit: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone {
     move |s: &str| {
         let range = match min {

@@ -85,7 +85,9 @@ pub struct PlantConfig {
     pub params: Params,
     /// The floor.
     pub ground: GroundContact,
-    /// Integration sub-step (s). [`GroundContact::DEFAULT`] wants at most 0.5 ms.
+    /// Integration sub-step (s). With [`GroundContact::DEFAULT`] an explicit friction
+    /// integration wants at most 50 µs (the model's limit); the implicit friction
+    /// ([`FrictionScheme::Implicit`]) is stable at the default 0.25 ms.
     pub substep: f64,
     /// The scheme.
     pub integrator: Integrator,

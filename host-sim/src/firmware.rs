@@ -175,6 +175,10 @@ mod tests {
             ),
             "{e:?}"
         );
-        assert!(e.to_string().starts_with("firmware: invalid model parameters"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("firmware: invalid model parameters"),
+            "{e}"
+        );
     }
 }

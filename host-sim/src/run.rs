@@ -500,7 +500,12 @@ pub fn run(
         .pushes
         .iter()
         .filter(|p| p.time_ns < world.time_ns())
-        .map(|p| (secs_from_ns(p.time_ns), format!("push {:.1} N s", p.impulse[0])))
+        .map(|p| {
+            (
+                secs_from_ns(p.time_ns),
+                format!("push {:.1} N s", p.impulse[0]),
+            )
+        })
         .collect();
     if let Some(f) = fell_at {
         events.push((f, "fell".into()));

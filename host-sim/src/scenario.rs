@@ -72,10 +72,15 @@ impl Scenario {
                     loss: 0.02,
                     corruption: 0.0,
                 });
-                cfg.faults.imu.dropout.push(Window::from_secs(t + 4.0, t + 4.1));
+                cfg.faults
+                    .imu
+                    .dropout
+                    .push(Window::from_secs(t + 4.0, t + 4.1));
             }
             Scenario::ServoFault => {
-                cfg.faults.servos[1].silent.push(Window::from_secs(t, t + 0.002));
+                cfg.faults.servos[1]
+                    .silent
+                    .push(Window::from_secs(t, t + 0.002));
                 cfg.faults.servos[3]
                     .fault
                     .push(Window::from_secs(t + 2.0, f64::INFINITY));

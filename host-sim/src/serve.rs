@@ -10,9 +10,9 @@ use serde::Serialize;
 use crate::bus::Port;
 use crate::controller::Controller;
 use crate::error::SimError;
-use crate::time::{ns_from_secs, secs_from_ns};
 use crate::plant::CONTACT_POINT_NAMES;
 use crate::socketcand::{Server, ServerConfig, ServerStats};
+use crate::time::{ns_from_secs, secs_from_ns};
 use crate::world::{World, WorldConfig, WorldStats};
 
 /// How the simulation is paced.

@@ -334,7 +334,10 @@ impl PlotBuffer {
     pub fn series(&self) -> Vec<TraceRow> {
         let mut out = self.rows.clone();
         if let Some(last) = self.last {
-            if out.last().is_none_or(|r| r.record.time() < last.record.time()) {
+            if out
+                .last()
+                .is_none_or(|r| r.record.time() < last.record.time())
+            {
                 out.push(last);
             }
         }

@@ -71,12 +71,25 @@ fn the_summary_holds_the_firmware_counters_as_json_objects() {
     let counters = &json["controller_counters"];
     println!("{}", serde_json::to_string(counters).expect("counters"));
     let link = &counters["link"];
-    assert!(link["rx_frames"].as_u64().expect("rx_frames") > 4000, "{link}");
+    assert!(
+        link["rx_frames"].as_u64().expect("rx_frames") > 4000,
+        "{link}"
+    );
     // Every command it sent, and its own housekeeping frames.
     let tx_sent = link["tx_sent"].as_u64().expect("tx_sent");
     assert!(tx_sent >= s.world.torque_commands, "{link}");
-    assert!(counters["robot"]["servo_fault"].as_u64().expect("servo_fault") > 0, "{counters}");
-    assert_eq!(counters["scheduler"]["ticks"].as_u64(), Some(4500), "{counters}");
+    assert!(
+        counters["robot"]["servo_fault"]
+            .as_u64()
+            .expect("servo_fault")
+            > 0,
+        "{counters}"
+    );
+    assert_eq!(
+        counters["scheduler"]["ticks"].as_u64(),
+        Some(4500),
+        "{counters}"
+    );
     assert_eq!(json["controller"]["mode"], "Safe");
     assert_eq!(
         json["controller"]["fault"]["reason"],
@@ -97,7 +110,10 @@ fn firmware_detects_a_servo_fault() {
     let s = run_scenario(Scenario::ServoFault, 6.0);
     print!("{}", s.text());
     let fault = s.controller.fault.expect("fault latched");
-    assert_eq!(fault.reason, FaultReason::ServoFault(biped_firmware::Joint::KneeRight));
+    assert_eq!(
+        fault.reason,
+        FaultReason::ServoFault(biped_firmware::Joint::KneeRight)
+    );
     let p = ScenarioParams::default();
     let t = fault.time;
     assert!(t >= p.fault_time + 2.0 && t < p.fault_time + 2.01, "{t}");

@@ -9,11 +9,12 @@ use std::sync::Arc;
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::hal::Clock;
 use biped_firmware::protocol::LinkCounters;
-use biped_firmware::{Config, Mode, Robot};
+use biped_firmware::{Config, Mode, Robot, RobotError};
 use biped_model::State;
 
 use crate::bus::SimCan;
-use crate::controller::{Controller, ControllerStatus};
+use crate::controller::{Controller, ControllerStatus, LatchedFault};
+use crate::error::SimError;
 use crate::world::{World, WorldConfig};
 
 /// The firmware's clock: the simulated time of the current tick (µs), set by the loop.
@@ -33,8 +34,12 @@ impl Clock for SimClock {
     }
 }
 
+/// Frames the firmware's CAN link queues for transmission while the controller's
+/// mailboxes are busy: `CanHal`'s own default.
+pub const FIRMWARE_TX_QUEUE_LEN: usize = 8;
+
 /// The firmware's own CAN HAL on the simulated CAN controller.
-pub type SimCanHal = CanHal<SimCan, SimClock, 8>;
+pub type SimCanHal = CanHal<SimCan, SimClock, FIRMWARE_TX_QUEUE_LEN>;
 
 /// The firmware's `Robot` on its own CAN HAL over the simulated bus ([`SimCanHal`]).
 pub struct FirmwareController {
@@ -43,13 +48,13 @@ pub struct FirmwareController {
     params: biped_model::Params,
     can: SimCan,
     clock: SimClock,
-    last_fault: Option<(String, f64)>,
+    last_fault: Option<LatchedFault>,
 }
 
 impl FirmwareController {
     /// The firmware with its default configuration, asked to stand.
-    pub fn new(world: &WorldConfig) -> Result<Self, String> {
-        let can = SimCan::new(64, 8);
+    pub fn new(world: &WorldConfig) -> Result<Self, SimError> {
+        let can = SimCan::firmware();
         let clock = SimClock::default();
         Ok(FirmwareController {
             hal: CanHal::new(can.clone(), clock.clone()),
@@ -62,9 +67,8 @@ impl FirmwareController {
     }
 
     /// A freshly started `Robot`, asked to stand.
-    fn boot(params: biped_model::Params) -> Result<Robot, String> {
-        let mut robot = Robot::new(Config::DEFAULT, params)
-            .map_err(|e| format!("invalid parameters: {e:?}"))?;
+    fn boot(params: biped_model::Params) -> Result<Robot, RobotError> {
+        let mut robot = Robot::new(Config::DEFAULT, params)?;
         robot.request_stand();
         Ok(robot)
     }
@@ -91,7 +95,10 @@ impl Controller for FirmwareController {
         self.robot.tick(&mut self.hal);
         if self.last_fault.is_none() {
             if let Some(f) = self.robot.fault() {
-                self.last_fault = Some((format!("{:?}", f.reason), f.time_us as f64 * 1e-6));
+                self.last_fault = Some(LatchedFault {
+                    reason: f.reason,
+                    time: f.time_us as f64 * 1e-6,
+                });
             }
         }
     }
@@ -103,20 +110,16 @@ impl Controller for FirmwareController {
     fn status(&self) -> ControllerStatus {
         let s = self.robot.scheduler();
         ControllerStatus {
-            mode: format!("{:?}", self.robot.mode()),
-            fault: self.last_fault.clone(),
+            mode: self.robot.mode(),
+            fault: self.last_fault,
             overruns: u64::from(s.overruns),
             missed_periods: u64::from(s.missed_periods),
             ticks: u64::from(s.ticks),
         }
     }
 
-    fn mode_code(&self) -> u8 {
-        match self.robot.mode() {
-            Mode::Idle => 0,
-            Mode::Stand => 1,
-            Mode::Safe => 2,
-        }
+    fn mode(&self) -> Mode {
+        self.robot.mode()
     }
 
     fn link_counters(&self) -> Vec<(&'static str, u64)> {
@@ -140,11 +143,42 @@ impl Controller for FirmwareController {
     }
 
     fn counters(&self) -> serde_json::Value {
-        let c = self.hal.link().counters();
-        let e = self.robot.counters();
         serde_json::json!({
-            "link": format!("{c:?}"),
-            "robot": format!("{e:?}"),
+            "link": self.hal.link().counters(),
+            "robot": self.robot.counters(),
+            "scheduler": self.robot.scheduler(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use biped_model::{ModelError, ParamName};
+
+    use super::*;
+
+    /// Parameters the model refuses reach the caller as a typed error that names the
+    /// parameter, not as a string.
+    #[test]
+    fn invalid_parameters_are_a_typed_error() {
+        let mut cfg = WorldConfig::default();
+        cfg.plant.params.m0 = -1.0;
+        let Err(e) = FirmwareController::new(&cfg) else {
+            panic!("a negative torso mass was accepted");
+        };
+        assert!(
+            matches!(
+                e,
+                SimError::Firmware(RobotError::Model(ModelError::InvalidParameter(
+                    ParamName::M0
+                )))
+            ),
+            "{e:?}"
+        );
+        assert!(
+            e.to_string()
+                .starts_with("firmware: invalid model parameters"),
+            "{e}"
+        );
     }
 }

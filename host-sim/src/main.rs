@@ -14,6 +14,7 @@ use biped_host_sim::serve::{serve, Pace, ServeOptions};
 use biped_host_sim::socketcand::ServerConfig;
 use biped_host_sim::sweep::spec::{Shard, SweepFlags, SweepSpec};
 use biped_host_sim::sweep::{merge, run_sweep, SweepError};
+use biped_host_sim::time::ns_from_secs;
 use biped_host_sim::world::WorldConfig;
 use clap::{value_parser, Args, Parser, Subcommand};
 
@@ -37,7 +38,7 @@ enum Min {
 }
 
 /// A parser for a finite real number in `min ..= max` (`unit` for the messages), which
-/// clap reports as "invalid value 'nan' for '--flag <V>': must be finite and ...".
+/// clap reports as "invalid value 'nan' for `--flag <V>`: must be finite and ...".
 fn real(min: Min, max: f64, unit: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone {
     move |s: &str| {
         let range = match min {
@@ -180,7 +181,7 @@ impl WorldArgs {
             servo: ServoConfig {
                 time_constant: self.servo_tau_ms * 1e-3,
                 latency_cycles: self.servo_latency,
-                timeout: self.servo_timeout_ms * 1e-3,
+                timeout_ns: ns_from_secs(self.servo_timeout_ms * 1e-3),
                 torque_limit: self.servo_torque_limit as f32,
                 ..ServoConfig::default()
             },
@@ -421,7 +422,7 @@ fn main() -> ExitCode {
             let controller: Box<dyn Controller> = match FirmwareController::new(&cfg) {
                 Ok(c) => Box::new(c),
                 Err(e) => {
-                    eprintln!("biped-sim: firmware: {e}");
+                    eprintln!("biped-sim: {e}");
                     return ExitCode::FAILURE;
                 }
             };
@@ -467,7 +468,7 @@ fn main() -> ExitCode {
                 match FirmwareController::new(&cfg) {
                     Ok(c) => Some(Box::new(c)),
                     Err(e) => {
-                        eprintln!("biped-sim: firmware: {e}");
+                        eprintln!("biped-sim: {e}");
                         return ExitCode::FAILURE;
                     }
                 }

@@ -9,8 +9,10 @@ use serde::Serialize;
 
 use crate::bus::Port;
 use crate::controller::Controller;
+use crate::error::SimError;
 use crate::plant::CONTACT_POINT_NAMES;
 use crate::socketcand::{Server, ServerConfig, ServerStats};
+use crate::time::{ns_from_secs, secs_from_ns};
 use crate::world::{World, WorldConfig, WorldStats};
 
 /// How the simulation is paced.
@@ -23,6 +25,11 @@ pub enum Pace {
     /// One period per valid `TorqueCommand` received from a client.
     Lockstep,
 }
+
+/// Periods between refreshes of the counters that `< stats >` answers with (20 ms of
+/// simulated time at 1 ms): often enough for a polling client, rare enough that the
+/// text costs nothing against the periods themselves.
+pub const SIM_STATS_REFRESH_PERIODS: u64 = 20;
 
 /// `serve` options.
 #[derive(Debug, Clone)]
@@ -103,7 +110,7 @@ pub fn stats_text(world: &World, controller: Option<&dyn Controller>) -> String 
         s.bus.frames,
         s.bus.lost,
         s.bus.corrupted,
-        world.bus().mean_load(world.time()),
+        world.bus().mean_load(world.time_ns()),
         s.torque_commands,
         servo_cmds,
         timeouts,
@@ -127,10 +134,10 @@ pub fn stats_text(world: &World, controller: Option<&dyn Controller>) -> String 
             .map(|c| {
                 let st = c.status();
                 format!(
-                    " controller_mode={} controller_fault={}",
+                    " controller_mode={:?} controller_fault={}",
                     st.mode,
                     st.fault
-                        .map(|(r, t)| format!("{}@{t:.3}", r.replace(' ', "")))
+                        .map(|f| format!("{:?}@{:.3}", f.reason, f.time).replace(' ', ""))
                         .unwrap_or_else(|| "none".into())
                 )
             })
@@ -188,11 +195,14 @@ type Bridge = crate::socketcan_bridge::Bridge;
 type Bridge = ();
 
 #[cfg(feature = "socketcan")]
-fn open_bridge(iface: Option<&str>) -> io::Result<Option<Bridge>> {
+fn open_bridge(iface: Option<&str>) -> Result<Option<Bridge>, SimError> {
     match iface {
         None => Ok(None),
         Some(i) => {
-            let b = Bridge::open(i).map_err(|e| io::Error::new(e.kind(), format!("{i}: {e}")))?;
+            let b = Bridge::open(i).map_err(|source| SimError::Bridge {
+                interface: i.to_owned(),
+                source,
+            })?;
             eprintln!("bridging the simulated bus to {i}");
             Ok(Some(b))
         }
@@ -200,12 +210,10 @@ fn open_bridge(iface: Option<&str>) -> io::Result<Option<Bridge>> {
 }
 
 #[cfg(not(feature = "socketcan"))]
-fn open_bridge(iface: Option<&str>) -> io::Result<Option<Bridge>> {
+fn open_bridge(iface: Option<&str>) -> Result<Option<Bridge>, SimError> {
     match iface {
         None => Ok(None),
-        Some(_) => Err(io::Error::other(
-            "built without the `socketcan` feature: rebuild with --features socketcan",
-        )),
+        Some(_) => Err(SimError::SocketcanUnsupported),
     }
 }
 
@@ -273,7 +281,7 @@ fn broadcast(world: &mut World, server: &Server, bridge: &mut Option<Bridge>) {
         if matches!(d.origin, Port::Client(_)) && !d.lost {
             continue;
         }
-        server.broadcast(&d.frame, d.time, None);
+        server.broadcast(&d.frame, secs_from_ns(d.time_ns), None);
     }
 }
 
@@ -288,8 +296,8 @@ pub fn serve(
     server_cfg: ServerConfig,
     opts: &ServeOptions,
     mut controller: Option<Box<dyn Controller>>,
-) -> io::Result<ServeReport> {
-    let mut world = World::new(world_cfg).map_err(|e| io::Error::other(format!("{e:?}")))?;
+) -> Result<ServeReport, SimError> {
+    let mut world = World::new(world_cfg)?;
     if let Some(c) = controller.as_mut() {
         c.attach(&mut world);
     }
@@ -301,7 +309,7 @@ pub fn serve(
         out.flush()?;
     }
     if opts.no_sim {
-        return serve_without_sim(&server, opts, world.stats());
+        return Ok(serve_without_sim(&server, opts, world.stats())?);
     }
     let mut bridged = Vec::new();
     server.set_sim_stats(stats_text(&world, controller.as_deref()));
@@ -313,13 +321,12 @@ pub fn serve(
         }
     }
     let start = Instant::now();
-    let period = world.config().period;
-    let mut next_stats = opts.stats_every;
+    let end_ns = opts.duration.map(ns_from_secs);
+    let stats_every_ns = opts.stats_every.map(ns_from_secs);
+    let mut next_stats_ns = stats_every_ns;
     loop {
-        if let Some(d) = opts.duration {
-            if world.time() >= d - 1e-9 {
-                break;
-            }
+        if end_ns.is_some_and(|end| world.time_ns() >= end) {
+            break;
         }
         if server.take_reset_requests() > 0 {
             // A failed reset (it cannot fail from a valid initial state) is counted as
@@ -355,17 +362,15 @@ pub fn serve(
         }
         let _ = world.end_period();
         broadcast(&mut world, &server, &mut bridge);
-        if world.tick() % 20 == 0 {
+        if world.tick() % SIM_STATS_REFRESH_PERIODS == 0 {
             server.set_sim_stats(stats_text(&world, controller.as_deref()));
         }
-        if let Some(every) = opts.stats_every {
-            if let Some(due) = next_stats {
-                if world.time() >= due {
-                    let mut out = io::stdout().lock();
-                    writeln!(out, "stats {}", stats_text(&world, controller.as_deref()))?;
-                    out.flush()?;
-                    next_stats = Some(due + every);
-                }
+        if let (Some(every), Some(due)) = (stats_every_ns, next_stats_ns) {
+            if world.time_ns() >= due {
+                let mut out = io::stdout().lock();
+                writeln!(out, "stats {}", stats_text(&world, controller.as_deref()))?;
+                out.flush()?;
+                next_stats_ns = Some(due.saturating_add(every));
             }
         }
         match opts.pace {
@@ -378,7 +383,6 @@ pub fn serve(
             }
             _ => {}
         }
-        let _ = period;
     }
     let report = ServeReport {
         sim_time: world.time(),
@@ -395,4 +399,57 @@ pub fn serve(
     )?;
     out.flush()?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use biped_model::{ModelError, ParamName};
+
+    use super::*;
+
+    fn options() -> ServeOptions {
+        ServeOptions {
+            pace: Pace::Unlimited,
+            duration: Some(0.01),
+            stats_every: None,
+            no_sim: false,
+            socketcan: None,
+        }
+    }
+
+    /// A world the model refuses ends `serve` before it binds, with the model's error
+    /// typed.
+    #[test]
+    fn an_invalid_world_is_a_typed_error() {
+        let mut cfg = WorldConfig::default();
+        cfg.plant.params.m0 = -1.0;
+        let server = ServerConfig {
+            bind: "127.0.0.1:0".parse().expect("address"),
+            ..ServerConfig::default()
+        };
+        match serve(cfg, server, &options(), None) {
+            Err(SimError::World(ModelError::InvalidParameter(ParamName::M0))) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// `--socketcan` in a build without the feature is its own error.
+    #[cfg(not(feature = "socketcan"))]
+    #[test]
+    fn socketcan_without_the_feature_is_a_typed_error() {
+        let server = ServerConfig {
+            bind: "127.0.0.1:0".parse().expect("address"),
+            ..ServerConfig::default()
+        };
+        let opts = ServeOptions {
+            socketcan: Some("vcan0".into()),
+            ..options()
+        };
+        match serve(WorldConfig::default(), server, &opts, None) {
+            Err(e @ SimError::SocketcanUnsupported) => {
+                assert!(e.to_string().contains("--features socketcan"), "{e}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
 }

@@ -243,12 +243,12 @@ pub fn run_one(spec: &SweepSpec, i: u64) -> (RunRow, f64, f64) {
                 max_tilt_deg: s.max_tilt_deg,
                 min_hip_height: s.min_hip_height,
                 max_torso_excursion: s.max_torso_excursion,
-                mode: s.controller.mode.clone(),
+                mode: format!("{:?}", s.controller.mode),
                 fault: s
                     .controller
                     .fault
                     .as_ref()
-                    .map(|(r, t)| format!("{r} at {t} s")),
+                    .map(|f| format!("{:?} at {} s", f.reason, f.time)),
                 frames_lost: s.frames_lost,
                 plant_held_periods: s.world.plant_held_periods,
             };

@@ -455,7 +455,7 @@ fn a_sweep_run_is_the_run_command_without_its_files() {
         assert_eq!(v.max_tilt_deg, s.max_tilt_deg, "run {i}");
         assert_eq!(v.min_hip_height, s.min_hip_height, "run {i}");
         assert_eq!(v.max_torso_excursion, s.max_torso_excursion, "run {i}");
-        assert_eq!(v.mode, s.controller.mode, "run {i}");
+        assert_eq!(v.mode, format!("{:?}", s.controller.mode), "run {i}");
         verdicts.push(v.fell_at.is_some());
     }
     // +-9 N s falls, 0 stands: both verdicts are compared.

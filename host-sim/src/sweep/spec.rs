@@ -532,7 +532,7 @@ pub struct SweepFlags {
 impl SweepSpec {
     /// Validates the flags: every value is checked and a refusal names its flag.
     pub fn new(f: SweepFlags) -> Result<SweepSpec, SpecError> {
-        let period = f.base.period;
+        let period = crate::time::secs_from_ns(f.base.period_ns);
         let d = f.duration;
         let max_d = crate::run::MAX_DURATION_S;
         if !(d.is_finite() && d >= period && d <= max_d) {

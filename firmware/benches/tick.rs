@@ -5,8 +5,8 @@
 use std::hint::black_box;
 
 use biped_firmware::{
-    ActuatorError, Actuators, Clock, Config, ImuSample, Joint, JointSample, Mode, Robot,
-    SensorError, Sensors, TorqueCommand,
+    ActuatorError, Actuators, Clock, Config, ImuReading, Joint, JointCommand, JointReading, Mode,
+    Robot, SensorError, Sensors,
 };
 use biped_model::{Params, Vec2};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -17,9 +17,9 @@ const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
 struct Fixed {
     now: u64,
     reads: u32,
-    imu: ImuSample,
-    joints: [JointSample; 4],
-    last: TorqueCommand,
+    imu: ImuReading,
+    joints: [JointReading; 4],
+    last: JointCommand,
 }
 
 impl Clock for Fixed {
@@ -42,10 +42,10 @@ impl Sensors for Fixed {
             j.timestamp_us = now_us;
         }
     }
-    fn imu(&mut self) -> Result<ImuSample, SensorError> {
+    fn imu(&mut self) -> Result<ImuReading, SensorError> {
         Ok(self.imu)
     }
-    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError> {
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError> {
         self.joints
             .get(joint.index())
             .copied()
@@ -54,7 +54,7 @@ impl Sensors for Fixed {
 }
 
 impl Actuators for Fixed {
-    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError> {
         self.last = *cmd;
         Ok(())
     }
@@ -64,15 +64,15 @@ fn tick(c: &mut Criterion) {
     let mut hal = Fixed {
         now: 0,
         reads: 0,
-        imu: ImuSample {
+        imu: ImuReading {
             accel: Vec2::new(0.0, 9.81),
-            ..ImuSample::default()
+            ..ImuReading::default()
         },
-        joints: POSE.map(|a| JointSample {
+        joints: POSE.map(|a| JointReading {
             angle: a,
-            ..JointSample::default()
+            ..JointReading::default()
         }),
-        last: TorqueCommand::DISABLED,
+        last: JointCommand::DISABLED,
     };
     let mut robot: Robot<64> = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
     robot.request_stand();

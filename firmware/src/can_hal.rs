@@ -11,13 +11,12 @@
 
 use embedded_can::nb::Can;
 
-use crate::controller::{FaultReason, Mode};
+use crate::fault::{FaultReason, HealthReport, Mode, SensorError};
 use crate::hal::{
-    ActuatorError, Actuators, Clock, HealthReport, ImuSample, Joint, JointSample, JointStatus,
-    SensorError, Sensors, TorqueCommand,
+    ActuatorError, Actuators, Clock, ImuReading, Joint, JointCommand, JointReading, Sensors,
 };
 use crate::protocol::{
-    self, CanLink, FaultCode, Heartbeat, Message, Node, NodeState, RxFrame, SendError, Status,
+    self, CanLink, FaultCode, Heartbeat, Message, Node, NodeState, RxFrame, Status,
 };
 
 /// The CAN HAL: a [`CanLink`] with a transmit queue of `TXQ` frames, and a clock.
@@ -52,11 +51,6 @@ impl<C: Can, K: Clock, const TXQ: usize> CanHal<C, K, TXQ> {
     }
 }
 
-/// The protocol's joint for one of ours (same order, numbered from 1 on the wire).
-fn wire_joint(j: Joint) -> Option<protocol::Joint> {
-    protocol::Joint::from_index(j.index())
-}
-
 impl<C: Can, K: Clock, const TXQ: usize> Clock for CanHal<C, K, TXQ> {
     fn now_us(&mut self) -> u64 {
         self.clock.now_us()
@@ -75,11 +69,11 @@ where
         self.link.counters().rx_foreign_commands
     }
 
-    fn imu(&mut self) -> Result<ImuSample, SensorError> {
+    fn imu(&mut self) -> Result<ImuReading, SensorError> {
         let s = self.link.imu_sample().ok_or(SensorError::NoSample)?;
         let v = &s.value;
         let flags = v.flags();
-        Ok(ImuSample {
+        Ok(ImuReading {
             gyro_z: v.gyro_z_rad_s(),
             accel: biped_model::Vec2::new(v.accel_x_m_s2(), v.accel_y_m_s2()),
             seq: v.seq(),
@@ -90,24 +84,17 @@ where
         })
     }
 
-    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError> {
-        let wire = wire_joint(joint).ok_or(SensorError::NoSample)?;
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError> {
         let s = self
             .link
-            .joint_feedback(wire)
+            .joint_feedback(joint)
             .ok_or(SensorError::NoSample)?;
         let v = &s.value;
-        let f = v.flags();
-        Ok(JointSample {
+        Ok(JointReading {
             angle: v.angle_rad(),
             velocity: v.velocity_rad_s(),
             seq: v.seq(),
-            status: JointStatus {
-                fault: f.fault,
-                cmd_timeout: f.cmd_timeout,
-                torque_limited: f.torque_limited,
-                disabled: f.disabled,
-            },
+            status: v.flags(),
             timestamp_us: s.time_us,
         })
     }
@@ -139,18 +126,14 @@ fn fault_code(reason: FaultReason) -> FaultCode {
 }
 
 impl<C: Can, K: Clock, const TXQ: usize> Actuators for CanHal<C, K, TXQ> {
-    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError> {
         self.tx_seq = self.tx_seq.wrapping_add(1) & 0x0F;
         let wire = protocol::TorqueCommand::new(cmd.torques.to_array(), self.tx_seq, cmd.enable)
             .map_err(|_| ActuatorError::Encode)?;
         let sent = self.link.send(&Message::TorqueCommand(wire));
         // Flush whatever is queued even if this one was refused.
         self.link.flush();
-        match sent {
-            Ok(()) => Ok(()),
-            Err(SendError::QueueFull) => Err(ActuatorError::QueueFull),
-            Err(SendError::FrameRejected) => Err(ActuatorError::Bus),
-        }
+        sent.map_err(ActuatorError::from)
     }
 
     fn report(&mut self, health: &HealthReport) -> Result<(), ActuatorError> {
@@ -176,10 +159,6 @@ impl<C: Can, K: Clock, const TXQ: usize> Actuators for CanHal<C, K, TXQ> {
         let a = self.link.send(&Message::Status { node, status });
         let b = self.link.send(&Message::Heartbeat { node, heartbeat });
         self.link.flush();
-        match a.and(b) {
-            Ok(()) => Ok(()),
-            Err(SendError::QueueFull) => Err(ActuatorError::QueueFull),
-            Err(SendError::FrameRejected) => Err(ActuatorError::Bus),
-        }
+        a.and(b).map_err(ActuatorError::from)
     }
 }

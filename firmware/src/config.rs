@@ -97,7 +97,7 @@ pub struct Config {
     /// are a fault ([`crate::FaultReason::ClockStalled`]): a stopped clock would keep
     /// every sample fresh forever. At least 1.
     pub clock_stall_ticks: u32,
-    /// The firmware publishes its health ([`crate::hal::HealthReport`]) every this many
+    /// The firmware publishes its health ([`crate::fault::HealthReport`]) every this many
     /// ticks; 100 is 10 Hz at 1 kHz, as the bus budget assumes.
     pub health_period_ticks: u32,
     /// Sensor validity limits.

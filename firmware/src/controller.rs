@@ -1,4 +1,4 @@
-//! The controller: operating modes, fault reasons and the model-based standing controller.
+//! The controller: the fall checks and the model-based standing controller.
 //!
 //! Standing, each tick:
 //! 1. Hip target: upright torso, `hip_height` above the feet, shifted so that the centre
@@ -20,72 +20,9 @@ use biped_model::{idx, FootForces, JointTorques, Model, ModelError, State, Trig,
 
 use crate::config::ControllerConfig;
 use crate::estimator::Estimate;
-use crate::hal::{Joint, SensorError};
+use crate::fault::FaultReason;
+use crate::hal::Joint;
 use crate::math::{atan2, clamp, clamp_abs, sqrt};
-
-/// Operating mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum Mode {
-    /// Outputs disabled, waiting for a stand request and healthy sensors.
-    #[default]
-    Idle,
-    /// Standing: the model-based balance controller drives the joints.
-    Stand,
-    /// A fault latched: outputs disabled, zero torque, until [`crate::Robot::reset`].
-    Safe,
-}
-
-/// Why the robot went to [`Mode::Safe`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum FaultReason {
-    /// The IMU read failed.
-    ImuUnavailable(SensorError),
-    /// The latest IMU sample is older than the staleness limit.
-    ImuStale,
-    /// The IMU sample holds NaN, infinity or an out-of-range value.
-    ImuInvalid,
-    /// The IMU reports an internal fault.
-    ImuFault,
-    /// A joint read failed.
-    JointUnavailable(Joint, SensorError),
-    /// A joint's latest sample is older than the staleness limit.
-    JointStale(Joint),
-    /// A joint sample holds NaN, infinity or an out-of-range value.
-    JointInvalid(Joint),
-    /// A servo reports a fault.
-    ServoFault(Joint),
-    /// A servo reports that its torque commands timed out.
-    ServoCommandTimeout(Joint),
-    /// A servo reports its output disabled while standing.
-    ServoDisabled(Joint),
-    /// The torso tilted beyond the fall threshold.
-    FallTilt,
-    /// The hip dropped below the fall height.
-    FallHipLow,
-    /// The monotonic clock went backward (between ticks or inside one): staleness checks
-    /// cannot be trusted.
-    ClockBackward,
-    /// The clock did not advance for [`crate::Config::clock_stall_ticks`] ticks in a row:
-    /// every sample would look fresh forever.
-    ClockStalled,
-    /// The IMU sample is stamped later than the tick's time: the clock or the HAL's
-    /// stamping is broken, and its age cannot be known.
-    ImuFromFuture,
-    /// A joint sample is stamped later than the tick's time.
-    JointFromFuture(Joint),
-    /// A `TorqueCommand` this MCU did not send was on the bus: another controller (or a
-    /// replayed recording) is driving the servos, and its frames, which win arbitration,
-    /// crowd out the sensors' frames.
-    ForeignCommand,
-    /// Too many overruns in a row.
-    Overruns,
-    /// The model refused the estimated state (see the error).
-    Model(ModelError),
-    /// A computed torque was not finite (a guard: it should not happen).
-    NonFiniteTorque,
-}
 
 /// The standing controller's output.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

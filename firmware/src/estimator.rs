@@ -9,18 +9,8 @@
 use biped_model::{idx, Kinematics, Model, Point, State, Trig, Vec2};
 
 use crate::config::EstimatorConfig;
-use crate::hal::{ImuSample, JointSample};
 use crate::math::{atan2, clamp};
-
-/// Validated sensor readings for one tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Measurements {
-    /// The torso IMU.
-    pub imu: ImuSample,
-    /// The joints, `[hip_left, hip_right, knee_left, knee_right]`.
-    pub joints: [JointSample; 4],
-}
+use crate::sensors::Measurements;
 
 /// Which feet are on the ground, `[left, right]`.
 pub type Contact = [bool; 2];

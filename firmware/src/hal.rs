@@ -8,45 +8,18 @@
 
 use biped_model::{JointTorques, Vec2};
 
-/// One of the four actuated joints, in the order of [`JointTorques::to_array`] and of
-/// `[betaL, betaR, gammaL, gammaR]` in the model's coordinates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum Joint {
-    /// Left hip, coordinate `betaL`.
-    HipLeft,
-    /// Right hip, coordinate `betaR`.
-    HipRight,
-    /// Left knee, coordinate `gammaL`.
-    KneeLeft,
-    /// Right knee, coordinate `gammaR`.
-    KneeRight,
-}
+use crate::protocol::SendError;
 
-impl Joint {
-    /// All joints, in array order.
-    pub const ALL: [Joint; 4] = [
-        Joint::HipLeft,
-        Joint::HipRight,
-        Joint::KneeLeft,
-        Joint::KneeRight,
-    ];
+pub use crate::fault::{HealthReport, SensorError};
+// The joints and a servo's status flags are the protocol's own types: a reading carries
+// what the servo sent, with no second copy to keep in step.
+pub use crate::protocol::{Joint, JointFlags};
 
-    /// Position in `[hip_left, hip_right, knee_left, knee_right]`.
-    pub const fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Whether this is a hip (else a knee).
-    pub const fn is_hip(self) -> bool {
-        matches!(self, Joint::HipLeft | Joint::HipRight)
-    }
-}
-
-/// One torso IMU reading. The IMU sits at the torso's mass point.
+/// One torso IMU reading (on CAN, from an `ImuSample` frame). The IMU sits at the torso's
+/// mass point.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct ImuSample {
+pub struct ImuReading {
     /// Rate gyro about the out-of-plane axis, counter-clockwise positive (rad/s): `-alpha'`
     /// plus bias and noise.
     pub gyro_z: f32,
@@ -61,24 +34,10 @@ pub struct ImuSample {
     pub timestamp_us: u64,
 }
 
-/// Status flags a joint servo reports with each sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct JointStatus {
-    /// The servo has a fault (over-current, over-temperature, encoder): it is not driving.
-    pub fault: bool,
-    /// The servo has not received a torque command in time and has gone limp.
-    pub cmd_timeout: bool,
-    /// The servo is clipping the commanded torque to its own limit.
-    pub torque_limited: bool,
-    /// The servo's output stage is disabled.
-    pub disabled: bool,
-}
-
-/// One joint servo reading.
+/// One joint servo reading (from a `JointFeedback` frame on CAN).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct JointSample {
+pub struct JointReading {
     /// Joint angle in the model's convention (rad): `beta` for a hip, `gamma` for a knee.
     pub angle: f32,
     /// Joint angular velocity (rad/s).
@@ -86,39 +45,27 @@ pub struct JointSample {
     /// The sender's sequence counter.
     pub seq: u8,
     /// Status flags.
-    pub status: JointStatus,
+    pub status: JointFlags,
     /// When the sample was received, on the HAL's [`Clock`] (µs).
     pub timestamp_us: u64,
 }
 
-/// Torques for the four joint servos.
+/// Torques for the four joint servos (sent as one `TorqueCommand` frame on CAN).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct TorqueCommand {
+pub struct JointCommand {
     /// Joint moments (N m), model sign convention.
     pub torques: JointTorques,
     /// `false` tells every servo to disable its output stage (torques are then zero too).
     pub enable: bool,
 }
 
-impl TorqueCommand {
+impl JointCommand {
     /// Outputs off, zero torque: what Idle and Safe send.
-    pub const DISABLED: TorqueCommand = TorqueCommand {
+    pub const DISABLED: JointCommand = JointCommand {
         torques: JointTorques::ZERO,
         enable: false,
     };
-}
-
-/// Why a sensor read gave no sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum SensorError {
-    /// Nothing has been received from this sensor yet.
-    NoSample,
-    /// The bus or peripheral reported an error on this read.
-    Bus,
-    /// Frames arrived but could not be decoded.
-    Malformed,
 }
 
 /// Why a torque command could not be sent.
@@ -127,10 +74,20 @@ pub enum SensorError {
 pub enum ActuatorError {
     /// The transmit queue is full: the command was dropped.
     QueueFull,
-    /// The bus or peripheral refused the frame.
-    Bus,
+    /// The bus driver's frame type cannot carry the message (its `Frame::new` refused
+    /// the identifier or the length): the command was dropped.
+    FrameRejected,
     /// The command could not be encoded (a value the protocol cannot carry).
     Encode,
+}
+
+impl From<SendError> for ActuatorError {
+    fn from(e: SendError) -> Self {
+        match e {
+            SendError::QueueFull => ActuatorError::QueueFull,
+            SendError::FrameRejected => ActuatorError::FrameRejected,
+        }
+    }
 }
 
 /// A monotonic microsecond clock.
@@ -218,10 +175,10 @@ pub trait Sensors {
     }
 
     /// The latest IMU sample.
-    fn imu(&mut self) -> Result<ImuSample, SensorError>;
+    fn imu(&mut self) -> Result<ImuReading, SensorError>;
 
     /// The latest sample of one joint servo.
-    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError>;
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError>;
 
     /// `TorqueCommand` frames received that this MCU did not send, since boot (wrapping):
     /// a second controller on the bus. The firmware goes safe when the count moves. The
@@ -231,26 +188,10 @@ pub trait Sensors {
     }
 }
 
-/// The main MCU's own health, published every housekeeping period
-/// ([`crate::Config::health_period_ticks`]) so that the servos, tools and a supervisor
-/// see the mode and the latched fault.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct HealthReport {
-    /// The operating mode.
-    pub mode: crate::controller::Mode,
-    /// The latched fault, if any.
-    pub fault: Option<crate::controller::FaultReason>,
-    /// Errors of every kind counted since boot (saturating).
-    pub error_count: u32,
-    /// Control-loop overruns since boot.
-    pub overruns: u32,
-}
-
 /// The joint servos' torque inputs, and the firmware's health output.
 pub trait Actuators {
     /// Sends one torque command to all four servos.
-    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError>;
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError>;
 
     /// Publishes the firmware's health (on CAN: a `Status` and a `Heartbeat` frame). The
     /// default does nothing, for a HAL with nowhere to report to.

@@ -6,7 +6,31 @@
 //! -> actuators (the HAL again), driven by [`scheduler`] from [`robot::Robot::tick`],
 //! with [`telemetry`] of recent ticks. [`can_hal`] implements the HAL over any
 //! `embedded_can::nb::Can` bus; [`sim`] (feature `sim`) over a simulated plant.
+//!
+//! # Module dependencies
+//!
+//! Each module imports only modules listed before it (`a -> b`: `a` uses `b`), so there
+//! is no cycle; `tests/vocabulary.rs` checks it on the source.
+//!
+//! | module | uses |
+//! |---|---|
+//! | [`math`], [`scheduler`] | nothing in the crate |
+//! | [`protocol`] | nothing outside itself |
+//! | [`config`] | `protocol` (wire ranges) |
+//! | [`fault`] | `protocol` (`Joint`): the status vocabulary |
+//! | [`hal`] | `fault`, `protocol` |
+//! | [`sensors`] | `hal`, `fault`, `config`, `math` |
+//! | [`estimator`] | `sensors` (`Measurements`), `config`, `math` |
+//! | [`controller`] | `estimator`, `hal`, `fault`, `config`, `math` |
+//! | [`telemetry`] | `fault` |
+//! | [`robot`] | all the stages above |
+//! | [`can_hal`] | `hal`, `fault`, `protocol` |
+//! | `sim` (feature `sim`) | `hal`, `controller` (leg IK), `math`, `protocol` |
+//!
+//! That is, along the data: hal -> fault -> sensors -> estimator -> controller -> robot,
+//! with the vocabulary ([`fault`], the protocol's [`Joint`]) below the HAL.
 #![cfg_attr(not(test), no_std)]
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 // The tick path must not panic: no unwrap, no fallible indexing, no bare `panic!`.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -20,6 +44,7 @@ pub mod can_hal;
 pub mod config;
 pub mod controller;
 pub mod estimator;
+pub mod fault;
 pub mod hal;
 pub mod math;
 pub mod protocol;
@@ -31,10 +56,10 @@ pub mod sim;
 pub mod telemetry;
 
 pub use config::{Config, ConfigError};
-pub use controller::{FaultReason, Mode};
+pub use fault::{Fault, FaultReason, HealthReport, Mode, SensorError};
 pub use hal::{
-    extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuSample, Joint, JointSample,
-    JointStatus, SensorError, Sensors, TorqueCommand, WrappingClock32,
+    extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuReading, Joint, JointCommand,
+    JointFlags, JointReading, Sensors, WrappingClock32,
 };
-pub use robot::{Fault, FirmwareModel, Robot, RobotError};
+pub use robot::{FirmwareModel, Robot, RobotError};
 pub use telemetry::{Telemetry, TickRecord};

@@ -6,25 +6,16 @@ use biped_model::trig::Minimax;
 use biped_model::{idx, Model, ModelError, Params, Vec2};
 
 use crate::config::{Config, ConfigError};
-use crate::controller::{self, FaultReason, Mode};
+use crate::controller;
 use crate::estimator::{Estimate, Estimator};
-use crate::hal::{Hal, HealthReport, TorqueCommand};
+use crate::fault::{Fault, FaultReason, HealthReport, Mode};
+use crate::hal::{Hal, JointCommand};
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
 use crate::telemetry::{Telemetry, TickRecord};
 
 /// The model as the firmware uses it: f32 minimax trigonometry.
 pub type FirmwareModel = Model<Minimax>;
-
-/// A latched fault: why and when.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Fault {
-    /// Why.
-    pub reason: FaultReason,
-    /// Tick start time at which it was detected (µs).
-    pub time_us: u64,
-}
 
 /// Why [`Robot::new`] refused to build a robot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -261,7 +252,7 @@ impl<const N: usize> Robot<N> {
         let sensor_fault = clock_fault.or(bus_fault).or(estimate.err());
 
         // Mode machine and controller.
-        let mut cmd = TorqueCommand::DISABLED;
+        let mut cmd = JointCommand::DISABLED;
         let mut saturated = 0;
         match self.mode {
             Mode::Idle => {
@@ -335,7 +326,7 @@ impl<const N: usize> Robot<N> {
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
-    fn stand_torques(&mut self, est: &Estimate) -> Result<(TorqueCommand, u8), FaultReason> {
+    fn stand_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
@@ -351,7 +342,7 @@ impl<const N: usize> Robot<N> {
             return Err(FaultReason::NonFiniteTorque);
         }
         Ok((
-            TorqueCommand {
+            JointCommand {
                 torques: out.torques,
                 enable: true,
             },

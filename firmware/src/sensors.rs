@@ -3,10 +3,19 @@
 //! problem found is counted, and the first (in joint order, IMU first) is returned.
 
 use crate::config::SensorLimits;
-use crate::controller::FaultReason;
-use crate::estimator::Measurements;
-use crate::hal::{Joint, JointSample, Sensors};
+use crate::fault::FaultReason;
+use crate::hal::{ImuReading, Joint, JointReading, Sensors};
 use crate::math::within;
+
+/// Validated sensor readings for one tick: what [`read`] hands to the estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Measurements {
+    /// The torso IMU.
+    pub imu: ImuReading,
+    /// The joints, `[hip_left, hip_right, knee_left, knee_right]`.
+    pub joints: [JointReading; 4],
+}
 
 /// Error counters of the sensor and actuator paths. All saturate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -148,7 +157,7 @@ pub fn read<S: Sensors>(
 
 #[allow(clippy::too_many_arguments)]
 fn check_joint(
-    s: &JointSample,
+    s: &JointReading,
     j: Joint,
     now_us: u64,
     stale_us: u64,

@@ -25,8 +25,8 @@ use biped_model::{
 
 use crate::controller::leg_ik;
 use crate::hal::{
-    ActuatorError, Actuators, Clock, ImuSample, Joint, JointSample, JointStatus, SensorError,
-    Sensors, TorqueCommand,
+    ActuatorError, Actuators, Clock, ImuReading, Joint, JointCommand, JointFlags, JointReading,
+    SensorError, Sensors,
 };
 
 /// `JointFeedback` angle LSB (rad), as the protocol encodes it.
@@ -178,13 +178,13 @@ pub struct SimHal {
     time_us: u64,
     rng: XorShift,
     /// Command acting during the current period.
-    applied: TorqueCommand,
+    applied: JointCommand,
     /// Command received during the current tick, acting from the next period.
-    pending: TorqueCommand,
+    pending: JointCommand,
     impulse: Option<Vec2>,
     servos: [ServoModel; 4],
-    imu: ImuSample,
-    joints: [JointSample; 4],
+    imu: ImuReading,
+    joints: [JointReading; 4],
     seq: u8,
     plant_error: Option<ModelError>,
     /// Mean torso acceleration over the last period (m/s^2).
@@ -207,12 +207,12 @@ impl SimHal {
             state: initial,
             time_us: 0,
             rng: XorShift::new(cfg.seed),
-            applied: TorqueCommand::DISABLED,
-            pending: TorqueCommand::DISABLED,
+            applied: JointCommand::DISABLED,
+            pending: JointCommand::DISABLED,
             impulse: None,
             servos,
-            imu: ImuSample::default(),
-            joints: [JointSample::default(); 4],
+            imu: ImuReading::default(),
+            joints: [JointReading::default(); 4],
             seq: 0,
             plant_error: None,
             mean_accel: Vec2::ZERO,
@@ -288,7 +288,7 @@ impl SimHal {
     }
 
     /// The command acting on the plant now.
-    pub fn applied(&self) -> &TorqueCommand {
+    pub fn applied(&self) -> &JointCommand {
         &self.applied
     }
 
@@ -391,7 +391,7 @@ impl SimHal {
             accel.x += self.cfg.accel_noise_m_s2 * self.rng.gaussian();
             accel.y += self.cfg.accel_noise_m_s2 * self.rng.gaussian();
         }
-        self.imu = ImuSample {
+        self.imu = ImuReading {
             gyro_z: quantise(gyro, GYRO_LSB_RAD_S),
             // The sensor clips at the wire's full scale.
             accel: Vec2::new(
@@ -411,7 +411,7 @@ impl SimHal {
 
         // Joints.
         let encoder = encoder_lsb(self.cfg.encoder_bits);
-        let status = JointStatus {
+        let status = JointFlags {
             fault: false,
             cmd_timeout: false,
             torque_limited: self.applied.enable
@@ -426,7 +426,7 @@ impl SimHal {
         for ((out, servo), &qi) in self.joints.iter_mut().zip(&mut self.servos).zip(&JOINT_IDX) {
             let angle = quantise(s.q.get(qi).copied().unwrap_or(0.0), encoder);
             let velocity = servo.update(angle, dt);
-            *out = JointSample {
+            *out = JointReading {
                 angle: quantise(angle, ANGLE_LSB_RAD),
                 velocity: quantise(velocity, VELOCITY_LSB_RAD_S),
                 seq: self.seq,
@@ -451,11 +451,11 @@ impl Clock for SimHal {
 }
 
 impl Sensors for SimHal {
-    fn imu(&mut self) -> Result<ImuSample, SensorError> {
+    fn imu(&mut self) -> Result<ImuReading, SensorError> {
         Ok(self.imu)
     }
 
-    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError> {
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError> {
         self.joints
             .get(joint.index())
             .copied()
@@ -464,7 +464,7 @@ impl Sensors for SimHal {
 }
 
 impl Actuators for SimHal {
-    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError> {
         // The wire carries the protocol's torque steps and refuses NaN: do the same.
         let t = cmd.torques.to_array();
         if !t.iter().all(|v| v.is_finite()) {
@@ -474,7 +474,7 @@ impl Actuators for SimHal {
         for (o, v) in q.iter_mut().zip(t) {
             *o = quantise(v, crate::protocol::torque_command::field::TORQUE_FACTOR);
         }
-        self.pending = TorqueCommand {
+        self.pending = JointCommand {
             torques: JointTorques::from_array(q),
             enable: cmd.enable,
         };

@@ -3,7 +3,7 @@
 use biped_model::{JointTorques, Vec2};
 use heapless::Deque;
 
-use crate::controller::{FaultReason, Mode};
+use crate::fault::{FaultReason, Mode};
 
 /// What one tick did, in brief.
 #[derive(Debug, Clone, Copy, PartialEq)]

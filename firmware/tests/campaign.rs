@@ -26,8 +26,8 @@ use biped_firmware::protocol::{
     JointFlags, Message, StatusPacket, TorqueCommandPacket, MESSAGES,
 };
 use biped_firmware::{
-    ActuatorError, Actuators, Clock, Config, ImuSample, Joint, JointSample, JointStatus, Mode,
-    Robot, SensorError, Sensors, TorqueCommand,
+    ActuatorError, Actuators, Clock, Config, ImuReading, Joint, JointCommand, JointReading, Mode,
+    Robot, SensorError, Sensors,
 };
 use biped_model::{Params, Vec2};
 use rand::rngs::StdRng;
@@ -269,7 +269,7 @@ fn protocol_decoders_survive_random_frames_long() {
 // The robot through a hostile HAL.
 
 /// The README's rules for a sample, at the tick's time `now_us`.
-fn imu_is_bad(s: &Result<ImuSample, SensorError>, now_us: u64, cfg: &Config) -> bool {
+fn imu_is_bad(s: &Result<ImuReading, SensorError>, now_us: u64, cfg: &Config) -> bool {
     let stale_us = PERIOD * u64::from(cfg.sensors.stale_periods);
     match s {
         Err(_) => true,
@@ -284,7 +284,7 @@ fn imu_is_bad(s: &Result<ImuSample, SensorError>, now_us: u64, cfg: &Config) -> 
     }
 }
 
-fn joint_is_bad(s: &Result<JointSample, SensorError>, now_us: u64, cfg: &Config) -> bool {
+fn joint_is_bad(s: &Result<JointReading, SensorError>, now_us: u64, cfg: &Config) -> bool {
     let stale_us = PERIOD * u64::from(cfg.sensors.stale_periods);
     let within = |x: f32, limit: f32| x.is_finite() && x.abs() <= limit;
     match s {
@@ -390,8 +390,8 @@ struct HostileHal {
     cfg: Config,
     clock: ClockJudge,
     last_reading_us: u64,
-    imu: Result<ImuSample, SensorError>,
-    joints: [Result<JointSample, SensorError>; 4],
+    imu: Result<ImuReading, SensorError>,
+    joints: [Result<JointReading, SensorError>; 4],
     foreign: u32,
     /// `foreign` as the robot read it on the previous tick.
     foreign_reported: u32,
@@ -418,7 +418,7 @@ impl HostileHal {
 
     fn healthy(&mut self, now_us: u64) {
         let n = |rng: &mut StdRng, a: f32| rng.random_range(-a..a);
-        self.imu = Ok(ImuSample {
+        self.imu = Ok(ImuReading {
             gyro_z: n(&mut self.rng, 0.01),
             accel: Vec2::new(n(&mut self.rng, 0.05), 9.81 + n(&mut self.rng, 0.05)),
             seq: 0,
@@ -426,11 +426,11 @@ impl HostileHal {
             timestamp_us: now_us,
         });
         for (slot, a) in self.joints.iter_mut().zip(POSE) {
-            *slot = Ok(JointSample {
+            *slot = Ok(JointReading {
                 angle: a + self.rng.random_range(-1e-3..1e-3),
                 velocity: self.rng.random_range(-0.01..0.01),
                 seq: 0,
-                status: JointStatus::default(),
+                status: JointFlags::default(),
                 timestamp_us: now_us,
             });
         }
@@ -438,11 +438,10 @@ impl HostileHal {
 
     /// One random corruption of this tick's input.
     fn corrupt(&mut self, now_us: u64) {
-        let error = [
-            SensorError::NoSample,
-            SensorError::Bus,
-            SensorError::Malformed,
-        ][self.rng.random_range(0..3)];
+        // `NoSample` is the one sensor error; the draw that used to pick among three is
+        // kept so that each seed still gives the same run (and the same figures).
+        let _ = self.rng.random_range(0..3);
+        let error = SensorError::NoSample;
         let j = self.rng.random_range(0..4);
         let stamp = match self.rng.random_range(0..4) {
             0 => now_us.saturating_sub(self.rng.random_range(0..10 * PERIOD)),
@@ -513,10 +512,10 @@ impl Sensors for HostileHal {
                 .any(|s| joint_is_bad(s, now_us, &self.cfg))
             || foreign_moved;
     }
-    fn imu(&mut self) -> Result<ImuSample, SensorError> {
+    fn imu(&mut self) -> Result<ImuReading, SensorError> {
         self.imu
     }
-    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError> {
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError> {
         self.joints[joint.index()]
     }
     fn foreign_commands(&self) -> u32 {
@@ -525,7 +524,7 @@ impl Sensors for HostileHal {
 }
 
 impl Actuators for HostileHal {
-    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError> {
         let limits = torque_limits(&self.cfg);
         let torques = cmd.torques.to_array();
         let bad_torque = torques
@@ -539,7 +538,7 @@ impl Actuators for HostileHal {
         self.counts.escapes += u64::from(bad_torque || (cmd.enable && bad_tick));
         match self.rng.random_range(0..50) {
             0 => Err(ActuatorError::QueueFull),
-            1 => Err(ActuatorError::Bus),
+            1 => Err(ActuatorError::FrameRejected),
             _ => Ok(()),
         }
     }

@@ -307,3 +307,98 @@ fn an_echo_of_our_own_command_is_not_foreign() {
     assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
     assert_eq!(hal.link().counters().rx_foreign_commands, 0);
 }
+
+/// A driver's frame type that carries at most 4 data bytes (as some CAN peripherals'
+/// filter-matched FIFOs are configured): `Frame::new` refuses a longer payload.
+#[derive(Debug, Clone, Copy)]
+struct ShortFrame(CanFrame);
+
+impl embedded_can::Frame for ShortFrame {
+    fn new(id: impl Into<embedded_can::Id>, data: &[u8]) -> Option<Self> {
+        if data.len() <= 4 {
+            CanFrame::new(id, data).map(ShortFrame)
+        } else {
+            None
+        }
+    }
+    fn new_remote(id: impl Into<embedded_can::Id>, dlc: usize) -> Option<Self> {
+        CanFrame::new_remote(id, dlc).map(ShortFrame)
+    }
+    fn is_extended(&self) -> bool {
+        self.0.is_extended()
+    }
+    fn is_remote_frame(&self) -> bool {
+        self.0.is_remote_frame()
+    }
+    fn id(&self) -> embedded_can::Id {
+        self.0.id()
+    }
+    fn dlc(&self) -> usize {
+        self.0.dlc()
+    }
+    fn data(&self) -> &[u8] {
+        self.0.data()
+    }
+}
+
+impl protocol::RxFrame for ShortFrame {
+    fn is_error_frame(&self) -> bool {
+        false
+    }
+}
+
+#[derive(Default)]
+struct ShortFrameBus {
+    tx: Vec<ShortFrame>,
+}
+
+impl embedded_can::nb::Can for ShortFrameBus {
+    type Frame = ShortFrame;
+    type Error = BusError;
+    fn transmit(&mut self, frame: &ShortFrame) -> nb::Result<Option<ShortFrame>, BusError> {
+        self.tx.push(*frame);
+        Ok(None)
+    }
+    fn receive(&mut self) -> nb::Result<ShortFrame, BusError> {
+        Err(nb::Error::WouldBlock)
+    }
+}
+
+/// A message the bus's frame type cannot carry is `FrameRejected`, named as such (not a
+/// bus error), from both the command and the health report; what fits still goes out.
+#[test]
+fn a_frame_the_bus_cannot_carry_is_frame_rejected() {
+    use biped_firmware::hal::{Actuators, HealthReport, JointCommand};
+    use biped_firmware::ActuatorError;
+
+    let time = std::rc::Rc::new(std::cell::Cell::new(0u64));
+    let mut hal: CanHal<ShortFrameBus, FakeClock> =
+        CanHal::new(ShortFrameBus::default(), FakeClock(time));
+    // A TorqueCommand is 7 bytes.
+    assert_eq!(
+        hal.command(&JointCommand::DISABLED),
+        Err(ActuatorError::FrameRejected)
+    );
+    // A Status is 8 bytes; the 2-byte Heartbeat fits and is sent.
+    let health = HealthReport {
+        mode: Mode::Idle,
+        fault: None,
+        error_count: 0,
+        overruns: 0,
+    };
+    assert_eq!(hal.report(&health), Err(ActuatorError::FrameRejected));
+    assert_eq!(hal.link().counters().tx_rejected, 2);
+    let sent: Vec<_> = hal
+        .link()
+        .bus()
+        .tx
+        .iter()
+        .map(|f| f.0.standard_id())
+        .collect();
+    assert_eq!(sent, [Some(Node::Mcu.heartbeat_id())]);
+
+    // The robot counts each refusal as a command error and carries on.
+    let mut robot: Robot<8> = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
+    robot.tick(&mut hal);
+    assert_eq!(robot.counters().command_errors, 2, "command and report");
+}

@@ -4,8 +4,8 @@
 use biped_firmware::controller;
 use biped_firmware::{
     extend_u32, ActuatorError, Actuators, Clock, Config, ConfigError, Counter32, FaultReason,
-    ImuSample, Joint, JointSample, JointStatus, Mode, Robot, RobotError, SensorError, Sensors,
-    TorqueCommand, WrappingClock32,
+    ImuReading, Joint, JointCommand, JointFlags, JointReading, Mode, Robot, RobotError,
+    SensorError, Sensors, WrappingClock32,
 };
 use biped_model::{Params, Vec2};
 
@@ -18,28 +18,28 @@ struct Scripted {
     /// Added to the clock on every read after the first of a tick: a slow tick.
     tick_cost_us: u64,
     reads: u32,
-    imu: Result<ImuSample, SensorError>,
-    joints: [Result<JointSample, SensorError>; 4],
+    imu: Result<ImuReading, SensorError>,
+    joints: [Result<JointReading, SensorError>; 4],
     /// Keep stamping samples with the current time (fresh) or not (they age).
     fresh: bool,
     /// With `fresh`, stamp the IMU too (`false`: a dead IMU whose last sample ages).
     imu_fresh: bool,
     /// Clock readings to return before the scripted cost model takes over again.
     readings: std::collections::VecDeque<u64>,
-    sent: Vec<TorqueCommand>,
+    sent: Vec<JointCommand>,
 }
 
 impl Scripted {
     fn new() -> Self {
-        let imu = ImuSample {
+        let imu = ImuReading {
             gyro_z: 0.0,
             accel: Vec2::new(0.0, 9.81),
-            ..ImuSample::default()
+            ..ImuReading::default()
         };
         let joint = |a: f32| {
-            Ok(JointSample {
+            Ok(JointReading {
                 angle: a,
-                ..JointSample::default()
+                ..JointReading::default()
             })
         };
         Scripted {
@@ -55,7 +55,7 @@ impl Scripted {
         }
     }
 
-    fn joint_mut(&mut self, j: Joint) -> &mut JointSample {
+    fn joint_mut(&mut self, j: Joint) -> &mut JointReading {
         match &mut self.joints[j.index()] {
             Ok(s) => s,
             Err(_) => panic!("joint {j:?} scripted as failing"),
@@ -88,16 +88,16 @@ impl Sensors for Scripted {
             }
         }
     }
-    fn imu(&mut self) -> Result<ImuSample, SensorError> {
+    fn imu(&mut self) -> Result<ImuReading, SensorError> {
         self.imu
     }
-    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError> {
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError> {
         self.joints[joint.index()]
     }
 }
 
 impl Actuators for Scripted {
-    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError> {
         self.sent.push(*cmd);
         Ok(())
     }
@@ -115,7 +115,7 @@ fn step(robot: &mut Robot<16>, hal: &mut Scripted) {
     if robot.mode() != Mode::Stand {
         assert_eq!(
             cmd,
-            TorqueCommand::DISABLED,
+            JointCommand::DISABLED,
             "outputs on in {:?}",
             robot.mode()
         );
@@ -190,9 +190,9 @@ fn stale_imu_goes_safe_after_the_staleness_limit() {
 #[test]
 fn servo_fault_flag_goes_safe_within_one_period() {
     let (mut robot, mut hal) = standing();
-    hal.joint_mut(Joint::KneeRight).status = JointStatus {
+    hal.joint_mut(Joint::KneeRight).status = JointFlags {
         fault: true,
-        ..JointStatus::default()
+        ..JointFlags::default()
     };
     step(&mut robot, &mut hal);
     assert_eq!(robot.mode(), Mode::Safe);
@@ -214,13 +214,13 @@ fn servo_timeout_and_read_errors_go_safe() {
     );
 
     let (mut robot, mut hal) = standing();
-    hal.joints[Joint::HipRight.index()] = Err(SensorError::Bus);
+    hal.joints[Joint::HipRight.index()] = Err(SensorError::NoSample);
     step(&mut robot, &mut hal);
     assert_eq!(
         reason(&robot),
         Some(FaultReason::JointUnavailable(
             Joint::HipRight,
-            SensorError::Bus
+            SensorError::NoSample
         ))
     );
     assert_eq!(robot.counters().joint_unavailable, 1);
@@ -479,16 +479,16 @@ impl Sensors for Wrapped {
     fn poll(&mut self, now_us: u64) {
         self.inner.poll(now_us);
     }
-    fn imu(&mut self) -> Result<ImuSample, SensorError> {
+    fn imu(&mut self) -> Result<ImuReading, SensorError> {
         self.inner.imu()
     }
-    fn joint(&mut self, joint: Joint) -> Result<JointSample, SensorError> {
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError> {
         self.inner.joint(joint)
     }
 }
 
 impl Actuators for Wrapped {
-    fn command(&mut self, cmd: &TorqueCommand) -> Result<(), ActuatorError> {
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError> {
         self.inner.command(cmd)
     }
 }
@@ -567,7 +567,7 @@ fn a_non_finite_torque_is_caught_before_saturation() {
     step(&mut robot, &mut hal);
     assert_eq!(reason(&robot), Some(FaultReason::NonFiniteTorque));
     assert_eq!(robot.counters().non_finite_torques, 1);
-    assert_eq!(*hal.sent.last().expect("sent"), TorqueCommand::DISABLED);
+    assert_eq!(*hal.sent.last().expect("sent"), JointCommand::DISABLED);
 }
 
 #[test]

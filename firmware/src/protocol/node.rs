@@ -205,6 +205,11 @@ wire_enum! {
 }
 
 impl Joint {
+    /// Whether this is a hip (else a knee).
+    pub const fn is_hip(self) -> bool {
+        matches!(self, Joint::HipLeft | Joint::HipRight)
+    }
+
     /// Identifier of this joint's `JointFeedback`, 0x120 + number (0x121..=0x124).
     pub const fn feedback_id(self) -> u16 {
         super::joint_feedback::ID_BASE + self.number() as u16

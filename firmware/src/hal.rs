@@ -1,6 +1,6 @@
 //! The hardware behind traits: what the firmware reads (IMU, joint servos, a clock) and
 //! what it writes (torque commands). The same control code runs against the CAN HAL on the
-//! MCU ([`crate::can_hal`]), the simulation HAL ([`crate::sim`], feature `sim`) and scripted
+//! MCU ([`crate::can_hal`]), the simulation HAL (`sim`, feature `sim`) and scripted
 //! HALs in the tests.
 //!
 //! Samples carry their receive time: the firmware, which knows its period, decides

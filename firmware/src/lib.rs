@@ -5,7 +5,7 @@
 //! [`hal`] (traits) -> [`sensors`] (read, validate) -> [`estimator`] -> [`controller`]
 //! -> actuators (the HAL again), driven by [`scheduler`] from [`robot::Robot::tick`],
 //! with [`telemetry`] of recent ticks. [`can_hal`] implements the HAL over any
-//! `embedded_can::nb::Can` bus; [`sim`] (feature `sim`) over a simulated plant.
+//! `embedded_can::nb::Can` bus; `sim` (feature `sim`) over a simulated plant.
 //!
 //! # Module dependencies
 //!

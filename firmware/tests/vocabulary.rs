@@ -234,7 +234,7 @@ fn the_hal_speaks_the_protocols_joint_and_flags() {
         joints: [reading; 4],
     };
     assert!(m.joints.iter().all(|j| j.status.cmd_timeout));
-    assert!(!JointCommand::DISABLED.enable);
+    assert_eq!(JointCommand::DISABLED.torques.to_array(), [0.0; 4]);
 }
 
 #[test]

@@ -52,22 +52,31 @@ echo "=== link-time panic audit: firmware_size with an unlinkable panic handler"
     --features link-time-no-panic
 /usr/bin/cargo build --release -Zbuild-std=core --target "$target" --bin model_audit --features link-time-no-panic # every public entry point of the model
 echo "=== link-time panic audit: passed (no reachable panic in the firmware image)"
-/usr/bin/cargo build --release -Zbuild-std=core --target "$target" --bins
+# The images (src/bin) and the porting example (examples/robot_on_can.rs: Robot and
+# CanHal ticked from a 1 kHz SysTick), which is thumb-only like everything here.
+/usr/bin/cargo build --release -Zbuild-std=core --target "$target" --bins --examples
 
 out="${CARGO_TARGET_DIR:-$here/target}/$target/release"
 bins=()
+elfs=()
 for f in src/bin/*.rs; do
     bins+=("$(basename "$f" .rs)")
+    elfs+=("$out/$(basename "$f" .rs)")
+done
+for f in examples/*.rs; do
+    bins+=("$(basename "$f" .rs)")
+    elfs+=("$out/examples/$(basename "$f" .rs)")
 done
 
 # ---- run -----------------------------------------------------------------------------
 status=0
-for b in "${bins[@]}"; do
+for i in "${!bins[@]}"; do
+    b="${bins[$i]}"
     echo "=== $b"
     rc=0
     timeout "$timeout_s" qemu-system-arm -M mps2-an386 -cpu cortex-m4 -nographic \
         -semihosting-config enable=on,target=native -icount shift=0 \
-        -kernel "$out/$b" </dev/null || rc=$?
+        -kernel "${elfs[$i]}" </dev/null || rc=$?
     if ((rc != 0)); then
         if ((rc == 124)); then
             echo "=== $b: TIMEOUT after ${timeout_s}s" >&2
@@ -82,8 +91,9 @@ done
 echo
 echo "=== sizes ($size_tool -A; flash = .vector_table+.text+.rodata+.data, static RAM = .data+.bss+.uninit; stack not included)"
 printf '%-16s %10s %10s %10s %10s %10s %12s\n' image .text .rodata .data .bss flash "static RAM"
-for b in "${bins[@]}"; do
-    "$size_tool" -A "$out/$b" | awk -v name="$b" '
+for i in "${!bins[@]}"; do
+    b="${bins[$i]}"
+    "$size_tool" -A "${elfs[$i]}" | awk -v name="$b" '
         $1 == ".vector_table" { vt = $2 }
         $1 == ".text"         { text = $2 }
         $1 == ".rodata"       { ro = $2 }

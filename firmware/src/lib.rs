@@ -27,8 +27,9 @@
 //! | [`can_hal`] | `hal`, `fault`, `protocol` |
 //! | `sim` (feature `sim`) | `hal`, `controller` (leg IK), `math`, `protocol` |
 //!
-//! That is, along the data: hal -> fault -> sensors -> estimator -> controller -> robot,
-//! with the vocabulary ([`fault`], the protocol's [`Joint`]) below the HAL.
+//! Along the data the stages run hal -> sensors -> estimator -> controller -> robot, each
+//! importing only earlier ones, with the vocabulary ([`fault`], the protocol's [`Joint`])
+//! below them all, the HAL included.
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]

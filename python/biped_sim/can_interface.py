@@ -142,47 +142,37 @@ class BipedSimBus(can.BusABC):
             receive_own_messages=_bool("receive_own_messages", receive_own_messages),
         )
         self._pace = pace
-        self._ready: Deque[Tuple[float, int, int, bytes]] = deque()
+        self._ready: Deque[Message] = deque()
         # Wakes a receiver blocked in lockstep when another thread moves time.
         self._moved = threading.Condition()
+        self._waiting = 0  # receivers blocked on it
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
 
     # --- python-can ----------------------------------------------------------------
 
+    def recv(self, timeout: Optional[float] = None) -> Optional[Message]:
+        """As :meth:`can.BusABC.recv`; a frame already received and no filters set is
+        returned at once (the receive loop's common case, kept short)."""
+        ready = self._ready
+        if self._filters is None:
+            if not ready:
+                self._fetch()
+            if ready:
+                return ready.popleft()
+            if timeout == 0:
+                return None
+        return super().recv(timeout)
+
     def _recv_internal(self, timeout: Optional[float]) -> Tuple[Optional[Message], bool]:
         ready = self._ready
         if not ready:
-            ready.extend(self._sim.take(_BATCH))
+            self._fetch()
             if not ready and not self._wait(timeout):
                 return None, False
-        t, can_id, dlc, data = ready.popleft()
-        if can_id & CAN_ERR_FLAG:
-            # As python-can's socketcan interface reports a SocketCAN error frame.
-            msg = Message(
-                timestamp=t,
-                arbitration_id=can_id & CAN_ERR_MASK,
-                is_extended_id=False,
-                is_error_frame=True,
-                dlc=dlc,
-                data=data,
-                channel=self.channel,
-                is_rx=True,
-                check=False,
-            )
-        else:
-            extended = bool(can_id & CAN_EFF_FLAG)
-            msg = Message(
-                timestamp=t,
-                arbitration_id=can_id & (CAN_EFF_MASK if extended else CAN_SFF_MASK),
-                is_extended_id=extended,
-                is_remote_frame=bool(can_id & CAN_RTR_FLAG),
-                dlc=dlc,
-                data=data,
-                channel=self.channel,
-                is_rx=True,
-                check=False,
-            )
-        return msg, False
+        return ready.popleft(), False
+
+    def _fetch(self) -> None:
+        self._ready.extend(self._sim.take_messages(_BATCH, Message, self.channel))
 
     def _wait(self, timeout: Optional[float]) -> bool:
         """Waits for frames up to ``timeout``; whether some arrived (now in ``_ready``)."""
@@ -198,9 +188,17 @@ class BipedSimBus(can.BusABC):
                 time.sleep(max(pause, 0.0))
             else:
                 # Lockstep: only another thread's send or advance brings frames.
+                # A sender notifies only when it sees a waiter: count this one first,
+                # then look again, so that a period ended in between is not missed.
                 with self._moved:
-                    self._moved.wait(left)
-            self._ready.extend(self._sim.take(_BATCH))
+                    self._waiting += 1
+                    try:
+                        self._fetch()
+                        if not self._ready:
+                            self._moved.wait(left)
+                    finally:
+                        self._waiting -= 1
+            self._fetch()
             if self._ready:
                 return True
 
@@ -222,7 +220,7 @@ class BipedSimBus(can.BusABC):
             moved = self._sim.send(can_id, bytes(msg.data), int(msg.dlc))
         except ValueError as e:
             raise CanOperationError(f"biped_sim: {e}") from e
-        if moved:
+        if moved and self._waiting:
             self._notify()
 
     def shutdown(self) -> None:

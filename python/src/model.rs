@@ -301,7 +301,12 @@ impl Model {
                 check_finite(&m, InputKind::JointTorque, i)?;
                 check_finite(&f, InputKind::FootForce, i)?;
                 let t = model.trig_terms(&coords(q.row(i)));
-                let b = model.rhs(&t, &coords(qd.row(i)), &torques(m.row(i)), &forces(f.row(i)));
+                let b = model.rhs(
+                    &t,
+                    &coords(qd.row(i)),
+                    &torques(m.row(i)),
+                    &forces(f.row(i)),
+                );
                 if !b.iter().all(|x| x.is_finite()) {
                     return Err(RowError {
                         row: i,

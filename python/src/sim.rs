@@ -15,7 +15,9 @@ use std::collections::VecDeque;
 use std::sync::{Mutex, MutexGuard};
 use std::time::Instant;
 
-use biped_firmware::protocol::frame::{CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_RTR_FLAG};
+use biped_firmware::protocol::frame::{
+    CAN_EFF_FLAG, CAN_EFF_MASK, CAN_ERR_FLAG, CAN_ERR_MASK, CAN_RTR_FLAG, CAN_SFF_MASK,
+};
 use biped_firmware::protocol::{CanFrame, Message, TorqueCommand};
 use biped_host_sim::bus::{BusConfig, Port};
 use biped_host_sim::controller::Controller;
@@ -23,8 +25,9 @@ use biped_host_sim::devices::{ImuConfig, Window};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
 use biped_host_sim::world::{BusFault, Push, WorldConfig};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
+use pyo3::types::{PyBool, PyByteArray, PyDict, PyList, PyType};
 
 use crate::{FirmwareController, World};
 
@@ -156,6 +159,26 @@ pub struct Sim {
 }
 
 impl Sim {
+    /// Takes up to `max` received frames, catching up with the wall clock first in
+    /// free-running mode. Without the GIL only when it must wait for the lock or run
+    /// periods: the receive loop's common case is one uncontended lock.
+    fn drain(&self, py: Python<'_>, max: usize) -> PyResult<Vec<RxFrame>> {
+        let take = |inner: &mut Inner| {
+            let n = max.min(inner.rx.len());
+            inner.rx.drain(..n).collect()
+        };
+        if let Ok(mut inner) = self.inner.try_lock() {
+            if inner.pace == Pace::Lockstep {
+                return Ok(take(&mut inner));
+            }
+        }
+        py.detach(|| {
+            let mut inner = self.lock()?;
+            inner.catch_up();
+            Ok(take(&mut inner))
+        })
+    }
+
     fn lock(&self) -> PyResult<MutexGuard<'_, Inner>> {
         self.inner
             .lock()
@@ -385,31 +408,56 @@ impl Sim {
         })
     }
 
-    /// Up to `max` received frames, oldest first, as tuples
-    /// `(timestamp, can_id, dlc, data)`, `can_id` in SocketCAN form (with
-    /// CAN_EFF_FLAG / CAN_RTR_FLAG / CAN_ERR_FLAG).
-    fn take<'py>(&self, py: Python<'py>, max: usize) -> PyResult<Bound<'py, PyList>> {
-        let frames: Vec<RxFrame> = py.detach(|| {
-            let mut inner = self.lock()?;
-            inner.catch_up();
-            let n = max.min(inner.rx.len());
-            PyResult::Ok(inner.rx.drain(..n).collect())
-        })?;
-        let items = frames.iter().map(|f| {
-            let fr = f.frame;
-            let data = PyBytes::new(py, fr.data());
-            PyTuple::new(
-                py,
-                [
-                    f.time.into_pyobject(py)?.into_any(),
-                    fr.can_id().into_pyobject(py)?.into_any(),
-                    fr.len().into_pyobject(py)?.into_any(),
-                    data.into_any(),
-                ],
-            )
-        });
-        let tuples: PyResult<Vec<_>> = items.collect();
-        PyList::new(py, tuples?)
+    /// Up to `max` received frames, oldest first, as instances of python-can's
+    /// `Message` class `cls`, built here without its `__init__` (the receive path's cost
+    /// is the object, not the call): the attributes python-can's SocketCAN interface sets,
+    /// an error frame as `is_error_frame` with the error class as `arbitration_id`.
+    fn take_messages<'py>(
+        &self,
+        py: Python<'py>,
+        max: usize,
+        cls: &Bound<'py, PyType>,
+        channel: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        let frames = self.drain(py, max)?;
+        if frames.is_empty() {
+            return Ok(PyList::empty(py));
+        }
+        let new = cls.getattr(intern!(py, "__new__"))?;
+        let f = PyBool::new(py, false).to_owned().into_any();
+        let t = PyBool::new(py, true).to_owned().into_any();
+        let list = PyList::empty(py);
+        for r in &frames {
+            let fr = r.frame;
+            let id = fr.can_id();
+            let error = id & CAN_ERR_FLAG != 0;
+            let extended = !error && id & CAN_EFF_FLAG != 0;
+            let remote = !error && id & CAN_RTR_FLAG != 0;
+            let arbitration_id = if error {
+                id & CAN_ERR_MASK
+            } else if extended {
+                id & CAN_EFF_MASK
+            } else {
+                id & CAN_SFF_MASK
+            };
+            let m = new.call1((cls,))?;
+            let flag = |b: bool| if b { &t } else { &f };
+            m.setattr(intern!(py, "timestamp"), r.time)?;
+            m.setattr(intern!(py, "arbitration_id"), arbitration_id)?;
+            m.setattr(intern!(py, "is_extended_id"), flag(extended))?;
+            m.setattr(intern!(py, "is_remote_frame"), flag(remote))?;
+            m.setattr(intern!(py, "is_error_frame"), flag(error))?;
+            m.setattr(intern!(py, "channel"), channel)?;
+            m.setattr(intern!(py, "is_fd"), &f)?;
+            m.setattr(intern!(py, "is_rx"), &t)?;
+            m.setattr(intern!(py, "bitrate_switch"), &f)?;
+            m.setattr(intern!(py, "error_state_indicator"), &f)?;
+            let data = if remote { &[][..] } else { fr.data() };
+            m.setattr(intern!(py, "data"), PyByteArray::new(py, data))?;
+            m.setattr(intern!(py, "dlc"), fr.len())?;
+            list.append(m)?;
+        }
+        Ok(list)
     }
 
     /// Frames waiting for Python.
@@ -460,7 +508,10 @@ impl Sim {
         d.set_item("time", inner.world.time())?;
         d.set_item("q", s.q.to_vec())?;
         d.set_item("qd", s.qd.to_vec())?;
-        d.set_item("foot_forces", vec![f.left.x, f.left.y, f.right.x, f.right.y])?;
+        d.set_item(
+            "foot_forces",
+            vec![f.left.x, f.left.y, f.right.x, f.right.y],
+        )?;
         d.set_item("applied", plant.applied_torques().to_array().to_vec())?;
         d.set_item("hip_height", plant.kinematics().hip.pos.y)?;
         Ok(d)

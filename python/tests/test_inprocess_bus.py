@@ -232,3 +232,25 @@ def test_python_can_logger_cli_accepts_the_interface(tmp_path):
     frames = list(can.LogReader(str(out)))
     assert len(frames) > 100, (stdout.decode(), stderr.decode())
     assert {m.arbitration_id for m in frames} >= set(FEEDBACK_IDS) | {IMU_ID}
+
+
+def test_a_receiver_thread_wakes_when_another_thread_ends_the_period(dbc):
+    import threading
+
+    cmd = dbc.get_message_by_name("TorqueCommand")
+    data = cmd.encode(dict(hip_left=0, hip_right=0, knee_left=0, knee_right=0, seq=0, enable=1))
+    with open_bus(receive_own_messages=True) as bus:
+        drain(bus)
+        got = []
+        t = threading.Thread(target=lambda: got.append(bus.recv(timeout=10.0)))
+        t.start()
+        time.sleep(0.1)
+        t0 = time.monotonic()
+        bus.send(can.Message(arbitration_id=cmd.frame_id, data=data, is_extended_id=False))
+        t.join(timeout=10.0)
+        assert got and got[0] is not None
+        assert time.monotonic() - t0 < 5.0  # woken by the send, not by its timeout
+        assert bus.tick == 1
+        # receive_own_messages: the command comes back too.
+        frames = got + drain(bus)
+        assert any(m.arbitration_id == cmd.frame_id for m in frames)

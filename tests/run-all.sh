@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test of the workspace: formatting and lints, the Rust test suites, the
 # cross-builds for the Cortex-M4F, the QEMU images (model instruction counts and the
-# firmware standing in closed loop on the emulated MCU) and the Python tests against
-# the socketcand server. Installs what it needs (apt packages, a Python venv) itself;
+# firmware standing in closed loop on the emulated MCU), the Python tests against
+# the socketcand server and the in-process Python package's tests. Installs what it needs (apt packages, a Python venv) itself;
 # idempotent and quick when everything is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -40,6 +40,10 @@ cargo fmt --all -- --check
 
 step "cargo clippy"
 cargo clippy --workspace --all-targets -- -D warnings
+# The Python package's crate is its own workspace (a PyO3 extension module links only
+# into Python): formatted and linted here on its own.
+cargo fmt --manifest-path python/Cargo.toml -- --check
+cargo clippy --manifest-path python/Cargo.toml --all-targets -- -D warnings
 cargo clippy -p biped-model --all-targets --all-features -- -D warnings
 cargo clippy -p biped-firmware --all-targets --features sim -- -D warnings
 cargo clippy -p biped-host-sim -p biped-tests --all-targets \
@@ -83,5 +87,8 @@ bash firmware/qemu/run.sh
 # --- Python tests against the socketcand server ---------------------------------------
 step "Python tests (pytest + python-can)"
 bash tests/python/run.sh
+
+step "Python package biped_sim: build into .venv, in-process python-can interface and numpy model tests"
+bash python/run-tests.sh
 
 step "all tests passed"

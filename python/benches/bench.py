@@ -82,12 +82,28 @@ def lean_pd_loop(bus, periods: int) -> None:
         send(can.Message(arbitration_id=0x100, data=encode_torques(t, k % 16), is_extended_id=False))
 
 
+def bare_loop(bus, periods: int) -> None:
+    """The interface's own cost: every frame received, one precomputed TorqueCommand
+    (zero moments, enabled) sent per period, no controller."""
+    recv, send = bus.recv, bus.send
+    msgs = [can.Message(arbitration_id=0x100, data=encode_torques((0.0,) * 4, k), is_extended_id=False) for k in range(16)]
+    for k in range(periods):
+        while recv(0) is not None:
+            pass
+        send(msgs[k % 16])
+
+
 def bench_closed_loop(periods: int = 5_000) -> float:
     dbc = cantools.database.load_file(str(ROOT / "firmware" / "biped.dbc"))
     sample = dict(hip_left=12.3, hip_right=-40.0, knee_left=0.04, knee_right=-0.08, seq=9, enable=1)
     assert encode_torques([12.3, -40.0, 0.04, -0.08], 9) == dbc.get_message_by_name("TorqueCommand").encode(sample)
     figures = []
-    for name, loop in (("cantools", lambda bus: run_pd(bus, dbc, periods)), ("int.from_bytes", lambda bus: lean_pd_loop(bus, periods))):
+    loops = (
+        ("PD, cantools", lambda bus: run_pd(bus, dbc, periods)),
+        ("PD, int.from_bytes", lambda bus: lean_pd_loop(bus, periods)),
+        ("no controller", lambda bus: bare_loop(bus, periods)),
+    )
+    for name, loop in loops:
         with can.Bus(interface="biped_sim", channel="robot") as bus:
             t0 = time.perf_counter()
             loop(bus)
@@ -100,7 +116,7 @@ def bench_closed_loop(periods: int = 5_000) -> float:
             f"closed loop ({name}): {periods} periods ({frames / periods:.1f} frames each) in {dt:.3f} s "
             f"= {factor:.1f}x real time (target >= 20x); hip height at the end {height:.3f} m"
         )
-    return max(figures)
+    return figures[1]
 
 
 def bench_forward_dynamics(n: int = 100_000, repeats: int = 5) -> float:

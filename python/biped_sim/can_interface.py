@@ -164,12 +164,20 @@ class BipedSimBus(can.BusABC):
         return super().recv(timeout)
 
     def _recv_internal(self, timeout: Optional[float]) -> Tuple[Optional[Message], bool]:
+        # Filters are applied here, over every frame already received, so that a
+        # non-matching frame never ends a short timeout while matching ones wait.
         ready = self._ready
-        if not ready:
-            self._fetch()
-            if not ready and not self._wait(timeout):
-                return None, False
-        return ready.popleft(), False
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if not ready:
+                self._fetch()
+            while ready:
+                msg = ready.popleft()
+                if self._matches_filters(msg):
+                    return msg, True
+            left = None if deadline is None else deadline - time.monotonic()
+            if (left is not None and left <= 0) or not self._wait(left):
+                return None, True
 
     def _fetch(self) -> None:
         self._ready.extend(self._sim.take_messages(_BATCH, Message, self.channel))

@@ -254,3 +254,11 @@ def test_a_receiver_thread_wakes_when_another_thread_ends_the_period(dbc):
         # receive_own_messages: the command comes back too.
         frames = got + drain(bus)
         assert any(m.arbitration_id == cmd.frame_id for m in frames)
+
+
+def test_can_filters_pass_only_the_matching_frames():
+    with open_bus(can_filters=[{"can_id": IMU_ID, "can_mask": 0x7FF, "extended": False}]) as bus:
+        bus.advance(20)
+        frames = drain(bus)
+        assert len(frames) == 21  # one IMU sample a period, periods 0..20
+        assert {m.arbitration_id for m in frames} == {IMU_ID}

@@ -58,6 +58,20 @@ def test_determinism_two_runs_give_identical_frame_logs(dbc):
     assert run(8) != a
 
 
+def test_determinism_with_the_firmware_in_the_loop():
+    def run():
+        with open_bus(firmware=True, seed=5, bus_loss=0.005) as bus:
+            log = []
+            for _ in range(300):
+                bus.advance(1)
+                log.extend((m.timestamp, m.arbitration_id, m.is_error_frame, bytes(m.data)) for m in drain(bus))
+            return log, bus.firmware()["link"]
+
+    a, b = run(), run()
+    assert len(a[0]) > 300 * 6 and any(e for _, _, e, _ in a[0])
+    assert a == b
+
+
 def test_python_joint_pd_holds_the_robot_standing_through_lockstep(dbc):
     with open_bus() as bus:
         h0 = bus.truth()["hip_height"]

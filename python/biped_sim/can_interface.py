@@ -40,6 +40,11 @@ CAN_ERR_MASK = 0x1FFFFFFF
 
 CHANNEL = "robot"
 
+#: python-can's own settings that any interface may be handed; everything else is ours.
+_GENERIC_SETTINGS = frozenset(
+    {"fd", "data_bitrate", "timing", "state", "interface", "context", "single_handle"}
+)
+
 #: Frames fetched from the simulation per call: amortises the call over many
 #: ``recv``s without holding many ``Message`` objects.
 _BATCH = 4096
@@ -113,10 +118,20 @@ class BipedSimBus(can.BusABC):
             channel = CHANNEL
         if channel != CHANNEL:
             raise ValueError(f"channel: the simulated robot has one bus, {CHANNEL!r}; got {channel!r}")
-        # python-can passes its own settings (e.g. fd, data_bitrate from a config file):
-        # a classical-CAN bus refuses what it cannot honour rather than ignore it.
+        # python-can may pass its generic settings (from a config file too): a classical
+        # CAN bus refuses what it cannot honour, and any other keyword (a typo) is an
+        # error, not silently ignored.
         if kwargs.get("fd"):
             raise ValueError("fd: the robot bus is classical CAN")
+        for key in ("data_bitrate", "timing"):
+            if kwargs.get(key) is not None:
+                raise ValueError(f"{key}: the robot bus has one bit rate, set by bitrate=")
+        unknown = sorted(set(kwargs) - _GENERIC_SETTINGS)
+        if unknown:
+            raise TypeError(
+                f"biped_sim: unknown argument(s) {', '.join(unknown)} (a python-can config "
+                "file adds its keys too: can.Bus(..., ignore_config=True) leaves them out)"
+            )
         self.channel = channel
         self.channel_info = f"biped_sim {channel} ({pace})"
         self._sim = _native.Sim(

@@ -145,6 +145,13 @@ def test_bad_constructor_arguments_are_named(kw, needle):
         can.Bus(interface="biped_sim", channel=channel, **kw)
 
 
+def test_an_unknown_argument_is_an_error_not_ignored():
+    with pytest.raises(TypeError, match="speeed"):
+        can.Bus(interface="biped_sim", channel="robot", speeed=2.0)
+    with pytest.raises(ValueError, match="fd"):
+        can.Bus(interface="biped_sim", channel="robot", fd=True)
+
+
 def test_notifier_buffered_reader_and_logs_asc_blf(tmp_path, dbc):
     paths = [tmp_path / "run.asc", tmp_path / "run.blf"]
     with open_bus() as bus:

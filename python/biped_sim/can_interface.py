@@ -85,6 +85,8 @@ class BipedSimBus(can.BusABC):
     :param imu_fault: ``[(from_s, to_s), ...]``: IMU fault flags, frozen readings.
     :param bus_faults: ``[(from_s, to_s, loss, corruption), ...]``.
     :param receive_own_messages: deliver this bus's own frames back to it.
+    :param rx_capacity: frames the receive buffer holds; beyond, the newest are dropped
+        and counted (``stats()["python_rx_overruns"]``), as a socket's buffer does.
     """
 
     def __init__(
@@ -112,6 +114,7 @@ class BipedSimBus(can.BusABC):
         imu_fault: Sequence[Tuple[float, float]] = (),
         bus_faults: Sequence[Tuple[float, float, float, float]] = (),
         receive_own_messages: Any = False,
+        rx_capacity: int = 1 << 20,
         **kwargs: Any,
     ) -> None:
         if channel is None:
@@ -155,6 +158,7 @@ class BipedSimBus(can.BusABC):
             imu_fault=[tuple(p) for p in imu_fault],
             bus_faults=[tuple(p) for p in bus_faults],
             receive_own_messages=_bool("receive_own_messages", receive_own_messages),
+            rx_capacity=int(rx_capacity),
         )
         self._pace = pace
         self._ready: Deque[Message] = deque()

@@ -283,3 +283,15 @@ def test_can_filters_pass_only_the_matching_frames():
         frames = drain(bus)
         assert len(frames) == 21  # one IMU sample a period, periods 0..20
         assert {m.arbitration_id for m in frames} == {IMU_ID}
+
+
+def test_a_full_receive_buffer_drops_and_counts_the_newest_frames():
+    with open_bus(rx_capacity=10) as bus:
+        bus.advance(10)
+        frames = drain(bus)
+        assert len(frames) == 10
+        assert frames[0].timestamp < 1e-3  # the oldest kept
+        s = bus.stats()
+        assert s["python_rx_overruns"] == s["bus"]["frames"] - 10 > 0
+    with pytest.raises(ValueError, match="rx_capacity"):
+        open_bus(rx_capacity=0)

@@ -1,0 +1,308 @@
+//! The gait optimiser: a penalty Levenberg-Marquardt over the design vector.
+//!
+//! Why our own: the problem is ~17 unknowns and ~500 residuals, each evaluation one
+//! zero-dynamics step (tens of microseconds), so a dense Gauss-Newton with
+//! finite-difference Jacobians converges in well under a second per gait. The constraints
+//! enter as hinge residuals `w max(0, g)` whose weight rises in stages (an exterior
+//! penalty), with design margins inside the true limits so that what the penalty leaves
+//! of a violation still meets them; [`check`] then re-evaluates every limit. `argmin` has
+//! no constrained least-squares solver and `optimization_engine` (PANOC) would need the
+//! same residuals and its own tuning for no gain at this size, and neither is in the
+//! workspace's lock file; this keeps the crate dependency-free and bit-reproducible.
+
+use crate::chain::Chain;
+use crate::hzd::{evaluate, param, StepEvaluation, INTERVALS, OUTPUTS, PARAMS};
+use crate::real::solve;
+
+/// The limits a gait must meet (the issue's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Joint moment bound (N m).
+    pub torque: f64,
+    /// Design bound on the stance foot's `|Fx / Fy|` (the ground's mu is 0.8).
+    pub friction_ratio: f64,
+    /// Least knee angle (rad): `A` is singular with straight legs.
+    pub knee: f64,
+    /// Least swing-foot height at mid-swing (m).
+    pub clearance: f64,
+    /// Largest `|lambda|` of the stride map.
+    pub eigenvalue: f64,
+    /// Largest `|speed - target|` (m/s).
+    pub speed_tolerance: f64,
+}
+
+impl Limits {
+    /// 80 N m, `|Fx/Fy| <= 0.6`, knees >= 0.05 rad, 5 cm clearance, `|lambda| <= 0.6`,
+    /// speed within 0.01 m/s.
+    pub const ISSUE: Limits = Limits {
+        torque: 80.0,
+        friction_ratio: 0.6,
+        knee: 0.05,
+        clearance: 0.05,
+        eigenvalue: 0.6,
+        speed_tolerance: 0.01,
+    };
+}
+
+/// The design targets, inside [`Limits::ISSUE`] by a margin.
+const DESIGN_TORQUE: f64 = 76.0;
+const DESIGN_FRICTION: f64 = 0.5;
+const DESIGN_KNEE: f64 = 0.1;
+const DESIGN_CLEARANCE: f64 = 0.06;
+const DESIGN_EIGENVALUE: f64 = 0.56;
+/// Least stance normal force (N): well above zero, so the foot stays loaded.
+const DESIGN_NORMAL: f64 = 60.0;
+/// Least phase rate (rad/s): the hip must pass over the foot with margin.
+const DESIGN_RATE: f64 = 0.35;
+/// Largest torso lean either way (rad).
+const DESIGN_TORSO: f64 = 0.45;
+
+/// Joint range kept by every design (rad): hips within +-1.5, knees below 1.5.
+const JOINT_RANGE: f64 = 1.5;
+
+/// `max(0, x)`.
+fn hinge(x: f64) -> f64 {
+    x.max(0.0)
+}
+
+/// The residuals of a design for a target speed (m/s), with constraint weight `w`.
+pub fn residuals(chain: &Chain<f64>, speed: f64, w: f64, p: &[f64; PARAMS]) -> Option<Vec<f64>> {
+    let e = evaluate(chain, p)?;
+    let mg = chain.total_mass() * chain.gravity();
+    let mut r = Vec::with_capacity(12 * (INTERVALS + 1) + 16);
+    // Mostly the cost of transport; a little effort keeps the torques smooth.
+    r.push((0.01 * e.effort / (80.0 * 80.0) + 10.0 * e.cost_of_transport).sqrt());
+    r.push(w * (e.speed - speed) / 0.01);
+    r.push(w * (e.zeta_end - e.zeta_minus) / e.zeta_minus.max(1e-3));
+    for n in &e.nodes {
+        for t in n.torques {
+            r.push(w * hinge(t.abs() / DESIGN_TORQUE - 1.0));
+        }
+        r.push(w * hinge((DESIGN_NORMAL - n.force[1]) / DESIGN_NORMAL));
+        r.push(w * hinge((n.force[0].abs() - DESIGN_FRICTION * n.force[1]) / (0.1 * mg)));
+        for k in n.knees {
+            r.push(w * hinge((DESIGN_KNEE - k) / 0.05));
+            r.push(w * hinge((k - JOINT_RANGE) / 0.05));
+        }
+        for b in n.hips {
+            r.push(w * hinge((b.abs() - JOINT_RANGE) / 0.05));
+        }
+        // Swing foot above a parabola through 0 at both ends and the clearance at s = 1/2.
+        let floor = DESIGN_CLEARANCE * 4.0 * n.s * (1.0 - n.s);
+        if n.s > 0.0 && n.s < 1.0 {
+            r.push(w * hinge((floor - n.swing_height) / 0.01));
+        }
+        let zmin = 0.5 * DESIGN_RATE * DESIGN_RATE;
+        r.push(w * hinge((zmin - n.zeta) / zmin));
+        r.push(w * hinge((n.torso.abs() - DESIGN_TORSO) / 0.1));
+    }
+    let imp = &e.impact;
+    let norm = (imp.impulse[0].powi(2) + imp.impulse[1].powi(2))
+        .sqrt()
+        .max(1e-9);
+    r.push(w * hinge(-imp.impulse[1] / norm + 0.2));
+    r.push(w * hinge((imp.impulse[0].abs() - DESIGN_FRICTION * imp.impulse[1]) / norm));
+    r.push(w * hinge(0.05 - imp.liftoff_vy) * 10.0);
+    r.push(w * hinge((e.eigenvalue.abs() - DESIGN_EIGENVALUE) / 0.05));
+    r.push(w * hinge(0.3 - imp.delta));
+    r.push(w * hinge(0.15 - p[param::STEP_LENGTH]) * 10.0);
+    r.push(w * hinge(p[param::STEP_LENGTH] - 0.75) * 10.0);
+    Some(r)
+}
+
+fn sum_sq(r: &[f64]) -> f64 {
+    r.iter().map(|x| x * x).sum()
+}
+
+/// Levenberg-Marquardt on `sum r(p)^2` with forward-difference Jacobians; an evaluation
+/// that fails (`None`) rejects the step. Returns the best point and its cost.
+pub fn levenberg_marquardt(
+    f: &dyn Fn(&[f64; PARAMS]) -> Option<Vec<f64>>,
+    p0: &[f64; PARAMS],
+    iterations: usize,
+) -> Option<([f64; PARAMS], f64)> {
+    let mut p = *p0;
+    let mut r = f(&p)?;
+    let mut cost = sum_sq(&r);
+    let mut mu = 1e-3;
+    for _ in 0..iterations {
+        // Jacobian columns.
+        let mut jac = vec![[0.0; PARAMS]; r.len()];
+        for k in 0..PARAMS {
+            let h = 1e-6 * p[k].abs().max(1.0);
+            let mut pk = p;
+            pk[k] += h;
+            let rk = f(&pk)?;
+            if rk.len() != r.len() {
+                return None;
+            }
+            for (row, (a, b)) in jac.iter_mut().zip(rk.iter().zip(&r)) {
+                row[k] = (a - b) / h;
+            }
+        }
+        let mut jtj = [[0.0; PARAMS]; PARAMS];
+        let mut jtr = [0.0; PARAMS];
+        for (row, ri) in jac.iter().zip(&r) {
+            for i in 0..PARAMS {
+                if row[i] == 0.0 {
+                    continue;
+                }
+                jtr[i] += row[i] * ri;
+                for j in 0..PARAMS {
+                    jtj[i][j] += row[i] * row[j];
+                }
+            }
+        }
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut m = jtj;
+            for (i, row) in m.iter_mut().enumerate() {
+                row[i] += mu * (jtj[i][i] + 1e-6);
+            }
+            let Some(dp) = solve(m, jtr.map(|v| -v)) else {
+                mu *= 10.0;
+                continue;
+            };
+            let trial: [f64; PARAMS] = core::array::from_fn(|i| p[i] + dp[i]);
+            match f(&trial) {
+                Some(rt) if rt.len() == r.len() && sum_sq(&rt) < cost => {
+                    let c = sum_sq(&rt);
+                    let gain = cost - c;
+                    p = trial;
+                    r = rt;
+                    cost = c;
+                    mu = (mu / 3.0).max(1e-9);
+                    improved = gain > 1e-12 * cost.max(1e-12);
+                    break;
+                }
+                _ => mu *= 4.0,
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    Some((p, cost))
+}
+
+/// A first guess for a speed (m/s): a step that grows with speed, both knees bent at
+/// touchdown, a little forward lean, outputs interpolated between the end poses with the
+/// swing knee folded at mid-swing.
+pub fn initial_guess(chain: &Chain<f64>, speed: f64) -> [f64; PARAMS] {
+    use param::*;
+    let mut p = [0.0; PARAMS];
+    p[STEP_LENGTH] = 0.28 + 0.15 * speed;
+    p[KNEE_STANCE] = 0.25;
+    p[KNEE_SWING] = 0.25;
+    p[TORSO] = 0.1;
+    let end = crate::hzd::touchdown_pose(chain, p[0], p[1], p[2], p[3]).unwrap_or([0.0; 4]);
+    let start = [end[1], end[0], end[3], end[2]];
+    for i in 0..OUTPUTS {
+        let lerp = |k: f64| start[i] + k / 5.0 * (end[i] - start[i]);
+        p[A2 + i] = lerp(2.0);
+        p[A3 + i] = lerp(3.0);
+        p[A4 + i] = lerp(4.0);
+    }
+    // Swing knee folded in mid-swing for clearance.
+    p[A2 + 3] += 0.8;
+    p[A3 + 3] += 0.8;
+    p[RATE_MINUS] = speed / 0.7;
+    p
+}
+
+/// Every limit of [`Limits`] (and periodicity, loaded stance foot, forward phase rate,
+/// impact pushing up) re-evaluated on a design: the violations, empty if none.
+pub fn check(e: &StepEvaluation, speed: f64, limits: &Limits) -> Vec<String> {
+    let mut bad = Vec::new();
+    let mut need = |ok: bool, what: String| {
+        if !ok {
+            bad.push(what);
+        }
+    };
+    need(
+        (e.speed - speed).abs() <= limits.speed_tolerance,
+        format!("speed {:.4} m/s for {speed}", e.speed),
+    );
+    need(
+        (e.zeta_end - e.zeta_minus).abs() <= 1e-3 * e.zeta_minus,
+        format!("not periodic: zeta {} -> {}", e.zeta_minus, e.zeta_end),
+    );
+    need(
+        e.peak_torque() <= limits.torque,
+        format!("peak torque {:.1} N m", e.peak_torque()),
+    );
+    need(
+        e.min_normal_force() > 0.0,
+        format!("stance normal force {:.1} N", e.min_normal_force()),
+    );
+    need(
+        e.peak_friction_ratio() <= limits.friction_ratio,
+        format!("friction ratio {:.3}", e.peak_friction_ratio()),
+    );
+    need(
+        e.min_knee() >= limits.knee,
+        format!("knee {:.3} rad", e.min_knee()),
+    );
+    need(
+        e.mid_swing_clearance() >= limits.clearance,
+        format!("mid-swing clearance {:.3} m", e.mid_swing_clearance()),
+    );
+    need(
+        e.eigenvalue.abs() <= limits.eigenvalue,
+        format!("stride-map eigenvalue {:.3}", e.eigenvalue),
+    );
+    need(e.min_rate() > 0.0, "phase rate reaches zero".to_string());
+    let interior_clear = e
+        .nodes
+        .iter()
+        .filter(|n| n.s > 0.0 && n.s < 1.0)
+        .all(|n| n.swing_height > 0.0);
+    need(
+        interior_clear,
+        "swing foot touches the ground early".to_string(),
+    );
+    let imp = &e.impact;
+    need(
+        imp.impulse[1] > 0.0 && imp.impulse[0].abs() <= limits.friction_ratio * imp.impulse[1],
+        format!("impact impulse {:?}", imp.impulse),
+    );
+    need(
+        imp.liftoff_vy > 0.0,
+        format!("lifting foot pulled down ({:.3})", imp.liftoff_vy),
+    );
+    bad
+}
+
+/// A designed gait.
+#[derive(Debug, Clone)]
+pub struct Design {
+    /// The target speed (m/s).
+    pub target_speed: f64,
+    /// The design vector.
+    pub params: [f64; PARAMS],
+    /// Its evaluation.
+    pub step: StepEvaluation,
+}
+
+/// Designs the gait for `speed` (m/s) from `start`: penalty stages of rising weight.
+/// Errors with the violated limits if the optimum still breaks one.
+pub fn design(chain: &Chain<f64>, speed: f64, start: &[f64; PARAMS]) -> Result<Design, String> {
+    let mut p = *start;
+    for w in [3.0, 30.0, 300.0, 3000.0] {
+        let f = |x: &[f64; PARAMS]| residuals(chain, speed, w, x);
+        p = levenberg_marquardt(&f, &p, 80)
+            .ok_or_else(|| format!("{speed} m/s: the start point cannot be evaluated"))?
+            .0;
+    }
+    let step = evaluate(chain, &p).ok_or_else(|| format!("{speed} m/s: no evaluation"))?;
+    let bad = check(&step, speed, &Limits::ISSUE);
+    if bad.is_empty() {
+        Ok(Design {
+            target_speed: speed,
+            params: p,
+            step,
+        })
+    } else {
+        Err(format!("{speed} m/s: {}", bad.join(", ")))
+    }
+}

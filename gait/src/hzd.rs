@@ -411,7 +411,7 @@ impl StepEvaluation {
     }
     /// Swing foot height at mid-swing (`s = 0.5`) (m).
     pub fn mid_swing_clearance(&self) -> f64 {
-        self.nodes[INTERVALS / 2].swing_height
+        self.nodes[self.nodes.len() / 2].swing_height
     }
     /// Least phase rate over the step (rad/s).
     pub fn min_rate(&self) -> f64 {
@@ -426,10 +426,41 @@ impl StepEvaluation {
 pub fn evaluate(chain: &Chain<f64>, p: &[f64; PARAMS]) -> Option<StepEvaluation> {
     let (vc, impact) = constraints_of(chain, p)?;
     let rate_minus = p[param::RATE_MINUS];
-    let zeta_minus = 0.5 * rate_minus * rate_minus;
+    evaluate_step(
+        chain,
+        &vc,
+        &impact,
+        0.5 * rate_minus * rate_minus,
+        INTERVALS,
+    )
+}
+
+/// Re-evaluates given virtual constraints (e.g. a table's, rounded to f32) from the
+/// post-impact phase rate `rate_plus` (rad/s), on a grid of `intervals` (even): the impact
+/// is recomputed from the constraints' own touchdown pose.
+pub fn reevaluate(
+    chain: &Chain<f64>,
+    vc: &VirtualConstraints<f64>,
+    rate_plus: f64,
+    intervals: usize,
+) -> Option<StepEvaluation> {
+    let pre = pose(chain, vc, vc.theta_minus);
+    let impact = impact_map(chain, &pre.q, &pre.sigma)?;
+    let rate_minus = rate_plus / impact.delta;
+    evaluate_step(chain, vc, &impact, 0.5 * rate_minus * rate_minus, intervals)
+}
+
+fn evaluate_step(
+    chain: &Chain<f64>,
+    vc: &VirtualConstraints<f64>,
+    impact: &ImpactResult,
+    zeta_minus: f64,
+    intervals: usize,
+) -> Option<StepEvaluation> {
+    let (vc, impact) = (*vc, *impact);
     let span = vc.theta_minus - vc.theta_plus;
-    let h = span / INTERVALS as f64;
-    let points: Vec<ZeroDynamicsPoint> = (0..=2 * INTERVALS)
+    let h = span / intervals as f64;
+    let points: Vec<ZeroDynamicsPoint> = (0..=2 * intervals)
         .map(|j| zero_dynamics(chain, &vc, vc.theta_plus + 0.5 * h * j as f64))
         .collect::<Option<_>>()?;
     // d zeta / d theta = theta'' = x0 + 2 zeta x1.
@@ -437,7 +468,7 @@ pub fn evaluate(chain: &Chain<f64>, p: &[f64; PARAMS]) -> Option<StepEvaluation>
     let homog = |j: usize, z: f64| 2.0 * z * points[j].x1[0];
     let rk4 = |f: &dyn Fn(usize, f64) -> f64, z0: f64| {
         let mut z = vec![z0];
-        for i in 0..INTERVALS {
+        for i in 0..intervals {
             let (a, m, b) = (2 * i, 2 * i + 1, 2 * i + 2);
             let zi = z[i];
             let k1 = f(a, zi);
@@ -450,10 +481,10 @@ pub fn evaluate(chain: &Chain<f64>, p: &[f64; PARAMS]) -> Option<StepEvaluation>
     };
     let delta2 = impact.delta * impact.delta;
     let zeta = rk4(&slope, delta2 * zeta_minus);
-    let phi = rk4(&homog, 1.0)[INTERVALS];
+    let phi = rk4(&homog, 1.0)[intervals];
     let total_mass = chain.total_mass();
     let g = chain.gravity();
-    let mut nodes = Vec::with_capacity(INTERVALS + 1);
+    let mut nodes = Vec::with_capacity(intervals + 1);
     let (mut time, mut effort, mut work) = (0.0, 0.0, 0.0);
     for (i, &z) in zeta.iter().enumerate() {
         let pt = &points[2 * i];
@@ -463,7 +494,7 @@ pub fn evaluate(chain: &Chain<f64>, p: &[f64; PARAMS]) -> Option<StepEvaluation>
         let q = &pt.pose.q;
         let swing = chain.foot(Leg::Right, q, &[0.0; DOF]);
         nodes.push(Node {
-            s: i as f64 / INTERVALS as f64,
+            s: i as f64 / intervals as f64,
             zeta: z,
             torques,
             force: [x[5], x[6]],
@@ -473,7 +504,7 @@ pub fn evaluate(chain: &Chain<f64>, p: &[f64; PARAMS]) -> Option<StepEvaluation>
             torso: q[idx::ALPHA],
         });
         // Simpson weights 1 4 2 4 ... 4 1.
-        let w = if i == 0 || i == INTERVALS {
+        let w = if i == 0 || i == intervals {
             1.0
         } else if i % 2 == 1 {
             4.0
@@ -490,7 +521,9 @@ pub fn evaluate(chain: &Chain<f64>, p: &[f64; PARAMS]) -> Option<StepEvaluation>
                 .map(|j| (torques[j] * pt.pose.sigma[3 + j]).max(0.0))
                 .sum::<f64>();
     }
-    let step_length = p[param::STEP_LENGTH];
+    // The feet's distance at touchdown.
+    let pre = pose(chain, &vc, vc.theta_minus);
+    let step_length = chain.foot(Leg::Right, &pre.q, &[0.0; DOF]).pos[0];
     Some(StepEvaluation {
         vc,
         impact,
@@ -499,9 +532,88 @@ pub fn evaluate(chain: &Chain<f64>, p: &[f64; PARAMS]) -> Option<StepEvaluation>
         step_time: time,
         eigenvalue: phi * delta2,
         zeta_minus,
-        zeta_end: zeta[INTERVALS],
+        zeta_end: zeta[intervals],
         effort: effort / step_length,
         cost_of_transport: work / (total_mass * g * step_length),
         nodes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::initial_guess;
+    use biped_model::Params;
+
+    fn guess() -> (Chain<f64>, [f64; PARAMS]) {
+        let chain = Chain::new(&Params::RABBIT);
+        let p = initial_guess(&chain, 0.8);
+        (chain, p)
+    }
+
+    /// Along the zero dynamics the pose keeps the stance foot at the origin, and the
+    /// torques and force it returns, fed to the pinned-foot dynamics, give back
+    /// `q'' = sigma theta'' + sigma' theta'^2` (so the stance foot does not accelerate).
+    #[test]
+    fn zero_dynamics_is_the_pinned_dynamics_on_the_constraints() {
+        let (chain, p) = guess();
+        let (vc, _) = constraints_of(&chain, &p).unwrap();
+        for i in 0..=10 {
+            let theta = vc.theta_plus + (vc.theta_minus - vc.theta_plus) * i as f64 / 10.0;
+            let zd = zero_dynamics(&chain, &vc, theta).unwrap();
+            let foot = chain.foot(Leg::Left, &zd.pose.q, &zd.pose.sigma);
+            assert!(foot.pos[0].abs() < 1e-12 && foot.pos[1].abs() < 1e-12);
+            // sigma keeps the foot still: J sigma = 0.
+            assert!(foot.vel[0].abs() < 1e-12 && foot.vel[1].abs() < 1e-12);
+            let rate = 1.3;
+            let x: [f64; DOF] = core::array::from_fn(|k| zd.x0[k] + rate * rate * zd.x1[k]);
+            let qd = zd.pose.sigma.map(|v| v * rate);
+            let (qdd, force) = chain
+                .pinned_dynamics(Leg::Left, &zd.pose.q, &qd, &[x[1], x[2], x[3], x[4]])
+                .unwrap();
+            for k in 0..DOF {
+                let want = zd.pose.sigma[k] * x[0] + zd.pose.sigma_d[k] * rate * rate;
+                assert!((qdd[k] - want).abs() < 1e-8 * (1.0 + want.abs()), "{k}");
+            }
+            assert!((force[0] - x[5]).abs() < 1e-7 && (force[1] - x[6]).abs() < 1e-7);
+        }
+    }
+
+    /// `sigma` and `sigma'` are the phase derivatives of the pose (finite differences).
+    #[test]
+    fn pose_derivatives_match_finite_differences() {
+        let (chain, p) = guess();
+        let (vc, _) = constraints_of(&chain, &p).unwrap();
+        let theta = 0.3 * vc.theta_plus + 0.7 * vc.theta_minus;
+        let h = 1e-5;
+        let (a, b, c) = (
+            pose(&chain, &vc, theta - h),
+            pose(&chain, &vc, theta),
+            pose(&chain, &vc, theta + h),
+        );
+        for k in 0..DOF {
+            assert!(((c.q[k] - a.q[k]) / (2.0 * h) - b.sigma[k]).abs() < 1e-7);
+            assert!(((c.sigma[k] - a.sigma[k]) / (2.0 * h) - b.sigma_d[k]).abs() < 1e-5);
+        }
+    }
+
+    /// The relabelled post-impact state lies on the constraint surface: pose
+    /// `q_a+ = h_d(theta+)` and rates `q_a'+ = h_d'(theta+) theta'+` (impact invariance);
+    /// the touchdown foot stops and kinetic energy does not rise.
+    #[test]
+    fn impact_lands_on_the_zero_dynamics() {
+        let (chain, p) = guess();
+        let (vc, imp) = constraints_of(&chain, &p).unwrap();
+        let pre = pose(&chain, &vc, vc.theta_minus);
+        let swing = chain.foot(Leg::Right, &pre.q, &pre.sigma);
+        assert!(swing.pos[1].abs() < 1e-12, "touchdown foot on the ground");
+        let q_plus = swap_legs(&pre.q);
+        assert!((phase_variable(&q_plus) - vc.theta_plus).abs() < 1e-12);
+        let d = vc.desired(vc.theta_plus);
+        for j in 0..OUTPUTS {
+            assert!((q_plus[3 + j] - d.h[j]).abs() < 1e-12);
+            assert!((imp.qd_plus[3 + j] - d.dh[j] * imp.delta).abs() < 1e-9);
+        }
+        assert!(imp.energy_ratio <= 1.0 && imp.energy_ratio > 0.0);
+    }
 }

@@ -7,6 +7,13 @@
 pub mod bezier;
 pub mod chain;
 pub mod hzd;
+pub mod library;
 pub mod optimize;
 pub mod plant;
 pub mod real;
+
+/// The committed gait table (`gait/generated/gait_table.rs`), as the firmware will
+/// `include!` it.
+pub mod table {
+    include!("../generated/gait_table.rs");
+}

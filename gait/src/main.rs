@@ -1,78 +1,146 @@
 //! `biped-gait`: designs the gait library and validates it on the compliant plant.
+//!
+//! - `biped-gait generate --out PATH`: designs every gait and writes the `no_std` table.
+//! - `biped-gait validate [--steps N] [--seed S]`: walks every gait of the committed table
+//!   on the compliant plant and prints its figures next to the design's.
+
+use std::process::ExitCode;
+use std::time::Instant;
 
 use biped_gait::chain::Chain;
-use biped_gait::optimize;
+use biped_gait::hzd::{reevaluate, VirtualConstraints};
+use biped_gait::library::{library, table_source};
+use biped_gait::plant::walk;
+use biped_gait::table::{Gait, GAITS};
 use biped_model::Params;
 
-fn main() {
+fn usage() -> ExitCode {
+    eprintln!("usage: biped-gait generate --out PATH | validate [--steps N] [--seed S]");
+    ExitCode::from(2)
+}
+
+fn generate(out: &str) -> ExitCode {
     let chain = Chain::<f64>::new(&Params::RABBIT);
-    let args: Vec<String> = std::env::args().collect();
-    let speed: f64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0.8);
-    let p0 = optimize::initial_guess(&chain, speed);
-    let e0 = biped_gait::hzd::evaluate(&chain, &p0);
-    println!(
-        "initial: {:?}",
-        e0.as_ref().map(|e| (
-            e.speed,
-            e.eigenvalue,
-            e.zeta_end,
-            e.zeta_minus,
-            e.peak_torque(),
-            e.mid_swing_clearance()
-        ))
-    );
-    match optimize::design(&chain, speed, &p0) {
-        Ok(d) => {
-            println!(
-                "ok {:?}",
-                (
-                    d.step.speed,
-                    d.step.eigenvalue,
-                    d.step.cost_of_transport,
-                    d.step.peak_torque()
-                )
-            );
-            let pre = biped_gait::hzd::pose(&chain, &d.step.vc, d.step.vc.theta_minus);
-            let qd: [f64; 7] = pre.sigma.map(|v| v * (2.0 * d.step.zeta_minus).sqrt());
-            let ke = chain.kinetic_energy(&pre.q, &qd);
-            let loss = ke * (1.0 - d.step.impact.energy_ratio);
-            let rate_plus = d.step.impact.delta * (2.0 * d.step.zeta_minus).sqrt();
-            let rep = biped_gait::plant::walk(
-                &Params::RABBIT,
-                &d.step.vc,
-                rate_plus,
-                d.step.step_time,
-                20,
-                0,
-            );
-            println!("{rep:?}");
-            println!("KE- {ke:.2} J, loss {loss:.2} J, loss CoT {:.3}, SL {:.3} T {:.3} delta {:.3} p {:?}", loss / (32.0 * 9.81 * d.step.step_length), d.step.step_length, d.step.step_time, d.step.impact.delta, d.params);
-        }
+    let start = Instant::now();
+    let designs = match library(&chain) {
+        Ok(d) => d,
         Err(e) => {
-            println!("fail {e}");
-            let mut p = p0;
-            for w in [3.0, 30.0, 300.0, 3000.0] {
-                let f = |x: &[f64; 17]| optimize::residuals(&chain, speed, w, x);
-                p = optimize::levenberg_marquardt(&f, &p, 80).unwrap().0;
-            }
-            dbg_res(&chain, speed, &p);
-            let e = biped_gait::hzd::evaluate(&chain, &p).unwrap();
-            println!(
-                "cot {} lambda {} torque {}",
-                e.cost_of_transport,
-                e.eigenvalue,
-                e.peak_torque()
-            );
-            println!("{p:?}");
+            eprintln!("biped-gait: design failed: {e}");
+            return ExitCode::FAILURE;
         }
+    };
+    let secs = start.elapsed().as_secs_f64();
+    println!("speed  step_m  time_s  peak_Nm  friction  clear_m  knee_rad  eigen  CoT");
+    for d in &designs {
+        let e = &d.step;
+        println!(
+            "{:5.2}  {:6.3}  {:6.3}  {:7.1}  {:8.3}  {:7.3}  {:8.3}  {:5.3}  {:5.3}",
+            e.speed,
+            e.step_length,
+            e.step_time,
+            e.peak_torque(),
+            e.peak_friction_ratio(),
+            e.mid_swing_clearance(),
+            e.min_knee(),
+            e.eigenvalue,
+            e.cost_of_transport
+        );
+    }
+    println!("designed {} gaits in {secs:.2} s", designs.len());
+    // Write beside the target, then rename: a reader never sees half a table.
+    let tmp = format!("{out}.tmp");
+    if let Err(e) =
+        std::fs::write(&tmp, table_source(&designs)).and_then(|_| std::fs::rename(&tmp, out))
+    {
+        eprintln!("biped-gait: cannot write {out}: {e}");
+        return ExitCode::FAILURE;
+    }
+    println!("wrote {out}");
+    ExitCode::SUCCESS
+}
+
+/// A table entry's constraints in f64.
+pub fn constraints(g: &Gait) -> VirtualConstraints<f64> {
+    VirtualConstraints {
+        theta_plus: g.theta_plus as f64,
+        theta_minus: g.theta_minus as f64,
+        coeffs: g.coeffs.map(|r| r.map(|c| c as f64)),
     }
 }
-#[allow(dead_code)]
-fn dbg_res(chain: &Chain<f64>, speed: f64, p: &[f64; 17]) {
-    let r = optimize::residuals(chain, speed, 1.0, p).unwrap();
-    let mut idx: Vec<usize> = (0..r.len()).collect();
-    idx.sort_by(|a, b| r[*b].abs().partial_cmp(&r[*a].abs()).unwrap());
-    for i in idx.iter().take(8) {
-        println!("  r[{i}] = {}", r[*i]);
+
+fn validate(steps: usize, seed: u32) -> ExitCode {
+    let chain = Chain::<f64>::new(&Params::RABBIT);
+    println!(
+        "design_v  walked_v  step_m  step_s  peak_Nm  sat%  friction  clear_m  CoT    eig_design  eig_plant  rms_rad  result"
+    );
+    let mut all = true;
+    for g in &GAITS {
+        let vc = constraints(g);
+        let eig_design =
+            reevaluate(&chain, &vc, g.rate_plus as f64, 80).map_or(f64::NAN, |e| e.eigenvalue);
+        let r = walk(
+            &Params::RABBIT,
+            &vc,
+            g.rate_plus as f64,
+            g.step_time as f64,
+            steps,
+            seed,
+        );
+        let ok = r.fall.is_none() && r.steps >= steps;
+        all &= ok;
+        println!(
+            "{:8.2}  {:8.3}  {:6.3}  {:6.3}  {:7.1}  {:4.1}  {:8.3}  {:7.3}  {:5.3}  {:10.3}  {:9}  {:7.4}  {}",
+            g.speed,
+            r.mean_speed,
+            r.step_length,
+            r.step_time,
+            r.peak_torque,
+            100.0 * r.saturated_fraction,
+            r.peak_friction_ratio,
+            r.min_clearance,
+            r.cost_of_transport,
+            eig_design,
+            r.eigenvalue.map_or("-".to_string(), |l| format!("{l:.3}")),
+            r.output_rms,
+            match &r.fall {
+                None => format!("walked {} steps", r.steps),
+                Some(f) => format!("FELL after {} steps: {f:?}", r.steps),
+            }
+        );
+    }
+    if all {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let value = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    match args.first().map(String::as_str) {
+        Some("generate") => match value("--out") {
+            Some(out) => generate(&out),
+            None => usage(),
+        },
+        Some("validate") => {
+            let steps = match value("--steps").map(|s| s.parse::<usize>()) {
+                None => 20,
+                Some(Ok(n)) if n > 0 => n,
+                _ => return usage(),
+            };
+            let seed = match value("--seed").map(|s| s.parse::<u32>()) {
+                None => 0,
+                Some(Ok(n)) => n,
+                _ => return usage(),
+            };
+            validate(steps, seed)
+        }
+        _ => usage(),
     }
 }

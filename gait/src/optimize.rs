@@ -294,6 +294,14 @@ pub fn design(chain: &Chain<f64>, speed: f64, start: &[f64; PARAMS]) -> Result<D
             .ok_or_else(|| format!("{speed} m/s: the start point cannot be evaluated"))?
             .0;
     }
+    // The penalty leaves a small periodicity error: move the touchdown rate onto the
+    // exact fixed point of the (affine) stride map, zeta* = K / (1 - lambda).
+    let step = evaluate(chain, &p).ok_or_else(|| format!("{speed} m/s: no evaluation"))?;
+    let offset = step.zeta_end - step.eigenvalue * step.zeta_minus;
+    let fixed = offset / (1.0 - step.eigenvalue);
+    if step.eigenvalue < 1.0 && fixed > 0.0 {
+        p[param::RATE_MINUS] = (2.0 * fixed).sqrt();
+    }
     let step = evaluate(chain, &p).ok_or_else(|| format!("{speed} m/s: no evaluation"))?;
     let bad = check(&step, speed, &Limits::ISSUE);
     if bad.is_empty() {

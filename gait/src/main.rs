@@ -22,7 +22,7 @@ fn usage() -> ExitCode {
 fn generate(out: &str) -> ExitCode {
     let chain = Chain::<f64>::new(&Params::RABBIT);
     let start = Instant::now();
-    let designs = match library(&chain) {
+    let gaits = match library(&chain) {
         Ok(d) => d,
         Err(e) => {
             eprintln!("biped-gait: design failed: {e}");
@@ -30,12 +30,16 @@ fn generate(out: &str) -> ExitCode {
         }
     };
     let secs = start.elapsed().as_secs_f64();
-    println!("speed  step_m  time_s  peak_Nm  friction  clear_m  knee_rad  eigen  CoT");
-    for d in &designs {
-        let e = &d.step;
+    println!(
+        "command  design  plant  step_m  time_s  peak_Nm  friction  clear_m  knee_rad  eigen  CoT"
+    );
+    for g in &gaits {
+        let e = &g.design.step;
         println!(
-            "{:5.2}  {:6.3}  {:6.3}  {:7.1}  {:8.3}  {:7.3}  {:8.3}  {:5.3}  {:5.3}",
+            "{:7.2}  {:6.3}  {:5.3}  {:6.3}  {:6.3}  {:7.1}  {:8.3}  {:7.3}  {:8.3}  {:5.3}  {:5.3}",
+            g.commanded,
             e.speed,
+            g.walk.mean_speed,
             e.step_length,
             e.step_time,
             e.peak_torque(),
@@ -46,11 +50,11 @@ fn generate(out: &str) -> ExitCode {
             e.cost_of_transport
         );
     }
-    println!("designed {} gaits in {secs:.2} s", designs.len());
+    println!("designed {} gaits in {secs:.2} s", gaits.len());
     // Write beside the target, then rename: a reader never sees half a table.
     let tmp = format!("{out}.tmp");
     if let Err(e) =
-        std::fs::write(&tmp, table_source(&designs)).and_then(|_| std::fs::rename(&tmp, out))
+        std::fs::write(&tmp, table_source(&gaits)).and_then(|_| std::fs::rename(&tmp, out))
     {
         eprintln!("biped-gait: cannot write {out}: {e}");
         return ExitCode::FAILURE;
@@ -71,7 +75,7 @@ pub fn constraints(g: &Gait) -> VirtualConstraints<f64> {
 fn validate(steps: usize, seed: u32) -> ExitCode {
     let chain = Chain::<f64>::new(&Params::RABBIT);
     println!(
-        "design_v  walked_v  step_m  step_s  peak_Nm  sat%  friction  clear_m  CoT    eig_design  eig_plant  rms_rad  result"
+        "command_v  design_v  walked_v  step_m  step_s  peak_Nm  sat%  friction  clear_m  CoT    eig_design  eig_plant  rms_rad  result"
     );
     let mut all = true;
     for g in &GAITS {
@@ -89,8 +93,9 @@ fn validate(steps: usize, seed: u32) -> ExitCode {
         let ok = r.fall.is_none() && r.steps >= steps;
         all &= ok;
         println!(
-            "{:8.2}  {:8.3}  {:6.3}  {:6.3}  {:7.1}  {:4.1}  {:8.3}  {:7.3}  {:5.3}  {:10.3}  {:9}  {:7.4}  {}",
+            "{:9.2}  {:8.3}  {:8.3}  {:6.3}  {:6.3}  {:7.1}  {:4.1}  {:8.3}  {:7.3}  {:5.3}  {:10.3}  {:9}  {:7.4}  {}",
             g.speed,
+            g.design_speed,
             r.mean_speed,
             r.step_length,
             r.step_time,

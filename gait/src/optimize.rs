@@ -60,6 +60,9 @@ const DESIGN_TORSO: f64 = 0.45;
 /// Joint range kept by every design (rad): hips within +-1.5, knees below 1.5.
 const JOINT_RANGE: f64 = 1.5;
 
+/// Weight of the coefficients' second differences (1/rad).
+const SMOOTHING: f64 = 0.3;
+
 /// `max(0, x)`.
 fn hinge(x: f64) -> f64 {
     x.max(0.0)
@@ -72,6 +75,13 @@ pub fn residuals(chain: &Chain<f64>, speed: f64, w: f64, p: &[f64; PARAMS]) -> O
     let mut r = Vec::with_capacity(12 * (INTERVALS + 1) + 16);
     // Mostly the cost of transport; a little effort keeps the torques smooth.
     r.push((0.01 * e.effort / (80.0 * 80.0) + 10.0 * e.cost_of_transport).sqrt());
+    // Smooth outputs: a light penalty on the coefficients' second differences keeps the
+    // optimiser away from wiggling shapes the plant's controller cannot follow.
+    for c in &e.vc.coeffs {
+        for k in 1..c.len() - 1 {
+            r.push(SMOOTHING * (c[k + 1] - 2.0 * c[k] + c[k - 1]));
+        }
+    }
     r.push(w * (e.speed - speed) / 0.01);
     r.push(w * (e.zeta_end - e.zeta_minus) / e.zeta_minus.max(1e-3));
     for n in &e.nodes {

@@ -350,7 +350,8 @@ pub struct WalkReport {
     /// RMS output error (rad).
     pub output_rms: f32,
     /// The stride map's eigenvalue by finite differences of the step-to-step map of
-    /// `zeta` at mid-swing (a 3% rate perturbation at step 10), if the walk got there.
+    /// `zeta` at mid-swing (+-8% rate perturbations at step 10, [`measured_eigenvalue`]),
+    /// if the walk got there.
     pub eigenvalue: Option<f32>,
 }
 
@@ -399,8 +400,13 @@ pub fn walk(
     }
 }
 
-/// The stride map's dominant eigenvalue on the plant: from step 10's mid-swing, the
-/// rates scaled by 1.03, one stride on, the ratio of the `zeta` deviations.
+/// The stride map's dominant eigenvalue on the plant: from step 10's mid-swing, two
+/// copies with the rates scaled by `1 +- 8%`; the half-difference of their `zeta` at
+/// mid-swing, `d_k` after `k` strides (a central difference: the step map's curvature
+/// cancels), decays as `lambda^k` once the outputs' own transient has died, so
+/// `lambda = (d_3 / d_1)^(1/2)` (the first stride carries the transient). The touchdown
+/// is detected at the 1 kHz tick, which adds up to 1 ms of timing jitter to each step:
+/// the large perturbation keeps that small against `d`.
 pub fn measured_eigenvalue(
     params: &Params,
     vc: &VirtualConstraints<f64>,
@@ -411,15 +417,23 @@ pub fn measured_eigenvalue(
     let mut w = Walker::new(params, vc, rate_plus, design_step_time, seed);
     w.run_steps(10).ok()?;
     w.run_to_mid_swing().ok()?;
-    let mut p = w.clone();
-    for v in p.state.qd.iter_mut() {
-        *v *= 1.03;
+    let mut up = w.clone();
+    let mut down = w;
+    for v in up.state.qd.iter_mut() {
+        *v *= 1.08;
     }
-    let z0 = w.mid_swings.last()?.1;
-    let z0p = z0 * 1.03 * 1.03;
-    w.run_to_mid_swing().ok()?;
-    p.run_to_mid_swing().ok()?;
-    let z1 = w.mid_swings.last()?.1;
-    let z1p = p.mid_swings.last()?.1;
-    Some((z1p - z1) / (z0p - z0))
+    for v in down.state.qd.iter_mut() {
+        *v *= 0.92;
+    }
+    let mut d = [0.0f32; 4];
+    for dk in d.iter_mut().skip(1) {
+        up.run_to_mid_swing().ok()?;
+        down.run_to_mid_swing().ok()?;
+        *dk = 0.5 * (up.mid_swings.last()?.1 - down.mid_swings.last()?.1);
+    }
+    let ratio = d[3] / d[1];
+    if !(d[1].abs() > 1e-6 && ratio.is_finite()) {
+        return None;
+    }
+    Some(ratio.signum() * ratio.abs().sqrt())
 }

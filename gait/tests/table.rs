@@ -1,4 +1,4 @@
-//! The committed table's gaits, re-evaluated from their f32 coefficients on a grid five
+//! The committed table's gaits (their zero-dynamics designs), re-evaluated from their f32 coefficients on a grid five
 //! times finer than the optimiser's, meet every limit; the table is small and no_std-like.
 
 use biped_gait::chain::Chain;
@@ -30,7 +30,7 @@ fn every_table_gait_meets_every_limit_when_reevaluated() {
     for g in &GAITS {
         let e = reevaluate(&chain, &constraints(g), g.rate_plus as f64, 200)
             .expect("the table's gait evaluates");
-        let bad: Vec<String> = check(&e, g.speed as f64, &limits)
+        let bad: Vec<String> = check(&e, g.design_speed as f64, &limits)
             .into_iter()
             .filter(|b| !b.starts_with("not periodic"))
             .collect();
@@ -38,9 +38,10 @@ fn every_table_gait_meets_every_limit_when_reevaluated() {
         let drift = (e.zeta_end - e.zeta_minus).abs() / e.zeta_minus;
         assert!(drift < 0.01, "{} m/s: periodicity {drift}", g.speed);
         println!(
-            "{:.2} m/s: speed {:.4}, peak {:.1} N m, friction {:.3}, clearance {:.3} m, \
+            "{:.2} m/s (design {:.3}): speed {:.4}, peak {:.1} N m, friction {:.3}, clearance {:.3} m, \
              knee {:.3} rad, eigenvalue {:.3}, CoT {:.3}",
             g.speed,
+            g.design_speed,
             e.speed,
             e.peak_torque(),
             e.peak_friction_ratio(),

@@ -73,6 +73,10 @@ pub struct Chain<R> {
     g: R,
 }
 
+/// A point mass: its mass (kg), the chain of `(angle index, length m)` from the torso
+/// mass to it, and how many of those three entries are used.
+type MassPoint<R> = (R, [(usize, R); 3], usize);
+
 /// Sines, cosines and rates of the five absolute angles at one state.
 struct Frame<R> {
     sin: [R; 5],
@@ -160,8 +164,8 @@ impl<R: Real> Chain<R> {
         t
     }
 
-    /// The mass points `(mass, segments)`: torso, thighs, shanks.
-    fn masses(&self) -> [(R, [(usize, R); 3], usize); 5] {
+    /// The mass points `(mass, segments, number of segments used)`: torso, thighs, shanks.
+    fn masses(&self) -> [MassPoint<R>; 5] {
         let z = (TORSO, R::ZERO);
         [
             (self.m[0], [z, z, z], 0),

@@ -124,11 +124,9 @@ pub fn pose(chain: &Chain<f64>, vc: &VirtualConstraints<f64>, theta: f64) -> Pos
     q[idx::ALPHA] = alpha;
     sigma[idx::ALPHA] = alpha_d;
     sigma_d[idx::ALPHA] = alpha_dd;
-    for i in 0..OUTPUTS {
-        q[3 + i] = d.h[i];
-        sigma[3 + i] = d.dh[i];
-        sigma_d[3 + i] = d.ddh[i];
-    }
+    q[3..].copy_from_slice(&d.h);
+    sigma[3..].copy_from_slice(&d.dh);
+    sigma_d[3..].copy_from_slice(&d.ddh);
     // The torso mass from the pinned stance foot: foot + l2 u(shank) + l1 u(thigh) +
     // r0 u(alpha), each angle with its first two phase derivatives.
     let thigh = (alpha - d.h[0], alpha_d - d.dh[0], alpha_dd - d.ddh[0]);

@@ -4,6 +4,12 @@
 //! the rigid impact map, validated on the compliant plant under the controller the
 //! firmware would run, and written as a `no_std` table.
 
+// The numeric kernels index several small arrays in lockstep (rows of A, J and b):
+// index loops say that more plainly than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+// `!(x > y)` is deliberate throughout: it is also true when x is NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod bezier;
 pub mod chain;
 pub mod hzd;

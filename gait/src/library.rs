@@ -8,7 +8,7 @@ use crate::hzd::OUTPUTS;
 use biped_model::Params;
 
 use crate::hzd::{VirtualConstraints, PARAMS};
-use crate::optimize::{design, initial_guess, Design};
+use crate::optimize::{design, design_with, initial_guess, Design};
 use crate::plant::{walk, WalkReport};
 
 /// The library's design speeds (m/s): 0.3 to 1.2 in steps of 0.1.
@@ -16,6 +16,9 @@ pub const SPEEDS: [f64; 10] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2]
 
 /// Where the continuation starts (m/s): a speed the first guess reaches directly.
 const SEED_SPEED: f64 = 0.8;
+/// First-stage iterations for the seed gait from the first guess: LM creeps along the
+/// cost of transport's valley there (0.8 m/s: CoT 0.26 after 80, 0.165 after 1500).
+const SEED_ITERATIONS: usize = 1500;
 
 /// A library gait: its design and its walk on the compliant plant.
 #[derive(Debug, Clone)]
@@ -122,9 +125,12 @@ pub fn library(chain: &Chain<f64>) -> Result<Vec<LibraryGait>, String> {
         .collect();
     for (i, from) in order {
         let v = SPEEDS[i];
-        let start = from
-            .and_then(|j| out[j].as_ref())
-            .map_or_else(|| initial_guess(chain, v), |g| g.design.params);
+        let start = match from.and_then(|j| out[j].as_ref()) {
+            Some(g) => g.design.params,
+            // The seed: converge the first guess well first; its neighbours inherit it.
+            None => design_with(chain, v, &initial_guess(chain, v), SEED_ITERATIONS)
+                .map_or_else(|_| initial_guess(chain, v), |d| d.params),
+        };
         match calibrated(chain, v, &start) {
             Ok(g) => out[i] = Some(g),
             Err(e) => errors.push(e),

@@ -75,7 +75,7 @@ pub fn constraints(g: &Gait) -> VirtualConstraints<f64> {
 fn validate(steps: usize, seed: u32) -> ExitCode {
     let chain = Chain::<f64>::new(&Params::RABBIT);
     println!(
-        "command_v  design_v  walked_v  step_m  step_s  peak_Nm  sat%  friction  clear_m  CoT    eig_design  eig_plant  rms_rad  result"
+        "command_v  design_v  walked_v  step_m  step_s  peak_Nm  sat%  friction  fr_stance  clear_m  CoT    eig_design  eig_plant  rms_rad  result"
     );
     let mut all = true;
     for g in &GAITS {
@@ -93,7 +93,7 @@ fn validate(steps: usize, seed: u32) -> ExitCode {
         let ok = r.fall.is_none() && r.steps >= steps;
         all &= ok;
         println!(
-            "{:9.2}  {:8.3}  {:8.3}  {:6.3}  {:6.3}  {:7.1}  {:4.1}  {:8.3}  {:7.3}  {:5.3}  {:10.3}  {:9}  {:7.4}  {}",
+            "{:9.2}  {:8.3}  {:8.3}  {:6.3}  {:6.3}  {:7.1}  {:4.1}  {:8.3}  {:9.3}  {:7.3}  {:5.3}  {:10.3}  {:9}  {:7.4}  {}",
             g.speed,
             g.design_speed,
             r.mean_speed,
@@ -102,6 +102,7 @@ fn validate(steps: usize, seed: u32) -> ExitCode {
             r.peak_torque,
             100.0 * r.saturated_fraction,
             r.peak_friction_ratio,
+            r.peak_stance_friction_ratio,
             r.min_clearance,
             r.cost_of_transport,
             eig_design,

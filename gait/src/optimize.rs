@@ -50,6 +50,8 @@ const DESIGN_FRICTION: f64 = 0.5;
 const DESIGN_KNEE: f64 = 0.1;
 const DESIGN_CLEARANCE: f64 = 0.06;
 const DESIGN_EIGENVALUE: f64 = 0.56;
+/// Highest swing-foot lift (m).
+const DESIGN_MAX_LIFT: f64 = 0.12;
 /// Least stance normal force (N): well above zero, so the foot stays loaded.
 const DESIGN_NORMAL: f64 = 60.0;
 /// Least phase rate (rad/s): the hip must pass over the foot with margin.
@@ -102,6 +104,8 @@ pub fn residuals(chain: &Chain<f64>, speed: f64, w: f64, p: &[f64; PARAMS]) -> O
         if n.s > 0.0 && n.s < 1.0 {
             r.push(w * hinge((floor - n.swing_height) / 0.01));
         }
+        // ...and not lifted absurdly high: such steps are far off the plant's behaviour.
+        r.push(w * hinge((n.swing_height - DESIGN_MAX_LIFT) / 0.01));
         let zmin = 0.5 * DESIGN_RATE * DESIGN_RATE;
         r.push(w * hinge((zmin - n.zeta) / zmin));
         r.push(w * hinge((n.torso.abs() - DESIGN_TORSO) / 0.1));
@@ -297,10 +301,23 @@ pub struct Design {
 /// Designs the gait for `speed` (m/s) from `start`: penalty stages of rising weight.
 /// Errors with the violated limits if the optimum still breaks one.
 pub fn design(chain: &Chain<f64>, speed: f64, start: &[f64; PARAMS]) -> Result<Design, String> {
+    design_with(chain, speed, start, 200)
+}
+
+/// [`design`] with `iterations` Levenberg-Marquardt iterations in the first stage: many
+/// from a rough first guess, fewer from a neighbouring optimum.
+pub fn design_with(
+    chain: &Chain<f64>,
+    speed: f64,
+    start: &[f64; PARAMS],
+    iterations: usize,
+) -> Result<Design, String> {
     let mut p = *start;
-    for w in [3.0, 30.0, 300.0, 3000.0] {
+    // The first, light-penalty stage is where the cost is optimised and LM needs many
+    // (cheap) iterations there; the later stages only tighten the constraints.
+    for (w, iterations) in [(3.0, iterations), (30.0, 200), (300.0, 200), (3000.0, 200)] {
         let f = |x: &[f64; PARAMS]| residuals(chain, speed, w, x);
-        p = levenberg_marquardt(&f, &p, 80)
+        p = levenberg_marquardt(&f, &p, iterations)
             .ok_or_else(|| format!("{speed} m/s: the start point cannot be evaluated"))?
             .0;
     }

@@ -165,11 +165,28 @@ pub struct Walker {
     pub saturated_ticks: usize,
     /// Peak |Fx/Fy| of a foot carrying at least [`LOADED`] N.
     pub peak_friction_ratio: f32,
+    /// Where the peak friction ratio occurred: (time since the step's touchdown s, phase
+    /// `s`, whether on the stance foot).
+    pub peak_friction_at: (f32, f32, bool),
+    /// Peak |Fx/Fy| of the stance foot in single support (from [`SETTLE`] after
+    /// touchdown on, while the other foot carries nothing): without the double-support
+    /// transients.
+    pub peak_stance_friction_ratio: f32,
+    /// Where: (time since touchdown s, phase `s`, normal force N).
+    pub peak_stance_friction_at: (f32, f32, f32),
     /// Positive joint work (J).
     pub positive_work: f32,
     /// Output error RMS accumulator (rad^2 sum, count).
     pub output_sq: (f32, usize),
 }
+
+/// Touchdown is declared when the swing foot is this far below the ground (m): by then it
+/// carries a good part of the weight, so the old stance foot, which the controller starts
+/// lifting at once, is no longer dragged while loaded.
+pub const TOUCHDOWN_DEPTH: f32 = 1.0e-3;
+
+/// How long after touchdown the landing transient is taken to last (s).
+pub const SETTLE: f32 = 0.02;
 
 /// A foot counts for the friction ratio when it carries at least this normal force (N):
 /// at touchdown and lift-off a few newtons make the ratio meaningless.
@@ -231,6 +248,9 @@ impl Walker {
             peak_torque: 0.0,
             saturated_ticks: 0,
             peak_friction_ratio: 0.0,
+            peak_friction_at: (0.0, 0.0, true),
+            peak_stance_friction_ratio: 0.0,
+            peak_stance_friction_at: (0.0, 0.0, 0.0),
             positive_work: 0.0,
             output_sq: (0.0, 0),
         }
@@ -267,9 +287,23 @@ impl Walker {
             for (tq, v) in m.to_array().iter().zip(&self.state.qd[3..]) {
                 self.positive_work += (tq * v).max(0.0) * PLANT_DT;
             }
-            for f in [step.foot_forces.left, step.foot_forces.right] {
-                if f.y >= LOADED {
-                    self.peak_friction_ratio = self.peak_friction_ratio.max((f.x / f.y).abs());
+            let feet = [
+                (step.foot_forces.left, self.stance == Leg::Left),
+                (step.foot_forces.right, self.stance == Leg::Right),
+            ];
+            let other_loaded = feet.iter().any(|(f, on_stance)| !on_stance && f.y > 0.0);
+            for (f, on_stance) in feet {
+                let ratio = (f.x / f.y).abs();
+                // Single support: the touchdown transient over, the other foot unloaded.
+                let settled = self.time - self.step_start >= SETTLE && !other_loaded;
+                if f.y >= LOADED && on_stance && settled && ratio > self.peak_stance_friction_ratio
+                {
+                    self.peak_stance_friction_ratio = ratio;
+                    self.peak_stance_friction_at = (self.time - self.step_start, cmd.s, f.y);
+                }
+                if f.y >= LOADED && ratio > self.peak_friction_ratio {
+                    self.peak_friction_ratio = ratio;
+                    self.peak_friction_at = (self.time - self.step_start, cmd.s, on_stance);
                 }
             }
             self.state = step.state;
@@ -293,7 +327,7 @@ impl Walker {
                 .push((h, 0.5 * cmd.theta_rate * cmd.theta_rate));
         }
         self.last_s = cmd.s;
-        if h <= 0.0 && cmd.s > 0.7 {
+        if h <= -TOUCHDOWN_DEPTH && cmd.s > 0.7 {
             self.touchdowns.push((self.time, x, q[idx::X0]));
             self.stance = swing;
             self.step_start = self.time;
@@ -341,8 +375,11 @@ pub struct WalkReport {
     pub peak_torque: f32,
     /// Fraction of control ticks with a saturated moment.
     pub saturated_fraction: f32,
-    /// Peak |Fx/Fy| of a loaded foot.
+    /// Peak |Fx/Fy| of a loaded foot, touchdown transients included.
     pub peak_friction_ratio: f32,
+    /// Peak |Fx/Fy| of the stance foot in single support (see
+    /// [`Walker::peak_stance_friction_ratio`]).
+    pub peak_stance_friction_ratio: f32,
     /// Least mid-swing clearance (m).
     pub min_clearance: f32,
     /// Positive joint work / (m g distance).
@@ -350,7 +387,7 @@ pub struct WalkReport {
     /// RMS output error (rad).
     pub output_rms: f32,
     /// The stride map's eigenvalue by finite differences of the step-to-step map of
-    /// `zeta` at mid-swing (+-8% rate perturbations at step 10, [`measured_eigenvalue`]),
+    /// `zeta` at mid-swing (rate perturbations at step 10, [`measured_eigenvalue`]),
     /// if the walk got there.
     pub eigenvalue: Option<f32>,
 }
@@ -393,6 +430,7 @@ pub fn walk(
         saturated_fraction: w.saturated_ticks as f32
             / (w.time / (PLANT_DT * STEPS_PER_TICK as f32)),
         peak_friction_ratio: w.peak_friction_ratio,
+        peak_stance_friction_ratio: w.peak_stance_friction_ratio,
         min_clearance: w.mid_swings.iter().map(|m| m.0).fold(f32::MAX, f32::min),
         cost_of_transport: w.positive_work / (weight * distance.max(1e-6)),
         output_rms: (w.output_sq.0 / w.output_sq.1.max(1) as f32).sqrt(),
@@ -400,13 +438,14 @@ pub fn walk(
     }
 }
 
-/// The stride map's dominant eigenvalue on the plant: from step 10's mid-swing, two
-/// copies with the rates scaled by `1 +- 8%`; the half-difference of their `zeta` at
-/// mid-swing, `d_k` after `k` strides (a central difference: the step map's curvature
-/// cancels), decays as `lambda^k` once the outputs' own transient has died, so
-/// `lambda = (d_3 / d_1)^(1/2)` (the first stride carries the transient). The touchdown
-/// is detected at the 1 kHz tick, which adds up to 1 ms of timing jitter to each step:
-/// the large perturbation keeps that small against `d`.
+/// The stride map's dominant eigenvalue on the plant: from step 10's mid-swing, copies
+/// with every rate scaled by `1 + eps`, `eps` in +-2, 4, 6, 8% (on the periodic orbit
+/// that moves the state along the zero dynamics, so no output transient is started);
+/// one stride on, the deviations of `zeta` at mid-swing from the unperturbed walk's,
+/// `d1`, against the initial ones, `d0`: `lambda` is the least-squares slope
+/// `sum d0 d1 / sum d0^2`. The fit over eight sizes averages out the step map's
+/// roughness on the plant (touchdown found at the 1 kHz tick, saturation, the
+/// double-support slip), which makes a single difference unreliable on some gaits.
 pub fn measured_eigenvalue(
     params: &Params,
     vc: &VirtualConstraints<f64>,
@@ -417,23 +456,22 @@ pub fn measured_eigenvalue(
     let mut w = Walker::new(params, vc, rate_plus, design_step_time, seed);
     w.run_steps(10).ok()?;
     w.run_to_mid_swing().ok()?;
-    let mut up = w.clone();
-    let mut down = w;
-    for v in up.state.qd.iter_mut() {
-        *v *= 1.08;
+    let z0 = w.mid_swings.last()?.1;
+    let start = w.clone();
+    w.run_to_mid_swing().ok()?;
+    let z1 = w.mid_swings.last()?.1;
+    let (mut sxy, mut sxx) = (0.0f32, 0.0f32);
+    for eps in [-0.08f32, -0.06, -0.04, -0.02, 0.02, 0.04, 0.06, 0.08] {
+        let mut p = start.clone();
+        for v in p.state.qd.iter_mut() {
+            *v *= 1.0 + eps;
+        }
+        p.run_to_mid_swing().ok()?;
+        let d0 = z0 * ((1.0 + eps) * (1.0 + eps) - 1.0);
+        let d1 = p.mid_swings.last()?.1 - z1;
+        sxy += d0 * d1;
+        sxx += d0 * d0;
     }
-    for v in down.state.qd.iter_mut() {
-        *v *= 0.92;
-    }
-    let mut d = [0.0f32; 4];
-    for dk in d.iter_mut().skip(1) {
-        up.run_to_mid_swing().ok()?;
-        down.run_to_mid_swing().ok()?;
-        *dk = 0.5 * (up.mid_swings.last()?.1 - down.mid_swings.last()?.1);
-    }
-    let ratio = d[3] / d[1];
-    if !(d[1].abs() > 1e-6 && ratio.is_finite()) {
-        return None;
-    }
-    Some(ratio.signum() * ratio.abs().sqrt())
+    let slope = sxy / sxx;
+    slope.is_finite().then_some(slope)
 }

@@ -23,6 +23,7 @@ use biped_host_sim::bus::{BusConfig, Port};
 use biped_host_sim::controller::Controller;
 use biped_host_sim::devices::{ImuConfig, Window};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
+use biped_host_sim::time::{ns_from_secs, secs_from_ns};
 use biped_host_sim::world::{BusFault, Push, WorldConfig};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::intern;
@@ -85,7 +86,7 @@ impl Inner {
                 continue;
             }
             self.rx.push_back(RxFrame {
-                time: d.time,
+                time: secs_from_ns(d.time_ns),
                 frame: d.frame,
             });
         }
@@ -105,7 +106,8 @@ impl Inner {
 
     fn catch_up(&mut self) {
         if let Pace::Free(speed) = self.pace {
-            let due = self.started.elapsed().as_secs_f64() * speed / self.world.config().period;
+            let due = self.started.elapsed().as_secs_f64() * speed
+                / secs_from_ns(self.world.config().period_ns);
             let target = (due.floor() as u64).min(self.world.tick() + MAX_CATCH_UP);
             while self.world.tick() < target {
                 self.complete_period();
@@ -120,7 +122,7 @@ fn window(arg: &str, from: f64, to: f64) -> PyResult<Window> {
             "{arg}: window ({from}, {to}) must have 0 <= from <= to (s)"
         )));
     }
-    Ok(Window::new(from, to))
+    Ok(Window::from_secs(from, to))
 }
 
 fn probability(arg: &str, p: f64) -> PyResult<f64> {
@@ -298,7 +300,7 @@ impl Sim {
                 )));
             }
             cfg.pushes.push(Push {
-                time: t,
+                time_ns: ns_from_secs(t),
                 impulse: [fx, fy],
             });
         }
@@ -472,7 +474,8 @@ impl Sim {
         Ok(match inner.pace {
             Pace::Lockstep => f64::INFINITY,
             Pace::Free(speed) => {
-                let next = (inner.world.tick() + 1) as f64 * inner.world.config().period;
+                let next =
+                    (inner.world.tick() + 1) as f64 * secs_from_ns(inner.world.config().period_ns);
                 (next / speed - inner.started.elapsed().as_secs_f64()).max(0.0)
             }
         })
@@ -493,7 +496,7 @@ impl Sim {
     /// The control period (s).
     #[getter]
     fn period(&self) -> PyResult<f64> {
-        Ok(self.lock()?.world.config().period)
+        Ok(secs_from_ns(self.lock()?.world.config().period_ns))
     }
 
     /// The plant's true state at the start of the current period and what acted on it:
@@ -539,8 +542,11 @@ impl Sim {
         };
         let st = fw.status();
         let d = PyDict::new(py);
-        d.set_item("mode", st.mode)?;
-        d.set_item("fault", st.fault)?;
+        d.set_item("mode", format!("{:?}", st.mode))?;
+        d.set_item(
+            "fault",
+            st.fault.map(|f| (format!("{:?}", f.reason), f.time)),
+        )?;
         d.set_item("ticks", st.ticks)?;
         d.set_item("overruns", st.overruns)?;
         d.set_item("missed_periods", st.missed_periods)?;

@@ -23,6 +23,7 @@
 //! | [`estimator`] | `sensors` (`Measurements`), `config`, `math` |
 //! | [`controller`] | `estimator`, `hal`, `fault`, `config`, `math` |
 //! | [`telemetry`] | `fault` |
+//! | [`walk`] | `estimator`, `config`, `math` |
 //! | [`robot`] | all the stages above |
 //! | [`can_hal`] | `hal`, `fault`, `protocol` |
 //! | `sim` (feature `sim`) | `hal`, `controller` (leg IK), `math`, `protocol` |
@@ -55,6 +56,7 @@ pub mod sensors;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod telemetry;
+pub mod walk;
 
 pub use config::{Config, ConfigError};
 pub use fault::{Fault, FaultReason, HealthReport, Mode, SensorError};

@@ -138,7 +138,7 @@ impl<C: Can, K: Clock, const TXQ: usize> Actuators for CanHal<C, K, TXQ> {
 
     fn report(&mut self, health: &HealthReport) -> Result<(), ActuatorError> {
         let state = match health.mode {
-            Mode::Idle | Mode::Stand => NodeState::Operational,
+            Mode::Idle | Mode::Stand | Mode::Walk => NodeState::Operational,
             Mode::Safe => NodeState::Safe,
         };
         let status = Status {

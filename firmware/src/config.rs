@@ -97,6 +97,9 @@ pub struct Config {
     /// The firmware publishes its health ([`crate::fault::HealthReport`]) every this many
     /// ticks; 100 is 10 Hz at 1 kHz, as the bus budget assumes.
     pub health_period_ticks: u32,
+    /// Walking starts only after this many ticks of standing, so that the stand has
+    /// settled (0.5 s at 1 kHz).
+    pub walk_settle_ticks: u32,
     /// Sensor validity limits.
     pub sensors: SensorLimits,
     /// Estimator.
@@ -112,6 +115,7 @@ impl Config {
         max_consecutive_overruns: 5,
         clock_stall_ticks: 3,
         health_period_ticks: 100,
+        walk_settle_ticks: 500,
         sensors: SensorLimits {
             // The wire range of `ImuSample`: a rate at full scale is clipped, not believed.
             gyro_rad_s: crate::protocol::ImuSample::MAX_GYRO_RAD_S,

@@ -21,6 +21,9 @@ pub enum Mode {
     Idle,
     /// Standing: the model-based balance controller drives the joints.
     Stand,
+    /// Walking: the gait library's virtual constraints drive the joints
+    /// ([`crate::walk`]); entered from Stand, left for Stand at a touchdown.
+    Walk,
     /// A fault latched: outputs disabled, zero torque, until [`crate::Robot::reset`].
     Safe,
 }
@@ -62,7 +65,7 @@ pub enum FaultReason {
     ServoFault(Joint),
     /// A servo reports that its torque commands timed out.
     ServoCommandTimeout(Joint),
-    /// A servo reports its output disabled while standing.
+    /// A servo reports its output disabled while standing or walking.
     ServoDisabled(Joint),
     /// The torso tilted beyond the fall threshold.
     FallTilt,

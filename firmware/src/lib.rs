@@ -24,7 +24,7 @@
 //! | [`controller`] | `estimator`, `hal`, `fault`, `config`, `math` |
 //! | [`telemetry`] | `fault` |
 //! | [`walk`] | `estimator`, `config`, `math` |
-//! | [`robot`] | all the stages above |
+//! | [`robot`] | all the stages above, `walk` |
 //! | [`can_hal`] | `hal`, `fault`, `protocol` |
 //! | `sim` (feature `sim`) | `hal`, `controller` (leg IK), `math`, `protocol` |
 //!
@@ -74,5 +74,5 @@ pub use hal::{
     extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuReading, Joint, JointCommand,
     JointFlags, JointReading, Sensors, WrappingClock32,
 };
-pub use robot::{FirmwareModel, Robot, RobotError};
+pub use robot::{FirmwareModel, Robot, RobotError, WalkCommandError};
 pub use telemetry::{Telemetry, TickRecord};

@@ -13,6 +13,7 @@ use crate::hal::{Hal, JointCommand};
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
 use crate::telemetry::{Telemetry, TickRecord};
+use crate::walk::{self, WalkConfig, Walker};
 
 /// The model as the firmware uses it: f32 minimax trigonometry.
 pub type FirmwareModel = Model<Minimax>;
@@ -50,6 +51,32 @@ impl core::fmt::Display for RobotError {
 
 impl core::error::Error for RobotError {}
 
+/// Why [`Robot::request_walk`] refused a speed command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum WalkCommandError {
+    /// NaN, infinite, or outside the gait library's speeds (m/s, the value given).
+    SpeedOutOfRange(f32),
+    /// [`Robot::launch_walking`] outside Idle, or with a fault latched.
+    NotIdle,
+}
+
+impl core::fmt::Display for WalkCommandError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            WalkCommandError::SpeedOutOfRange(v) => write!(
+                f,
+                "walking speed {v} m/s outside {}..={} m/s",
+                walk::min_speed_mps(),
+                walk::max_speed_mps()
+            ),
+            WalkCommandError::NotIdle => write!(f, "walking can be launched only from Idle"),
+        }
+    }
+}
+
+impl core::error::Error for WalkCommandError {}
+
 /// The biped firmware, with a telemetry ring of the last `N` ticks.
 pub struct Robot<const N: usize = 64> {
     cfg: Config,
@@ -58,6 +85,10 @@ pub struct Robot<const N: usize = 64> {
     estimator: Estimator,
     mode: Mode,
     stand_requested: bool,
+    /// The walking speed asked for (m/s), if walking is asked for.
+    walk_requested: Option<f32>,
+    /// The walking controller while walking.
+    walker: Option<Walker>,
     fault: Option<Fault>,
     /// Ticks since entering Stand, saturating: servos may still report `disabled` for
     /// the first few while the first enabled commands reach them.
@@ -82,6 +113,8 @@ impl<const N: usize> Robot<N> {
             estimator: Estimator::new(cfg.estimator),
             mode: Mode::Idle,
             stand_requested: false,
+            walk_requested: None,
+            walker: None,
             fault: None,
             ticks_in_stand: 0,
             ticks_since_report: 0,
@@ -96,9 +129,55 @@ impl<const N: usize> Robot<N> {
         self.stand_requested = true;
     }
 
-    /// Asks to go limp: Stand goes to Idle on the next tick.
+    /// Asks to go limp: Stand (or Walk) goes to Idle on the next tick.
     pub fn request_idle(&mut self) {
         self.stand_requested = false;
+        self.walk_requested = None;
+    }
+
+    /// Asks to walk at `speed_mps` (m/s, within the gait library's range): Stand goes to
+    /// Walk once standing has settled; while walking, the new speed applies from the
+    /// next step. Implies a stand request. A NaN, infinite or out-of-range speed is
+    /// refused and changes nothing.
+    pub fn request_walk(&mut self, speed_mps: f32) -> Result<(), WalkCommandError> {
+        if !(speed_mps >= walk::min_speed_mps() && speed_mps <= walk::max_speed_mps()) {
+            return Err(WalkCommandError::SpeedOutOfRange(speed_mps));
+        }
+        self.stand_requested = true;
+        self.walk_requested = Some(speed_mps);
+        if let Some(w) = self.walker.as_mut() {
+            w.set_command(speed_mps);
+        }
+        Ok(())
+    }
+
+    /// Launches walking mid-stride from Idle, `stance` leg on the ground: for a robot
+    /// released on its gait's orbit (a test rig, a gantry; see
+    /// [`walk::post_impact_state`]), not the normal start, which is Stand -> Walk by
+    /// [`Robot::request_walk`]. Refused (changing nothing) outside Idle, with a fault
+    /// latched, or for a bad speed.
+    pub fn launch_walking(
+        &mut self,
+        speed_mps: f32,
+        stance: walk::Leg,
+    ) -> Result<(), WalkCommandError> {
+        if self.mode != Mode::Idle || self.fault.is_some() {
+            return Err(WalkCommandError::NotIdle);
+        }
+        self.request_walk(speed_mps)?;
+        self.walker = Some(Walker::new(WalkConfig::DEFAULT, stance, speed_mps));
+        self.set_mode(Mode::Walk);
+        Ok(())
+    }
+
+    /// Asks to stop walking: Walk goes to Stand at the next touchdown (double support).
+    pub fn request_stop_walking(&mut self) {
+        self.walk_requested = None;
+    }
+
+    /// The walking controller, while walking.
+    pub fn walker(&self) -> Option<&Walker> {
+        self.walker.as_ref()
     }
 
     /// Clears a latched fault: Safe goes to Idle (counters are kept). The stand request is
@@ -109,6 +188,8 @@ impl<const N: usize> Robot<N> {
         }
         self.fault = None;
         self.stand_requested = false;
+        self.walk_requested = None;
+        self.walker = None;
         self.estimator.reset();
     }
 
@@ -226,7 +307,8 @@ impl<const N: usize> Robot<N> {
         let stale_us = period_us.saturating_mul(u64::from(self.cfg.sensors.stale_periods));
         // Servos are expected enabled once Stand has had time to reach them.
         let grace = self.cfg.sensors.stale_periods.saturating_add(2);
-        let expect = if self.mode == Mode::Stand && self.ticks_in_stand > grace {
+        let driving = matches!(self.mode, Mode::Stand | Mode::Walk);
+        let expect = if driving && self.ticks_in_stand > grace {
             Expect::Enabled
         } else {
             Expect::Either
@@ -265,11 +347,48 @@ impl<const N: usize> Robot<N> {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
                     self.enter_safe(r, now);
+                } else if let (Some(v), Ok(est)) = (self.walk_requested, &estimate) {
+                    // Walk starts from a settled stand: the front foot stays, the rear
+                    // leg takes the first step.
+                    if self.ticks_in_stand > self.cfg.walk_settle_ticks {
+                        self.walker = Some(Walker::from_stand(WalkConfig::DEFAULT, est, v));
+                        self.set_mode(Mode::Walk);
+                    }
+                }
+            }
+            Mode::Walk => {
+                if !self.stand_requested {
+                    self.set_mode(Mode::Idle);
+                } else if let Some(r) = sensor_fault {
+                    self.enter_safe(r, now);
+                } else if self.walk_requested.is_none() {
+                    if let Some(w) = self.walker.as_mut() {
+                        w.request_stop();
+                    }
                 }
             }
             Mode::Safe => {}
         }
-        if self.mode == Mode::Stand {
+        if self.mode == Mode::Walk {
+            if let Ok(est) = &estimate {
+                match self.walk_torques(est) {
+                    Ok((c, sat, stopped)) => {
+                        cmd = c;
+                        saturated = sat;
+                        if stopped {
+                            // Double support at the touchdown: the stand takes over.
+                            self.set_mode(Mode::Stand);
+                        }
+                    }
+                    Err(r) => self.enter_safe(r, now),
+                }
+            }
+            self.ticks_in_stand = self.ticks_in_stand.saturating_add(1);
+        }
+        if self.mode != Mode::Walk {
+            self.walker = None;
+        }
+        if self.mode == Mode::Stand && !cmd.enable {
             if let Ok(est) = &estimate {
                 match self.stand_torques(est) {
                     Ok((c, sat)) => {
@@ -322,6 +441,38 @@ impl<const N: usize> Robot<N> {
         };
         self.telemetry.push(record);
         record
+    }
+
+    /// Fall checks, the walking controller, and the finiteness guard on the torques.
+    /// Returns the command, the saturated joints, and whether a requested stop completed.
+    fn walk_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8, bool), FaultReason> {
+        if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
+            return Err(r);
+        }
+        let period_s = self.cfg.period_s();
+        let Some(walker) = self.walker.as_mut() else {
+            // Walk is only entered with a walker; kept total.
+            return Err(FaultReason::NonFiniteTorque);
+        };
+        let out = match walker.tick(&self.model, &self.cfg.controller, est, period_s) {
+            Ok(o) => o,
+            Err(e) => {
+                self.counters.model_errors = self.counters.model_errors.saturating_add(1);
+                return Err(FaultReason::Model(e));
+            }
+        };
+        if out.non_finite != 0 || !out.torques.to_array().iter().all(|t| t.is_finite()) {
+            self.counters.non_finite_torques = self.counters.non_finite_torques.saturating_add(1);
+            return Err(FaultReason::NonFiniteTorque);
+        }
+        Ok((
+            JointCommand {
+                torques: out.torques,
+                enable: true,
+            },
+            out.saturated,
+            out.stopped,
+        ))
     }
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques

@@ -180,6 +180,42 @@ pub fn gait_for_speed(speed_mps: f32) -> Gait {
     out
 }
 
+/// The state just after a touchdown on the gait's periodic orbit (`s = 0`, the design
+/// phase rate), left leg in stance with its foot at `x = 0`, `sink_m` below the ground (the
+/// compliant ground's static depth): where a walk launched mid-stride starts (a test rig,
+/// or a robot released from a gantry).
+pub fn post_impact_state<T: Trig>(
+    model: &Model<T>,
+    gait: &Gait,
+    sink_m: f32,
+) -> Result<State, ModelError> {
+    let d = gait.desired(gait.theta_plus);
+    let rate = gait.rate_plus;
+    let [h0, h1, h2, h3] = d.h;
+    let [d0, d1, d2, d3] = d.dh;
+    let mut s = State {
+        q: [0.0, 0.0, gait.theta_plus + h0 - 0.5 * h2, h0, h1, h2, h3],
+        qd: [
+            0.0,
+            0.0,
+            (1.0 + d0 - 0.5 * d2) * rate,
+            d0 * rate,
+            d1 * rate,
+            d2 * rate,
+            d3 * rate,
+        ],
+    };
+    let k = model.kinematics(&s)?;
+    let foot = k.left.foot;
+    let [x0, y0, ..] = &mut s.q;
+    *x0 = -foot.pos.x;
+    *y0 = -foot.pos.y - sink_m;
+    let [vx, vy, ..] = &mut s.qd;
+    *vx = -foot.vel.x;
+    *vy = -foot.vel.y;
+    Ok(s)
+}
+
 /// The wanted outputs at a phase.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Desired {

@@ -3,45 +3,23 @@
 //! with (`gait/src/plant.rs`), touchdown detected from the kinematics it is given.
 
 use biped_firmware::estimator::Estimate;
-use biped_firmware::walk::{gait_for_speed, Gait, Leg, WalkConfig, Walker};
+use biped_firmware::walk::{gait_for_speed, post_impact_state, Leg, WalkConfig, Walker};
 use biped_firmware::Config;
 use biped_model::trig::Minimax;
-use biped_model::{idx, GroundContact, Integrator, Model, Params, State, Vec2};
-
-/// The gait's post-impact state (`s = 0`, design rate), stance (left) foot at the origin
-/// sunk to its static depth.
-fn start_state(model: &Model<Minimax>, g: &Gait) -> State {
-    let d = g.desired(g.theta_plus);
-    let mut s = State::default();
-    let rate = g.rate_plus;
-    s.q[idx::ALPHA] = g.theta_plus + d.h[0] - 0.5 * d.h[2];
-    s.qd[idx::ALPHA] = (1.0 + d.dh[0] - 0.5 * d.dh[2]) * rate;
-    for (i, j) in [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
-        .into_iter()
-        .enumerate()
-    {
-        s.q[j] = d.h[i];
-        s.qd[j] = d.dh[i] * rate;
-    }
-    let k = model.kinematics(&s).unwrap();
-    let p = model.params();
-    let sink = p.total_mass() * p.g / GroundContact::DEFAULT.stiffness;
-    s.q[idx::X0] = -k.left.foot.pos.x;
-    s.q[idx::Y0] = -k.left.foot.pos.y - sink;
-    s.qd[idx::X0] = -k.left.foot.vel.x;
-    s.qd[idx::Y0] = -k.left.foot.vel.y;
-    s
-}
+use biped_model::{idx, GroundContact, Integrator, Model, Params, Vec2};
 
 /// Walks `speed` for up to `steps` touchdowns; returns (steps, distance m, time s).
 fn walk(speed: f32, steps: u32, wcfg: WalkConfig) -> (u32, f32, f32) {
     let model = Model::<Minimax>::with_trig(Params::RABBIT).unwrap();
     let ground = GroundContact::DEFAULT;
     let cfg = Config::DEFAULT;
-    let mut state = start_state(&model, &gait_for_speed(speed));
+    let p = model.params();
+    let sink = p.total_mass() * p.g / ground.stiffness;
+    let mut state = post_impact_state(&model, &gait_for_speed(speed), sink).unwrap();
     let x_start = state.q[idx::X0];
     let mut walker = Walker::new(wcfg, Leg::Left, speed);
     let mut time = 0.0f32;
+    let mut delayed = biped_model::JointTorques::ZERO;
     while walker.steps() < steps && time < 60.0 {
         let kinematics = model.kinematics(&state).unwrap();
         let est = Estimate {
@@ -68,9 +46,14 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig) -> (u32, f32, f32) {
                 walker.gait_speed_mps()
             );
         }
+        let applied = if std::env::var_os("WALK_DELAY").is_some() {
+            core::mem::replace(&mut delayed, out.torques)
+        } else {
+            out.torques
+        };
         for _ in 0..4 {
             state = Integrator::Rk4ImplicitFriction
-                .step(&model, Some(&ground), &state, &out.torques, 2.5e-4)
+                .step(&model, Some(&ground), &state, &applied, 2.5e-4)
                 .unwrap()
                 .state;
         }

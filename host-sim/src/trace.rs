@@ -21,12 +21,13 @@ pub struct TraceRow {
     pub mode: Mode,
 }
 
-/// The trace's `mode` column: 0 idle, 1 standing, 2 safe (faulted).
+/// The trace's `mode` column: 0 idle, 1 standing, 2 safe (faulted), 3 walking.
 pub fn mode_code(mode: Mode) -> u8 {
     match mode {
         Mode::Idle => 0,
         Mode::Stand => 1,
         Mode::Safe => 2,
+        Mode::Walk => 3,
     }
 }
 

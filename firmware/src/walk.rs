@@ -73,6 +73,10 @@ pub struct WalkConfig {
     pub touchdown_phase: f32,
     /// Touchdown: the swing foot at most this high above the stance foot (m).
     pub touchdown_height_m: f32,
+    /// Touchdown also: the swing foot within this height of the stance foot (m) ...
+    pub touchdown_band_m: f32,
+    /// ... and descending slower than this relative to it (m/s): it has stopped.
+    pub touchdown_speed_m_s: f32,
     /// Per-step speed correction: the gait's speed moves by this times the step's speed
     /// error (m/s per m/s).
     pub speed_gain: f32,
@@ -93,6 +97,8 @@ impl WalkConfig {
         output_kd_s: 40.0,
         touchdown_phase: 0.7,
         touchdown_height_m: 0.0,
+        touchdown_band_m: 0.01,
+        touchdown_speed_m_s: 0.05,
         speed_gain: 0.2,
         max_correction_mps: 0.1,
         settle_steps: 3,
@@ -596,7 +602,14 @@ impl Walker {
             touchdown: false,
             stopped: false,
         };
-        if d.s > self.cfg.touchdown_phase && sw.pos.y - st.pos.y <= self.cfg.touchdown_height_m {
+        // Below the stance foot, or near it and stopped (the impact): the second rule
+        // still fires when a tilt-estimate error makes the landed foot look a few mm high
+        // (0.01 rad over a 0.45 m step is 4.5 mm).
+        let height = sw.pos.y - st.pos.y;
+        let sinking = sw.vel.y - st.vel.y;
+        let landed = height <= self.cfg.touchdown_height_m
+            || (height <= self.cfg.touchdown_band_m && sinking >= -self.cfg.touchdown_speed_m_s);
+        if d.s > self.cfg.touchdown_phase && landed {
             let time_s = self.ticks_in_step as f32 * period_s;
             let length_m = sw.pos.x - st.pos.x;
             let speed_mps = if time_s > 0.0 { length_m / time_s } else { 0.0 };

@@ -41,6 +41,11 @@ fn launched(speed: f32, seconds: f32, seed: u64) -> (u32, Option<biped_firmware:
     .unwrap();
     let sim_cfg = SimConfig {
         seed,
+        noise: std::env::var_os("WALK_NOISE_OFF").is_none(),
+        encoder_bits: std::env::var("WALK_ENC")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(SimConfig::DEFAULT.encoder_bits),
         ..SimConfig::DEFAULT
     };
     let mut sim = SimHal::new(sim_cfg, params, initial).expect("valid start");

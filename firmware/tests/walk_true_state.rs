@@ -9,7 +9,9 @@ use biped_model::trig::Minimax;
 use biped_model::{idx, GroundContact, Integrator, Model, Params, Vec2};
 
 /// Walks `speed` for up to `steps` touchdowns; returns (steps, distance m, time s).
-fn walk(speed: f32, steps: u32, wcfg: WalkConfig) -> (u32, f32, f32) {
+/// `tilt_error` (rad) is added to the torso angle the controller is given, as a biased
+/// tilt estimate would.
+fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32) -> (u32, f32, f32) {
     let model = Model::<Minimax>::with_trig(Params::RABBIT).unwrap();
     let ground = GroundContact::DEFAULT;
     let cfg = Config::DEFAULT;
@@ -21,9 +23,11 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig) -> (u32, f32, f32) {
     let mut time = 0.0f32;
     let mut delayed = biped_model::JointTorques::ZERO;
     while walker.steps() < steps && time < 60.0 {
-        let kinematics = model.kinematics(&state).unwrap();
+        let mut seen = state;
+        seen.q[idx::ALPHA] += tilt_error;
+        let kinematics = model.kinematics(&seen).unwrap();
         let est = Estimate {
-            state,
+            state: seen,
             kinematics,
             contact: [true, true],
             gyro_bias: 0.0,
@@ -69,7 +73,7 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig) -> (u32, f32, f32) {
 #[test]
 fn walks_every_speed_on_the_true_state() {
     for speed in [0.3f32, 0.5, 0.8, 1.0, 1.2] {
-        let (steps, dist, time) = walk(speed, 20, WalkConfig::DEFAULT);
+        let (steps, dist, time) = walk(speed, 20, WalkConfig::DEFAULT, 0.0);
         println!(
             "true state {speed:.1} m/s: {steps} steps, {dist:.2} m in {time:.2} s, {:.3} m/s",
             dist / time
@@ -77,5 +81,19 @@ fn walks_every_speed_on_the_true_state() {
         assert_eq!(steps, 20, "fell at {speed} m/s after {steps} steps");
         let mean = dist / time;
         assert!((mean - speed).abs() <= 0.05, "{mean} m/s for {speed} m/s");
+    }
+}
+
+/// A tilt estimate 0.01 rad too far back makes the landed swing foot look 4.5 mm above the
+/// stance foot over a 0.45 m step: touchdown must still be found (the foot has stopped).
+#[test]
+fn touchdown_is_found_with_a_tilt_error_that_lifts_the_foot() {
+    for speed in [0.8f32, 1.2] {
+        let (steps, dist, time) = walk(speed, 20, WalkConfig::DEFAULT, -0.01);
+        println!(
+            "tilt error -0.01 rad, {speed} m/s: {steps} steps, {:.3} m/s",
+            dist / time
+        );
+        assert_eq!(steps, 20, "{steps} steps at {speed} m/s");
     }
 }

@@ -22,6 +22,17 @@
 //!
 //! Stopping: a stop request is honoured at the next touchdown, in double support, where
 //! the standing controller takes over.
+//!
+//! # Status (measured, `tests/walk_true_state.rs`, `tests/walk_closed_loop.rs`)
+//!
+//! Given the plant's TRUE state at 1 kHz without a torque delay it walks every gait of the
+//! library (20 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s; mean speed within 0.03 m/s). It is
+//! not yet robust to what the real loop adds, each found alone on the true state: a
+//! one-period torque delay (falls at 0.5 m/s), a 2-5 ms lag on the joint velocities
+//! (0.3 m/s drifts or falls), a tilt-estimate error of +0.01 rad (0.3 and 0.8 m/s stall
+//! after a step). In closed loop on the simulation HAL (estimator, servo velocity filter,
+//! quantisation, delay) it falls within the first step, launched mid-stride or from a
+//! stand (where the first step also lacks a starting motion: the phase rate is zero).
 
 pub mod bezier;
 pub mod table;

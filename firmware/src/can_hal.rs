@@ -13,7 +13,8 @@ use embedded_can::nb::Can;
 
 use crate::fault::{FaultReason, HealthReport, Mode, SensorError};
 use crate::hal::{
-    ActuatorError, Actuators, Clock, ImuReading, Joint, JointCommand, JointReading, Sensors,
+    ActuatorError, Actuators, Clock, ImuReading, Joint, JointCommand, JointReading, MotionRequest,
+    Sensors,
 };
 use crate::protocol::{
     self, CanLink, FaultCode, Heartbeat, Message, Node, NodeState, RxFrame, Status,
@@ -67,6 +68,16 @@ where
 
     fn foreign_commands(&self) -> u32 {
         self.link.counters().rx_foreign_commands
+    }
+
+    fn motion_command(&mut self) -> Option<MotionRequest> {
+        let c = self.link.motion_command()?;
+        Some(MotionRequest {
+            mode: c.value.mode(),
+            speed_mps: c.value.speed_mps(),
+            seq: c.value.seq(),
+            timestamp_us: c.time_us,
+        })
     }
 
     fn imu(&mut self) -> Result<ImuReading, SensorError> {

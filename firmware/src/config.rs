@@ -100,6 +100,9 @@ pub struct Config {
     /// Walking starts only after this many ticks of standing, so that the stand has
     /// settled (0.5 s at 1 kHz).
     pub walk_settle_ticks: u32,
+    /// A host's `MotionCommand` asking to walk is kept this long (ms) after the last one
+    /// arrived; then the robot stops walking (stands) until a new one comes.
+    pub motion_command_timeout_ms: u32,
     /// Sensor validity limits.
     pub sensors: SensorLimits,
     /// Estimator.
@@ -116,6 +119,7 @@ impl Config {
         clock_stall_ticks: 3,
         health_period_ticks: 100,
         walk_settle_ticks: 500,
+        motion_command_timeout_ms: 200,
         sensors: SensorLimits {
             // The wire range of `ImuSample`: a rate at full scale is clipped, not believed.
             gyro_rad_s: crate::protocol::ImuSample::MAX_GYRO_RAD_S,
@@ -168,6 +172,7 @@ impl Config {
         check_count(self.max_consecutive_overruns, "max_consecutive_overruns")?;
         check_count(self.clock_stall_ticks, "clock_stall_ticks")?;
         check_count(self.health_period_ticks, "health_period_ticks")?;
+        check_count(self.motion_command_timeout_ms, "motion_command_timeout_ms")?;
 
         let s = &self.sensors;
         positive(s.gyro_rad_s, "sensors.gyro_rad_s")?;

@@ -8,7 +8,7 @@
 
 use biped_model::{JointTorques, Vec2};
 
-use crate::protocol::SendError;
+use crate::protocol::{MotionMode, SendError};
 
 pub use crate::fault::{HealthReport, SensorError};
 // The joints and a servo's status flags are the protocol's own types: a reading carries
@@ -166,6 +166,20 @@ impl<T: Counter32> Clock for WrappingClock32<T> {
     }
 }
 
+/// A host tool's latest motion command, as received.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MotionRequest {
+    /// The mode asked for.
+    pub mode: MotionMode,
+    /// The walking speed asked for (m/s), not yet range-checked.
+    pub speed_mps: f32,
+    /// The command's sequence counter.
+    pub seq: u8,
+    /// When it was received (µs, the HAL's clock).
+    pub timestamp_us: u64,
+}
+
 /// The robot's sensors: the torso IMU and the four joint servos.
 pub trait Sensors {
     /// Takes in whatever arrived since the last call (e.g. drains a CAN receive FIFO).
@@ -185,6 +199,13 @@ pub trait Sensors {
     /// default, 0, is for a HAL that cannot see other senders.
     fn foreign_commands(&self) -> u32 {
         0
+    }
+
+    /// The latest motion command from a host tool, if any arrived since boot. The
+    /// default, none, is for a HAL without a command channel (the robot is then driven
+    /// by [`crate::Robot::request_walk`] and friends).
+    fn motion_command(&mut self) -> Option<MotionRequest> {
+        None
     }
 }
 

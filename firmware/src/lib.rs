@@ -72,7 +72,7 @@ fn serialize_display<T: core::fmt::Display, S: serde::Serializer>(
 }
 pub use hal::{
     extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuReading, Joint, JointCommand,
-    JointFlags, JointReading, Sensors, WrappingClock32,
+    JointFlags, JointReading, MotionRequest, Sensors, WrappingClock32,
 };
 pub use robot::{FirmwareModel, Robot, RobotError, WalkCommandError};
 pub use telemetry::{Telemetry, TickRecord};

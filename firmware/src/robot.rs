@@ -10,6 +10,7 @@ use crate::controller;
 use crate::estimator::{Estimate, Estimator};
 use crate::fault::{Fault, FaultReason, HealthReport, Mode};
 use crate::hal::{Hal, JointCommand};
+use crate::protocol::MotionMode;
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
 use crate::telemetry::{Telemetry, TickRecord};
@@ -89,6 +90,12 @@ pub struct Robot<const N: usize = 64> {
     walk_requested: Option<f32>,
     /// The walking controller while walking.
     walker: Option<Walker>,
+    /// Receive time (µs) of the last host `MotionCommand` acted on.
+    motion_seen_us: Option<u64>,
+    /// Whether the current walk request came over the bus (and so times out).
+    walk_from_bus: bool,
+    /// Host `MotionCommand`s refused (speed out of range), saturating.
+    motion_commands_refused: u32,
     fault: Option<Fault>,
     /// Ticks since entering Stand, saturating: servos may still report `disabled` for
     /// the first few while the first enabled commands reach them.
@@ -115,6 +122,9 @@ impl<const N: usize> Robot<N> {
             stand_requested: false,
             walk_requested: None,
             walker: None,
+            motion_seen_us: None,
+            walk_from_bus: false,
+            motion_commands_refused: 0,
             fault: None,
             ticks_in_stand: 0,
             ticks_since_report: 0,
@@ -173,6 +183,53 @@ impl<const N: usize> Robot<N> {
     /// Asks to stop walking: Walk goes to Stand at the next touchdown (double support).
     pub fn request_stop_walking(&mut self) {
         self.walk_requested = None;
+    }
+
+    /// The walking speed asked for (m/s), if walking is asked for.
+    pub fn walk_request(&self) -> Option<f32> {
+        self.walk_requested
+    }
+
+    /// Host `MotionCommand`s refused since boot for a speed outside the gait library
+    /// (saturating).
+    pub fn motion_commands_refused(&self) -> u32 {
+        self.motion_commands_refused
+    }
+
+    /// Acts on the HAL's latest host command if it is new; stops a bus-requested walk
+    /// when commands have stopped for [`Config::motion_command_timeout_ms`].
+    fn follow_motion_command<H: Hal>(&mut self, hal: &mut H, now_us: u64) {
+        if let Some(m) = hal.motion_command() {
+            if self.motion_seen_us != Some(m.timestamp_us) {
+                self.motion_seen_us = Some(m.timestamp_us);
+                match m.mode {
+                    MotionMode::Idle => {
+                        self.request_idle();
+                        self.walk_from_bus = false;
+                    }
+                    MotionMode::Stand => {
+                        self.request_stand();
+                        self.request_stop_walking();
+                        self.walk_from_bus = false;
+                    }
+                    MotionMode::Walk => match self.request_walk(m.speed_mps) {
+                        Ok(()) => self.walk_from_bus = true,
+                        Err(_) => {
+                            self.motion_commands_refused =
+                                self.motion_commands_refused.saturating_add(1);
+                        }
+                    },
+                }
+            }
+        }
+        let timeout_us = u64::from(self.cfg.motion_command_timeout_ms) * 1000;
+        if let (true, Some(seen)) = (self.walk_from_bus, self.motion_seen_us) {
+            if now_us.saturating_sub(seen) > timeout_us && self.walk_requested.is_some() {
+                // Commands stopped: keep standing, stop walking at the next touchdown.
+                self.request_stop_walking();
+                self.walk_from_bus = false;
+            }
+        }
     }
 
     /// The walking controller, while walking.
@@ -275,6 +332,7 @@ impl<const N: usize> Robot<N> {
         let now = start.start_us;
         let period_us = self.scheduler.period_us();
         hal.poll(now);
+        self.follow_motion_command(hal, now);
 
         // Clock health first: without it staleness means nothing. A clock that stepped
         // back or stopped is latched whatever the mode, so that a reset is needed (and

@@ -17,7 +17,8 @@ use std::collections::BTreeMap;
 
 use biped_firmware::protocol::{
     dbc, FaultCode, Heartbeat, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
-    MessageSpec, Node, NodeState, SignalSpec, Status, TorqueCommand, MESSAGES,
+    MessageSpec, MotionCommand, MotionMode, Node, NodeState, SignalSpec, Status, TorqueCommand,
+    MESSAGES,
 };
 
 const DBC_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/biped.dbc");
@@ -317,6 +318,11 @@ fn expected(message: &Message) -> Vec<(&'static str, f64, f64)> {
             ("state", f64::from(h.state.code()), 0.0),
             ("counter", f64::from(h.counter), 0.0),
         ],
+        Message::MotionCommand(c) => vec![
+            ("mode", f64::from(c.mode().code()), 0.0),
+            ("speed", clamp(c.speed_mps(), 327.67), 0.005),
+            ("seq", f64::from(c.seq()), 0.0),
+        ],
     }
 }
 
@@ -377,23 +383,45 @@ fn sample_messages() -> Vec<Message> {
             feedback: JointFeedback::new(angle, velocity, 15 - i as u8, flags).unwrap(),
         });
     }
+    for (i, (mode, speed)) in [
+        (MotionMode::Idle, 0.0),
+        (MotionMode::Stand, -0.01),
+        (MotionMode::Walk, 0.8),
+        (MotionMode::Walk, 327.67),
+        (MotionMode::Walk, -1000.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        out.push(Message::MotionCommand(
+            MotionCommand::new(mode, speed, (i * 51) as u8).unwrap(),
+        ));
+    }
     for (i, node) in Node::ALL.into_iter().enumerate() {
         out.push(Message::Status {
             node,
             status: Status {
                 state: NodeState::ALL[i % NodeState::ALL.len()],
                 fault: FaultCode::ALL[(i * 2) % FaultCode::ALL.len()],
-                error_count: [0, 1, 65535, 300, 7, 12345][i],
-                detail: [65535, 0, 42, 9, 1000, 3][i],
-                temperature_c: [Some(25), None, Some(-40), Some(127), Some(-128), Some(0)][i],
-                seq: [0, 255, 17, 128, 1, 99][i],
+                error_count: [0, 1, 65535, 300, 7, 12345, 2][i],
+                detail: [65535, 0, 42, 9, 1000, 3, 5][i],
+                temperature_c: [
+                    Some(25),
+                    None,
+                    Some(-40),
+                    Some(127),
+                    Some(-128),
+                    Some(0),
+                    Some(1),
+                ][i],
+                seq: [0, 255, 17, 128, 1, 99, 3][i],
             },
         });
         out.push(Message::Heartbeat {
             node,
             heartbeat: Heartbeat {
                 state: NodeState::ALL[(i + 1) % NodeState::ALL.len()],
-                counter: [0, 1, 254, 255, 100, 7][i],
+                counter: [0, 1, 254, 255, 100, 7, 9][i],
             },
         });
     }

@@ -72,9 +72,9 @@ pub const fn bus_load_ppm(messages: &[MessageSpec], bitrate_bps: u32, stuffing: 
     }
 }
 
-/// The protocol's nominal bus load at [`BITRATE_BPS`] (ppm): 564_440, i.e. 56.4 %.
+/// The protocol's nominal bus load at [`BITRATE_BPS`] (ppm): 570_130, i.e. 57.0 %.
 pub const NOMINAL_LOAD_PPM: u32 = bus_load_ppm(super::MESSAGES, BITRATE_BPS, Stuffing::Nominal);
 
-/// The protocol's worst-case-stuffing bus load at [`BITRATE_BPS`] (ppm): 682_600, i.e. 68.3 %.
+/// The protocol's worst-case-stuffing bus load at [`BITRATE_BPS`] (ppm): 689_450, i.e. 68.9 %.
 pub const WORST_CASE_LOAD_PPM: u32 =
     bus_load_ppm(super::MESSAGES, BITRATE_BPS, Stuffing::WorstCase);

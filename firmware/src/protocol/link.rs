@@ -9,8 +9,8 @@ use heapless::Deque;
 use super::frame::CAN_MAX_DLEN;
 use super::seq::{SeqEvent, SeqTracker, SeqWidth};
 use super::{
-    CanFrame, Heartbeat, ImuSample, Joint, JointFeedback, Message, Node, ProtocolError, Status,
-    TorqueCommand,
+    CanFrame, Heartbeat, ImuSample, Joint, JointFeedback, Message, MotionCommand, Node,
+    ProtocolError, Status, TorqueCommand,
 };
 
 /// Most frames one [`CanLink::poll`] reads, so that a babbling node or a HAL that keeps
@@ -141,6 +141,7 @@ pub struct CanLink<C: Can, const TXQ: usize> {
     tx_queue: Deque<C::Frame, TXQ>,
     torque_command: Option<Timestamped<TorqueCommand>>,
     imu_sample: Option<Timestamped<ImuSample>>,
+    motion_command: Option<Timestamped<MotionCommand>>,
     joint_feedback: [Option<Timestamped<JointFeedback>>; Joint::COUNT],
     status: [Option<Timestamped<Status>>; Node::COUNT],
     heartbeat: [Option<Timestamped<Heartbeat>>; Node::COUNT],
@@ -163,6 +164,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             tx_queue: Deque::new(),
             torque_command: None,
             imu_sample: None,
+            motion_command: None,
             joint_feedback: [None; Joint::COUNT],
             status: [None; Node::COUNT],
             heartbeat: [None; Node::COUNT],
@@ -243,6 +245,9 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
                 if let (true, Some(slot)) = (fresh, self.joint_feedback.get_mut(index)) {
                     *slot = Some(stamp(feedback, now_us));
                 }
+            }
+            Message::MotionCommand(command) => {
+                self.motion_command = Some(stamp(command, now_us));
             }
             Message::Status { node, status } => {
                 if let Some(slot) = self.status.get_mut(node.index()) {
@@ -343,6 +348,11 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
         self.imu_sample.as_ref()
     }
 
+    /// The latest `MotionCommand` from a host tool.
+    pub const fn motion_command(&self) -> Option<&Timestamped<MotionCommand>> {
+        self.motion_command.as_ref()
+    }
+
     /// The latest `JointFeedback` of a joint.
     pub fn joint_feedback(&self, joint: Joint) -> Option<&Timestamped<JointFeedback>> {
         self.joint_feedback.get(joint.index())?.as_ref()
@@ -399,6 +409,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
     pub fn forget_samples(&mut self) {
         self.torque_command = None;
         self.imu_sample = None;
+        self.motion_command = None;
         self.joint_feedback = [None; Joint::COUNT];
         self.status = [None; Node::COUNT];
         self.heartbeat = [None; Node::COUNT];

@@ -7,6 +7,7 @@ use super::frame::{CanFrame, CAN_MAX_DLEN};
 use super::heartbeat::{self, Heartbeat, HeartbeatPacket};
 use super::imu_sample::{self, ImuSample, ImuSamplePacket};
 use super::joint_feedback::{self, JointFeedback, JointFeedbackPacket};
+use super::motion_command::{self, MotionCommand, MotionCommandPacket};
 use super::signal::MessageSpec;
 use super::status::{self, Status, StatusPacket};
 use super::torque_command::{self, TorqueCommand, TorqueCommandPacket};
@@ -27,6 +28,8 @@ pub enum Message {
         /// The measurement.
         feedback: JointFeedback,
     },
+    /// 0x200, host tool → MCU.
+    MotionCommand(MotionCommand),
     /// 0x300 + node id, any node.
     Status {
         /// The sender, from the identifier.
@@ -49,6 +52,7 @@ enum Kind {
     TorqueCommand,
     ImuSample,
     JointFeedback(Joint),
+    MotionCommand,
     Status(Node),
     Heartbeat(Node),
 }
@@ -58,6 +62,7 @@ impl Kind {
         match id {
             torque_command::ID => Some(Kind::TorqueCommand),
             imu_sample::ID => Some(Kind::ImuSample),
+            motion_command::ID => Some(Kind::MotionCommand),
             _ => {
                 if let Some(joint) = Joint::from_feedback_id(id) {
                     Some(Kind::JointFeedback(joint))
@@ -75,6 +80,7 @@ impl Kind {
             Kind::TorqueCommand => torque_command::DLC,
             Kind::ImuSample => imu_sample::DLC,
             Kind::JointFeedback(_) => joint_feedback::DLC,
+            Kind::MotionCommand => motion_command::DLC,
             Kind::Status(_) => status::DLC,
             Kind::Heartbeat(_) => heartbeat::DLC,
         }
@@ -94,6 +100,7 @@ impl Message {
             Message::TorqueCommand(_) => torque_command::ID,
             Message::ImuSample(_) => imu_sample::ID,
             Message::JointFeedback { joint, .. } => joint.feedback_id(),
+            Message::MotionCommand(_) => motion_command::ID,
             Message::Status { node, .. } => node.status_id(),
             Message::Heartbeat { node, .. } => node.heartbeat_id(),
         }
@@ -103,7 +110,7 @@ impl Message {
     pub const fn standard_id(&self) -> StandardId {
         match StandardId::new(self.id()) {
             Some(id) => id,
-            None => StandardId::ZERO, // unreachable: every id above is at most 0x70A
+            None => StandardId::ZERO, // unreachable: every id above is at most 0x70B
         }
     }
 
@@ -113,6 +120,7 @@ impl Message {
             Message::TorqueCommand(_) => torque_command::DLC,
             Message::ImuSample(_) => imu_sample::DLC,
             Message::JointFeedback { .. } => joint_feedback::DLC,
+            Message::MotionCommand(_) => motion_command::DLC,
             Message::Status { .. } => status::DLC,
             Message::Heartbeat { .. } => heartbeat::DLC,
         }
@@ -124,6 +132,7 @@ impl Message {
             Message::TorqueCommand(_) => Node::Mcu,
             Message::ImuSample(_) => Node::Imu,
             Message::JointFeedback { joint, .. } => joint.node(),
+            Message::MotionCommand(_) => Node::Host,
             Message::Status { node, .. } | Message::Heartbeat { node, .. } => *node,
         }
     }
@@ -178,6 +187,9 @@ impl Message {
                 joint,
                 feedback: JointFeedback::parse(&JointFeedbackPacket::new_unchecked(data))?,
             },
+            Kind::MotionCommand => Message::MotionCommand(MotionCommand::parse(
+                &MotionCommandPacket::new_unchecked(data),
+            )?),
             Kind::Status(node) => Message::Status {
                 node,
                 status: Status::parse(&StatusPacket::new_unchecked(data))?,
@@ -199,6 +211,7 @@ impl Message {
             Message::JointFeedback { feedback, .. } => {
                 feedback.emit(&mut JointFeedbackPacket::new_unchecked(data))
             }
+            Message::MotionCommand(m) => m.emit(&mut MotionCommandPacket::new_unchecked(data)),
             Message::Status { status, .. } => status.emit(&mut StatusPacket::new_unchecked(data)),
             Message::Heartbeat { heartbeat, .. } => {
                 heartbeat.emit(&mut HeartbeatPacket::new_unchecked(data))
@@ -240,6 +253,8 @@ const MCU_ONLY: &[Node] = &[Node::Mcu];
 
 /// Control period: TorqueCommand, ImuSample and JointFeedback are sent every 1 ms.
 pub const CONTROL_PERIOD_MS: u16 = 1;
+/// MotionCommand period, 20 ms (50 Hz): a host tool's command rate.
+pub const MOTION_COMMAND_PERIOD_MS: u16 = 20;
 /// Status and Heartbeat period, 100 ms (10 Hz).
 pub const HOUSEKEEPING_PERIOD_MS: u16 = 100;
 
@@ -278,6 +293,7 @@ const fn status_spec(node: Node) -> MessageSpec {
             Node::KneeRightServo => "Status_ServoKneeRight",
             Node::Imu => "Status_Imu",
             Node::Mcu => "Status_Mcu",
+            Node::Host => "Status_Host",
         },
         id: node.status_id(),
         dlc: status::DLC,
@@ -299,6 +315,7 @@ const fn heartbeat_spec(node: Node) -> MessageSpec {
             Node::KneeRightServo => "Heartbeat_ServoKneeRight",
             Node::Imu => "Heartbeat_Imu",
             Node::Mcu => "Heartbeat_Mcu",
+            Node::Host => "Heartbeat_Host",
         },
         id: node.heartbeat_id(),
         dlc: heartbeat::DLC,
@@ -311,7 +328,7 @@ const fn heartbeat_spec(node: Node) -> MessageSpec {
     }
 }
 
-/// Every message of the protocol (18 identifiers), in identifier order: the table that
+/// Every message of the protocol (21 identifiers), in identifier order: the table that
 /// `biped.dbc` is generated from (by [`dbc::write`](super::dbc::write)).
 pub const MESSAGES: &[MessageSpec] = &[
     MessageSpec {
@@ -344,18 +361,34 @@ pub const MESSAGES: &[MessageSpec] = &[
     joint_feedback_spec(Joint::HipRight),
     joint_feedback_spec(Joint::KneeLeft),
     joint_feedback_spec(Joint::KneeRight),
+    MessageSpec {
+        name: "MotionCommand",
+        id: motion_command::ID,
+        dlc: motion_command::DLC,
+        sender: Node::Host,
+        receivers: MCU_ONLY,
+        cycle_time_ms: MOTION_COMMAND_PERIOD_MS,
+        signals: motion_command::SIGNALS,
+        signal_docs: motion_command::SIGNAL_DOCS,
+        comment: "Mode (idle, stand, walk) and walking speed asked of the MCU by a host tool, \
+                  about every 20 ms. Speed 0.01 m/s; the MCU refuses (and counts) a speed \
+                  outside its gait library, and stops walking when commands stop. Bits 2..7 \
+                  reserved, 0; mode 3 reserved.",
+    },
     status_spec(Node::HipLeftServo),
     status_spec(Node::HipRightServo),
     status_spec(Node::KneeLeftServo),
     status_spec(Node::KneeRightServo),
     status_spec(Node::Imu),
     status_spec(Node::Mcu),
+    status_spec(Node::Host),
     heartbeat_spec(Node::HipLeftServo),
     heartbeat_spec(Node::HipRightServo),
     heartbeat_spec(Node::KneeLeftServo),
     heartbeat_spec(Node::KneeRightServo),
     heartbeat_spec(Node::Imu),
     heartbeat_spec(Node::Mcu),
+    heartbeat_spec(Node::Host),
 ];
 
 /// The [`MessageSpec`] of an identifier.

@@ -32,6 +32,7 @@
 //! | 0x100 | [`TorqueCommand`] | 7 | MCU → all servos | 1 ms |
 //! | 0x110 | [`ImuSample`] | 7 | IMU → MCU | 1 ms |
 //! | 0x121..=0x124 | [`JointFeedback`] (0x120 + [`Joint`] number) | 5 | servo → MCU | 1 ms |
+//! | 0x200 | [`MotionCommand`] | 4 | host tool → MCU | 20 ms |
 //! | 0x300 + node | [`Status`] | 8 | every node | 100 ms and on a change |
 //! | 0x700 + node | [`Heartbeat`] | 2 | every node | 100 ms |
 //!
@@ -39,7 +40,7 @@
 //! the housekeeping (0x3xx, 0x7xx), and the command before the sensors.
 //!
 //! Nodes ([`Node`]): servos 1..=4 (= joint numbers: 1 hip left, 2 hip right, 3 knee left,
-//! 4 knee right), IMU 5, main MCU 0x0A; 6..=9 are free for more sensors.
+//! 4 knee right), IMU 5, main MCU 0x0A, host tool 0x0B; 6..=9 are free for more sensors.
 //!
 //! Safety: a servo applies torque only while it receives valid `TorqueCommand`s with
 //! `enable` 1; on `enable` 0, on a command it cannot parse (any reserved bit set, wrong
@@ -58,14 +59,15 @@
 //! | TorqueCommand | 7 | 1000 | 103 | 125 | 103 000 | 125 000 |
 //! | ImuSample | 7 | 1000 | 103 | 125 | 103 000 | 125 000 |
 //! | JointFeedback ×4 | 5 | 4000 | 87 | 105 | 348 000 | 420 000 |
-//! | Status ×6 nodes | 8 | 60 | 111 | 135 | 6 660 | 8 100 |
-//! | Heartbeat ×6 nodes | 2 | 60 | 63 | 75 | 3 780 | 4 500 |
-//! | **total** | | 6 120 | | | **564 440 (56.4 %)** | **682 600 (68.3 %)** |
+//! | MotionCommand | 4 | 50 | 79 | 95 | 3 950 | 4 750 |
+//! | Status ×7 nodes | 8 | 70 | 111 | 135 | 7 770 | 9 450 |
+//! | Heartbeat ×7 nodes | 2 | 70 | 63 | 75 | 4 410 | 5 250 |
+//! | **total** | | 6 190 | | | **570 130 (57.0 %)** | **689 450 (68.9 %)** |
 //!
-//! So at 1 Mbit/s each 1 ms control period spends 564 µs (nominal) to 683 µs (worst-case
+//! So at 1 Mbit/s each 1 ms control period spends 570 µs (nominal) to 689 µs (worst-case
 //! stuffing) on the bus, of which the five sensor frames of a period take 451–545 µs and
 //! the command 103–125 µs. This is why the signals are packed (all four torques in one
-//! frame, 12-bit torques, 4-bit counters): there is about 32 % left in the worst case
+//! frame, 12-bit torques, 4-bit counters): there is about 31 % left in the worst case
 //! for `Status` frames sent on a change, error frames and retransmissions, and no room
 //! for more 1 kHz traffic. [`budget::NOMINAL_LOAD_PPM`] and
 //! [`budget::WORST_CASE_LOAD_PPM`] compute the totals from [`MESSAGES`].
@@ -82,6 +84,7 @@ pub mod imu_sample;
 pub mod joint_feedback;
 pub mod link;
 mod message;
+pub mod motion_command;
 mod node;
 pub mod seq;
 mod signal;
@@ -95,6 +98,7 @@ pub use imu_sample::{ImuFlags, ImuSample, ImuSamplePacket};
 pub use joint_feedback::{JointFeedback, JointFeedbackPacket, JointFlags};
 pub use link::{CanLink, LinkCounters, RxFrame, SendError, Timestamped};
 pub use message::{message_spec, Message, CONTROL_PERIOD_MS, HOUSEKEEPING_PERIOD_MS, MESSAGES};
+pub use motion_command::{MotionCommand, MotionCommandPacket, MotionMode};
 pub use node::{FaultCode, Joint, Node, NodeState};
 pub use seq::{SeqEvent, SeqTracker, SeqWidth};
 pub use signal::{MessageSpec, SignalDoc, SignalSpec};

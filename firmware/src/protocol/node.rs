@@ -139,7 +139,7 @@ wire_enum! {
     /// 6..=9 are kept free for more sensors (e.g. foot contacts) so that the servos and
     /// sensors stay contiguous; the main MCU is node 0x0A.
     pub enum Node {
-        /// The node id, 1..=5 or 0x0A.
+        /// The node id, 1..=5, 0x0A or 0x0B.
         fn id(self) -> u8;
         /// The node with this id.
         fn from_id(id: u8) -> Option<Node> = Some else None;
@@ -156,6 +156,9 @@ wire_enum! {
         Imu = 5, "IMU";
         /// Main MCU (node 0x0A): estimator and controller.
         Mcu = 0x0A, "MCU";
+        /// Host tool (node 0x0B): an operator's or supervisor's computer sending
+        /// `MotionCommand`s.
+        Host = 0x0B, "HOST";
     }
 }
 

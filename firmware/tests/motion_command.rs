@@ -1,0 +1,159 @@
+//! The host's `MotionCommand` (0x200): its wire format, and the Robot driven by it over
+//! the CAN HAL (mode requests, the speed range, the stale-command stop).
+
+use std::collections::VecDeque;
+
+use biped_firmware::can_hal::CanHal;
+use biped_firmware::protocol::{
+    CanFrame, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message, MotionCommand,
+    MotionCommandPacket, MotionMode, ProtocolError,
+};
+use biped_firmware::{Clock, Config, Mode, Robot};
+use biped_model::Params;
+
+#[derive(Debug)]
+struct BusError;
+impl embedded_can::Error for BusError {
+    fn kind(&self) -> embedded_can::ErrorKind {
+        embedded_can::ErrorKind::Other
+    }
+}
+
+#[derive(Default)]
+struct MockBus {
+    rx: VecDeque<CanFrame>,
+}
+
+impl embedded_can::nb::Can for MockBus {
+    type Frame = CanFrame;
+    type Error = BusError;
+    fn transmit(&mut self, _frame: &CanFrame) -> nb::Result<Option<CanFrame>, BusError> {
+        Ok(None)
+    }
+    fn receive(&mut self) -> nb::Result<CanFrame, BusError> {
+        self.rx.pop_front().ok_or(nb::Error::WouldBlock)
+    }
+}
+
+struct FakeClock(std::rc::Rc<std::cell::Cell<u64>>);
+impl Clock for FakeClock {
+    fn now_us(&mut self) -> u64 {
+        self.0.get()
+    }
+}
+
+type Hal = CanHal<MockBus, FakeClock>;
+
+const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
+
+fn feed(bus: &mut MockBus, seq: u8, disabled: bool) {
+    let imu = ImuSample::new(0.0, 0.0, 9.81, seq, ImuFlags::default()).expect("finite");
+    bus.rx.push_back(Message::ImuSample(imu).to_frame());
+    for (j, a) in Joint::ALL.iter().zip(POSE) {
+        let flags = JointFlags {
+            disabled,
+            ..JointFlags::default()
+        };
+        let fb = JointFeedback::new(a, 0.0, seq, flags).expect("finite");
+        bus.rx.push_back(
+            Message::JointFeedback {
+                joint: *j,
+                feedback: fb,
+            }
+            .to_frame(),
+        );
+    }
+}
+
+fn command(mode: MotionMode, speed: f32, seq: u8) -> CanFrame {
+    Message::MotionCommand(MotionCommand::new(mode, speed, seq).expect("finite")).to_frame()
+}
+
+/// A robot on the CAN HAL, fed sensor frames each tick; `host(tick)` gives the host's
+/// frame for that tick, if any. Returns the robot after `ticks`.
+fn run(ticks: u32, host: impl Fn(u32) -> Option<CanFrame>) -> (Robot<8>, Vec<Option<f32>>) {
+    let time = std::rc::Rc::new(std::cell::Cell::new(0u64));
+    let mut hal: Hal = CanHal::new(MockBus::default(), FakeClock(time.clone()));
+    let mut robot: Robot<8> = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
+    let mut enabled = false;
+    let mut requests = Vec::new();
+    for k in 0..ticks {
+        feed(hal.link_mut().bus_mut(), (k % 16) as u8, !enabled);
+        if let Some(f) = host(k) {
+            hal.link_mut().bus_mut().rx.push_back(f);
+        }
+        let rec = robot.tick(&mut hal);
+        enabled = rec.enable;
+        requests.push(robot.walk_request());
+        time.set(time.get() + 1000);
+    }
+    (robot, requests)
+}
+
+#[test]
+fn layout_round_trip_and_refusals() {
+    let c = MotionCommand::new(MotionMode::Walk, 0.83, 7).unwrap();
+    let frame = Message::MotionCommand(c).to_frame();
+    assert_eq!(frame.can_id(), 0x200);
+    assert_eq!(frame.data(), &[2, 83, 0, 7]);
+    match Message::parse(&frame).unwrap() {
+        Message::MotionCommand(d) => {
+            assert_eq!(d.mode(), MotionMode::Walk);
+            assert!((d.speed_mps() - 0.83).abs() < 1e-6);
+            assert_eq!(d.seq(), 7);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        MotionCommand::new(MotionMode::Walk, f32::NAN, 0),
+        Err(ProtocolError::NotFinite)
+    );
+    // Mode 3 and the reserved bits are refused.
+    for bytes in [[3u8, 0, 0, 0], [0x06, 0, 0, 0], [0x80, 0, 0, 0]] {
+        assert_eq!(
+            MotionCommand::parse(&MotionCommandPacket::new_unchecked(&bytes[..])),
+            Err(ProtocolError::ReservedBitsSet),
+            "{bytes:?}"
+        );
+    }
+    // Priority: it never outranks the control traffic.
+    const {
+        assert!(MotionCommand::ID > biped_firmware::protocol::TorqueCommand::ID);
+        assert!(MotionCommand::ID > 0x124);
+    };
+}
+
+#[test]
+fn walk_request_over_can_and_the_speed_range() {
+    // A walk at 5 m/s (outside the library) is refused and counted; 0.8 m/s is taken.
+    let (robot, requests) = run(50, |k| match k {
+        0 => Some(command(MotionMode::Stand, 0.0, 0)),
+        10 => Some(command(MotionMode::Walk, 5.0, 1)),
+        20 => Some(command(MotionMode::Walk, 0.8, 2)),
+        _ => None,
+    });
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+    assert_eq!(robot.motion_commands_refused(), 1);
+    assert_eq!(requests[15], None, "refused speed changed the request");
+    assert!((requests[25].unwrap() - 0.8).abs() < 1e-6);
+}
+
+#[test]
+fn stale_walk_command_stops_walking_and_idle_goes_limp() {
+    let timeout_ms = Config::DEFAULT.motion_command_timeout_ms;
+    let (robot, requests) = run(timeout_ms + 100, |k| match k {
+        0 => Some(command(MotionMode::Walk, 0.5, 0)),
+        _ => None,
+    });
+    // Kept for the timeout, then walking stops; the robot keeps standing.
+    assert!(requests[(timeout_ms - 10) as usize].is_some());
+    assert_eq!(requests.last().copied().flatten(), None);
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+
+    let (robot, _) = run(30, |k| match k {
+        0 => Some(command(MotionMode::Stand, 0.0, 0)),
+        20 => Some(command(MotionMode::Idle, 0.0, 1)),
+        _ => None,
+    });
+    assert_eq!(robot.mode(), Mode::Idle);
+}

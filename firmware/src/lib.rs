@@ -28,6 +28,7 @@ pub mod scheduler;
 pub mod sensors;
 #[cfg(feature = "sim")]
 pub mod sim;
+pub mod slcan;
 pub mod telemetry;
 
 pub use config::{Config, ConfigError};

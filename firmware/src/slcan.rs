@@ -448,6 +448,40 @@ impl<S: ByteStream, const RXQ: usize> embedded_can::nb::Can for SlcanCan<S, RXQ>
     }
 }
 
+pub mod pil {
+    //! The processor-in-the-loop link's own frames, between the host simulator's SLCAN
+    //! endpoint and the emulated MCU. Extended identifiers `0x1F1D_xxxx`, which the
+    //! robot's bus never uses (its protocol is 11-bit): they travel only on the SLCAN
+    //! line, never onto the simulated bus.
+    //!
+    //! Each control period: the host sends the period's bus frames, then
+    //! [`PERIOD_MARK`]; the MCU waits for the mark, sleeps to its own SysTick period
+    //! boundary, ticks (its torque command and reports go out as bus frames), then sends
+    //! every [`REPORT_EVERY`] ticks its [`ESTIMATE`] and [`LINE_COUNTERS`], and last
+    //! [`TICK_MARK`]. The host advances the plant one period per [`TICK_MARK`].
+
+    /// Host to MCU: the period's frames are all sent. Data: period index, `u32` LE.
+    pub const PERIOD_MARK: u32 = 0x1F1D_0000;
+    /// Host to MCU: the run is over; print the figures and exit.
+    pub const END_MARK: u32 = 0x1F1D_0001;
+    /// MCU to host: the tick is done. Data: instructions of the tick (`u32` LE), then
+    /// ticks run (`u32` LE).
+    pub const TICK_MARK: u32 = 0x1F1D_0100;
+    /// MCU to host: the MCU's SLCAN counters, `u16` LE each: framing errors, overruns,
+    /// garbage lines, stream errors.
+    pub const LINE_COUNTERS: u32 = 0x1F1D_0101;
+    /// MCU to host, `ESTIMATE + i` for `i` in 0..7: the state estimate's `q[i]` (rad or
+    /// m) and `qd[i]` (rad/s or m/s), `f32` LE each.
+    pub const ESTIMATE: u32 = 0x1F1D_0200;
+    /// Ticks between two estimates and line-counter reports.
+    pub const REPORT_EVERY: u32 = 10;
+
+    /// Whether `raw_id` (an extended identifier) belongs to the PIL link.
+    pub const fn is_pil(raw_id: u32) -> bool {
+        raw_id & 0x1FFF_0000 == 0x1F1D_0000
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -21,6 +21,8 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{exception, ExceptionFrame};
 pub use cortex_m_semihosting::{hprint, hprintln};
 
+pub mod cmsdk_uart;
+
 /// Instructions per SysTick tick under `-icount shift=0` on mps2-an386 (1 GHz virtual
 /// instruction clock / 25 MHz SysTick clock). [`init`] checks it against a block of
 /// instructions of known length.
@@ -38,6 +40,13 @@ const RELOAD: u32 = 0x00ff_ffff;
 #[exception]
 fn SysTick() {
     WRAPS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// SysTick wrap exceptions taken since reset: with a periodic reload (the PIL image's
+/// control period) a count of periods. [`ticks`] assumes the free-running reload of
+/// [`init`].
+pub fn systick_wraps() -> u32 {
+    WRAPS.load(Ordering::Relaxed)
 }
 
 /// Starts SysTick free-running on the core clock with the wrap interrupt, checks the

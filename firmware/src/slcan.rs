@@ -14,7 +14,7 @@
 //! | `Sn` | bit rate `n` (0 = 10 kbit/s .. 8 = 1 Mbit/s) |
 //! | `F` | status flags (answered `Fxx\r`) |
 //! | `V`, `N` | version, serial number |
-//! | (empty) | acknowledgement of a command |
+//! | (empty), `z`, `Z` | acknowledgement of a command, of a transmitted frame |
 //!
 //! A BEL (0x07) answers a command that failed. Both directions use the same [`Decoder`]
 //! ([`Decoder::feed`] never panics on any byte) and [`encode_frame`]; what was wrong on
@@ -217,6 +217,8 @@ pub fn parse_line(line: &[u8]) -> Result<Line, SlcanError> {
             _ => Err(SlcanError::Framing),
         },
         b'V' | b'v' | b'N' => Ok(Line::Version),
+        // A Lawicel adapter's acknowledgement of a transmitted `t` / `T` frame.
+        b'z' | b'Z' if rest.is_empty() => Ok(Line::Ack),
         _ => Err(SlcanError::Garbage),
     }
 }
@@ -464,8 +466,13 @@ pub mod pil {
     pub const PERIOD_MARK: u32 = 0x1F1D_0000;
     /// Host to MCU: the run is over; print the figures and exit.
     pub const END_MARK: u32 = 0x1F1D_0001;
+    /// MCU to host, once right after it opened the channel: it is a PIL peer, whose
+    /// periods end with [`TICK_MARK`] (not with its `TorqueCommand`). No data.
+    pub const HELLO: u32 = 0x1F1D_0102;
     /// MCU to host: the tick is done. Data: instructions of the tick (`u32` LE), then
-    /// ticks run (`u32` LE).
+    /// the period index of the [`PERIOD_MARK`] it answers (`u32` LE): the host ends a
+    /// period only with the answer to its own mark, so a late answer cannot shift the
+    /// lockstep by a period.
     pub const TICK_MARK: u32 = 0x1F1D_0100;
     /// MCU to host: the MCU's SLCAN counters, `u16` LE each: framing errors, overruns,
     /// garbage lines, stream errors.

@@ -15,6 +15,7 @@ pub mod plot;
 pub mod run;
 pub mod scenario;
 pub mod serve;
+pub mod slcan;
 #[cfg(feature = "socketcan")]
 pub mod socketcan_bridge;
 pub mod socketcand;

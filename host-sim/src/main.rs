@@ -3,6 +3,8 @@
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use biped_host_sim::bus::BusConfig;
 use biped_host_sim::controller::Controller;
@@ -11,6 +13,7 @@ use biped_host_sim::firmware::FirmwareController;
 use biped_host_sim::run::{run, RunError, RunOptions, MAX_DURATION_S};
 use biped_host_sim::scenario::{Scenario, ScenarioParams};
 use biped_host_sim::serve::{serve, Pace, ServeOptions};
+use biped_host_sim::slcan::{self, PilReport, SlcanConfig, SlcanController, SlcanEndpoint};
 use biped_host_sim::socketcand::ServerConfig;
 use biped_host_sim::world::WorldConfig;
 use clap::{value_parser, Args, Parser, Subcommand};
@@ -197,10 +200,64 @@ impl WorldArgs {
     }
 }
 
+/// The SLCAN endpoint as the controller (processor-in-the-loop).
+#[derive(Args, Clone)]
+struct SlcanArgs {
+    /// The controller is the peer of an SLCAN endpoint on this address, `tcp:PORT` or
+    /// `tcp:HOST:PORT` (host 127.0.0.1; port 0 picks one, printed as `slcan listening
+    /// on HOST:PORT`), in lockstep: e.g. QEMU with `-serial tcp:127.0.0.1:PORT`.
+    #[arg(long, value_parser = slcan::parse_address)]
+    slcan: Option<SocketAddr>,
+    /// Share of the bus-frame lines sent on the SLCAN line that are garbled, 0..=1.
+    #[arg(long, default_value_t = 0.0, requires = "slcan",
+          value_parser = real(Min::Closed(0.0), 1.0, ""))]
+    slcan_garbage: f64,
+    /// Wall time a period waits for the SLCAN peer's reply before going on without it (ms).
+    #[arg(long, default_value_t = 1000.0, requires = "slcan",
+          value_parser = real(Min::Open(0.0), 600_000.0, "ms"))]
+    slcan_timeout_ms: f64,
+    /// Wall time the first period waits for the SLCAN peer to connect and open (s).
+    #[arg(long, default_value_t = 120.0, requires = "slcan",
+          value_parser = real(Min::Closed(0.0), 86_400.0, "s"))]
+    slcan_wait: f64,
+}
+
+impl SlcanArgs {
+    /// The endpoint bound and its controller, with the report shared for afterwards.
+    fn controller(&self, seed: u64) -> Result<Option<(SlcanController, Arc<Mutex<PilReport>>)>, String> {
+        let Some(bind) = self.slcan else {
+            return Ok(None);
+        };
+        let endpoint = SlcanEndpoint::bind(SlcanConfig {
+            bind,
+            garbage: self.slcan_garbage,
+            seed,
+            reply_timeout: Duration::from_secs_f64(self.slcan_timeout_ms * 1e-3),
+        })
+        .map_err(|e| format!("slcan: {bind}: {e}"))?;
+        let addr = endpoint.local_addr().map_err(|e| format!("slcan: {e}"))?;
+        {
+            use std::io::Write as _;
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "slcan listening on {addr}");
+            let _ = out.flush();
+        }
+        let report = Arc::new(Mutex::new(PilReport::default()));
+        let c = SlcanController::new(
+            endpoint,
+            Duration::from_secs_f64(self.slcan_wait),
+            report.clone(),
+        );
+        Ok(Some((c, report)))
+    }
+}
+
 #[derive(Args)]
 struct RunArgs {
     #[command(flatten)]
     world: WorldArgs,
+    #[command(flatten)]
+    slcan: SlcanArgs,
     /// Simulated time (s), 0.001 ..= 86400.
     #[arg(long, default_value_t = 10.0, value_parser = real(Min::Closed(1e-3), MAX_DURATION_S, "s"))]
     duration: f64,
@@ -222,6 +279,8 @@ struct RunArgs {
 struct ServeArgs {
     #[command(flatten)]
     world: WorldArgs,
+    #[command(flatten)]
+    slcan: SlcanArgs,
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1")]
     host: IpAddr,
@@ -233,13 +292,13 @@ struct ServeArgs {
     #[arg(long, default_value_t = 1.0, value_parser = speed_factor)]
     speed: f64,
     /// Advance one period per TorqueCommand received from a client.
-    #[arg(long, conflicts_with_all = ["speed", "with_firmware"])]
+    #[arg(long, conflicts_with_all = ["speed", "with_firmware", "slcan"])]
     lockstep: bool,
     /// Stop after this much simulated time (s; wall time with --no-sim), 0.001 ..= 1e9.
     #[arg(long, value_parser = real(Min::Closed(1e-3), MAX_SERVE_S, "s"))]
     duration: Option<f64>,
     /// Run the in-process firmware on the bus too (clients then sniff, or add frames).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "slcan")]
     with_firmware: bool,
     /// Benchmark: send each client N test frames (id 0x7FF) right after rawmode (N >= 1).
     #[arg(long, value_parser = value_parser!(u64).range(1..))]
@@ -271,10 +330,17 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Run(a) => {
             let (cfg, params, scenario) = a.world.config(Scenario::Push);
-            let controller: Box<dyn Controller> = match FirmwareController::new(&cfg) {
-                Ok(c) => Box::new(c),
+            let (controller, pil): (Box<dyn Controller>, _) = match a.slcan.controller(cfg.seed) {
+                Ok(Some((c, report))) => (Box::new(c), Some(report)),
+                Ok(None) => match FirmwareController::new(&cfg) {
+                    Ok(c) => (Box::new(c), None),
+                    Err(e) => {
+                        eprintln!("biped-sim: firmware: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                },
                 Err(e) => {
-                    eprintln!("biped-sim: firmware: {e}");
+                    eprintln!("biped-sim: {e}");
                     return ExitCode::FAILURE;
                 }
             };
@@ -293,6 +359,10 @@ fn main() -> ExitCode {
                     // A closed stdout (e.g. `| head`) is not an error of the run.
                     let mut out = std::io::stdout().lock();
                     let _ = write!(out, "{}", s.text());
+                    if let Some(report) = pil {
+                        let r = report.lock().unwrap_or_else(|e| e.into_inner());
+                        let _ = write!(out, "{}", r.text());
+                    }
                     let _ = writeln!(out, "  output: {}", s.files.join(", "));
                     ExitCode::SUCCESS
                 }
@@ -315,7 +385,16 @@ fn main() -> ExitCode {
             } else {
                 Pace::Unlimited
             };
-            let controller: Option<Box<dyn Controller>> = if a.with_firmware {
+            let slcan = match a.slcan.controller(cfg.seed) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("biped-sim: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            let controller: Option<Box<dyn Controller>> = if let Some((c, _)) = slcan {
+                Some(Box::new(c))
+            } else if a.with_firmware {
                 match FirmwareController::new(&cfg) {
                     Ok(c) => Some(Box::new(c)),
                     Err(e) => {

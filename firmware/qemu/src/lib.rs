@@ -42,13 +42,6 @@ fn SysTick() {
     WRAPS.fetch_add(1, Ordering::Relaxed);
 }
 
-/// SysTick wrap exceptions taken since reset: with a periodic reload (the PIL image's
-/// control period) a count of periods. [`ticks`] assumes the free-running reload of
-/// [`init`].
-pub fn systick_wraps() -> u32 {
-    WRAPS.load(Ordering::Relaxed)
-}
-
 /// Starts SysTick free-running on the core clock with the wrap interrupt, checks the
 /// instructions-per-tick ratio and calibrates the measurement overhead. Exits with
 /// status 3 if SysTick does not count as `-icount shift=0` should.

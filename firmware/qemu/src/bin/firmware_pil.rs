@@ -2,18 +2,23 @@
 //! inside, with its CAN link in SLCAN over the board's UART0 (CMSDK APB UART), which QEMU
 //! connects to the host simulator's SLCAN endpoint (`-serial tcp:127.0.0.1:PORT`).
 //!
-//! Time: SysTick interrupts every control period (25,000 ticks of its 25 MHz clock =
-//! 1 ms); the firmware's clock is SysTick's count. Run QEMU with
-//! `-icount shift=0,sleep=off`: one guest instruction is 1 ns of virtual time, and while
-//! the core sleeps in WFI the virtual clock jumps straight to the next SysTick interrupt.
-//! Each period the MCU busy-polls the UART until the host's
-//! [`PERIOD_MARK`](biped_firmware::slcan::pil::PERIOD_MARK) (virtual time passes while it
-//! polls: one period is about 1,000,000 polling instructions, far more than the host
-//! needs), sleeps to its period boundary, ticks and sends
-//! [`TICK_MARK`](biped_firmware::slcan::pil::TICK_MARK) with the tick's instruction
-//! count; the host advances the plant one period per tick mark. A tick that starts late
-//! (the mark came after the boundary) is seen by the firmware's scheduler as a missed
-//! period, as on hardware.
+//! Time, in lockstep with the host: each period the host sends the bus frames of period
+//! `k`, then [`PERIOD_MARK`](biped_firmware::slcan::pil::PERIOD_MARK) carrying `k`. The
+//! MCU busy-polls the UART until the mark, then ticks with its clock at `k` periods plus
+//! the SysTick time since the mark (SysTick free-running at 25 MHz; under
+//! `-icount shift=0` one guest instruction is 1 ns, so the clock inside a tick is the
+//! tick's own instruction count). It sends its torque command and reports as bus frames,
+//! then [`TICK_MARK`](biped_firmware::slcan::pil::TICK_MARK) with the tick's instruction
+//! count; the host advances the plant one period per tick mark.
+//!
+//! Why not SysTick alone: QEMU does not model the UART's byte timing, and while the MCU
+//! polls for bytes its virtual clock runs at the emulator's polling speed, which depends
+//! on the host's load (each byte is one QEMU main-loop round trip). A clock that counted
+//! the polling would make sensor frames look stale at random. So the wait is not part of
+//! the firmware's time; what is: the tick's instructions, its sample timestamps (stamped
+//! by the tick, from its own clock), a tick longer than a period (the scheduler counts
+//! the overrun). Not represented: wire and UART latency, wait states, pipeline stalls,
+//! interrupt latency.
 //!
 //! Exits (semihosting) after the host's
 //! [`END_MARK`](biped_firmware::slcan::pil::END_MARK), printing the instructions per tick,
@@ -29,37 +34,38 @@ use biped_firmware::slcan::{pil, SlcanCan, SlcanCounters};
 use biped_firmware::{Config, Mode, Robot};
 use biped_model::Params;
 use biped_qemu::cmsdk_uart::{CmsdkUart, MPS2_UART0};
-use biped_qemu::{exit, hprintln, peak_stack, systick_wraps, INSTR_PER_TICK};
-use cortex_m::peripheral::syst::SystClkSource;
+use biped_qemu::{exit, hprintln, peak_stack, ticks, INSTR_PER_TICK};
+use core::sync::atomic::{AtomicU32, Ordering};
 use cortex_m_rt::entry;
 use embedded_can::nb::Can;
 use heapless::Deque;
 
-/// SysTick ticks per control period: 1 ms at 25 MHz.
-const PERIOD_TICKS: u32 = 25_000;
+/// Control period (µs), as the host's plant steps it.
+const PERIOD_US: u64 = 1000;
+/// The host's period index of the tick running (from its last `PERIOD_MARK`).
+static PERIOD: AtomicU32 = AtomicU32::new(0);
+/// SysTick count (25 MHz) when that mark arrived, low and high word (the M4 has no 64-bit
+/// atomics; only the main loop writes them, between ticks).
+static ANCHOR_LO: AtomicU32 = AtomicU32::new(0);
+static ANCHOR_HI: AtomicU32 = AtomicU32::new(0);
 
-/// The firmware's clock: SysTick periods plus the count within the current one.
-struct SysTickClock;
-
-impl SysTickClock {
-    /// SysTick ticks (25 MHz) since the periodic reload was set.
-    fn ticks() -> u64 {
-        loop {
-            let w = systick_wraps();
-            let v = cortex_m::peripheral::SYST::get_current();
-            // The counter runs PERIOD_TICKS - 1, ..., 0 and the wrap exception is taken
-            // as it reaches 0: `(N - v) mod N` continues the count of `w` wraps.
-            if systick_wraps() == w {
-                let within = (PERIOD_TICKS - v.min(PERIOD_TICKS)) % PERIOD_TICKS;
-                return u64::from(w) * u64::from(PERIOD_TICKS) + u64::from(within);
-            }
-        }
-    }
+fn anchor() -> u64 {
+    (u64::from(ANCHOR_HI.load(Ordering::Relaxed)) << 32)
+        | u64::from(ANCHOR_LO.load(Ordering::Relaxed))
 }
 
-impl Clock for SysTickClock {
+fn set_anchor(t: u64) {
+    ANCHOR_LO.store(t as u32, Ordering::Relaxed);
+    ANCHOR_HI.store((t >> 32) as u32, Ordering::Relaxed);
+}
+
+/// The firmware's clock in lockstep: the host's period plus SysTick time since its mark.
+struct LockstepClock;
+
+impl Clock for LockstepClock {
     fn now_us(&mut self) -> u64 {
-        Self::ticks() / 25
+        let since = ticks().saturating_sub(anchor());
+        u64::from(PERIOD.load(Ordering::Relaxed)) * PERIOD_US + since / 25
     }
 }
 
@@ -69,6 +75,7 @@ struct PilBus {
     slcan: SlcanCan<CmsdkUart, 32>,
     queue: Deque<CanFrame, 32>,
     period_marks: u32,
+    last_period: u32,
     end: bool,
     dropped: u32,
 }
@@ -82,7 +89,12 @@ impl PilBus {
                 embedded_can::Id::Standard(_) => None,
             };
             match raw {
-                Some(pil::PERIOD_MARK) => self.period_marks = self.period_marks.wrapping_add(1),
+                Some(pil::PERIOD_MARK) => {
+                    self.period_marks = self.period_marks.wrapping_add(1);
+                    let d = f.data();
+                    let b = |i: usize| d.get(i).copied().unwrap_or(0);
+                    self.last_period = u32::from_le_bytes([b(0), b(1), b(2), b(3)]);
+                }
                 Some(pil::END_MARK) => self.end = true,
                 Some(id) if pil::is_pil(id) => {}
                 _ => {
@@ -128,62 +140,39 @@ fn ext(id: u32, data: &[u8]) -> Option<CanFrame> {
     CanFrame::extended(id, data).ok()
 }
 
-/// Sleeps until SysTick has wrapped past `after` (with `-icount sleep=off` the virtual
-/// clock jumps to the wrap). Interrupts stay masked between the check and WFI so that a
-/// wrap in between is not slept through: WFI wakes on a pending interrupt regardless.
-fn sleep_past(after: u32) -> u32 {
-    loop {
-        cortex_m::interrupt::disable();
-        let w = systick_wraps();
-        if w != after {
-            // SAFETY: re-enables what this function disabled; no critical section spans it.
-            unsafe { cortex_m::interrupt::enable() };
-            return w;
-        }
-        cortex_m::asm::wfi();
-        // SAFETY: as above; the pending SysTick exception runs now.
-        unsafe { cortex_m::interrupt::enable() };
-    }
-}
-
 /// Instructions per tick, as u16 (a tick is well under 65,536): 60 s of ticks.
 static mut SAMPLES: [u16; 60_000] = [0; 60_000];
 
 #[entry]
 fn main() -> ! {
-    // Checks `-icount shift=0` (exit 3 otherwise), then the periodic SysTick.
+    // SysTick free-running; checks `-icount shift=0` (exit 3 otherwise).
     biped_qemu::init();
-    // SAFETY: start-up, nothing else owns the core peripherals.
-    let mut p = unsafe { cortex_m::Peripherals::steal() };
-    p.SYST.disable_counter();
-    p.SYST.set_clock_source(SystClkSource::Core);
-    p.SYST.set_reload(PERIOD_TICKS - 1);
-    p.SYST.clear_current();
-    p.SYST.enable_interrupt();
-    p.SYST.enable_counter();
 
     // SAFETY: UART0 is this image's alone. Divider for 115200 baud at 25 MHz (QEMU
     // ignores it).
     let uart = unsafe { CmsdkUart::new(MPS2_UART0, 217) };
     let mut slcan = SlcanCan::new(uart);
     slcan.open();
-    let bus = PilBus {
+    let mut bus = PilBus {
         slcan,
         queue: Deque::new(),
         period_marks: 0,
+        last_period: 0,
         end: false,
         dropped: 0,
     };
+    if let Some(hello) = ext(pil::HELLO, &[]) {
+        bus.send_now(&hello);
+    }
     let Ok(mut robot) = Robot::<16>::new(Config::DEFAULT, Params::RABBIT) else {
         hprintln!("robot: invalid params");
         exit(2)
     };
     robot.request_stand();
-    let mut hal: CanHal<PilBus, SysTickClock, 8> = CanHal::new(bus, SysTickClock);
+    let mut hal: CanHal<PilBus, LockstepClock, 8> = CanHal::new(bus, LockstepClock);
 
-    let mut ticks: u32 = 0;
+    let mut tick_count: u32 = 0;
     let mut marks_seen: u32 = 0;
-    let mut last_wrap = systick_wraps();
     let (mut min, mut max) = (u64::MAX, 0u64);
     let mut stored = 0usize;
     // SAFETY: taken once, here; nothing else refers to SAMPLES.
@@ -200,22 +189,25 @@ fn main() -> ! {
         if hal.link_mut().bus_mut().end {
             break;
         }
-        marks_seen = marks_seen.wrapping_add(1);
-        last_wrap = sleep_past(last_wrap);
-
-        let t0 = SysTickClock::ticks();
+        // Marks that piled up (a late tick) are answered once, by the latest: the host
+        // waits for the answer to its newest mark only.
+        marks_seen = hal.link_mut().bus_mut().period_marks;
+        let period = hal.link_mut().bus_mut().last_period;
+        let t0 = ticks();
+        PERIOD.store(period, Ordering::Relaxed);
+        set_anchor(t0);
         robot.tick(&mut hal);
-        let instructions = (SysTickClock::ticks() - t0) * INSTR_PER_TICK;
+        let instructions = (ticks() - t0) * INSTR_PER_TICK;
         min = min.min(instructions);
         max = max.max(instructions);
         if let Some(s) = samples.get_mut(stored) {
             *s = u16::try_from(instructions).unwrap_or(u16::MAX);
             stored += 1;
         }
-        ticks = ticks.wrapping_add(1);
+        tick_count = tick_count.wrapping_add(1);
 
         let bus = hal.link_mut().bus_mut();
-        if ticks % pil::REPORT_EVERY == 0 {
+        if tick_count % pil::REPORT_EVERY == 0 {
             let state = robot.estimate().state;
             for (i, (q, qd)) in state.q.iter().zip(state.qd.iter()).enumerate() {
                 let mut d = [0u8; 8];
@@ -238,7 +230,7 @@ fn main() -> ! {
         }
         let mut d = [0u8; 8];
         d[..4].copy_from_slice(&u32::try_from(instructions).unwrap_or(u32::MAX).to_le_bytes());
-        d[4..].copy_from_slice(&ticks.to_le_bytes());
+        d[4..].copy_from_slice(&period.to_le_bytes());
         if let Some(f) = ext(pil::TICK_MARK, &d) {
             bus.send_now(&f);
         }
@@ -249,8 +241,8 @@ fn main() -> ! {
     let median = samples.get(samples.len() / 2).copied().unwrap_or(0);
     hprintln!(
         "MCU: {} ticks, instructions per tick min {} median {} max {}",
-        ticks,
-        if ticks == 0 { 0 } else { min },
+        tick_count,
+        if tick_count == 0 { 0 } else { min },
         median,
         max
     );

@@ -621,3 +621,149 @@ impl Drop for SlcanController {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::WorldConfig;
+    use biped_firmware::protocol::TorqueCommand;
+
+    fn endpoint(garbage: f64) -> SlcanEndpoint {
+        SlcanEndpoint::bind(SlcanConfig {
+            bind: "127.0.0.1:0".parse().unwrap(),
+            garbage,
+            seed: 7,
+            reply_timeout: Duration::from_secs(5),
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn addresses() {
+        assert_eq!(
+            parse_address("tcp:29600").unwrap(),
+            "127.0.0.1:29600".parse().unwrap()
+        );
+        assert_eq!(
+            parse_address("tcp:0.0.0.0:1").unwrap(),
+            "0.0.0.0:1".parse().unwrap()
+        );
+        for bad in ["29600", "udp:1", "tcp:", "tcp:x", "tcp:70000", "tcp:1:2:3"] {
+            assert!(parse_address(bad).is_err(), "{bad}");
+        }
+    }
+
+    /// What a fake peer saw and did.
+    #[derive(Default, Debug)]
+    struct PeerLog {
+        bells: u64,
+        acks: u64,
+        frames: u64,
+        imu_frames: u64,
+        marks: u64,
+        errors: u64,
+    }
+
+    /// A client like python-can: a frame before `O` (refused with BEL), `O`, then per
+    /// period a limp `TorqueCommand` once the period's mark came.
+    fn peer(addr: SocketAddr, periods: u64) -> std::thread::JoinHandle<PeerLog> {
+        std::thread::spawn(move || {
+            let mut s = TcpStream::connect(addr).unwrap();
+            s.write_all(b"t0010\rC\rS8\rO\r").unwrap();
+            let mut log = PeerLog::default();
+            let mut d = Decoder::new();
+            let mut buf = [0u8; 4096];
+            let mut seq = 0u8;
+            while log.marks < periods {
+                let n = s.read(&mut buf).unwrap();
+                assert!(n > 0, "endpoint closed early");
+                for &b in &buf[..n] {
+                    match d.feed(b) {
+                        Some(Ok(Line::Bell)) => log.bells += 1,
+                        Some(Ok(Line::Ack)) => log.acks += 1,
+                        Some(Ok(Line::Frame(f))) => match f.id() {
+                            embedded_can::Id::Extended(id) if id.as_raw() == pil::PERIOD_MARK => {
+                                log.marks += 1;
+                                seq = seq.wrapping_add(1) & 0x0F;
+                                let cmd = Message::TorqueCommand(TorqueCommand::limp(seq));
+                                s.write_all(&encode_frame(&cmd.to_frame()).unwrap()).unwrap();
+                            }
+                            _ => {
+                                log.frames += 1;
+                                if matches!(Message::parse(&f), Ok(Message::ImuSample(_))) {
+                                    log.imu_frames += 1;
+                                }
+                            }
+                        },
+                        Some(Ok(_)) => {}
+                        Some(Err(_)) => log.errors += 1,
+                        None => {}
+                    }
+                }
+            }
+            log
+        })
+    }
+
+    fn run_periods(garbage: f64, periods: u64) -> (PeerLog, SlcanStats, u64) {
+        let ep = endpoint(garbage);
+        let addr = ep.local_addr().unwrap();
+        let report = Arc::new(Mutex::new(PilReport::default()));
+        let mut c = SlcanController::new(ep, Duration::from_secs(10), report.clone());
+        let mut world = World::new(WorldConfig::default()).unwrap();
+        c.attach(&mut world);
+        let peer = peer(addr, periods);
+        for _ in 0..periods {
+            world.begin_period().unwrap();
+            c.tick(world.controller_time_us());
+            world.end_period().unwrap();
+            drop(world.drain_outbox());
+        }
+        let log = peer.join().unwrap();
+        let stats = report.lock().unwrap().endpoint.clone();
+        (log, stats, world.stats().torque_commands)
+    }
+
+    /// The endpoint answers the dialect (BEL for a frame while closed, `\r` for C, S8,
+    /// O), sends the devices' frames each period with its mark, and the peer's torque
+    /// commands reach the bus, one period each.
+    #[test]
+    fn endpoint_lockstep_with_a_client() {
+        let (log, stats, commands) = run_periods(0.0, 50);
+        assert_eq!(log.bells, 1, "{log:?}");
+        assert_eq!(log.acks, 3, "{log:?}");
+        assert_eq!(log.marks, 50);
+        assert_eq!(log.imu_frames, 50, "{log:?}");
+        assert!(log.frames >= 250, "{log:?}");
+        assert_eq!(log.errors, 0);
+        assert_eq!(commands, 50);
+        assert_eq!(stats.reply_timeouts, 0);
+        assert_eq!(stats.bells_sent, 1);
+    }
+
+    /// With garbage injected, every garbled line is exactly one line error at the peer,
+    /// and the lockstep goes on (the marks are never garbled).
+    #[test]
+    fn garbled_lines_are_one_error_each() {
+        let (log, stats, commands) = run_periods(0.2, 200);
+        assert!(stats.garbled_lines > 50, "{stats:?}");
+        assert_eq!(log.errors, stats.garbled_lines, "{log:?} {stats:?}");
+        assert_eq!(log.marks, 200);
+        assert_eq!(commands, 200);
+    }
+
+    /// A peer that never connects: the period goes on after the wait, counted.
+    #[test]
+    fn no_peer_times_out_and_counts() {
+        let report = Arc::new(Mutex::new(PilReport::default()));
+        let mut c = SlcanController::new(endpoint(0.0), Duration::from_millis(20), report.clone());
+        let mut world = World::new(WorldConfig::default()).unwrap();
+        c.attach(&mut world);
+        for _ in 0..3 {
+            world.begin_period().unwrap();
+            c.tick(world.controller_time_us());
+            world.end_period().unwrap();
+        }
+        assert_eq!(report.lock().unwrap().endpoint.reply_timeouts, 3);
+    }
+}

@@ -80,6 +80,12 @@ thumb_cargo build --release -p biped-firmware --features defmt
 step "QEMU mps2-an386 images"
 bash firmware/qemu/run.sh
 
+step "processor-in-the-loop: firmware_pil on QEMU, SLCAN over its UART to biped-sim, 10 s with a 5 N s push, against SIL"
+bash firmware/qemu/pil.sh
+
+step "processor-in-the-loop with 1 % of the lines to the MCU garbled (counted, still standing)"
+PIL_GARBAGE=0.01 bash firmware/qemu/pil.sh
+
 # --- Python tests against the socketcand server ---------------------------------------
 step "Python tests (pytest + python-can)"
 bash tests/python/run.sh

@@ -63,6 +63,8 @@ done
 # ---- run -----------------------------------------------------------------------------
 status=0
 for b in "${bins[@]}"; do
+    # firmware_pil needs the simulator on its UART: pil.sh runs it.
+    [[ "$b" == firmware_pil ]] && continue
     echo "=== $b"
     rc=0
     timeout "$timeout_s" qemu-system-arm -M mps2-an386 -cpu cortex-m4 -nographic \

@@ -259,8 +259,10 @@ fn parse_frame(kind: u8, rest: &[u8]) -> Result<CanFrame, SlcanError> {
     let mut bytes = [0u8; CAN_MAX_DLEN];
     for (dst, pair) in bytes.iter_mut().zip(payload.chunks_exact(2)) {
         let [hi, lo] = [pair.first(), pair.get(1)];
-        let (Some(hi), Some(lo)) = (hi.copied().and_then(hex_digit), lo.copied().and_then(hex_digit))
-        else {
+        let (Some(hi), Some(lo)) = (
+            hi.copied().and_then(hex_digit),
+            lo.copied().and_then(hex_digit),
+        ) else {
             return Err(SlcanError::Framing);
         };
         *dst = (hi << 4) | lo;

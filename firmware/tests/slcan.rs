@@ -45,13 +45,21 @@ fn every_frame_round_trips() {
                 out = Some(r);
             }
         }
-        assert_eq!(out, Some(Ok(Line::Frame(f))), "{:?}", std::str::from_utf8(&line));
+        assert_eq!(
+            out,
+            Some(Ok(Line::Frame(f))),
+            "{:?}",
+            std::str::from_utf8(&line)
+        );
     }
 }
 
 #[test]
 fn error_frames_have_no_line() {
-    assert_eq!(encode_frame(&CanFrame::error_frame(4, [0; 8]).unwrap()), None);
+    assert_eq!(
+        encode_frame(&CanFrame::error_frame(4, [0; 8]).unwrap()),
+        None
+    );
 }
 
 /// Random garbage mixed into a stream of valid lines (seeded, 4 seeds x 200,000 lines):
@@ -129,7 +137,10 @@ fn garbage_campaign_never_panics_and_is_counted() {
         }
         // Every damaged line made at least one error, or (rarely) another valid line.
         assert!(errors + (ok_lines - intact) >= damaged, "seed {seed}");
-        assert!(errors > damaged * 9 / 10, "seed {seed}: {errors} errors for {damaged} damaged lines");
+        assert!(
+            errors > damaged * 9 / 10,
+            "seed {seed}: {errors} errors for {damaged} damaged lines"
+        );
         println!("slcan garbage campaign seed {seed}: {damaged} damaged lines, {errors} errors counted, {} damaged lines that still parsed", ok_lines - intact);
     }
 }
@@ -188,7 +199,10 @@ fn slcan_can_opens_sends_and_receives() {
     }
     assert!(blocked > 0);
     while can.transmit(&f) == Err(nb::Error::WouldBlock) {}
-    assert!(can.stream_mut().from_mcu.starts_with(b"t01020102\rt01020102\r"));
+    assert!(can
+        .stream_mut()
+        .from_mcu
+        .starts_with(b"t01020102\rt01020102\r"));
     can.stream_mut()
         .to_mcu
         .extend(b"\r\x07t7FF0\rjunk\rt1231\rT000000011AA\r".iter());

@@ -200,6 +200,9 @@ impl WorldArgs {
     }
 }
 
+/// The SLCAN controller and the report it fills, shared for after the run.
+type PilController = (SlcanController, Arc<Mutex<PilReport>>);
+
 /// The SLCAN endpoint as the controller (processor-in-the-loop).
 #[derive(Args, Clone)]
 struct SlcanArgs {
@@ -224,7 +227,7 @@ struct SlcanArgs {
 
 impl SlcanArgs {
     /// The endpoint bound and its controller, with the report shared for afterwards.
-    fn controller(&self, seed: u64) -> Result<Option<(SlcanController, Arc<Mutex<PilReport>>)>, String> {
+    fn controller(&self, seed: u64) -> Result<Option<PilController>, String> {
         let Some(bind) = self.slcan else {
             return Ok(None);
         };

@@ -549,8 +549,7 @@ impl Controller for SlcanController {
         self.estimate = if self.estimate_parts.iter().all(Option::is_some) {
             let mut s = State::default();
             for (i, p) in self.estimate_parts.iter().enumerate() {
-                if let (Some((q, qd)), Some(sq), Some(sqd)) = (p, s.q.get_mut(i), s.qd.get_mut(i))
-                {
+                if let (Some((q, qd)), Some(sq), Some(sqd)) = (p, s.q.get_mut(i), s.qd.get_mut(i)) {
                     *sq = *q;
                     *sqd = *qd;
                 }
@@ -598,7 +597,10 @@ impl Controller for SlcanController {
         vec![
             ("slcan_rx_frames", s.rx_frames),
             ("slcan_tx_frames", s.tx_frames),
-            ("slcan_rx_errors", s.rx_framing_errors + s.rx_overruns + s.rx_garbage),
+            (
+                "slcan_rx_errors",
+                s.rx_framing_errors + s.rx_overruns + s.rx_garbage,
+            ),
             ("slcan_garbled_lines", s.garbled_lines),
             ("slcan_reply_timeouts", s.reply_timeouts),
         ]
@@ -686,7 +688,8 @@ mod tests {
                                 log.marks += 1;
                                 seq = seq.wrapping_add(1) & 0x0F;
                                 let cmd = Message::TorqueCommand(TorqueCommand::limp(seq));
-                                s.write_all(&encode_frame(&cmd.to_frame()).unwrap()).unwrap();
+                                s.write_all(&encode_frame(&cmd.to_frame()).unwrap())
+                                    .unwrap();
                             }
                             _ => {
                                 log.frames += 1;

@@ -229,7 +229,11 @@ fn main() -> ! {
             }
         }
         let mut d = [0u8; 8];
-        d[..4].copy_from_slice(&u32::try_from(instructions).unwrap_or(u32::MAX).to_le_bytes());
+        d[..4].copy_from_slice(
+            &u32::try_from(instructions)
+                .unwrap_or(u32::MAX)
+                .to_le_bytes(),
+        );
         d[4..].copy_from_slice(&period.to_le_bytes());
         if let Some(f) = ext(pil::TICK_MARK, &d) {
             bus.send_now(&f);

@@ -14,6 +14,7 @@ pub const MPS2_UART0: usize = 0x4000_4000;
 const DATA: usize = 0x00;
 const STATE: usize = 0x04;
 const CTRL: usize = 0x08;
+const INTCLEAR: usize = 0x0C;
 const BAUDDIV: usize = 0x10;
 
 const STATE_TX_FULL: u32 = 1 << 0;
@@ -21,6 +22,8 @@ const STATE_RX_FULL: u32 = 1 << 1;
 const STATE_RX_OVERRUN: u32 = 1 << 3;
 const CTRL_TX_EN: u32 = 1 << 0;
 const CTRL_RX_EN: u32 = 1 << 1;
+const CTRL_RX_INTEN: u32 = 1 << 3;
+const INT_RX: u32 = 1 << 1;
 
 /// A receive overrun: a byte arrived while the previous one was still unread and was lost.
 /// (QEMU's model holds the sender back instead, so it never happens there; a real UART
@@ -45,6 +48,22 @@ impl CmsdkUart {
         uart.write(BAUDDIV, bauddiv.max(16));
         uart.write(CTRL, CTRL_TX_EN | CTRL_RX_EN);
         uart
+    }
+
+    /// Raises the receive interrupt (`mps2-an386` UART0: IRQ 0) while a byte waits.
+    pub fn enable_rx_interrupt(&mut self) {
+        let ctrl = self.read(CTRL);
+        self.write(CTRL, ctrl | CTRL_RX_INTEN);
+    }
+
+    /// Whether a received byte waits.
+    pub fn rx_ready(&self) -> bool {
+        self.read(STATE) & STATE_RX_FULL != 0
+    }
+
+    /// Clears the receive interrupt (it is raised again while a byte waits).
+    pub fn clear_rx_interrupt(&mut self) {
+        self.write(INTCLEAR, INT_RX);
     }
 
     /// Receive overruns seen so far.

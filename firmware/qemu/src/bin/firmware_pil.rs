@@ -4,7 +4,8 @@
 //!
 //! Time, in lockstep with the host: each period the host sends the bus frames of period
 //! `k`, then [`PERIOD_MARK`](biped_firmware::slcan::pil::PERIOD_MARK) carrying `k`. The
-//! MCU busy-polls the UART until the mark, then ticks with its clock at `k` periods plus
+//! MCU reads the UART until the mark (sleeping in WFI on its receive interrupt between
+//! bytes), then ticks with its clock at `k` periods plus
 //! the SysTick time since the mark (SysTick free-running at 25 MHz; under
 //! `-icount shift=0` one guest instruction is 1 ns, so the clock inside a tick is the
 //! tick's own instruction count). It sends its torque command and reports as bus frames,
@@ -12,9 +13,10 @@
 //! count; the host advances the plant one period per tick mark.
 //!
 //! Why not SysTick alone: QEMU does not model the UART's byte timing, and while the MCU
-//! polls for bytes its virtual clock runs at the emulator's polling speed, which depends
-//! on the host's load (each byte is one QEMU main-loop round trip). A clock that counted
-//! the polling would make sensor frames look stale at random. So the wait is not part of
+//! waits for bytes its virtual clock runs at the emulator's speed (polling) or with wall
+//! time (WFI under `-icount`'s default `sleep=on`), both of which depend on the host's
+//! load (each byte is one QEMU main-loop round trip). A clock that counted the wait would
+//! make sensor frames look stale at random. So the wait is not part of
 //! the firmware's time; what is: the tick's instructions, its sample timestamps (stamped
 //! by the tick, from its own clock), a tick longer than a period (the scheduler counts
 //! the overrun). Not represented: wire and UART latency, wait states, pipeline stalls,
@@ -140,6 +142,34 @@ fn ext(id: u32, data: &[u8]) -> Option<CanFrame> {
     CanFrame::extended(id, data).ok()
 }
 
+/// UART0's receive interrupt on `mps2-an386`.
+#[derive(Clone, Copy)]
+struct Uart0Rx;
+
+// SAFETY: 0 is UART0's receive IRQ on mps2-an385/an386 (QEMU `mps2.c`).
+unsafe impl cortex_m::interrupt::InterruptNumber for Uart0Rx {
+    fn number(self) -> u16 {
+        0
+    }
+}
+
+/// Sleeps until a byte arrives: WFI on the UART's receive interrupt with PRIMASK set (no
+/// handler runs; WFI still wakes on it), so the emulator's CPU thread idles instead of
+/// polling while the host sends. The interrupt is masked again before PRIMASK clears.
+fn wait_for_byte(uart: &mut CmsdkUart) {
+    cortex_m::interrupt::disable();
+    // SAFETY: PRIMASK is set, so unmasking cannot run a handler; masked again below.
+    unsafe { cortex_m::peripheral::NVIC::unmask(Uart0Rx) };
+    if !uart.rx_ready() {
+        cortex_m::asm::wfi();
+    }
+    cortex_m::peripheral::NVIC::mask(Uart0Rx);
+    uart.clear_rx_interrupt();
+    cortex_m::peripheral::NVIC::unpend(Uart0Rx);
+    // SAFETY: re-enables what this function disabled.
+    unsafe { cortex_m::interrupt::enable() };
+}
+
 /// Instructions per tick, as u16 (a tick is well under 65,536): 60 s of ticks.
 static mut SAMPLES: [u16; 60_000] = [0; 60_000];
 
@@ -150,7 +180,8 @@ fn main() -> ! {
 
     // SAFETY: UART0 is this image's alone. Divider for 115200 baud at 25 MHz (QEMU
     // ignores it).
-    let uart = unsafe { CmsdkUart::new(MPS2_UART0, 217) };
+    let mut uart = unsafe { CmsdkUart::new(MPS2_UART0, 217) };
+    uart.enable_rx_interrupt();
     let mut slcan = SlcanCan::new(uart);
     slcan.open();
     let mut bus = PilBus {
@@ -178,13 +209,16 @@ fn main() -> ! {
     // SAFETY: taken once, here; nothing else refers to SAMPLES.
     let samples: &mut [u16; 60_000] = unsafe { &mut *core::ptr::addr_of_mut!(SAMPLES) };
     loop {
-        // This period's frames: bytes move only while the UART is read.
+        // This period's frames. WFI between bytes leaves the emulator's main loop, which
+        // hands the UART one byte per round trip, a core of its own: about 3x faster
+        // than polling on a loaded 2-core host.
         loop {
             let bus = hal.link_mut().bus_mut();
             bus.pump();
             if bus.end || bus.period_marks != marks_seen {
                 break;
             }
+            wait_for_byte(bus.slcan.stream_mut());
         }
         if hal.link_mut().bus_mut().end {
             break;

@@ -21,6 +21,8 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{exception, ExceptionFrame};
 pub use cortex_m_semihosting::{hprint, hprintln};
 
+pub mod cmsdk_uart;
+
 /// Instructions per SysTick tick under `-icount shift=0` on mps2-an386 (1 GHz virtual
 /// instruction clock / 25 MHz SysTick clock). [`init`] checks it against a block of
 /// instructions of known length.

@@ -213,7 +213,7 @@ impl<T: Trig> Model<T> {
     /// So `nonpos + sum * 0 == 0` means the checked path would give `Ok` with this same
     /// `q''`; else (also when only the sum overflowed) the callers take that path.
     #[inline(always)]
-    fn solve_dynamics(
+    pub(crate) fn solve_dynamics(
         &self,
         t: &TrigTerms,
         qd: &Coords,

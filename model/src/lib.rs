@@ -34,6 +34,7 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod batch;
 pub mod body_contact;
 pub mod contact;
 pub mod dynamics;
@@ -47,6 +48,7 @@ pub mod rhs;
 pub mod trig;
 pub mod types;
 
+pub use batch::{AccelBatch, FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
 pub use body_contact::{BodyContact, BodyPoint, PointJacobian, BODY_POINTS};
 pub use contact::GroundContact;
 pub use dynamics::InverseDynamics;

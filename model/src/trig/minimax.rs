@@ -97,6 +97,41 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
     }
 }
 
+/// [`sin_cos`] of every lane, bit for bit the same: the fast reduction and the kernel run
+/// in one loop over the lanes with no branch in it (the quadrant swaps, sign flips and the
+/// `-0` fix-up become selects), which LLVM vectorises; the rare lanes with `|x| >= 2^13`,
+/// NaN or an infinity are then redone one by one with the scalar routine.
+#[inline(always)]
+pub(crate) fn sin_cos_lanes<const N: usize>(x: &[f32; N]) -> ([f32; N], [f32; N]) {
+    let mut sin = [0.0; N];
+    let mut cos = [0.0; N];
+    let mut any_large = false;
+    for ((&x, sin), cos) in x.iter().zip(&mut sin).zip(&mut cos) {
+        let ax = x.to_bits() & 0x7fff_ffff;
+        let (r, q) = reduce_fast(x);
+        let (s, c) = kernel(r, q);
+        *sin = if ax == 0 { x } else { s };
+        *cos = c;
+        any_large |= ax >= FAST_BITS;
+    }
+    if any_large {
+        redo_large_lanes(x, &mut sin, &mut cos);
+    }
+    (sin, cos)
+}
+
+/// The lanes of [`sin_cos_lanes`] that need the Payne-Hanek reduction (or are not
+/// finite), with the scalar routine: out of line, so the common case stays one loop.
+#[cold]
+#[inline(never)]
+fn redo_large_lanes<const N: usize>(x: &[f32; N], sin: &mut [f32; N], cos: &mut [f32; N]) {
+    for ((&x, sin), cos) in x.iter().zip(sin).zip(cos) {
+        if x.to_bits() & 0x7fff_ffff >= FAST_BITS {
+            (*sin, *cos) = sin_cos(x);
+        }
+    }
+}
+
 /// Cody-Waite reduction for `|x| < 2^13`: `(r, k)` with `x = k * pi/2 + r`; only the low
 /// two bits of `k` are meaningful.
 #[inline(always)]

@@ -18,7 +18,7 @@
 //! function in every crate and every build. Code that means another backend names it,
 //! e.g. `Model::<Libm>::with_trig(params)`.
 
-mod minimax;
+pub(crate) mod minimax;
 
 pub use minimax::Minimax;
 
@@ -158,11 +158,26 @@ impl TrigTerms {
             let (sin, cos) = T::sin_cos(x);
             SinCos { sin, cos }
         };
-        let alpha = sc(q[idx::ALPHA]);
-        let beta_l = sc(q[idx::BETA_L]);
-        let beta_r = sc(q[idx::BETA_R]);
-        let gamma_l = sc(q[idx::GAMMA_L]);
-        let gamma_r = sc(q[idx::GAMMA_R]);
+        Self::from_joint_angles(
+            sc(q[idx::ALPHA]),
+            sc(q[idx::BETA_L]),
+            sc(q[idx::BETA_R]),
+            sc(q[idx::GAMMA_L]),
+            sc(q[idx::GAMMA_R]),
+        )
+    }
+
+    /// The terms from the sines and cosines of the five angles of `q` (alpha, betaL,
+    /// betaR, gammaL, gammaR): the six angle sums. Shared with the batch dynamics, which
+    /// evaluate the five lane by lane.
+    #[inline(always)]
+    pub(crate) fn from_joint_angles(
+        alpha: SinCos,
+        beta_l: SinCos,
+        beta_r: SinCos,
+        gamma_l: SinCos,
+        gamma_r: SinCos,
+    ) -> TrigTerms {
         let thigh_l = alpha.minus(beta_l);
         let thigh_r = alpha.minus(beta_r);
         TrigTerms {

@@ -6,7 +6,7 @@
 //! `ns/state` of both and their ratio, from criterion's estimates.
 
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use biped_model::batch::{FootForceBatch, StateBatch, TorqueBatch, LANES};
 use biped_model::trig::Minimax;
@@ -101,9 +101,33 @@ fn main() {
         let end = point.find(|c: char| c == ',' || c == '}')?;
         Some(point[..end].parse::<f64>().ok()? / LANES as f64)
     };
+    // On a loaded machine criterion's means wander; the minimum over short interleaved
+    // rounds of the two is the steadier comparison.
+    let (mut best_scalar, mut best_batch) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..200 {
+        let t = Instant::now();
+        for _ in 0..50 {
+            for s in &states {
+                black_box(model.forward_dynamics(black_box(s), &m, &f).unwrap());
+            }
+        }
+        best_scalar = best_scalar.min(t.elapsed().as_nanos() as f64 / (50 * states.len()) as f64);
+        let t = Instant::now();
+        for _ in 0..50 {
+            for b in &batches {
+                black_box(model.forward_dynamics_batch(black_box(b), &mb, &fb));
+            }
+        }
+        best_batch = best_batch.min(t.elapsed().as_nanos() as f64 / (50 * states.len()) as f64);
+    }
+    println!(
+        "forward dynamics per state, best of 200 interleaved rounds: scalar {best_scalar:.1} ns, \
+         batch of {LANES} {best_batch:.1} ns, batch/scalar {:.2} (target <= 0.25)",
+        best_batch / best_scalar
+    );
     match (per_state("scalar_x8"), per_state("batch_8_lanes")) {
         (Some(scalar), Some(batch)) => println!(
-            "forward dynamics per state: scalar {scalar:.1} ns, batch of {LANES} {batch:.1} ns, \
+            "forward dynamics per state, criterion means: scalar {scalar:.1} ns, batch of {LANES} {batch:.1} ns, \
              batch/scalar {:.2} (target <= 0.25)",
             batch / scalar
         ),

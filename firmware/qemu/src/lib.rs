@@ -21,10 +21,11 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{exception, ExceptionFrame};
 pub use cortex_m_semihosting::{hprint, hprintln};
 
-/// Instructions per SysTick tick under `-icount shift=0` on mps2-an386 (1 GHz virtual
-/// instruction clock / 25 MHz SysTick clock). [`init`] checks it against a block of
+/// Instructions per SysTick tick under `-icount shift=0`: the 1 GHz virtual instruction
+/// clock over the board's SysTick clock, 25 MHz on mps2-an386 and mps2-an500, 20 MHz on
+/// mps2-an505 (the thumbv8m.main build). [`init`] checks it against a block of
 /// instructions of known length.
-pub const INSTR_PER_TICK: u64 = 40;
+pub const INSTR_PER_TICK: u64 = if cfg!(board_an505) { 50 } else { 40 };
 
 /// SysTick wraps, counted by its exception: together with the 24-bit down counter they
 /// form a 64-bit tick count.

@@ -102,9 +102,9 @@ template <typename S> struct Biped {
     return tau;
   }
   // The foot forces as Pinocchio's external forces: on each shank's joint, in its frame.
-  pin::container::aligned_vector<pin::ForceTpl<S>> fext_of(Data &data, const Case &c) const {
+  std::vector<pin::ForceTpl<S>> fext_of(Data &data, const Case &c) const {
     pin::forwardKinematics(model, data, q_of(c));
-    pin::container::aligned_vector<pin::ForceTpl<S>> fext(model.njoints, pin::ForceTpl<S>::Zero());
+    std::vector<pin::ForceTpl<S>> fext(model.njoints, pin::ForceTpl<S>::Zero());
     for (int leg = 0; leg < 2; ++leg) {
       auto j = leg ? shank_r : shank_l;
       V3 f_world(S(c.force[2 * leg]), S(c.force[2 * leg + 1]), S(0));

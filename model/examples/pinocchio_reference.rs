@@ -62,8 +62,9 @@ fn main() {
                 std::process::exit(1);
             }
         };
+        let torques = m.to_array();
         let forces = [f.left.x, f.left.y, f.right.x, f.right.y];
-        let values = s.q.iter().chain(&s.qd).chain(&m.to_array()).chain(&forces);
+        let values = s.q.iter().chain(&s.qd).chain(&torques).chain(&forces);
         for v in values.chain(&qdd) {
             write!(text, "{v:?} ").expect("writing to a String");
         }

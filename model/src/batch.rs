@@ -226,7 +226,10 @@ impl<T: LaneTrig> Model<T> {
     /// `q''` of `N` states at once (see the [module docs](self)): lane `i` is exactly
     /// `self.forward_dynamics(lane i of s, lane i of m, lane i of f)`, its result or its
     /// error, whatever the other lanes hold.
-    #[inline]
+    ///
+    /// Out of line: its code (and whether LLVM vectorises it) then does not depend on the
+    /// caller, and one call is amortised over `N` states.
+    #[inline(never)]
     pub fn forward_dynamics_batch<const N: usize>(
         &self,
         s: &StateBatch<N>,

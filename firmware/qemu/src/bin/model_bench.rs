@@ -1,4 +1,5 @@
-//! Instruction counts of the biped-model hot paths on a Cortex-M4F (QEMU mps2-an386):
+//! Instruction counts of the biped-model hot paths under QEMU (mps2-an386 Cortex-M4F,
+//! mps2-an500 Cortex-M7, mps2-an505 Cortex-M33):
 //! `sin_cos` of each trig backend, forward dynamics and an RK4 step with ground contact.
 //! Exits 0 only if every computed value is finite.
 
@@ -243,17 +244,41 @@ fn bench_model<T: Trig>(name: &str) {
     );
 }
 
+/// Minimax forward dynamics out of line: a symbol of its own, whose instructions
+/// `mcu_table.py` counts by kind for the cycle estimate.
+#[inline(never)]
+fn forward_dynamics_minimax(model: &Model<Minimax>, s: &State) -> bool {
+    model.forward_dynamics(s, &TORQUES, &FORCES).is_ok()
+}
+
+/// An RK4 step with contact out of line, for the same purpose.
+#[inline(never)]
+fn rk4_step_minimax(model: &Model<Minimax>, s: &State) -> bool {
+    let ground = GroundContact::DEFAULT;
+    Integrator::Rk4
+        .step(model, Some(&ground), s, &TORQUES, DT)
+        .is_ok()
+}
+
 #[entry]
 fn main() -> ! {
     biped_qemu::init();
-    hprintln!("biped-model on Cortex-M4F (QEMU mps2-an386, -icount shift=0): instruction counts");
-    hprintln!("(instructions, not cycles; a per-call figure has a 40-instruction resolution)");
+    hprintln!("biped-model under QEMU (-icount shift=0): instruction counts");
+    hprintln!(
+        "(instructions, not cycles; a per-call figure has a {}-instruction resolution)",
+        biped_qemu::INSTR_PER_TICK
+    );
     bench_trig::<Minimax>("Minimax", true);
     bench_trig::<Libm>("Libm", true);
     bench_trig::<Micromath>("Micromath", false);
     bench_model::<Minimax>("Minimax");
     bench_model::<Libm>("Libm");
     bench_model::<Micromath>("Micromath");
+    if let Ok(model) = Model::<Minimax>::with_trig(Params::RABBIT) {
+        let s = black_box(&STATES[1].1);
+        check(forward_dynamics_minimax(&model, s), "forward_dynamics_minimax");
+        check(rk4_step_minimax(&model, s), "rk4_step_minimax");
+    }
     hprintln!("peak stack since reset: {} B", biped_qemu::peak_stack());
     if ALL_FINITE.load(Ordering::Relaxed) {
         hprintln!("all results finite: OK");

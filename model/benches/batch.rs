@@ -98,7 +98,7 @@ fn main() {
         // {"mean":{"confidence_interval":{...},"point_estimate":X,...
         let mean = text.split("\"mean\"").nth(1)?;
         let point = mean.split("\"point_estimate\":").nth(1)?;
-        let end = point.find(|c: char| c == ',' || c == '}')?;
+        let end = point.find([',', '}'])?;
         Some(point[..end].parse::<f64>().ok()? / LANES as f64)
     };
     // On a loaded machine criterion's means wander; the minimum over short interleaved

@@ -104,29 +104,59 @@ def regs_count(text):
     return n
 
 
+# Callees left out of a mix: the out-of-line cold paths (the checked slow path that only
+# runs after a failed test, Payne-Hanek reduction for |x| >= 2^13, error formatting).
+COLD = ("slow", "reduce_large", "redo_", "fmt", "panic", "Debug", "Display")
+
+
+def symbols(elf):
+    """Demangled function name -> (start, end) address, from llvm-nm -S."""
+    nm = subprocess.run(["llvm-nm-22", "-S", "-C", "--defined-only", elf], capture_output=True,
+                        text=True, check=True).stdout.split("\n")
+    out = {}
+    for line in nm:
+        f = line.split(" ", 3)
+        if len(f) == 4 and f[2] in "tT":
+            start = int(f[0], 16) & ~1
+            out.setdefault(f[3], (start, start + int(f[1], 16)))
+    return out
+
+
 def mix(elf, symbol_part):
-    """Counts of each kind in the one function whose demangled name contains symbol_part."""
-    nm = subprocess.run(["llvm-nm-22", "--defined-only", elf], capture_output=True, text=True,
-                        check=True).stdout.split("\n")
-    dem = subprocess.run(["llvm-cxxfilt-22"], input="\n".join(l.split(" ")[-1] for l in nm),
-                         capture_output=True, text=True, check=True).stdout.split("\n")
-    names = [l.split(" ")[-1] for l in nm]
-    matches = [names[i] for i, d in enumerate(dem) if symbol_part in d]
-    if not matches:
+    """Counts of each kind in the function whose demangled name contains symbol_part and in
+    every function it calls, transitively (each once), less the COLD ones. Each function is
+    disassembled over its whole extent (`--disassemble-symbols` stops at a literal pool)."""
+    syms = symbols(elf)
+    start = [d for d in syms if symbol_part in d]
+    if not start:
         raise SystemExit(f"{elf}: no symbol containing {symbol_part!r}")
-    out = subprocess.run(["llvm-objdump-22", "-d", "--no-show-raw-insn",
-                          f"--disassemble-symbols={matches[0]}", elf],
-                         capture_output=True, text=True, check=True).stdout
-    counts = {}
-    total = 0
-    for line in out.split("\n"):
-        m = re.match(r"\s*[0-9a-f]+:\s+(\S+)\s*(.*)", line)
-        if not m or m.group(1).startswith("<") or m.group(1) in (".word", ".short", ".byte"):
+    counts, total = {}, 0
+    todo, seen = [start[0]], set()
+    while todo:
+        d = todo.pop()
+        if d in seen or d not in syms:
             continue
-        k, n = kind(m.group(1), m.group(2))
-        counts[k] = counts.get(k, 0) + n
-        counts[k + "#"] = counts.get(k + "#", 0) + 1
-        total += 1
+        seen.add(d)
+        lo, hi = syms[d]
+        # The v8-M ELF attributes do not tell llvm-objdump about the FPU.
+        fpu = ["--mattr=+fp-armv8d16sp,+dsp"] if "thumbv8m" in elf else []
+        text = subprocess.run(["llvm-objdump-22", "-d", "--no-show-raw-insn", "-C", *fpu,
+                               f"--start-address={lo:#x}", f"--stop-address={hi:#x}", elf],
+                              capture_output=True, text=True, check=True).stdout
+        for line in text.split("\n"):
+            m = re.match(r"\s*[0-9a-f]+:\s+(\S+)\s*(.*)", line)
+            if not m or m.group(1).startswith("<") or m.group(1).startswith("."):
+                continue
+            k, n = kind(m.group(1), m.group(2))
+            counts[k] = counts.get(k, 0) + n
+            counts[k + "#"] = counts.get(k + "#", 0) + 1
+            total += 1
+            call = re.match(r"blx?(\.w)?$", m.group(1))
+            # "bl 0x9660 <name> @ imm = #0x22ec"; an offset "+0x.." means not a function start.
+            target = re.search(r"<(.+)>", m.group(2).split(" @ ")[0])
+            if call and target and "+0x" not in target.group(1) and not any(
+                    c in target.group(1) for c in COLD):
+                todo.append(target.group(1))
     return counts, total
 
 

@@ -50,6 +50,9 @@ cargo run --quiet --release -p biped-model --example pinocchio_reference -- "$wo
 
 # ---- Pinocchio ----------------------------------------------------------------------------
 echo "=== Pinocchio $("$venv/bin/python" -c 'import importlib.metadata as m; print(m.version("pin"))'): build"
+# One translation unit of Pinocchio templates for two scalar types: minutes of g++, so it is
+# rebuilt only when biped.cpp is newer than the program.
+[[ "$work/biped" -nt bench/pinocchio/biped.cpp ]] ||
 g++ -O3 -march=native -std=c++17 -DNDEBUG \
     -DBOOST_MPL_LIMIT_LIST_SIZE=30 -DBOOST_MPL_LIMIT_VECTOR_SIZE=30 \
     -DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS -DBOOST_FUSION_INVOKE_MAX_ARITY=12 \

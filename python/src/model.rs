@@ -8,6 +8,7 @@
 
 use std::time::Instant;
 
+use biped_model::batch::{FootForceBatch, StateBatch, TorqueBatch, LANES};
 use biped_model::{
     idx, FootForces, InputKind, JointTorques, ModelError as RustModelError, Params, State, Vec2,
     DOF,
@@ -403,13 +404,42 @@ fn forward_dynamics_rows(
     f: &Batch<'_>,
 ) -> Result<Vec<f32>, RowError> {
     let n = q.data.len() / DOF;
-    let mut v = Vec::with_capacity(n * DOF);
-    for i in 0..n {
-        let s = state(q.row(i), qd.row(i));
-        let qdd = model
-            .forward_dynamics(&s, &torques(m.row(i)), &forces(f.row(i)))
-            .map_err(|error| RowError { row: i, error })?;
-        v.extend_from_slice(&qdd);
+    let mut v = vec![0.0f32; n * DOF];
+    // `LANES` rows per call of the model's batch routine (each lane bit for bit the scalar
+    // `forward_dynamics`, vectorised across the lanes); a short last chunk repeats its
+    // last row in the unused lanes, whose results are dropped.
+    for start in (0..n).step_by(LANES) {
+        let rows = (n - start).min(LANES);
+        let row = |lane: usize| start + lane.min(rows - 1);
+        let s = StateBatch::<LANES> {
+            q: core::array::from_fn(|k| core::array::from_fn(|i| q.row(row(i))[k])),
+            qd: core::array::from_fn(|k| core::array::from_fn(|i| qd.row(row(i))[k])),
+        };
+        let mt = TorqueBatch::<LANES> {
+            hip_left: core::array::from_fn(|i| m.row(row(i))[0]),
+            hip_right: core::array::from_fn(|i| m.row(row(i))[1]),
+            knee_left: core::array::from_fn(|i| m.row(row(i))[2]),
+            knee_right: core::array::from_fn(|i| m.row(row(i))[3]),
+        };
+        let ft = FootForceBatch::<LANES> {
+            left_x: core::array::from_fn(|i| f.row(row(i))[0]),
+            left_y: core::array::from_fn(|i| f.row(row(i))[1]),
+            right_x: core::array::from_fn(|i| f.row(row(i))[2]),
+            right_y: core::array::from_fn(|i| f.row(row(i))[3]),
+        };
+        let out = model.forward_dynamics_batch(&s, &mt, &ft);
+        for lane in 0..rows {
+            if let Err(error) = out.status[lane] {
+                return Err(RowError {
+                    row: start + lane,
+                    error,
+                });
+            }
+            let dst = &mut v[(start + lane) * DOF..(start + lane + 1) * DOF];
+            for (k, d) in dst.iter_mut().enumerate() {
+                *d = out.qdd[k][lane];
+            }
+        }
     }
     Ok(v)
 }

@@ -55,6 +55,7 @@ pub mod scheduler;
 pub mod sensors;
 #[cfg(feature = "sim")]
 pub mod sim;
+pub mod slcan;
 pub mod telemetry;
 pub mod walk;
 

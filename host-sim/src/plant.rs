@@ -91,7 +91,7 @@ pub struct PlantConfig {
     pub ground: GroundContact,
     /// Integration sub-step (s). With [`GroundContact::DEFAULT`] an explicit friction
     /// integration wants at most 50 µs (the model's limit); the implicit friction
-    /// ([`FrictionScheme::Implicit`]) is stable at the default 0.25 ms.
+    /// ([`PlantIntegrator::Implicit`]) is stable at the default 0.25 ms.
     pub substep: f64,
     /// The integration scheme, and with it how the friction at the feet is integrated.
     pub integrator: PlantIntegrator,

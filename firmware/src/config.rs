@@ -16,6 +16,35 @@ pub struct SensorLimits {
     pub joint_velocity_rad_s: f32,
     /// A sample older than this many periods is stale.
     pub stale_periods: u32,
+    /// Ride-through window (µs): a stale sample younger than this is not a fault, the
+    /// estimator predicts it instead (counted per sensor in
+    /// [`crate::sensors::ErrorCounters`]); older than this it is `ImuStale`/`JointStale`.
+    /// At most [`MAX_RIDE_THROUGH_US`]; at or below the staleness limit it is off.
+    pub ride_through_us: u32,
+}
+
+/// Longest ride-through window [`SensorLimits::ride_through_us`] accepts (µs): beyond
+/// 20 ms the predicted joints drift too far to balance on.
+pub const MAX_RIDE_THROUGH_US: u32 = 20_000;
+
+/// The stopping behaviour ([`crate::SafeAction::Descend`]): the balance controller keeps
+/// running with its hip target lowered at a limited rate toward a crouch, then the
+/// outputs go limp once the body is down and still, or after a timeout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DescentConfig {
+    /// Rate at which the hip target sinks (m/s).
+    pub sink_rate_m_s: f32,
+    /// Lowest hip target above the feet (m): the crouch the descent aims for.
+    pub crouch_hip_height_m: f32,
+    /// The body counts as on the ground once the hip is below this above the feet (m)...
+    pub rest_hip_height_m: f32,
+    /// ... and every joint turns slower than this (rad/s).
+    pub rest_joint_speed_rad_s: f32,
+    /// The descent goes limp after this long whatever the pose (µs).
+    pub timeout_us: u32,
+    /// Joint torque limit while descending (N m), at most the controller's limits.
+    pub torque_limit_nm: f32,
 }
 
 /// Complementary-filter and kinematic-odometry settings.
@@ -103,6 +132,8 @@ pub struct Config {
     pub estimator: EstimatorConfig,
     /// Controller.
     pub controller: ControllerConfig,
+    /// The stopping behaviour.
+    pub descent: DescentConfig,
 }
 
 impl Config {
@@ -118,6 +149,7 @@ impl Config {
             joint_angle_rad: 3.2,
             joint_velocity_rad_s: 40.0,
             stale_periods: 3,
+            ride_through_us: MAX_RIDE_THROUGH_US,
         },
         estimator: EstimatorConfig {
             tilt_crossover_rad_s: 2.0,
@@ -148,6 +180,14 @@ impl Config {
             fall_tilt_rad: 0.6,
             fall_hip_height_m: 0.45,
         },
+        descent: DescentConfig {
+            sink_rate_m_s: 0.4,
+            crouch_hip_height_m: 0.30,
+            rest_hip_height_m: 0.36,
+            rest_joint_speed_rad_s: 0.5,
+            timeout_us: 3_000_000,
+            torque_limit_nm: 80.0,
+        },
     };
 
     /// The period in seconds.
@@ -170,6 +210,9 @@ impl Config {
         positive(s.joint_angle_rad, "sensors.joint_angle_rad")?;
         positive(s.joint_velocity_rad_s, "sensors.joint_velocity_rad_s")?;
         check_count(s.stale_periods, "sensors.stale_periods")?;
+        if s.ride_through_us > MAX_RIDE_THROUGH_US {
+            return Err(ConfigError::InvalidField("sensors.ride_through_us"));
+        }
 
         let e = &self.estimator;
         positive(e.tilt_crossover_rad_s, "estimator.tilt_crossover_rad_s")?;
@@ -208,6 +251,23 @@ impl Config {
         // Standing at the target height must not itself count as a fall.
         if !(c.fall_hip_height_m < c.hip_height_m) {
             return Err(ConfigError::InvalidField("controller.fall_hip_height_m"));
+        }
+        let d = &self.descent;
+        positive(d.sink_rate_m_s, "descent.sink_rate_m_s")?;
+        positive(d.crouch_hip_height_m, "descent.crouch_hip_height_m")?;
+        positive(d.rest_hip_height_m, "descent.rest_hip_height_m")?;
+        positive(d.rest_joint_speed_rad_s, "descent.rest_joint_speed_rad_s")?;
+        check_count(d.timeout_us, "descent.timeout_us")?;
+        positive(d.torque_limit_nm, "descent.torque_limit_nm")?;
+        if !(d.torque_limit_nm <= c.hip_torque_limit_nm.min(c.knee_torque_limit_nm)) {
+            return Err(ConfigError::InvalidField("descent.torque_limit_nm"));
+        }
+        // The crouch must be below standing, and reaching it must count as resting.
+        if !(d.crouch_hip_height_m < c.hip_height_m) {
+            return Err(ConfigError::InvalidField("descent.crouch_hip_height_m"));
+        }
+        if !(d.crouch_hip_height_m < d.rest_hip_height_m) {
+            return Err(ConfigError::InvalidField("descent.rest_hip_height_m"));
         }
         Ok(())
     }

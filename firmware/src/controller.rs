@@ -32,8 +32,42 @@ pub enum Mode {
     Idle,
     /// Standing: the model-based balance controller drives the joints.
     Stand,
-    /// A fault latched: outputs disabled, zero torque, until [`crate::Robot::reset`].
+    /// A fault latched, until [`crate::Robot::reset`]: the stopping behaviour
+    /// ([`SafeAction`]) runs.
     Safe,
+}
+
+/// What [`Mode::Safe`] does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum SafeAction {
+    /// A controlled descent: the balance controller keeps the servos enabled and lowers
+    /// the hip toward a crouch ([`crate::config::DescentConfig`]); joints whose servo or
+    /// sensor failed are released (zero torque) while the others carry the descent.
+    Descend,
+    /// Outputs disabled, zero torque: the rest once the body is down, and the immediate
+    /// answer to a fault that makes any torque unsafe ([`FaultReason::torque_is_unsafe`]).
+    Limp,
+}
+
+impl FaultReason {
+    /// Whether this fault makes every torque unsafe, so that the answer is zero torque
+    /// and disabled outputs at once rather than a descent: a broken clock or sample
+    /// stamping (staleness, and so the estimate, cannot be trusted), another sender on the
+    /// bus, too many overruns, the model refusing the state, non-finite torques.
+    pub fn torque_is_unsafe(self) -> bool {
+        matches!(
+            self,
+            FaultReason::ClockBackward
+                | FaultReason::ClockStalled
+                | FaultReason::ImuFromFuture
+                | FaultReason::JointFromFuture(_)
+                | FaultReason::ForeignCommand
+                | FaultReason::Overruns
+                | FaultReason::Model(_)
+                | FaultReason::NonFiniteTorque
+        )
+    }
 }
 
 /// Why the robot went to [`Mode::Safe`].

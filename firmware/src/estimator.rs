@@ -96,16 +96,49 @@ impl Estimator {
 
     /// Folds in one tick's measurements, `dt` seconds after the previous ones (clamped to
     /// `[0, max_dt]`, so a clock jump cannot wind the integrators up).
+    ///
+    /// The sensors in `predict` ([`crate::sensors::IMU_BIT`], joint bits
+    /// `1 << Joint::index()`) are not read: a joint moves on at its estimated velocity
+    /// (angle += velocity dt, velocity held), the torso turns on at its estimated rate
+    /// with no accelerometer correction. Nothing can be predicted before the first
+    /// update: with any sensor to predict an uninitialised estimator stays as it is.
     pub fn update<T: Trig>(
         &mut self,
         model: &Model<T>,
         m: &Measurements,
+        predict: u8,
         dt: f32,
         max_dt: f32,
     ) -> &Estimate {
         let dt = clamp(dt, 0.0, max_dt);
-        let cfg = &self.cfg;
         let first = !self.initialised;
+        if first && predict != 0 {
+            return &self.est;
+        }
+        let imu_predicted = predict & crate::sensors::IMU_BIT != 0;
+        let mut m = *m;
+        if imu_predicted {
+            // The gyro reading that gives the estimated rate back: `rate = bias - gyro`.
+            m.imu.gyro_z = self.est.gyro_bias - self.est.state.qd[idx::ALPHA];
+        }
+        let joint_idx = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R];
+        for ((sample, j), &k) in m
+            .joints
+            .iter_mut()
+            .zip(crate::hal::Joint::ALL)
+            .zip(&joint_idx)
+        {
+            if predict & (1 << j.index()) != 0 {
+                let (q, qd) = (
+                    self.est.state.q.get(k).copied().unwrap_or(0.0),
+                    self.est.state.qd.get(k).copied().unwrap_or(0.0),
+                );
+                sample.angle = q + qd * dt;
+                sample.velocity = qd;
+            }
+        }
+        let m = &m;
+        let cfg = &self.cfg;
 
         // Torso: gyro integration corrected toward the accelerometer's tilt. The
         // accelerometer measures `R(alpha) (a + g)`: the torso's own acceleration `a`
@@ -120,7 +153,12 @@ impl Estimator {
         let norm2 = f.x * f.x + f.y * f.y;
         let lo = (g - cfg.accel_gate_m_s2).max(0.0);
         let hi = g + cfg.accel_gate_m_s2;
-        let accel_ok = norm2 >= lo * lo && norm2 <= hi * hi;
+        let accel_ok = !imu_predicted && norm2 >= lo * lo && norm2 <= hi * hi;
+        let accel_tilt = if imu_predicted {
+            self.est.accel_tilt
+        } else {
+            accel_tilt
+        };
         // In double support the feet give the tilt directly: both rest on the level
         // ground, so the line through them is horizontal. With the previous estimate's
         // feet (world frame, at the previous alpha) tilted by `phi`, the torso is off by
@@ -297,7 +335,7 @@ mod tests {
         let mut e = Estimator::new(Config::DEFAULT.estimator);
         let m = level_measurements(0.1, 0.02);
         for _ in 0..30_000 {
-            e.update(&model, &m, 1e-3, 2e-3);
+            e.update(&model, &m, 0, 1e-3, 2e-3);
         }
         let est = e.estimate();
         assert!((est.state.q[idx::ALPHA] - 0.1).abs() < 1e-4);
@@ -310,7 +348,7 @@ mod tests {
         let model = Model::new(Params::RABBIT).expect("valid");
         let mut e = Estimator::new(Config::DEFAULT.estimator);
         let m = level_measurements(0.0, 0.0);
-        let est = *e.update(&model, &m, 1e-3, 2e-3);
+        let est = *e.update(&model, &m, 0, 1e-3, 2e-3);
         // The lower foot sits on the ground at y = 0.
         let low = est
             .kinematics
@@ -322,7 +360,7 @@ mod tests {
         assert!(low.abs() < 1e-5);
         assert!(est.contact.iter().any(|&c| c));
         // Same joints again: the base has not moved.
-        let est2 = *e.update(&model, &m, 1e-3, 2e-3);
+        let est2 = *e.update(&model, &m, 0, 1e-3, 2e-3);
         assert!((est2.state.q[idx::X0] - est.state.q[idx::X0]).abs() < 1e-6);
         assert!(est2.state.qd[idx::X0].abs() < 1e-6);
     }

@@ -241,6 +241,10 @@ pub struct HealthReport {
     pub mode: crate::controller::Mode,
     /// The latched fault, if any.
     pub fault: Option<crate::controller::FaultReason>,
+    /// What Safe is doing (descending or limp), in Safe.
+    pub safe_action: Option<crate::controller::SafeAction>,
+    /// Samples predicted (ridden through) since boot, every sensor (saturating).
+    pub predicted: u32,
     /// Errors of every kind counted since boot (saturating).
     pub error_count: u32,
     /// Control-loop overruns since boot.

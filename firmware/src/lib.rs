@@ -31,7 +31,7 @@ pub mod sim;
 pub mod telemetry;
 
 pub use config::{Config, ConfigError};
-pub use controller::{FaultReason, Mode};
+pub use controller::{FaultReason, Mode, SafeAction};
 pub use hal::{
     extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuSample, Joint, JointSample,
     JointStatus, SensorError, Sensors, TorqueCommand, WrappingClock32,

@@ -6,7 +6,7 @@ use biped_model::trig::Minimax;
 use biped_model::{idx, Model, ModelError, Params, Vec2};
 
 use crate::config::{Config, ConfigError};
-use crate::controller::{self, FaultReason, Mode};
+use crate::controller::{self, FaultReason, Mode, SafeAction};
 use crate::estimator::{Estimate, Estimator};
 use crate::hal::{Hal, HealthReport, TorqueCommand};
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
@@ -68,6 +68,12 @@ pub struct Robot<const N: usize = 64> {
     mode: Mode,
     stand_requested: bool,
     fault: Option<Fault>,
+    /// What Safe does; `Limp` outside Safe.
+    safe_action: SafeAction,
+    /// When the descent started (µs) and the hip's height above the feet then (m).
+    descent_start: (u64, f32),
+    /// Joints released (zero torque) during the descent, bits `1 << Joint::index()`.
+    released: u8,
     /// Ticks since entering Stand, saturating: servos may still report `disabled` for
     /// the first few while the first enabled commands reach them.
     ticks_in_stand: u32,
@@ -92,6 +98,9 @@ impl<const N: usize> Robot<N> {
             mode: Mode::Idle,
             stand_requested: false,
             fault: None,
+            safe_action: SafeAction::Limp,
+            descent_start: (0, 0.0),
+            released: 0,
             ticks_in_stand: 0,
             ticks_since_report: 0,
             counters: ErrorCounters::default(),
@@ -117,6 +126,8 @@ impl<const N: usize> Robot<N> {
             self.set_mode(Mode::Idle);
         }
         self.fault = None;
+        self.safe_action = SafeAction::Limp;
+        self.released = 0;
         self.stand_requested = false;
         self.estimator.reset();
     }
@@ -129,6 +140,16 @@ impl<const N: usize> Robot<N> {
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<Fault> {
         self.fault
+    }
+
+    /// What [`Mode::Safe`] is doing; `None` in the other modes.
+    pub fn safe_action(&self) -> Option<SafeAction> {
+        (self.mode == Mode::Safe).then_some(self.safe_action)
+    }
+
+    /// Joints released (zero torque) by the descent, bits `1 << Joint::index()`.
+    pub fn released_joints(&self) -> u8 {
+        self.released
     }
 
     /// Sensor, actuator and model error counters.
@@ -190,13 +211,34 @@ impl<const N: usize> Robot<N> {
         }
     }
 
+    /// Latches the first fault and goes to Safe: a descent if the robot was standing and
+    /// torque is still safe, else limp. A later torque-unsafe fault ends a descent.
     fn enter_safe(&mut self, reason: FaultReason, time_us: u64) {
         if self.fault.is_none() {
             #[cfg(feature = "defmt")]
             defmt::warn!("fault {} at {} us", reason, time_us);
             self.fault = Some(Fault { reason, time_us });
         }
+        if self.mode == Mode::Safe {
+            if reason.torque_is_unsafe() {
+                self.safe_action = SafeAction::Limp;
+            }
+            return;
+        }
+        let descend = self.mode == Mode::Stand && !reason.torque_is_unsafe();
+        self.safe_action = if descend {
+            SafeAction::Descend
+        } else {
+            SafeAction::Limp
+        };
+        self.descent_start = (time_us, self.hip_height(self.estimator.estimate()));
         self.set_mode(Mode::Safe);
+    }
+
+    /// The hip's height above the feet's mean height (m).
+    fn hip_height(&self, est: &Estimate) -> f32 {
+        let k = &est.kinematics;
+        k.hip.pos.y - 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y)
     }
 
     fn run<H: Hal>(&mut self, hal: &mut H, start: TickStart) -> TickRecord {
@@ -240,7 +282,7 @@ impl<const N: usize> Robot<N> {
         } else {
             Expect::Either
         };
-        let measured = sensors::read(
+        let reading = sensors::read(
             hal,
             now,
             stale_us,
@@ -249,23 +291,27 @@ impl<const N: usize> Robot<N> {
             &mut self.counters,
         );
 
-        // Estimator.
+        // Estimator: always, on the readings it can use and predictions for the rest.
         let period_s = self.cfg.period_s();
-        let estimate = match measured {
-            Ok(m) => {
-                let dt = start.dt_us as f32 * 1e-6;
-                Ok(*self.estimator.update(&self.model, &m, dt, 2.0 * period_s))
-            }
-            Err(r) => Err(r),
-        };
-        let sensor_fault = clock_fault.or(bus_fault).or(estimate.err());
+        let dt = start.dt_us as f32 * 1e-6;
+        let est = *self.estimator.update(
+            &self.model,
+            &reading.measurements,
+            reading.predict,
+            dt,
+            2.0 * period_s,
+        );
+        let sensor_fault = clock_fault.or(bus_fault).or(reading.fault);
 
         // Mode machine and controller.
         let mut cmd = TorqueCommand::DISABLED;
         let mut saturated = 0;
         match self.mode {
             Mode::Idle => {
-                if self.stand_requested && sensor_fault.is_none() {
+                if self.stand_requested
+                    && sensor_fault.is_none()
+                    && self.estimator.is_initialised()
+                {
                     self.set_mode(Mode::Stand);
                 }
             }
@@ -273,22 +319,37 @@ impl<const N: usize> Robot<N> {
                 if !self.stand_requested {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
+                    self.released = reading.release;
                     self.enter_safe(r, now);
                 }
             }
-            Mode::Safe => {}
+            Mode::Safe => {
+                if let Some(r) = sensor_fault {
+                    self.enter_safe(r, now);
+                }
+                self.released |= reading.release;
+            }
         }
         if self.mode == Mode::Stand {
-            if let Ok(est) = &estimate {
-                match self.stand_torques(est) {
-                    Ok((c, sat)) => {
-                        cmd = c;
-                        saturated = sat;
-                    }
-                    Err(r) => self.enter_safe(r, now),
+            match self.stand_torques(&est) {
+                Ok((c, sat)) => {
+                    cmd = c;
+                    saturated = sat;
+                }
+                Err(r) => {
+                    self.enter_safe(r, now);
                 }
             }
             self.ticks_in_stand = self.ticks_in_stand.saturating_add(1);
+        }
+        if self.mode == Mode::Safe && self.safe_action == SafeAction::Descend {
+            match self.descent_torques(&est, now) {
+                Some((c, sat)) => {
+                    cmd = c;
+                    saturated = sat;
+                }
+                None => self.safe_action = SafeAction::Limp,
+            }
         }
 
         // Actuators: always send, so that the servos' command timeouts stay fed.
@@ -300,6 +361,8 @@ impl<const N: usize> Robot<N> {
             let health = HealthReport {
                 mode: self.mode,
                 fault: self.fault.map(|f| f.reason),
+                safe_action: self.safe_action(),
+                predicted: self.counters.predicted(),
                 error_count: self.counters.total(),
                 overruns: self.scheduler.stats().overruns,
             };
@@ -319,6 +382,7 @@ impl<const N: usize> Robot<N> {
             time_us: now,
             mode: self.mode,
             fault: self.fault.map(|f| f.reason),
+            safe_action: self.safe_action(),
             torso_angle: est.state.q[idx::ALPHA],
             torso_rate: est.state.qd[idx::ALPHA],
             base_position: Vec2::new(est.state.q[idx::X0], est.state.q[idx::Y0]),
@@ -333,13 +397,60 @@ impl<const N: usize> Robot<N> {
         record
     }
 
+    /// One tick of the descent: the standing controller with its hip target sinking from
+    /// where it was at the fault toward the crouch, the released joints at zero torque,
+    /// every torque within the descent's limit. `None` when it is over: the body is down
+    /// and still, the timeout passed, or the controller failed (then limp).
+    fn descent_torques(&mut self, est: &Estimate, now_us: u64) -> Option<(TorqueCommand, u8)> {
+        let d = self.cfg.descent;
+        let (start_us, start_height) = self.descent_start;
+        let elapsed_us = now_us.saturating_sub(start_us);
+        if elapsed_us >= u64::from(d.timeout_us) {
+            return None;
+        }
+        let q = &est.state.qd;
+        let joint_speed = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
+            .iter()
+            .map(|&k| q.get(k).copied().unwrap_or(f32::NAN).abs())
+            .fold(0.0f32, |a, b| if b > a || b.is_nan() { b } else { a });
+        let height = self.hip_height(est);
+        if height <= d.rest_hip_height_m && joint_speed <= d.rest_joint_speed_rad_s {
+            return None;
+        }
+        let sunk = d.sink_rate_m_s * (elapsed_us as f32 * 1e-6);
+        let target = (start_height - sunk).max(d.crouch_hip_height_m);
+        let mut ccfg = self.cfg.controller;
+        ccfg.hip_height_m = target;
+        ccfg.hip_torque_limit_nm = d.torque_limit_nm;
+        ccfg.knee_torque_limit_nm = d.torque_limit_nm;
+        let (mut c, sat) = self.balance_torques(&ccfg, est).ok()?;
+        let mut t = c.torques.to_array();
+        for (t, j) in t.iter_mut().zip(crate::hal::Joint::ALL) {
+            if self.released & (1 << j.index()) != 0 {
+                *t = 0.0;
+            }
+        }
+        c.torques = biped_model::JointTorques::from_array(t);
+        Some((c, sat & !self.released))
+    }
+
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
     fn stand_torques(&mut self, est: &Estimate) -> Result<(TorqueCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
-        let out = match controller::stand(&self.model, &self.cfg.controller, est) {
+        let cfg = self.cfg.controller;
+        self.balance_torques(&cfg, est)
+    }
+
+    /// The standing controller with `cfg`, and the finiteness guard.
+    fn balance_torques(
+        &mut self,
+        cfg: &crate::config::ControllerConfig,
+        est: &Estimate,
+    ) -> Result<(TorqueCommand, u8), FaultReason> {
+        let out = match controller::stand(&self.model, cfg, est) {
             Ok(o) => o,
             Err(e) => {
                 self.counters.model_errors = self.counters.model_errors.saturating_add(1);

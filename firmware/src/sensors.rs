@@ -1,6 +1,9 @@
 //! Reading and validating the sensors: the first stage of every tick. A sample that is
-//! missing, stale, stamped in the future, non-finite, out of range or flagged by its sender is a fault; every
-//! problem found is counted, and the first (in joint order, IMU first) is returned.
+//! missing, stale beyond the ride-through window, stamped in the future, non-finite, out
+//! of range or flagged by its sender is a fault; every problem found is counted, and the
+//! first (in joint order, IMU first) is returned. A sample stale but within the window
+//! ([`crate::config::SensorLimits::ride_through_us`]) is not a fault: it is marked for
+//! the estimator to predict, and counted.
 
 use crate::config::SensorLimits;
 use crate::controller::FaultReason;
@@ -14,8 +17,13 @@ use crate::math::within;
 pub struct ErrorCounters {
     /// IMU reads that failed.
     pub imu_unavailable: u32,
-    /// IMU samples older than the staleness limit.
+    /// IMU samples older than the ride-through window.
     pub imu_stale: u32,
+    /// Ticks on which the IMU sample was stale but within the ride-through window and
+    /// the estimator predicted it (a lost frame ridden through, not an error).
+    pub imu_predicted: u32,
+    /// The same per joint, [`Joint::ALL`] order.
+    pub joint_predicted: [u32; 4],
     /// IMU samples stamped later than the tick's time.
     pub imu_future: u32,
     /// IMU samples with NaN, infinite or out-of-range values.
@@ -24,7 +32,7 @@ pub struct ErrorCounters {
     pub imu_fault: u32,
     /// Joint reads that failed (all joints).
     pub joint_unavailable: u32,
-    /// Stale joint samples.
+    /// Joint samples older than the ride-through window.
     pub joint_stale: u32,
     /// Joint samples stamped later than the tick's time.
     pub joint_future: u32,
@@ -49,7 +57,8 @@ pub struct ErrorCounters {
 }
 
 impl ErrorCounters {
-    /// Every counter added up (saturating): the `error_count` of the MCU's `Status`.
+    /// Every error counter added up (saturating): the `error_count` of the MCU's
+    /// `Status`. Predicted samples are not errors and are left out ([`Self::predicted`]).
     pub fn total(&self) -> u32 {
         self.imu_unavailable
             .saturating_add(self.imu_stale)
@@ -69,6 +78,33 @@ impl ErrorCounters {
             .saturating_add(self.non_finite_torques)
             .saturating_add(self.foreign_commands)
     }
+
+    /// Every predicted sample, IMU and joints (saturating).
+    pub fn predicted(&self) -> u32 {
+        self.joint_predicted
+            .iter()
+            .fold(self.imu_predicted, |a, &b| a.saturating_add(b))
+    }
+}
+
+/// The bit of the IMU in [`Reading`]'s sensor masks; joint `j` has `1 << j.index()`.
+pub const IMU_BIT: u8 = 1 << 4;
+
+/// One tick's sensor readings, validated.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Reading {
+    /// The readings; a sensor in [`Reading::predict`] holds whatever arrived (maybe
+    /// nothing, maybe NaN) and must not be used.
+    pub measurements: Measurements,
+    /// Sensors the estimator must predict instead of reading ([`IMU_BIT`], joint bits):
+    /// stale within the window, or unusable (a fault).
+    pub predict: u8,
+    /// Joints whose torque must be released: their sample is unusable or their servo
+    /// reports a fault, a command timeout or disabled output.
+    pub release: u8,
+    /// The first fault found, if any.
+    pub fault: Option<FaultReason>,
 }
 
 fn bump(c: &mut u32) {
@@ -85,7 +121,8 @@ pub enum Expect {
 }
 
 /// Reads the IMU and the four joints and validates them at time `now_us` with the
-/// staleness limit `stale_us`.
+/// staleness limit `stale_us`; a sample stale by at most `limits.ride_through_us` is
+/// marked to be predicted instead of a fault.
 pub fn read<S: Sensors>(
     sensors: &mut S,
     now_us: u64,
@@ -93,7 +130,7 @@ pub fn read<S: Sensors>(
     limits: &SensorLimits,
     expect: Expect,
     counters: &mut ErrorCounters,
-) -> Result<Measurements, FaultReason> {
+) -> Reading {
     let mut first: Option<FaultReason> = None;
     let mut note = |r: FaultReason, c: &mut u32| {
         bump(c);
@@ -102,17 +139,26 @@ pub fn read<S: Sensors>(
         }
     };
     let mut m = Measurements::default();
+    let mut predict = 0u8;
+    let mut release = 0u8;
+    let window_us = u64::from(limits.ride_through_us).max(stale_us);
 
     match sensors.imu() {
-        Err(e) => note(
-            FaultReason::ImuUnavailable(e),
-            &mut counters.imu_unavailable,
-        ),
+        Err(e) => {
+            predict |= IMU_BIT;
+            note(
+                FaultReason::ImuUnavailable(e),
+                &mut counters.imu_unavailable,
+            );
+        }
         Ok(imu) => {
+            let age = now_us.saturating_sub(imu.timestamp_us);
             // A stamp after `now` has no age: `saturating_sub` would call it fresh forever.
             if imu.timestamp_us > now_us {
+                predict |= IMU_BIT;
                 note(FaultReason::ImuFromFuture, &mut counters.imu_future);
-            } else if now_us.saturating_sub(imu.timestamp_us) > stale_us {
+            } else if age > window_us {
+                predict |= IMU_BIT;
                 note(FaultReason::ImuStale, &mut counters.imu_stale);
             } else if !(within(imu.gyro_z, limits.gyro_rad_s)
                 && imu.accel.x.is_finite()
@@ -120,30 +166,64 @@ pub fn read<S: Sensors>(
             {
                 // A clipped accelerometer is not a fault (an impact can do it): the
                 // estimator's gate ignores readings far from 1 g.
+                predict |= IMU_BIT;
                 note(FaultReason::ImuInvalid, &mut counters.imu_invalid);
             } else if imu.fault {
+                predict |= IMU_BIT;
                 note(FaultReason::ImuFault, &mut counters.imu_fault);
+            } else if age > stale_us {
+                predict |= IMU_BIT;
+                bump(&mut counters.imu_predicted);
             }
             m.imu = imu;
         }
     }
 
     for (slot, j) in m.joints.iter_mut().zip(Joint::ALL) {
+        let bit = 1u8 << j.index();
         match sensors.joint(j) {
-            Err(e) => note(
-                FaultReason::JointUnavailable(j, e),
-                &mut counters.joint_unavailable,
-            ),
+            Err(e) => {
+                predict |= bit;
+                release |= bit;
+                note(
+                    FaultReason::JointUnavailable(j, e),
+                    &mut counters.joint_unavailable,
+                );
+            }
             Ok(s) => {
-                check_joint(&s, j, now_us, stale_us, limits, expect, counters, &mut note);
+                let verdict =
+                    check_joint(&s, j, now_us, stale_us, window_us, limits, expect, counters, &mut note);
+                match verdict {
+                    JointVerdict::Fresh => {}
+                    JointVerdict::Predicted => predict |= bit,
+                    JointVerdict::Unusable => {
+                        predict |= bit;
+                        release |= bit;
+                    }
+                    JointVerdict::Released => release |= bit,
+                }
                 *slot = s;
             }
         }
     }
-    match first {
-        None => Ok(m),
-        Some(r) => Err(r),
+    Reading {
+        measurements: m,
+        predict,
+        release,
+        fault: first,
     }
+}
+
+/// What [`check_joint`] found.
+enum JointVerdict {
+    /// Usable.
+    Fresh,
+    /// Stale within the window: to be predicted.
+    Predicted,
+    /// Not to be used, and its torque released.
+    Unusable,
+    /// Usable, but its servo must get no torque.
+    Released,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -152,30 +232,46 @@ fn check_joint(
     j: Joint,
     now_us: u64,
     stale_us: u64,
+    window_us: u64,
     limits: &SensorLimits,
     expect: Expect,
     counters: &mut ErrorCounters,
     note: &mut impl FnMut(FaultReason, &mut u32),
-) {
-    if s.timestamp_us > now_us {
+) -> JointVerdict {
+    let age = now_us.saturating_sub(s.timestamp_us);
+    let verdict = if s.timestamp_us > now_us {
         note(FaultReason::JointFromFuture(j), &mut counters.joint_future);
-    } else if now_us.saturating_sub(s.timestamp_us) > stale_us {
+        JointVerdict::Unusable
+    } else if age > window_us {
         note(FaultReason::JointStale(j), &mut counters.joint_stale);
+        JointVerdict::Unusable
     } else if !(within(s.angle, limits.joint_angle_rad)
         && within(s.velocity, limits.joint_velocity_rad_s))
     {
         note(FaultReason::JointInvalid(j), &mut counters.joint_invalid);
+        JointVerdict::Unusable
     } else if s.status.fault {
         note(FaultReason::ServoFault(j), &mut counters.servo_fault);
+        JointVerdict::Released
     } else if s.status.cmd_timeout {
         note(
             FaultReason::ServoCommandTimeout(j),
             &mut counters.servo_cmd_timeout,
         );
+        JointVerdict::Released
     } else if s.status.disabled && expect == Expect::Enabled {
         note(FaultReason::ServoDisabled(j), &mut counters.servo_disabled);
-    }
+        JointVerdict::Released
+    } else if age > stale_us {
+        if let Some(c) = counters.joint_predicted.get_mut(j.index()) {
+            bump(c);
+        }
+        JointVerdict::Predicted
+    } else {
+        JointVerdict::Fresh
+    };
     if s.status.torque_limited {
         bump(&mut counters.servo_torque_limited);
     }
+    verdict
 }

@@ -3,7 +3,7 @@
 use biped_model::{JointTorques, Vec2};
 use heapless::Deque;
 
-use crate::controller::{FaultReason, Mode};
+use crate::controller::{FaultReason, Mode, SafeAction};
 
 /// What one tick did, in brief.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,6 +15,8 @@ pub struct TickRecord {
     pub mode: Mode,
     /// The latched fault, if any.
     pub fault: Option<FaultReason>,
+    /// What Safe is doing, in Safe.
+    pub safe_action: Option<SafeAction>,
     /// Estimated torso angle (rad).
     pub torso_angle: f32,
     /// Estimated torso angular rate (rad/s).
@@ -93,6 +95,7 @@ mod tests {
             time_us,
             mode: Mode::Idle,
             fault: None,
+            safe_action: None,
             torso_angle: 0.0,
             torso_rate: 0.0,
             base_position: Vec2::ZERO,

@@ -3,10 +3,13 @@
 //! accounting and fault injection, a socketcand-compatible TCP server, and closed-loop
 //! runs of the firmware through its CAN HAL.
 
+#![warn(missing_docs)]
+
 pub mod bits;
 pub mod bus;
 pub mod controller;
 pub mod devices;
+pub mod error;
 pub mod firmware;
 pub mod noise;
 pub mod output;
@@ -19,5 +22,6 @@ pub mod serve;
 pub mod socketcan_bridge;
 pub mod socketcand;
 pub mod sweep;
+pub mod time;
 pub mod trace;
 pub mod world;

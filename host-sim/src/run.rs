@@ -11,6 +11,7 @@ use std::io;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use biped_firmware::Mode;
 use biped_model::{idx, ModelError, State};
 use serde::Serialize;
 
@@ -18,6 +19,7 @@ use crate::controller::{Controller, ControllerStatus};
 use crate::output::{OutputDir, PathError};
 use crate::plot;
 use crate::scenario::{Scenario, ScenarioParams};
+use crate::time::{ns_from_secs, secs_from_ns};
 use crate::trace::{PlotBuffer, RunningStats, TraceRow, TraceWriter};
 use crate::world::{World, WorldConfig, WorldStats};
 
@@ -100,6 +102,10 @@ impl RunOptions {
         }
     }
 }
+
+/// Periods between updates of the progress bar: ten a second of simulated time, cheap
+/// against the periods themselves.
+const PROGRESS_EVERY_PERIODS: u64 = 100;
 
 /// Why a run failed. None of these leaves a summary: the output folder keeps the
 /// previous run's files.
@@ -309,11 +315,11 @@ impl Summary {
         ));
         let c = &self.controller;
         s.push_str(&format!(
-            "  controller: mode {}, fault {}, overruns {}, missed periods {}, max tick {:.1} us (host)\n",
+            "  controller: mode {:?}, fault {}, overruns {}, missed periods {}, max tick {:.1} us (host)\n",
             c.mode,
             c.fault
                 .as_ref()
-                .map(|(r, t)| format!("{r} at {t:.3} s"))
+                .map(|f| format!("{:?} at {:.3} s", f.reason, f.time))
                 .unwrap_or_else(|| "none".into()),
             c.overruns,
             c.missed_periods,
@@ -387,8 +393,8 @@ fn closed_loop(
     mut trace: impl FnMut(u64, &TraceRow) -> Result<(), RunError>,
     mut plot_rows: Option<&mut PlotBuffer>,
 ) -> Result<LoopOutcome, RunError> {
-    let period = world.config().period;
-    let ticks = (opts.duration / period).round() as u64;
+    let period_ns = world.config().period_ns.max(1);
+    let ticks = (ns_from_secs(opts.duration) + period_ns / 2) / period_ns;
     let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(ticks);
         b.set_style(
@@ -405,7 +411,7 @@ fn closed_loop(
     let x_start = f64::from(world.plant().state().q[idx::X0]);
     if let Some(p) = plot_rows.as_deref_mut() {
         for push in &world.config().pushes {
-            p.mark_event(push.time);
+            p.mark_event(secs_from_ns(push.time_ns));
         }
     }
     let mut errors = ErrorAccumulator::default();
@@ -432,7 +438,7 @@ fn closed_loop(
             max_tick_us = dt;
         }
         let estimate = controller.estimate();
-        let mode = controller.mode_code();
+        let mode = controller.mode();
         world.end_period().map_err(plant_error(world.time()))?;
         // Nobody listens to the bus's deliveries in a run: drop them, or they pile up.
         drop(world.drain_outbox());
@@ -444,24 +450,24 @@ fn closed_loop(
         max_exc = max_exc.max((f64::from(rec.state.q[idx::X0]) - x_start).abs());
         let down = tilt > f64::from(FALL_TILT_RAD) || hip < FALL_HIP_HEIGHT_M || body_down;
         if down && fell_at.is_none() {
-            fell_at = Some(rec.time);
+            fell_at = Some(rec.time());
             if let Some(p) = plot_rows.as_deref_mut() {
-                p.mark_event(rec.time);
+                p.mark_event(rec.time());
             }
         }
         if last_mode != Some(mode) {
             // A fault latches with a mode change: only then is the status worth asking.
             if last_mode.is_some() {
-                if let (Some((_, t)), Some(p)) =
+                if let (Some(fault), Some(p)) =
                     (controller.status().fault, plot_rows.as_deref_mut())
                 {
-                    p.mark_event(t);
+                    p.mark_event(fault.time);
                 }
             }
             last_mode = Some(mode);
         }
-        // Compare while the controller is standing (mode 1) and the robot is up.
-        if let (Some(e), None, 1) = (&estimate, fell_at, mode) {
+        // Compare while the controller is standing and the robot is up.
+        if let (Some(e), None, Mode::Stand) = (&estimate, fell_at, mode) {
             errors.add(&rec.state, e);
         }
         let row = TraceRow {
@@ -474,7 +480,7 @@ fn closed_loop(
             p.push(row);
         }
         if let Some(b) = &bar {
-            if k % 100 == 0 {
+            if k % PROGRESS_EVERY_PERIODS == 0 {
                 b.set_position(k);
             }
         }
@@ -526,7 +532,7 @@ fn summarize(
         estimator_rms: o.errors.finish(),
         controller: controller.status(),
         controller_counters: controller.counters(),
-        bus_load: world.bus().mean_load(sim_time),
+        bus_load: world.bus().mean_load(world.time_ns()),
         bus_peak_load: stats.bus.peak_load,
         frames_lost: stats.bus.lost,
         world: stats,
@@ -542,7 +548,7 @@ pub fn simulate(
     opts: &RunOptions,
     mut controller: Box<dyn Controller>,
 ) -> Result<Summary, RunError> {
-    opts.validate(world_cfg.period)?;
+    opts.validate(secs_from_ns(world_cfg.period_ns))?;
     let mut world = World::new(world_cfg).map_err(RunError::World)?;
     controller.attach(&mut world);
     let outcome = closed_loop(&mut world, controller.as_mut(), opts, |_, _| Ok(()), None)?;
@@ -563,7 +569,7 @@ pub fn run(
     opts: &RunOptions,
     mut controller: Box<dyn Controller>,
 ) -> Result<Summary, RunError> {
-    opts.validate(world_cfg.period)?;
+    opts.validate(secs_from_ns(world_cfg.period_ns))?;
     let seed = world_cfg.seed;
     let mut world = World::new(world_cfg).map_err(RunError::World)?;
     controller.attach(&mut world);
@@ -605,14 +611,19 @@ pub fn run(
         .config()
         .pushes
         .iter()
-        .filter(|p| p.time < sim_time)
-        .map(|p| (p.time, format!("push {:.1} N s", p.impulse[0])))
+        .filter(|p| p.time_ns < world.time_ns())
+        .map(|p| {
+            (
+                secs_from_ns(p.time_ns),
+                format!("push {:.1} N s", p.impulse[0]),
+            )
+        })
         .collect();
     if let Some(f) = outcome.fell_at {
         events.push((f, "fell".into()));
     }
-    if let Some((r, t)) = controller.status().fault {
-        events.push((t, r));
+    if let Some(fault) = controller.status().fault {
+        events.push((fault.time, format!("{:?}", fault.reason)));
     }
     let svg = plot::render(
         &plot_rows.series(),

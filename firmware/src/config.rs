@@ -45,6 +45,16 @@ pub struct DescentConfig {
     pub timeout_us: u32,
     /// Joint torque limit while descending (N m), at most the controller's limits.
     pub torque_limit_nm: f32,
+    /// Torso angle the descent aims for (rad, counter-clockwise), at most the fall tilt.
+    pub torso_pitch_rad: f32,
+    /// Hip stiffness while descending (N m/rad): the hips hold the torso.
+    pub hip_kp_nm_rad: f32,
+    /// Hip damping while descending (N m s/rad).
+    pub hip_kd_nm_s_rad: f32,
+    /// Joint damping once down (N m s/rad), every joint.
+    pub damping_nm_s_rad: f32,
+    /// The body counts as down, too, once the torso tilts beyond this (rad).
+    pub rest_tilt_rad: f32,
 }
 
 /// Complementary-filter and kinematic-odometry settings.
@@ -80,6 +90,8 @@ pub struct EstimatorConfig {
 pub struct ControllerConfig {
     /// Hip height above the feet the posture aims for (m).
     pub hip_height_m: f32,
+    /// Torso angle the posture aims for (rad, counter-clockwise; 0 upright).
+    pub torso_pitch_rad: f32,
     /// Hip PD stiffness (N m/rad) toward the posture reference.
     pub hip_kp_nm_rad: f32,
     /// Hip PD damping (N m s/rad).
@@ -163,6 +175,7 @@ impl Config {
         },
         controller: ControllerConfig {
             hip_height_m: 0.74,
+            torso_pitch_rad: 0.0,
             // The feed-forward carries the load; these only correct errors. Higher
             // stiffness (>= 200 N m/rad) goes unstable against the one-period torque
             // delay and the quantised joint velocities.
@@ -181,12 +194,20 @@ impl Config {
             fall_hip_height_m: 0.45,
         },
         descent: DescentConfig {
-            sink_rate_m_s: 0.4,
+            // Tuned on the servo-fault scenario (a knee going limp while standing, seeds
+            // 1-4): slower sinking, a forward lean held by stiffer hips and strong
+            // damping once down keep the torso's touchdown below 1 m/s.
+            sink_rate_m_s: 0.2,
             crouch_hip_height_m: 0.30,
             rest_hip_height_m: 0.36,
             rest_joint_speed_rad_s: 0.5,
             timeout_us: 3_000_000,
             torque_limit_nm: 80.0,
+            torso_pitch_rad: 0.3,
+            hip_kp_nm_rad: 300.0,
+            hip_kd_nm_s_rad: 20.0,
+            damping_nm_s_rad: 20.0,
+            rest_tilt_rad: 1.5,
         },
     };
 
@@ -232,6 +253,9 @@ impl Config {
 
         let c = &self.controller;
         positive(c.hip_height_m, "controller.hip_height_m")?;
+        if !(c.torso_pitch_rad.abs() <= c.fall_tilt_rad) {
+            return Err(ConfigError::InvalidField("controller.torso_pitch_rad"));
+        }
         not_negative(c.hip_kp_nm_rad, "controller.hip_kp_nm_rad")?;
         not_negative(c.hip_kd_nm_s_rad, "controller.hip_kd_nm_s_rad")?;
         not_negative(c.knee_kp_nm_rad, "controller.knee_kp_nm_rad")?;
@@ -259,6 +283,13 @@ impl Config {
         positive(d.rest_joint_speed_rad_s, "descent.rest_joint_speed_rad_s")?;
         check_count(d.timeout_us, "descent.timeout_us")?;
         positive(d.torque_limit_nm, "descent.torque_limit_nm")?;
+        if !(d.torso_pitch_rad.abs() <= c.fall_tilt_rad) {
+            return Err(ConfigError::InvalidField("descent.torso_pitch_rad"));
+        }
+        not_negative(d.hip_kp_nm_rad, "descent.hip_kp_nm_rad")?;
+        not_negative(d.hip_kd_nm_s_rad, "descent.hip_kd_nm_s_rad")?;
+        not_negative(d.damping_nm_s_rad, "descent.damping_nm_s_rad")?;
+        positive(d.rest_tilt_rad, "descent.rest_tilt_rad")?;
         if !(d.torque_limit_nm <= c.hip_torque_limit_nm.min(c.knee_torque_limit_nm)) {
             return Err(ConfigError::InvalidField("descent.torque_limit_nm"));
         }

@@ -206,8 +206,8 @@ pub fn stand<T: Trig>(
 
     // 2. Posture reference to the measured feet, torso upright.
     // The nearest pose if a foot is out of reach: aim as far as the leg goes.
-    let leg_l = model.leg_ik_nearest(left.pos - hip_target, 0.0);
-    let leg_r = model.leg_ik_nearest(right.pos - hip_target, 0.0);
+    let leg_l = model.leg_ik_nearest(left.pos - hip_target, cfg.torso_pitch_rad);
+    let leg_r = model.leg_ik_nearest(right.pos - hip_target, cfg.torso_pitch_rad);
     let reference = [leg_l.beta, leg_r.beta, leg_l.gamma, leg_r.gamma];
 
     // 3. Feed-forward: hold the measured posture against gravity with the weight on the

@@ -397,10 +397,13 @@ impl<const N: usize> Robot<N> {
         record
     }
 
-    /// One tick of the descent: the standing controller with its hip target sinking from
-    /// where it was at the fault toward the crouch, the released joints at zero torque,
-    /// every torque within the descent's limit. `None` when it is over: the body is down
-    /// and still, the timeout passed, or the controller failed (then limp).
+    /// One tick of the descent. Upright: the standing controller with its hip target
+    /// sinking from where it was at the fault toward the crouch. Down (the hip below
+    /// [`crate::config::DescentConfig::rest_hip_height_m`] above the feet, or the torso
+    /// tilted beyond the fall tilt): joint damping only, which brakes the legs without
+    /// pushing against the floor. The released joints get zero torque, every torque is
+    /// within the descent's limit. `None` when it is over: down and every joint slower
+    /// than the rest speed, the timeout passed, or the controller failed (then limp).
     fn descent_torques(&mut self, est: &Estimate, now_us: u64) -> Option<(TorqueCommand, u8)> {
         let d = self.cfg.descent;
         let (start_us, start_height) = self.descent_start;
@@ -408,30 +411,57 @@ impl<const N: usize> Robot<N> {
         if elapsed_us >= u64::from(d.timeout_us) {
             return None;
         }
-        let q = &est.state.qd;
-        let joint_speed = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
+        let qd = &est.state.qd;
+        let joint_qd = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
+            .map(|k| qd.get(k).copied().unwrap_or(f32::NAN));
+        // NaN counts as fast: never at rest on a NaN.
+        let at_rest = joint_qd
             .iter()
-            .map(|&k| q.get(k).copied().unwrap_or(f32::NAN).abs())
-            .fold(0.0f32, |a, b| if b > a || b.is_nan() { b } else { a });
+            .all(|v| v.abs() <= d.rest_joint_speed_rad_s);
         let height = self.hip_height(est);
-        if height <= d.rest_hip_height_m && joint_speed <= d.rest_joint_speed_rad_s {
-            return None;
-        }
+        let down = !(height > d.rest_hip_height_m)
+            || !(est.state.q[idx::ALPHA].abs() <= d.rest_tilt_rad);
         let sunk = d.sink_rate_m_s * (elapsed_us as f32 * 1e-6);
-        let target = (start_height - sunk).max(d.crouch_hip_height_m);
         let mut ccfg = self.cfg.controller;
-        ccfg.hip_height_m = target;
+        ccfg.hip_height_m = (start_height - sunk).max(d.crouch_hip_height_m);
         ccfg.hip_torque_limit_nm = d.torque_limit_nm;
         ccfg.knee_torque_limit_nm = d.torque_limit_nm;
-        let (mut c, sat) = self.balance_torques(&ccfg, est).ok()?;
-        let mut t = c.torques.to_array();
-        for (t, j) in t.iter_mut().zip(crate::hal::Joint::ALL) {
+        ccfg.torso_pitch_rad = d.torso_pitch_rad;
+        ccfg.hip_kp_nm_rad = d.hip_kp_nm_rad;
+        ccfg.hip_kd_nm_s_rad = d.hip_kd_nm_s_rad;
+        let (c, mut saturated) = self.balance_torques(&ccfg, est).ok()?;
+        let mut torques = c.torques.to_array();
+        if down {
+            if at_rest {
+                return None;
+            }
+            // Down: every joint only brakes, so nothing pushes against the floor.
+            for ((t, v), j) in torques.iter_mut().zip(joint_qd).zip(crate::hal::Joint::ALL) {
+                let raw = -d.damping_nm_s_rad * v;
+                saturated &= !(1 << j.index());
+                if !(raw.abs() <= d.torque_limit_nm) {
+                    saturated |= 1 << j.index();
+                }
+                // A NaN velocity gives no torque rather than a saturated one.
+                *t = if raw.is_finite() {
+                    crate::math::clamp_abs(raw, d.torque_limit_nm)
+                } else {
+                    0.0
+                };
+            }
+        }
+        for (t, j) in torques.iter_mut().zip(crate::hal::Joint::ALL) {
             if self.released & (1 << j.index()) != 0 {
                 *t = 0.0;
             }
         }
-        c.torques = biped_model::JointTorques::from_array(t);
-        Some((c, sat & !self.released))
+        Some((
+            TorqueCommand {
+                torques: biped_model::JointTorques::from_array(torques),
+                enable: true,
+            },
+            saturated & !self.released,
+        ))
     }
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques

@@ -130,6 +130,13 @@ struct WorldArgs {
     /// When the fault scenarios' faults start (s).
     #[arg(long, default_value_t = 2.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
     fault_time: f64,
+    /// Scenario bus-burst: length of each burst of total frame loss (ms), 0.001 ..= 10000,
+    /// shorter than --burst-period-ms.
+    #[arg(long, default_value_t = 10.0, value_parser = real(Min::Closed(1e-3), 10_000.0, "ms"))]
+    burst_length_ms: f64,
+    /// Scenario bus-burst: from one burst's start to the next (ms), 0.001 ..= 60000.
+    #[arg(long, default_value_t = 500.0, value_parser = real(Min::Closed(1e-3), 60_000.0, "ms"))]
+    burst_period_ms: f64,
     /// Seed of every random source (noise, loss, corruption).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -206,6 +213,8 @@ impl WorldArgs {
             push_ns: self.push_ns as f32,
             push_time: self.push_time,
             fault_time: self.fault_time,
+            burst_length: self.burst_length_ms * 1e-3,
+            burst_period: self.burst_period_ms * 1e-3,
         };
         (cfg, params, scenario)
     }

@@ -99,6 +99,22 @@ impl RunOptions {
             Scenario::SensorFault | Scenario::ServoFault => {
                 never("--fault-time", p.fault_time, "the faults")
             }
+            Scenario::BusBurst => {
+                never("--fault-time", p.fault_time, "the bursts")?;
+                let (len, per) = (p.burst_length, p.burst_period);
+                if !(len.is_finite() && len > 0.0) {
+                    return bad("--burst-length-ms", len * 1e3, "must be finite and > 0".into());
+                }
+                // A burst as long as its period is total loss for ever, not a burst.
+                if !(per.is_finite() && per > len) {
+                    return bad(
+                        "--burst-period-ms",
+                        per * 1e3,
+                        format!("must be finite and longer than --burst-length-ms ({} ms)", len * 1e3),
+                    );
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -308,6 +324,15 @@ impl Summary {
             "  largest torso tilt {:.2} deg, lowest hip {:.3} m, torso excursion {:.3} m\n",
             self.max_tilt_deg, self.min_hip_height, self.max_torso_excursion
         ));
+        // How hard each point hit the ground: the measure of a fall (and of a descent).
+        let impacts = &self.world.plant.impacts;
+        if impacts.iter().any(|i| i.touchdowns > 0) {
+            s.push_str("  peak impact speed (m/s, touchdowns):");
+            for (name, i) in crate::plant::CONTACT_POINT_NAMES.iter().zip(impacts) {
+                s.push_str(&format!(" {name} {:.2} ({})", i.max_speed, i.touchdowns));
+            }
+            s.push('\n');
+        }
         let e = &self.estimator_rms;
         s.push_str(&format!(
             "  estimator RMS: alpha {:.2e} rad, alpha' {:.2e} rad/s, joints {:.2e} rad / {:.2e} rad/s, y0 {:.2e} m, torso vel {:.2e} m/s ({} samples)\n",

@@ -4,7 +4,7 @@ use serde::Serialize;
 
 use crate::devices::Window;
 use crate::time::ns_from_secs;
-use crate::world::{BusFault, Push, WorldConfig};
+use crate::world::{BusBursts, BusFault, Push, WorldConfig};
 
 /// A named scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -20,8 +20,13 @@ pub enum Scenario {
     /// turns a corrupted frame into a lost one.
     SensorFault,
     /// Servo trouble: a 2 ms silence of the right hip servo (to be ridden through), then
-    /// the right knee servo faults and goes limp (to be detected).
+    /// the right knee servo faults and goes limp (to be detected). The firmware should
+    /// then sit down softly: the summary prints every body point's peak impact speed.
     ServoFault,
+    /// Stand through bursts of total frame loss on the bus (EMI): every frame lost for
+    /// `--burst-length-ms` every `--burst-period-ms`, from `--fault-time` on. (Uniform
+    /// random loss is `--bus-loss`, with any scenario.)
+    BusBurst,
 }
 
 /// Scenario parameters.
@@ -33,6 +38,10 @@ pub struct ScenarioParams {
     pub push_time: f64,
     /// When the faults of the fault scenarios start (s).
     pub fault_time: f64,
+    /// Length of each burst of scenario `bus-burst` (s).
+    pub burst_length: f64,
+    /// Period of the bursts of scenario `bus-burst` (s).
+    pub burst_period: f64,
 }
 
 impl Default for ScenarioParams {
@@ -41,6 +50,8 @@ impl Default for ScenarioParams {
             push_ns: 5.0,
             push_time: 2.0,
             fault_time: 2.0,
+            burst_length: 0.010,
+            burst_period: 0.5,
         }
     }
 }
@@ -53,6 +64,7 @@ impl Scenario {
             Scenario::Push => "push",
             Scenario::SensorFault => "sensor-fault",
             Scenario::ServoFault => "servo-fault",
+            Scenario::BusBurst => "bus-burst",
         }
     }
 
@@ -84,6 +96,13 @@ impl Scenario {
                 cfg.faults.servos[3]
                     .fault
                     .push(Window::from_secs(t + 2.0, f64::INFINITY));
+            }
+            Scenario::BusBurst => {
+                cfg.faults.bus_bursts = Some(BusBursts {
+                    from_ns: ns_from_secs(t),
+                    length_ns: ns_from_secs(p.burst_length),
+                    period_ns: ns_from_secs(p.burst_period),
+                });
             }
         }
     }

@@ -54,6 +54,28 @@ pub struct BusFault {
     pub corruption: f64,
 }
 
+/// Bursts of total frame loss on the bus: every frame lost for `length_ns` at the start
+/// of every `period_ns`, from `from_ns` on (EMI bursts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct BusBursts {
+    /// The first burst's start (ns).
+    pub from_ns: u64,
+    /// Each burst's length (ns).
+    pub length_ns: u64,
+    /// From one burst's start to the next (ns), more than `length_ns`.
+    pub period_ns: u64,
+}
+
+impl BusBursts {
+    /// Whether `t_ns` falls inside a burst.
+    pub fn contains(&self, t_ns: u64) -> bool {
+        t_ns >= self.from_ns
+            && (t_ns - self.from_ns)
+                .checked_rem(self.period_ns)
+                .is_some_and(|phase| phase < self.length_ns)
+    }
+}
+
 /// Every injected fault.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Faults {
@@ -63,6 +85,8 @@ pub struct Faults {
     pub imu: ImuFaults,
     /// The bus.
     pub bus: Vec<BusFault>,
+    /// Periodic bursts of total loss on the bus; they win over [`Faults::bus`].
+    pub bus_bursts: Option<BusBursts>,
 }
 
 /// The initial posture of [`WorldConfig::default`]: the hip at the firmware's standing
@@ -363,14 +387,22 @@ impl World {
             }
             self.pushes_done += 1;
         }
-        let (loss, corruption) = self
+        let in_burst = self
             .cfg
             .faults
-            .bus
-            .iter()
-            .find(|b| b.window.contains(t))
-            .map(|b| (b.loss, b.corruption))
-            .unwrap_or((self.cfg.bus.loss, self.cfg.bus.corruption));
+            .bus_bursts
+            .is_some_and(|b| b.contains(t));
+        let (loss, corruption) = if in_burst {
+            (1.0, 0.0)
+        } else {
+            self.cfg
+                .faults
+                .bus
+                .iter()
+                .find(|b| b.window.contains(t))
+                .map(|b| (b.loss, b.corruption))
+                .unwrap_or((self.cfg.bus.loss, self.cfg.bus.corruption))
+        };
         self.bus.set_injection(loss, corruption);
 
         if let Err(e) = self.plant.refresh() {

@@ -131,7 +131,10 @@ impl Param {
         match self {
             Param::PushNs | Param::PushTime => scenario == Scenario::Push,
             Param::FaultTime => {
-                matches!(scenario, Scenario::SensorFault | Scenario::ServoFault)
+                matches!(
+                    scenario,
+                    Scenario::SensorFault | Scenario::ServoFault | Scenario::BusBurst
+                )
             }
             _ => true,
         }
@@ -595,7 +598,7 @@ impl SweepSpec {
         // A fixed push or fault time must also fall inside the run.
         let fixed_time = match f.scenario {
             Scenario::Push => Some(("--push-time", Param::PushTime, f.params.push_time)),
-            Scenario::SensorFault | Scenario::ServoFault => {
+            Scenario::SensorFault | Scenario::ServoFault | Scenario::BusBurst => {
                 Some(("--fault-time", Param::FaultTime, f.params.fault_time))
             }
             Scenario::Stand => None,

@@ -6,25 +6,16 @@ use biped_model::trig::Minimax;
 use biped_model::{idx, Model, ModelError, Params, Vec2};
 
 use crate::config::{Config, ConfigError};
-use crate::controller::{self, FaultReason, Mode, SafeAction};
+use crate::controller;
 use crate::estimator::{Estimate, Estimator};
-use crate::hal::{Hal, HealthReport, TorqueCommand};
+use crate::fault::{Fault, FaultReason, HealthReport, Mode, SafeAction};
+use crate::hal::{Hal, JointCommand};
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
 use crate::telemetry::{Telemetry, TickRecord};
 
 /// The model as the firmware uses it: f32 minimax trigonometry.
 pub type FirmwareModel = Model<Minimax>;
-
-/// A latched fault: why and when.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Fault {
-    /// Why.
-    pub reason: FaultReason,
-    /// Tick start time at which it was detected (µs).
-    pub time_us: u64,
-}
 
 /// Why [`Robot::new`] refused to build a robot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -304,7 +295,7 @@ impl<const N: usize> Robot<N> {
         let sensor_fault = clock_fault.or(bus_fault).or(reading.fault);
 
         // Mode machine and controller.
-        let mut cmd = TorqueCommand::DISABLED;
+        let mut cmd = JointCommand::DISABLED;
         let mut saturated = 0;
         match self.mode {
             Mode::Idle => {
@@ -404,7 +395,7 @@ impl<const N: usize> Robot<N> {
     /// pushing against the floor. The released joints get zero torque, every torque is
     /// within the descent's limit. `None` when it is over: down and every joint slower
     /// than the rest speed, the timeout passed, or the controller failed (then limp).
-    fn descent_torques(&mut self, est: &Estimate, now_us: u64) -> Option<(TorqueCommand, u8)> {
+    fn descent_torques(&mut self, est: &Estimate, now_us: u64) -> Option<(JointCommand, u8)> {
         let d = self.cfg.descent;
         let (start_us, start_height) = self.descent_start;
         let elapsed_us = now_us.saturating_sub(start_us);
@@ -456,7 +447,7 @@ impl<const N: usize> Robot<N> {
             }
         }
         Some((
-            TorqueCommand {
+            JointCommand {
                 torques: biped_model::JointTorques::from_array(torques),
                 enable: true,
             },
@@ -466,7 +457,7 @@ impl<const N: usize> Robot<N> {
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
-    fn stand_torques(&mut self, est: &Estimate) -> Result<(TorqueCommand, u8), FaultReason> {
+    fn stand_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
@@ -479,7 +470,7 @@ impl<const N: usize> Robot<N> {
         &mut self,
         cfg: &crate::config::ControllerConfig,
         est: &Estimate,
-    ) -> Result<(TorqueCommand, u8), FaultReason> {
+    ) -> Result<(JointCommand, u8), FaultReason> {
         let out = match controller::stand(&self.model, cfg, est) {
             Ok(o) => o,
             Err(e) => {
@@ -492,7 +483,7 @@ impl<const N: usize> Robot<N> {
             return Err(FaultReason::NonFiniteTorque);
         }
         Ok((
-            TorqueCommand {
+            JointCommand {
                 torques: out.torques,
                 enable: true,
             },

@@ -205,18 +205,25 @@ impl<const N: usize> Robot<N> {
     /// Latches the first fault and goes to Safe: a descent if the robot was standing and
     /// torque is still safe, else limp. A later torque-unsafe fault ends a descent.
     fn enter_safe(&mut self, reason: FaultReason, time_us: u64) {
+        self.enter_safe_with(reason, time_us, false);
+    }
+
+    /// [`Self::enter_safe`]; `limp` forces limp whatever `reason` (a torque-unsafe
+    /// fault seen on the same tick behind a milder first one).
+    fn enter_safe_with(&mut self, reason: FaultReason, time_us: u64, limp: bool) {
+        let limp = limp || reason.torque_is_unsafe();
         if self.fault.is_none() {
             #[cfg(feature = "defmt")]
             defmt::warn!("fault {} at {} us", reason, time_us);
             self.fault = Some(Fault { reason, time_us });
         }
         if self.mode == Mode::Safe {
-            if reason.torque_is_unsafe() {
+            if limp {
                 self.safe_action = SafeAction::Limp;
             }
             return;
         }
-        let descend = self.mode == Mode::Stand && !reason.torque_is_unsafe();
+        let descend = self.mode == Mode::Stand && !limp;
         self.safe_action = if descend {
             SafeAction::Descend
         } else {
@@ -293,15 +300,17 @@ impl<const N: usize> Robot<N> {
             2.0 * period_s,
         );
         let sensor_fault = clock_fault.or(bus_fault).or(reading.fault);
+        // Any of these anywhere in the tick makes torque unsafe, whichever fault is named.
+        let limp = reading.from_future
+            || bus_fault.is_some()
+            || clock_fault.is_some_and(|r| r.torque_is_unsafe());
 
         // Mode machine and controller.
         let mut cmd = JointCommand::DISABLED;
         let mut saturated = 0;
         match self.mode {
             Mode::Idle => {
-                if self.stand_requested
-                    && sensor_fault.is_none()
-                    && self.estimator.is_initialised()
+                if self.stand_requested && sensor_fault.is_none() && self.estimator.is_initialised()
                 {
                     self.set_mode(Mode::Stand);
                 }
@@ -311,12 +320,12 @@ impl<const N: usize> Robot<N> {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
                     self.released = reading.release;
-                    self.enter_safe(r, now);
+                    self.enter_safe_with(r, now, limp);
                 }
             }
             Mode::Safe => {
                 if let Some(r) = sensor_fault {
-                    self.enter_safe(r, now);
+                    self.enter_safe_with(r, now, limp);
                 }
                 self.released |= reading.release;
             }
@@ -406,12 +415,10 @@ impl<const N: usize> Robot<N> {
         let joint_qd = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
             .map(|k| qd.get(k).copied().unwrap_or(f32::NAN));
         // NaN counts as fast: never at rest on a NaN.
-        let at_rest = joint_qd
-            .iter()
-            .all(|v| v.abs() <= d.rest_joint_speed_rad_s);
+        let at_rest = joint_qd.iter().all(|v| v.abs() <= d.rest_joint_speed_rad_s);
         let height = self.hip_height(est);
-        let down = !(height > d.rest_hip_height_m)
-            || !(est.state.q[idx::ALPHA].abs() <= d.rest_tilt_rad);
+        let down =
+            !(height > d.rest_hip_height_m) || !(est.state.q[idx::ALPHA].abs() <= d.rest_tilt_rad);
         let sunk = d.sink_rate_m_s * (elapsed_us as f32 * 1e-6);
         let mut ccfg = self.cfg.controller;
         ccfg.hip_height_m = (start_height - sunk).max(d.crouch_hip_height_m);

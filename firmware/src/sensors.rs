@@ -115,6 +115,10 @@ pub struct Reading {
     pub release: u8,
     /// The first fault found, if any.
     pub fault: Option<FaultReason>,
+    /// Whether any sample was stamped in the future ([`FaultReason::torque_is_unsafe`]),
+    /// even if an earlier sensor's fault is the one named in [`Reading::fault`]: the
+    /// answer must be limp, not a descent.
+    pub from_future: bool,
 }
 
 fn bump(c: &mut u32) {
@@ -142,8 +146,13 @@ pub fn read<S: Sensors>(
     counters: &mut ErrorCounters,
 ) -> Reading {
     let mut first: Option<FaultReason> = None;
+    let mut from_future = false;
     let mut note = |r: FaultReason, c: &mut u32| {
         bump(c);
+        from_future |= matches!(
+            r,
+            FaultReason::ImuFromFuture | FaultReason::JointFromFuture(_)
+        );
         if first.is_none() {
             first = Some(r);
         }
@@ -201,8 +210,9 @@ pub fn read<S: Sensors>(
                 );
             }
             Ok(s) => {
-                let verdict =
-                    check_joint(&s, j, now_us, stale_us, window_us, limits, expect, counters, &mut note);
+                let verdict = check_joint(
+                    &s, j, now_us, stale_us, window_us, limits, expect, counters, &mut note,
+                );
                 match verdict {
                     JointVerdict::Fresh => {}
                     JointVerdict::Predicted => predict |= bit,
@@ -221,6 +231,7 @@ pub fn read<S: Sensors>(
         predict,
         release,
         fault: first,
+        from_future,
     }
 }
 

@@ -27,7 +27,7 @@ use biped_firmware::protocol::{
 };
 use biped_firmware::{
     ActuatorError, Actuators, Clock, Config, ImuReading, Joint, JointCommand, JointReading, Mode,
-    Robot, SensorError, Sensors,
+    Robot, SafeAction, SensorError, Sensors,
 };
 use biped_model::{Params, Vec2};
 use rand::rngs::StdRng;
@@ -268,9 +268,22 @@ fn protocol_decoders_survive_random_frames_long() {
 // ---------------------------------------------------------------------------------------
 // The robot through a hostile HAL.
 
+/// The age beyond which a sample is stale (a fault): the ride-through window, or the
+/// staleness limit if that is longer. Younger but older than the limit, it is predicted:
+/// not bad input.
+fn stale_beyond_us(cfg: &Config) -> u64 {
+    (PERIOD * u64::from(cfg.sensors.stale_periods)).max(u64::from(cfg.sensors.ride_through_us))
+}
+
+/// Whether a sample is stamped after `now_us`: broken stamping, after which no torque
+/// is safe (limp, never a descent).
+fn from_future<T>(s: &Result<T, SensorError>, now_us: u64, stamp: impl Fn(&T) -> u64) -> bool {
+    s.as_ref().is_ok_and(|s| stamp(s) > now_us)
+}
+
 /// The README's rules for a sample, at the tick's time `now_us`.
 fn imu_is_bad(s: &Result<ImuReading, SensorError>, now_us: u64, cfg: &Config) -> bool {
-    let stale_us = PERIOD * u64::from(cfg.sensors.stale_periods);
+    let stale_us = stale_beyond_us(cfg);
     match s {
         Err(_) => true,
         Ok(s) => {
@@ -285,7 +298,7 @@ fn imu_is_bad(s: &Result<ImuReading, SensorError>, now_us: u64, cfg: &Config) ->
 }
 
 fn joint_is_bad(s: &Result<JointReading, SensorError>, now_us: u64, cfg: &Config) -> bool {
-    let stale_us = PERIOD * u64::from(cfg.sensors.stale_periods);
+    let stale_us = stale_beyond_us(cfg);
     let within = |x: f32, limit: f32| x.is_finite() && x.abs() <= limit;
     match s {
         Err(_) => true,
@@ -397,6 +410,11 @@ struct HostileHal {
     foreign_reported: u32,
     /// This tick's input was bad (sensors or bus; the clock is judged separately).
     bad_input: bool,
+    /// This tick's input makes any torque unsafe: a sample from the future, a foreign
+    /// command (the clock is judged separately).
+    unsafe_input: bool,
+    /// Joints whose sample is bad this tick: a descent must give them no torque.
+    bad_joints: [bool; 4],
     counts: Counts,
 }
 
@@ -412,6 +430,8 @@ impl HostileHal {
             foreign: 0,
             foreign_reported: 0,
             bad_input: false,
+            unsafe_input: false,
+            bad_joints: [false; 4],
             counts: Counts::default(),
         }
     }
@@ -505,12 +525,19 @@ impl Sensors for HostileHal {
         // Else: a dead bus, every sample keeps its old stamp and ages.
         let foreign_moved = self.foreign != self.foreign_reported;
         self.foreign_reported = self.foreign;
+        self.bad_joints = self
+            .joints
+            .each_ref()
+            .map(|s| joint_is_bad(s, now_us, &self.cfg));
         self.bad_input = imu_is_bad(&self.imu, now_us, &self.cfg)
+            || self.bad_joints.iter().any(|&b| b)
+            || foreign_moved;
+        self.unsafe_input = foreign_moved
+            || from_future(&self.imu, now_us, |s| s.timestamp_us)
             || self
                 .joints
                 .iter()
-                .any(|s| joint_is_bad(s, now_us, &self.cfg))
-            || foreign_moved;
+                .any(|s| from_future(s, now_us, |s| s.timestamp_us));
     }
     fn imu(&mut self) -> Result<ImuReading, SensorError> {
         self.imu
@@ -535,13 +562,31 @@ impl Actuators for HostileHal {
         let bad_tick = self.bad_input || self.clock.bad;
         self.counts.bad += u64::from(bad_tick);
         self.counts.accepted += u64::from(cmd.enable);
-        self.counts.escapes += u64::from(bad_torque || (cmd.enable && bad_tick));
+        // On bad input the outputs may stay on only for a descent: never when torque is
+        // unsafe, and never with torque on a joint whose sample is bad.
+        let torque_on_bad_joint = self
+            .bad_joints
+            .iter()
+            .zip(torques)
+            .any(|(&bad, t)| bad && t != 0.0);
+        let unsafe_tick = self.unsafe_input || self.clock.bad;
+        self.counts.escapes += u64::from(
+            bad_torque || (cmd.enable && (unsafe_tick || (bad_tick && torque_on_bad_joint))),
+        );
         match self.rng.random_range(0..50) {
             0 => Err(ActuatorError::QueueFull),
             1 => Err(ActuatorError::FrameRejected),
             _ => Ok(()),
         }
     }
+}
+
+/// Outputs on only while standing or descending, and a descent only on a fault that
+/// leaves torque safe.
+fn outputs_allowed<const N: usize>(robot: &Robot<N>, enable: bool) -> bool {
+    let descending = robot.safe_action() == Some(SafeAction::Descend)
+        && robot.fault().is_some_and(|f| !f.reason.torque_is_unsafe());
+    !enable || robot.mode() == Mode::Stand || descending
 }
 
 fn robot_campaign(seed: u64, ticks: u64) -> Counts {
@@ -562,7 +607,9 @@ fn robot_campaign(seed: u64, ticks: u64) -> Counts {
                 hal.foreign_reported = hal.foreign;
             }
             Ok(rec) => {
-                hal.counts.escapes += u64::from(rec.enable && robot.mode() != Mode::Stand);
+                hal.counts.escapes += u64::from(!outputs_allowed(&robot, rec.enable));
+                // Bad input ends standing within the tick that sees it.
+                hal.counts.escapes += u64::from(hal.bad_input && robot.mode() == Mode::Stand);
                 stood += u64::from(robot.mode() == Mode::Stand);
             }
         }
@@ -613,12 +660,14 @@ struct JunkBus {
     silent: [u32; 5],
     foreign_this_tick: bool,
     bad_tick: bool,
+    /// Joints whose input is bad this tick.
+    bad_joints: [bool; 4],
     counts: Counts,
 }
 
 impl JunkBus {
     fn fill(&mut self, now_us: u64) {
-        let stale_us = PERIOD * u64::from(Config::DEFAULT.sensors.stale_periods);
+        let stale_us = stale_beyond_us(&Config::DEFAULT);
         let mut frames = Vec::new();
         for (source, (latest, silent)) in self.latest.iter_mut().zip(&mut self.silent).enumerate() {
             if *silent == 0 && self.rng.random_bool(0.01) {
@@ -673,10 +722,11 @@ impl JunkBus {
             frames.swap(i, self.rng.random_range(0..=i));
         }
         self.rx.extend(frames);
-        self.bad_tick = self.foreign_this_tick
-            || self.latest.iter().any(|&(t, _, fault)| {
-                fault || t.is_none_or(|t| now_us.saturating_sub(t) > stale_us)
-            });
+        let bad = self
+            .latest
+            .map(|(t, _, fault)| fault || t.is_none_or(|t| now_us.saturating_sub(t) > stale_us));
+        self.bad_joints = [bad[1], bad[2], bad[3], bad[4]];
+        self.bad_tick = self.foreign_this_tick || bad.iter().any(|&b| b);
     }
 }
 
@@ -696,7 +746,11 @@ impl embedded_can::nb::Can for SharedBus {
                 .zip(torque_limits(&Config::DEFAULT))
                 .any(|(t, l)| !(t.is_finite() && t.abs() <= l))
                 || (!c.enable() && t.iter().any(|&t| t != 0.0));
-            let escaped = bad_torque || (c.enable() && bus.bad_tick);
+            // On bad input the outputs may stay on only for a descent: never with a
+            // foreign sender on the bus, never with torque on a joint with bad input.
+            let torque_on_bad_joint = bus.bad_joints.iter().zip(t).any(|(&b, t)| b && t != 0.0);
+            let escaped = bad_torque
+                || (c.enable() && (bus.foreign_this_tick || (bus.bad_tick && torque_on_bad_joint)));
             bus.counts.escapes += u64::from(escaped);
             bus.counts.accepted += u64::from(c.enable());
             bus.counts.bad += u64::from(bus.bad_tick);
@@ -727,6 +781,7 @@ fn can_campaign(seed: u64, ticks: u64) -> Counts {
         silent: [0; 5],
         foreign_this_tick: false,
         bad_tick: false,
+        bad_joints: [false; 4],
         counts: Counts::default(),
     })));
     let time = std::rc::Rc::new(std::cell::Cell::new(0u64));
@@ -742,8 +797,9 @@ fn can_campaign(seed: u64, ticks: u64) -> Counts {
         match catch_unwind(AssertUnwindSafe(|| robot.tick(&mut hal))) {
             Err(_) => panics += 1,
             Ok(rec) => {
-                bus.0.borrow_mut().counts.escapes +=
-                    u64::from(rec.enable && robot.mode() != Mode::Stand);
+                let mut b = bus.0.borrow_mut();
+                b.counts.escapes += u64::from(!outputs_allowed(&robot, rec.enable));
+                b.counts.escapes += u64::from(b.bad_tick && robot.mode() == Mode::Stand);
             }
         }
         if robot.mode() == Mode::Safe && manager.random_bool(0.2) {

@@ -221,13 +221,16 @@ fn error_and_remote_frames_are_never_decoded() {
 }
 
 /// The IMU goes silent and only error frames that look like IMU samples arrive: the
-/// sample ages and the firmware goes safe as for any dead IMU.
+/// sample ages, is predicted through the ride-through window, and then the firmware goes
+/// safe as for any dead IMU.
 #[test]
 fn error_frames_do_not_keep_a_dead_imu_alive() {
     let (time, mut hal, mut robot) = stood_up();
     let imu =
         Message::ImuSample(ImuSample::new(0.0, 0.0, 9.81, 5, ImuFlags::default()).expect("finite"));
-    for k in 0..10u8 {
+    let window_ticks = Config::DEFAULT.sensors.ride_through_us / 1000;
+    let ticks = window_ticks as u8 + 5;
+    for k in 0..ticks {
         let bus = hal.link_mut().bus_mut();
         bus.rx.push_back(raw_frame(CAN_ERR_FLAG, &imu));
         feed_joints(bus, (k + 20) % 16);
@@ -236,7 +239,8 @@ fn error_frames_do_not_keep_a_dead_imu_alive() {
     }
     assert_eq!(robot.mode(), Mode::Safe);
     assert_eq!(robot.fault().map(|f| f.reason), Some(FaultReason::ImuStale));
-    assert_eq!(hal.link().counters().rx_error_frames, 10);
+    assert!(robot.counters().imu_predicted > 0);
+    assert_eq!(hal.link().counters().rx_error_frames, u32::from(ticks));
 }
 
 /// A replay of recorded torque commands on the live bus: foreign `TorqueCommand`s with
@@ -383,6 +387,8 @@ fn a_frame_the_bus_cannot_carry_is_frame_rejected() {
     let health = HealthReport {
         mode: Mode::Idle,
         fault: None,
+        safe_action: None,
+        predicted: 0,
         error_count: 0,
         overruns: 0,
     };

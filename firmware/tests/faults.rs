@@ -4,7 +4,7 @@
 use biped_firmware::controller;
 use biped_firmware::{
     extend_u32, ActuatorError, Actuators, Clock, Config, ConfigError, Counter32, FaultReason,
-    ImuReading, Joint, JointCommand, JointFlags, JointReading, Mode, Robot, RobotError,
+    ImuReading, Joint, JointCommand, JointFlags, JointReading, Mode, Robot, RobotError, SafeAction,
     SensorError, Sensors, WrappingClock32,
 };
 use biped_model::{Params, Vec2};
@@ -112,7 +112,21 @@ fn step(robot: &mut Robot<16>, hal: &mut Scripted) {
         assert!(t.is_finite(), "NaN torque");
     }
     assert_eq!(cmd.torques, rec.torques);
-    if robot.mode() != Mode::Stand {
+    assert_eq!(rec.safe_action, robot.safe_action());
+    let descending = robot.safe_action() == Some(SafeAction::Descend);
+    if descending {
+        // Only a fault that leaves torque safe descends; the released joints get none.
+        let reason = robot.fault().expect("Safe has a fault").reason;
+        assert!(!reason.torque_is_unsafe(), "descending on {reason:?}");
+        let limit = robot.config().descent.torque_limit_nm;
+        for (j, t) in Joint::ALL.iter().zip(cmd.torques.to_array()) {
+            assert!(t.abs() <= limit, "{t} N m beyond the descent's limit");
+            if robot.released_joints() & (1 << j.index()) != 0 {
+                assert_eq!(t, 0.0, "released {j:?} still driven");
+            }
+        }
+        assert!(cmd.enable);
+    } else if robot.mode() != Mode::Stand {
         assert_eq!(
             cmd,
             JointCommand::DISABLED,
@@ -166,14 +180,19 @@ fn healthy_sensors_stand() {
 }
 
 #[test]
-fn stale_imu_goes_safe_after_the_staleness_limit() {
+fn stale_imu_goes_safe_after_the_ride_through_window() {
     let (mut robot, mut hal) = standing();
     hal.fresh = false;
-    // Samples stamped at the last fresh poll: 3 periods old is still accepted.
-    for _ in 0..3 {
+    let window = Config::DEFAULT.sensors.ride_through_us as u64 / PERIOD;
+    // Samples stamped at the last fresh poll: 3 periods old is still accepted as it is,
+    // older is predicted up to the window, then stale.
+    for k in 1..=window {
         step(&mut robot, &mut hal);
-        assert_eq!(robot.mode(), Mode::Stand);
+        assert_eq!(robot.mode(), Mode::Stand, "{k} periods old");
     }
+    assert_eq!(robot.counters().imu_predicted, window as u32 - 3);
+    assert_eq!(robot.counters().joint_predicted, [window as u32 - 3; 4]);
+    assert_eq!(robot.counters().total(), 0, "a prediction is not an error");
     step(&mut robot, &mut hal);
     assert_eq!(robot.mode(), Mode::Safe);
     assert_eq!(reason(&robot), Some(FaultReason::ImuStale));
@@ -284,10 +303,21 @@ fn clock_jump_forward_counts_missed_periods_and_keeps_standing() {
 fn clock_jump_forward_with_old_samples_goes_safe_stale() {
     let (mut robot, mut hal) = standing();
     hal.fresh = false;
-    hal.now += 10 * PERIOD;
+    hal.now += 25 * PERIOD;
     step(&mut robot, &mut hal);
     assert_eq!(reason(&robot), Some(FaultReason::ImuStale));
     assert!(robot.counters().joint_stale >= 4);
+}
+
+#[test]
+fn clock_jump_forward_within_the_window_is_ridden_through() {
+    let (mut robot, mut hal) = standing();
+    hal.fresh = false;
+    hal.now += 10 * PERIOD;
+    step(&mut robot, &mut hal);
+    assert_eq!(robot.mode(), Mode::Stand, "fault {:?}", robot.fault());
+    assert_eq!(robot.counters().imu_predicted, 1);
+    assert_eq!(robot.counters().joint_stale, 0);
 }
 
 #[test]
@@ -696,4 +726,84 @@ fn an_invalid_config_is_refused_naming_the_field() {
         Robot::<16>::new(Config::DEFAULT, params).err(),
         Some(RobotError::Model(_))
     ));
+}
+
+/// Issue 13: 10 ms without any sample (every frame lost) is ridden through on the
+/// estimator's prediction, counted per sensor, and not a fault.
+#[test]
+fn ten_ms_without_samples_is_ridden_through() {
+    let (mut robot, mut hal) = standing();
+    hal.fresh = false;
+    for _ in 0..10 {
+        step(&mut robot, &mut hal);
+        assert_eq!(robot.mode(), Mode::Stand, "fault {:?}", robot.fault());
+        assert!(hal.sent.last().expect("sent").enable);
+    }
+    hal.fresh = true;
+    for _ in 0..10 {
+        step(&mut robot, &mut hal);
+    }
+    assert_eq!(robot.mode(), Mode::Stand);
+    // Ages 4..=10 periods were predicted: 7 ticks per sensor.
+    assert_eq!(robot.counters().imu_predicted, 7);
+    assert_eq!(robot.counters().joint_predicted, [7; 4]);
+    assert_eq!(robot.counters().predicted(), 35);
+    assert_eq!(robot.counters().total(), 0);
+}
+
+/// Issue 13: a servo fault while standing starts the descent: the faulted joint is
+/// released at once while the others stay enabled, and the descent ends limp (here by
+/// its timeout: the scripted robot never moves).
+#[test]
+fn a_servo_fault_descends_with_the_joint_released_then_goes_limp() {
+    let (mut robot, mut hal) = standing();
+    hal.joint_mut(Joint::KneeRight).status.fault = true;
+    step(&mut robot, &mut hal);
+    assert_eq!(robot.mode(), Mode::Safe);
+    assert_eq!(
+        reason(&robot),
+        Some(FaultReason::ServoFault(Joint::KneeRight))
+    );
+    assert_eq!(robot.safe_action(), Some(SafeAction::Descend));
+    let cmd = *hal.sent.last().expect("sent");
+    assert!(cmd.enable, "the other servos carry the descent");
+    assert_eq!(cmd.torques.to_array()[Joint::KneeRight.index()], 0.0);
+    assert!(cmd.torques.to_array()[Joint::KneeLeft.index()] != 0.0);
+    let timeout_ticks = u64::from(robot.config().descent.timeout_us) / PERIOD;
+    for _ in 1..timeout_ticks {
+        step(&mut robot, &mut hal);
+        assert_eq!(robot.safe_action(), Some(SafeAction::Descend));
+    }
+    step(&mut robot, &mut hal);
+    assert_eq!(robot.safe_action(), Some(SafeAction::Limp));
+    assert_eq!(*hal.sent.last().expect("sent"), JointCommand::DISABLED);
+    // The reason stays the first fault's.
+    assert_eq!(
+        reason(&robot),
+        Some(FaultReason::ServoFault(Joint::KneeRight))
+    );
+}
+
+/// Issue 13: faults that make torque unsafe go limp at once, never descend; one during a
+/// descent ends it.
+#[test]
+fn torque_unsafe_faults_go_limp_at_once() {
+    let (mut robot, mut hal) = standing();
+    hal.now -= 5 * PERIOD;
+    step(&mut robot, &mut hal);
+    assert_eq!(reason(&robot), Some(FaultReason::ClockBackward));
+    assert_eq!(robot.safe_action(), Some(SafeAction::Limp));
+
+    let (mut robot, mut hal) = standing();
+    hal.joint_mut(Joint::HipLeft).status.fault = true;
+    step(&mut robot, &mut hal);
+    assert_eq!(robot.safe_action(), Some(SafeAction::Descend));
+    hal.now -= 5 * PERIOD;
+    step(&mut robot, &mut hal);
+    assert_eq!(robot.safe_action(), Some(SafeAction::Limp));
+    assert_eq!(*hal.sent.last().expect("sent"), JointCommand::DISABLED);
+    assert_eq!(
+        reason(&robot),
+        Some(FaultReason::ServoFault(Joint::HipLeft))
+    );
 }

@@ -103,14 +103,21 @@ impl RunOptions {
                 never("--fault-time", p.fault_time, "the bursts")?;
                 let (len, per) = (p.burst_length, p.burst_period);
                 if !(len.is_finite() && len > 0.0) {
-                    return bad("--burst-length-ms", len * 1e3, "must be finite and > 0".into());
+                    return bad(
+                        "--burst-length-ms",
+                        len * 1e3,
+                        "must be finite and > 0".into(),
+                    );
                 }
                 // A burst as long as its period is total loss for ever, not a burst.
                 if !(per.is_finite() && per > len) {
                     return bad(
                         "--burst-period-ms",
                         per * 1e3,
-                        format!("must be finite and longer than --burst-length-ms ({} ms)", len * 1e3),
+                        format!(
+                            "must be finite and longer than --burst-length-ms ({} ms)",
+                            len * 1e3
+                        ),
                     );
                 }
                 Ok(())

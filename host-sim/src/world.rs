@@ -387,11 +387,7 @@ impl World {
             }
             self.pushes_done += 1;
         }
-        let in_burst = self
-            .cfg
-            .faults
-            .bus_bursts
-            .is_some_and(|b| b.contains(t));
+        let in_burst = self.cfg.faults.bus_bursts.is_some_and(|b| b.contains(t));
         let (loss, corruption) = if in_burst {
             (1.0, 0.0)
         } else {

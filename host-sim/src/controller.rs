@@ -1,7 +1,7 @@
 //! What runs the robot in a closed loop: the in-process firmware (through its CAN HAL on
 //! a simulated CAN endpoint), or nothing (external controllers over socketcand).
 
-use biped_firmware::{FaultReason, Mode};
+use biped_firmware::{FaultReason, Mode, SafeAction};
 use biped_model::State;
 use serde::Serialize;
 
@@ -29,6 +29,12 @@ pub struct ControllerStatus {
     pub missed_periods: u64,
     /// Ticks run.
     pub ticks: u64,
+    /// In Safe: descending or limp.
+    pub safe_action: Option<SafeAction>,
+    /// When Safe first went limp (s, controller clock): the end of a descent, or at once.
+    pub limp_at: Option<f64>,
+    /// Samples the controller predicted instead of reading (lost frames ridden through).
+    pub predicted_samples: u64,
 }
 
 /// A controller on the simulated bus.

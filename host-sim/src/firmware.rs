@@ -9,7 +9,7 @@ use std::sync::Arc;
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::hal::Clock;
 use biped_firmware::protocol::LinkCounters;
-use biped_firmware::{Config, Mode, Robot, RobotError};
+use biped_firmware::{Config, Mode, Robot, RobotError, SafeAction};
 use biped_model::State;
 
 use crate::bus::SimCan;
@@ -49,26 +49,35 @@ pub struct FirmwareController {
     can: SimCan,
     clock: SimClock,
     last_fault: Option<LatchedFault>,
+    /// The first tick (s) at which a descent had ended limp.
+    limp_at: Option<f64>,
 }
 
 impl FirmwareController {
     /// The firmware with its default configuration, asked to stand.
     pub fn new(world: &WorldConfig) -> Result<Self, SimError> {
+        Self::with_config(world, Config::DEFAULT)
+    }
+
+    /// The firmware with the configuration `cfg`, asked to stand (for comparisons, e.g.
+    /// a firmware without the descent).
+    pub fn with_config(world: &WorldConfig, cfg: Config) -> Result<Self, SimError> {
         let can = SimCan::firmware();
         let clock = SimClock::default();
         Ok(FirmwareController {
             hal: CanHal::new(can.clone(), clock.clone()),
-            robot: Self::boot(world.plant.params)?,
+            robot: Self::boot(cfg, world.plant.params)?,
             params: world.plant.params,
             can,
             clock,
             last_fault: None,
+            limp_at: None,
         })
     }
 
     /// A freshly started `Robot`, asked to stand.
-    fn boot(params: biped_model::Params) -> Result<Robot, RobotError> {
-        let mut robot = Robot::new(Config::DEFAULT, params)?;
+    fn boot(cfg: Config, params: biped_model::Params) -> Result<Robot, RobotError> {
+        let mut robot = Robot::new(cfg, params)?;
         robot.request_stand();
         Ok(robot)
     }
@@ -101,6 +110,9 @@ impl Controller for FirmwareController {
                 });
             }
         }
+        if self.limp_at.is_none() && self.robot.safe_action() == Some(SafeAction::Limp) {
+            self.limp_at = Some(now_us as f64 * 1e-6);
+        }
     }
 
     fn estimate(&self) -> Option<State> {
@@ -115,6 +127,9 @@ impl Controller for FirmwareController {
             overruns: u64::from(s.overruns),
             missed_periods: u64::from(s.missed_periods),
             ticks: u64::from(s.ticks),
+            safe_action: self.robot.safe_action(),
+            limp_at: self.limp_at,
+            predicted_samples: u64::from(self.robot.counters().predicted()),
         }
     }
 
@@ -133,12 +148,13 @@ impl Controller for FirmwareController {
     }
 
     fn reset(&mut self) {
-        // The same parameters were valid at construction: booting again cannot fail,
+        // The same configuration and parameters were valid at construction: booting again cannot fail,
         // but if it did the running firmware would go on, which is the safe choice.
-        if let Ok(robot) = Self::boot(self.params) {
+        if let Ok(robot) = Self::boot(*self.robot.config(), self.params) {
             self.robot = robot;
             self.hal = CanHal::new(self.can.clone(), self.clock.clone());
             self.last_fault = None;
+            self.limp_at = None;
         }
     }
 

@@ -357,6 +357,18 @@ impl Summary {
             c.missed_periods,
             self.max_controller_tick_us
         ));
+        if c.safe_action.is_some() || c.predicted_samples > 0 {
+            s.push_str(&format!(
+                "  stopping: {}, limp {}; samples predicted (ridden through) {}\n",
+                c.safe_action
+                    .map(|a| format!("{a:?}"))
+                    .unwrap_or_else(|| "not stopping".into()),
+                c.limp_at
+                    .map(|t| format!("at {t:.3} s"))
+                    .unwrap_or_else(|| "never".into()),
+                c.predicted_samples
+            ));
+        }
         s.push_str(&format!(
             "  bus: load {:.1} % mean, {:.1} % peak (1 ms), {} frames, {} lost, {} corrupted, {} invalid\n",
             100.0 * self.bus_load,

@@ -76,6 +76,14 @@ impl BusBursts {
     }
 }
 
+/// SplitMix64's finaliser: a bijection that scatters nearby seeds.
+fn mix_seed(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// Every injected fault.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Faults {
@@ -239,7 +247,9 @@ impl World {
             .collect();
         let imu = MockImu::new(cfg.imu, cfg.faults.imu.clone(), cfg.seed ^ 0x1A0);
         let mut bus_cfg = cfg.bus;
-        bus_cfg.seed ^= cfg.seed;
+        // Mixed, not XORed: `biped-sim run` and `sweep` set both seeds to `--seed`, and
+        // `s ^ s = 0` gave every seed the same loss pattern.
+        bus_cfg.seed = mix_seed(bus_cfg.seed) ^ cfg.seed;
         let mut pushes = cfg.pushes.clone();
         pushes.sort_by_key(|p| p.time_ns);
         let cfg = WorldConfig { pushes, ..cfg };

@@ -465,3 +465,33 @@ fn a_sweep_run_is_the_run_command_without_its_files() {
     );
     let _ = fs::remove_dir_all(&root);
 }
+
+/// One swept parameter draws a survival curve (issue 13: survival against frame loss),
+/// not a one-row heat map: one point per value, joined by a line, at the fraction that
+/// stood (here 5 values of push magnitude: the big pushes fall, the small ones stand).
+#[test]
+fn one_swept_parameter_draws_a_survival_curve() {
+    let out = scratch("curve");
+    ok(&[
+        "sweep",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--grid",
+        "push-ns=-11:11:5",
+        "--push-time",
+        "1.0",
+        "--duration",
+        "1.6",
+        "--after-fall",
+        "0.05",
+    ]);
+    let svg = fs::read_to_string(out.join("map.svg")).expect("map.svg");
+    assert!(svg.contains("<polyline"), "{svg}");
+    assert_eq!(svg.matches("<circle").count(), 5, "{svg}");
+    assert!(svg.contains("push-ns (N s)"), "{svg}");
+    // Both ends of the survival axis are drawn, and the big pushes are at 0 %.
+    assert!(svg.contains(">100 %<") && svg.contains(">0 %<"), "{svg}");
+    assert!(svg.contains("<title>0/1</title>"), "{svg}");
+    assert!(svg.contains("<title>1/1</title>"), "{svg}");
+    let _ = fs::remove_dir_all(out);
+}

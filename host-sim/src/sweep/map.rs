@@ -1,5 +1,6 @@
 //! The robustness map: survival fraction per cell of two swept parameters (push time
-//! across, push magnitude up when both are swept), a hand-written SVG heat map.
+//! across, push magnitude up when both are swept), a hand-written SVG heat map; with one
+//! swept parameter, a survival curve over it instead (e.g. survival against frame loss).
 
 use std::fmt::Write as _;
 
@@ -47,8 +48,12 @@ fn title(a: &MapAxis) -> String {
     }
 }
 
-/// Renders the map of `stats` with `heading` above it.
+/// Renders the map of `stats` with `heading` above it: a heat map over two parameters,
+/// a survival curve over one.
 pub fn render(stats: &Statistics, heading: &str) -> String {
+    if stats.map_y.param.is_empty() && !stats.map_x.param.is_empty() {
+        return render_curve(stats, heading);
+    }
     let (nx, ny) = (stats.map_x.cells().max(1), stats.map_y.cells().max(1));
     let cw = (PLOT_W / nx as f64).min(CELL_MAX);
     let ch = (PLOT_H / ny as f64).min(CELL_MAX);
@@ -175,6 +180,139 @@ pub fn render(stats: &Statistics, heading: &str) -> String {
         lx + 20.0,
         TOP + ph.min(200.0)
     );
+    s.push_str("</svg>\n");
+    s
+}
+
+/// The survival fraction of each cell of the x axis: `(x, stood, runs)`, `x` the value
+/// or the bin centre.
+fn curve_points(stats: &Statistics) -> Vec<(f64, u64, u64)> {
+    let ax = &stats.map_x;
+    let runs = stats.map_runs.first().cloned().unwrap_or_default();
+    let stood = stats.map_stood.first().cloned().unwrap_or_default();
+    (0..ax.cells())
+        .map(|i| {
+            let x = if ax.binned {
+                0.5 * (ax.labels.get(i).copied().unwrap_or(0.0)
+                    + ax.labels.get(i + 1).copied().unwrap_or(0.0))
+            } else {
+                ax.labels.get(i).copied().unwrap_or(0.0)
+            };
+            (
+                x,
+                stood.get(i).copied().unwrap_or(0),
+                runs.get(i).copied().unwrap_or(0),
+            )
+        })
+        .collect()
+}
+
+/// Survival fraction (0..1, up) against the one swept parameter (across): points joined
+/// by a line, each labelled with its percentage; a cell without a finished run is left
+/// out of the line.
+fn render_curve(stats: &Statistics, heading: &str) -> String {
+    let points = curve_points(stats);
+    let ax = &stats.map_x;
+    let (lo, hi) = points.iter().fold(
+        (f64::INFINITY, f64::NEG_INFINITY),
+        |(lo, hi), &(x, _, _)| (lo.min(x), hi.max(x)),
+    );
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    let (pw, ph) = (PLOT_W, PLOT_H * 0.75);
+    let w = LEFT + pw + RIGHT;
+    let h = TOP + ph + BOTTOM;
+    let px = |x: f64| LEFT + (x - lo) / span * pw;
+    let py = |f: f64| TOP + (1.0 - f) * ph;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let _ = writeln!(
+        s,
+        r#"<text x="{LEFT}" y="24" font-size="14">{}</text>"#,
+        escape(heading)
+    );
+    let _ = writeln!(
+        s,
+        r##"<text x="{LEFT}" y="42" fill="#555">survival fraction (runs that stood / finished runs) per value</text>"##
+    );
+    // Grid and y labels every 20 %.
+    for k in 0..=5 {
+        let f = k as f64 / 5.0;
+        let y = py(f);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{LEFT}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="#e4e4e4"/>"##,
+            LEFT + pw
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.2}" y="{:.2}" text-anchor="end">{:.0} %</text>"#,
+            LEFT - 6.0,
+            y + 4.0,
+            100.0 * f
+        );
+    }
+    let _ = writeln!(
+        s,
+        r##"<rect x="{LEFT}" y="{TOP}" width="{pw:.2}" height="{ph:.2}" fill="none" stroke="#888"/>"##
+    );
+    let step = points.len().div_ceil(16).max(1);
+    for &(x, _, _) in points.iter().step_by(step) {
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.2}" y="{:.2}" text-anchor="middle">{}</text>"#,
+            px(x),
+            TOP + ph + 16.0,
+            label(x)
+        );
+    }
+    let _ = writeln!(
+        s,
+        r#"<text x="{:.2}" y="{:.2}" text-anchor="middle" font-size="12">{}</text>"#,
+        LEFT + pw / 2.0,
+        TOP + ph + 40.0,
+        escape(&title(ax))
+    );
+    let _ = writeln!(
+        s,
+        r#"<text transform="translate(20 {:.2}) rotate(-90)" text-anchor="middle" font-size="12">stood</text>"#,
+        TOP + ph / 2.0
+    );
+    let finished: Vec<(f64, f64, u64, u64)> = points
+        .iter()
+        .filter(|p| p.2 > 0)
+        .map(|&(x, stood, runs)| (x, stood as f64 / runs as f64, stood, runs))
+        .collect();
+    let line: Vec<String> = finished
+        .iter()
+        .map(|&(x, f, _, _)| format!("{:.2},{:.2}", px(x), py(f)))
+        .collect();
+    if !line.is_empty() {
+        let _ = writeln!(
+            s,
+            r##"<polyline points="{}" fill="none" stroke="#1a6ed8" stroke-width="2"/>"##,
+            line.join(" ")
+        );
+    }
+    for &(x, f, stood, runs) in &finished {
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{:.2}" cy="{:.2}" r="4" fill="{}" stroke="#333"><title>{stood}/{runs}</title></circle>"##,
+            px(x),
+            py(f),
+            color(f)
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.2}" y="{:.2}" text-anchor="middle" font-size="10">{:.0}</text>"#,
+            px(x),
+            py(f) - 8.0,
+            100.0 * f
+        );
+    }
     s.push_str("</svg>\n");
     s
 }

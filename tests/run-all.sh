@@ -71,6 +71,9 @@ cargo test -p biped-firmware --features sim
 step "firmware random campaigns, long (protocol decoders, CanLink, Robot on hostile HALs; about 1 minute)"
 cargo test -p biped-firmware --test campaign -- --ignored --nocapture --test-threads 1
 
+step "fault tolerance in closed loop, 20 seeds x 60 s (10 % and 20 % frame loss, bursts; about 30 s)"
+cargo test --release -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture
+
 step "SocketCAN backend on vcan0 (where the kernel has vcan)"
 cargo build -p biped-tests --features socketcan --tests
 if [ ! -e /sys/class/net/vcan0 ] && [ "$(id -u)" -eq 0 ]; then

@@ -72,7 +72,7 @@ step "firmware random campaigns, long (protocol decoders, CanLink, Robot on host
 cargo test -p biped-firmware --test campaign -- --ignored --nocapture --test-threads 1
 
 step "fault tolerance in closed loop, 20 seeds x 60 s (10 % and 20 % frame loss, bursts; about 30 s)"
-cargo test --release -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture
+cargo test -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture
 
 step "SocketCAN backend on vcan0 (where the kernel has vcan)"
 cargo build -p biped-tests --features socketcan --tests

@@ -5,7 +5,7 @@
 //!
 //! The quick tests (a few seeds, 10-20 s) run with `cargo test`; the 20-seed 60 s
 //! targets are `#[ignore]`d:
-//! `cargo test --release -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture`.
+//! `cargo test -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture`.
 
 use std::path::PathBuf;
 
@@ -157,7 +157,7 @@ fn a_knee_servo_fault_sits_down_softly() {
 }
 
 #[test]
-#[ignore = "20 seeds x 60 s: cargo test --release -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture"]
+#[ignore = "20 seeds x 60 s: cargo test -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture"]
 fn ten_percent_loss_stands_60_s_on_20_seeds() {
     let (stood, n) = stands_under_loss(0.10, 60.0, 1..=20);
     println!("10 % loss, 60 s: stood on {stood} of {n} seeds");
@@ -165,7 +165,7 @@ fn ten_percent_loss_stands_60_s_on_20_seeds() {
 }
 
 #[test]
-#[ignore = "20 seeds x 60 s: cargo test --release -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture"]
+#[ignore = "20 seeds x 60 s: cargo test -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture"]
 fn twenty_percent_loss_stands_60_s_on_most_seeds() {
     let (stood, n) = stands_under_loss(0.20, 60.0, 1..=20);
     println!("20 % loss, 60 s: stood on {stood} of {n} seeds");
@@ -173,7 +173,7 @@ fn twenty_percent_loss_stands_60_s_on_most_seeds() {
 }
 
 #[test]
-#[ignore = "20 seeds x 60 s: cargo test --release -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture"]
+#[ignore = "20 seeds x 60 s: cargo test -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture"]
 fn bursts_stand_60_s_on_20_seeds() {
     let mut stood = 0;
     for seed in 1..=20 {

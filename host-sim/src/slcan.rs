@@ -573,6 +573,10 @@ impl Controller for SlcanController {
             overruns: 0,
             missed_periods: self.endpoint.stats.reply_timeouts,
             ticks: self.ticks,
+            // The SLCAN line carries no safe action, limp time or prediction count.
+            safe_action: None,
+            limp_at: None,
+            predicted_samples: 0,
         }
     }
 

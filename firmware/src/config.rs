@@ -16,6 +16,45 @@ pub struct SensorLimits {
     pub joint_velocity_rad_s: f32,
     /// A sample older than this many periods is stale.
     pub stale_periods: u32,
+    /// Ride-through window (µs): a stale sample younger than this is not a fault, the
+    /// estimator predicts it instead (counted per sensor in
+    /// [`crate::sensors::ErrorCounters`]); older than this it is `ImuStale`/`JointStale`.
+    /// At most [`MAX_RIDE_THROUGH_US`]; at or below the staleness limit it is off.
+    pub ride_through_us: u32,
+}
+
+/// Longest ride-through window [`SensorLimits::ride_through_us`] accepts (µs): beyond
+/// 20 ms the predicted joints drift too far to balance on.
+pub const MAX_RIDE_THROUGH_US: u32 = 20_000;
+
+/// The stopping behaviour ([`crate::SafeAction::Descend`]): the balance controller keeps
+/// running with its hip target lowered at a limited rate toward a crouch, then the
+/// outputs go limp once the body is down and still, or after a timeout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DescentConfig {
+    /// Rate at which the hip target sinks (m/s).
+    pub sink_rate_m_s: f32,
+    /// Lowest hip target above the feet (m): the crouch the descent aims for.
+    pub crouch_hip_height_m: f32,
+    /// The body counts as on the ground once the hip is below this above the feet (m)...
+    pub rest_hip_height_m: f32,
+    /// ... and every joint turns slower than this (rad/s).
+    pub rest_joint_speed_rad_s: f32,
+    /// The descent goes limp after this long whatever the pose (µs).
+    pub timeout_us: u32,
+    /// Joint torque limit while descending (N m), at most the controller's limits.
+    pub torque_limit_nm: f32,
+    /// Torso angle the descent aims for (rad, counter-clockwise), at most the fall tilt.
+    pub torso_pitch_rad: f32,
+    /// Hip stiffness while descending (N m/rad): the hips hold the torso.
+    pub hip_kp_nm_rad: f32,
+    /// Hip damping while descending (N m s/rad).
+    pub hip_kd_nm_s_rad: f32,
+    /// Joint damping once down (N m s/rad), every joint.
+    pub damping_nm_s_rad: f32,
+    /// The body counts as down, too, once the torso tilts beyond this (rad).
+    pub rest_tilt_rad: f32,
 }
 
 /// Complementary-filter and kinematic-odometry settings.
@@ -51,6 +90,8 @@ pub struct EstimatorConfig {
 pub struct ControllerConfig {
     /// Hip height above the feet the posture aims for (m).
     pub hip_height_m: f32,
+    /// Torso angle the posture aims for (rad, counter-clockwise; 0 upright).
+    pub torso_pitch_rad: f32,
     /// Hip PD stiffness (N m/rad) toward the posture reference.
     pub hip_kp_nm_rad: f32,
     /// Hip PD damping (N m s/rad).
@@ -103,6 +144,8 @@ pub struct Config {
     pub estimator: EstimatorConfig,
     /// Controller.
     pub controller: ControllerConfig,
+    /// The stopping behaviour.
+    pub descent: DescentConfig,
 }
 
 impl Config {
@@ -118,6 +161,7 @@ impl Config {
             joint_angle_rad: 3.2,
             joint_velocity_rad_s: 40.0,
             stale_periods: 3,
+            ride_through_us: MAX_RIDE_THROUGH_US,
         },
         estimator: EstimatorConfig {
             tilt_crossover_rad_s: 2.0,
@@ -131,6 +175,7 @@ impl Config {
         },
         controller: ControllerConfig {
             hip_height_m: 0.74,
+            torso_pitch_rad: 0.0,
             // The feed-forward carries the load; these only correct errors. Higher
             // stiffness (>= 200 N m/rad) goes unstable against the one-period torque
             // delay and the quantised joint velocities.
@@ -147,6 +192,22 @@ impl Config {
             limit_stiffness_nm_rad: 300.0,
             fall_tilt_rad: 0.6,
             fall_hip_height_m: 0.45,
+        },
+        descent: DescentConfig {
+            // Tuned on the servo-fault scenario (a knee going limp while standing, seeds
+            // 1-4): slower sinking, a forward lean held by stiffer hips and strong
+            // damping once down keep the torso's touchdown below 1 m/s.
+            sink_rate_m_s: 0.2,
+            crouch_hip_height_m: 0.30,
+            rest_hip_height_m: 0.36,
+            rest_joint_speed_rad_s: 0.5,
+            timeout_us: 3_000_000,
+            torque_limit_nm: 80.0,
+            torso_pitch_rad: 0.3,
+            hip_kp_nm_rad: 300.0,
+            hip_kd_nm_s_rad: 20.0,
+            damping_nm_s_rad: 20.0,
+            rest_tilt_rad: 1.5,
         },
     };
 
@@ -170,6 +231,9 @@ impl Config {
         positive(s.joint_angle_rad, "sensors.joint_angle_rad")?;
         positive(s.joint_velocity_rad_s, "sensors.joint_velocity_rad_s")?;
         check_count(s.stale_periods, "sensors.stale_periods")?;
+        if s.ride_through_us > MAX_RIDE_THROUGH_US {
+            return Err(ConfigError::InvalidField("sensors.ride_through_us"));
+        }
 
         let e = &self.estimator;
         positive(e.tilt_crossover_rad_s, "estimator.tilt_crossover_rad_s")?;
@@ -189,6 +253,9 @@ impl Config {
 
         let c = &self.controller;
         positive(c.hip_height_m, "controller.hip_height_m")?;
+        if !(c.torso_pitch_rad.abs() <= c.fall_tilt_rad) {
+            return Err(ConfigError::InvalidField("controller.torso_pitch_rad"));
+        }
         not_negative(c.hip_kp_nm_rad, "controller.hip_kp_nm_rad")?;
         not_negative(c.hip_kd_nm_s_rad, "controller.hip_kd_nm_s_rad")?;
         not_negative(c.knee_kp_nm_rad, "controller.knee_kp_nm_rad")?;
@@ -208,6 +275,30 @@ impl Config {
         // Standing at the target height must not itself count as a fall.
         if !(c.fall_hip_height_m < c.hip_height_m) {
             return Err(ConfigError::InvalidField("controller.fall_hip_height_m"));
+        }
+        let d = &self.descent;
+        positive(d.sink_rate_m_s, "descent.sink_rate_m_s")?;
+        positive(d.crouch_hip_height_m, "descent.crouch_hip_height_m")?;
+        positive(d.rest_hip_height_m, "descent.rest_hip_height_m")?;
+        positive(d.rest_joint_speed_rad_s, "descent.rest_joint_speed_rad_s")?;
+        check_count(d.timeout_us, "descent.timeout_us")?;
+        positive(d.torque_limit_nm, "descent.torque_limit_nm")?;
+        if !(d.torso_pitch_rad.abs() <= c.fall_tilt_rad) {
+            return Err(ConfigError::InvalidField("descent.torso_pitch_rad"));
+        }
+        not_negative(d.hip_kp_nm_rad, "descent.hip_kp_nm_rad")?;
+        not_negative(d.hip_kd_nm_s_rad, "descent.hip_kd_nm_s_rad")?;
+        not_negative(d.damping_nm_s_rad, "descent.damping_nm_s_rad")?;
+        positive(d.rest_tilt_rad, "descent.rest_tilt_rad")?;
+        if !(d.torque_limit_nm <= c.hip_torque_limit_nm.min(c.knee_torque_limit_nm)) {
+            return Err(ConfigError::InvalidField("descent.torque_limit_nm"));
+        }
+        // The crouch must be below standing, and reaching it must count as resting.
+        if !(d.crouch_hip_height_m < c.hip_height_m) {
+            return Err(ConfigError::InvalidField("descent.crouch_hip_height_m"));
+        }
+        if !(d.crouch_hip_height_m < d.rest_hip_height_m) {
+            return Err(ConfigError::InvalidField("descent.rest_hip_height_m"));
         }
         Ok(())
     }

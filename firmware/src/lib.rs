@@ -58,7 +58,7 @@ pub mod slcan;
 pub mod telemetry;
 
 pub use config::{Config, ConfigError};
-pub use fault::{Fault, FaultReason, HealthReport, Mode, SensorError};
+pub use fault::{Fault, FaultReason, HealthReport, Mode, SafeAction, SensorError};
 
 /// Serialises a value by its `Display` text (for types of crates without a `serde`
 /// feature).

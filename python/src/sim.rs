@@ -291,6 +291,7 @@ impl Sim {
             push_ns: finite("push_ns", push_ns)? as f32,
             push_time: finite("push_time", push_time)?,
             fault_time: finite("fault_time", fault_time)?,
+            ..ScenarioParams::default()
         };
         scenario.apply(&params, &mut cfg);
         for (t, fx, fy) in pushes {

@@ -4,20 +4,8 @@
 # its pytest suite (python/tests). Extra arguments go to pytest (e.g. `-k model`, `-x`).
 # Figures: `.venv/bin/python python/benches/bench.py`.
 set -euo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cd "$ROOT"
-VENV="$ROOT/.venv"
-REQ="$ROOT/tests/python/requirements.txt"
-
-if [ ! -x "$VENV/bin/python" ]; then
-    python3 -m venv "$VENV"
-fi
-want="$(sha256sum "$REQ" | cut -d' ' -f1)"
-stamp="$VENV/.biped-requirements.sha256"
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-    "$VENV/bin/pip" install --quiet --disable-pip-version-check -r "$REQ"
-    echo "$want" >"$stamp"
-fi
+# shellcheck source=tests/python/venv.sh
+source "$(dirname "${BASH_SOURCE[0]}")/../tests/python/venv.sh"
 
 # The pinned maturin from the venv builds it (no build isolation: nothing unpinned is
 # fetched); pip rebuilds the wheel each time, cargo only what changed.

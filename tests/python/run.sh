@@ -4,20 +4,8 @@
 # requirements.txt changes), builds biped-sim once, runs pytest. Extra arguments go to
 # pytest (e.g. `-k physics`, `-x`).
 set -euo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-cd "$ROOT"
-VENV="$ROOT/.venv"
-REQ="$ROOT/tests/python/requirements.txt"
-
-if [ ! -x "$VENV/bin/python" ]; then
-    python3 -m venv "$VENV"
-fi
-want="$(sha256sum "$REQ" | cut -d' ' -f1)"
-stamp="$VENV/.biped-requirements.sha256"
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-    "$VENV/bin/pip" install --quiet --disable-pip-version-check -r "$REQ"
-    echo "$want" >"$stamp"
-fi
+# shellcheck source=tests/python/venv.sh
+source "$(dirname "${BASH_SOURCE[0]}")/venv.sh"
 
 cargo build --release --quiet -p biped-host-sim --bin biped-sim
 target_dir="$(cargo metadata --format-version 1 --no-deps |

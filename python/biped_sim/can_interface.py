@@ -71,8 +71,9 @@ class BipedSimBus(can.BusABC):
     :param pace: ``"lockstep"`` or ``"free"``.
     :param speed: simulated seconds per wall second in free-running mode (> 0).
     :param firmware: run the firmware on the bus too (it asks to stand at boot).
-    :param scenario: ``"stand"``, ``"push"``, ``"sensor-fault"`` or ``"servo-fault"``,
-        with ``push_ns``, ``push_time``, ``fault_time`` as ``biped-sim``'s flags.
+    :param scenario: ``"stand"``, ``"push"``, ``"sensor-fault"``, ``"servo-fault"`` or
+        ``"bus-burst"`` (10 ms of total loss every 500 ms from ``fault_time``), with
+        ``push_ns``, ``push_time``, ``fault_time`` as ``biped-sim``'s flags.
     :param seed: seed of every random source (IMU noise, bus loss and corruption).
     :param imu_noise: scale of the IMU's noise and bias (0 = ideal), at most 100.
     :param bus_loss: probability that a frame is destroyed (an error frame instead).

@@ -39,11 +39,12 @@ const PYTHON_PORT: Port = Port::Client(0);
 /// that a call returns within a bounded time after a long pause of the caller.
 const MAX_CATCH_UP: u64 = 2_000;
 
-const SCENARIOS: [Scenario; 4] = [
+const SCENARIOS: [Scenario; 5] = [
     Scenario::Stand,
     Scenario::Push,
     Scenario::SensorFault,
     Scenario::ServoFault,
+    Scenario::BusBurst,
 ];
 
 /// A frame as Python receives it.

@@ -84,6 +84,24 @@ fn batch<'a>(
     Ok(Batch { data, width })
 }
 
+/// The four (N, .) arguments of the dynamics (q, qd, torques, forces), checked against
+/// each other: `(N, q, qd, torques, forces)`.
+type DynamicsArgs<'a> = (usize, Batch<'a>, Batch<'a>, Batch<'a>, Batch<'a>);
+
+fn dynamics_args<'a>(
+    q: &'a PyReadonlyArray2<'_, f32>,
+    qd: &'a PyReadonlyArray2<'_, f32>,
+    torques: &'a PyReadonlyArray2<'_, f32>,
+    forces: &'a PyReadonlyArray2<'_, f32>,
+) -> PyResult<DynamicsArgs<'a>> {
+    let q = batch("q", q, DOF, None)?;
+    let n = q.data.len() / DOF;
+    let qd = batch("qd", qd, DOF, Some(n))?;
+    let m = batch("torques", torques, 4, Some(n))?;
+    let f = batch("forces", forces, 4, Some(n))?;
+    Ok((n, q, qd, m, f))
+}
+
 fn coords(r: &[f32]) -> [f32; DOF] {
     let mut c = [0.0; DOF];
     c.copy_from_slice(r);
@@ -203,11 +221,7 @@ impl Model {
         torques_: PyReadonlyArray2<'py, f32>,
         forces_: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let q = batch("q", &q, DOF, None)?;
-        let n = q.data.len() / DOF;
-        let qd = batch("qd", &qd, DOF, Some(n))?;
-        let m = batch("torques", &torques_, 4, Some(n))?;
-        let f = batch("forces", &forces_, 4, Some(n))?;
+        let (n, q, qd, m, f) = dynamics_args(&q, &qd, &torques_, &forces_)?;
         let model = self.model;
         let out = py.detach(|| forward_dynamics_rows(&model, &q, &qd, &m, &f));
         match out {
@@ -288,11 +302,7 @@ impl Model {
         torques_: PyReadonlyArray2<'py, f32>,
         forces_: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let q = batch("q", &q, DOF, None)?;
-        let n = q.data.len() / DOF;
-        let qd = batch("qd", &qd, DOF, Some(n))?;
-        let m = batch("torques", &torques_, 4, Some(n))?;
-        let f = batch("forces", &forces_, 4, Some(n))?;
+        let (n, q, qd, m, f) = dynamics_args(&q, &qd, &torques_, &forces_)?;
         let model = self.model;
         let out = py.detach(|| {
             let mut v = Vec::with_capacity(n * DOF);

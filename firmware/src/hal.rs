@@ -104,7 +104,10 @@ impl From<SendError> for ActuatorError {
 /// stays a backward step, which the scheduler reports.
 pub trait Clock {
     /// Microseconds since an arbitrary epoch. Should never go backward or stop; the
-    /// scheduler detects both (a fault).
+    /// scheduler detects both (a fault). A stopped clock is detected on the timer
+    /// interrupt path ([`crate::Robot::tick`]); with [`crate::Robot::poll`] no tick ever
+    /// falls due on it, so the robot sends nothing and the servos' own command timeouts
+    /// take them limp.
     fn now_us(&mut self) -> u64;
 }
 

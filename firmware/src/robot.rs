@@ -400,7 +400,7 @@ impl<const N: usize> Robot<N> {
     /// One tick of the descent. Upright: the standing controller with its hip target
     /// sinking from where it was at the fault toward the crouch. Down (the hip below
     /// [`crate::config::DescentConfig::rest_hip_height_m`] above the feet, or the torso
-    /// tilted beyond the fall tilt): joint damping only, which brakes the legs without
+    /// tilted beyond [`crate::config::DescentConfig::rest_tilt_rad`]): joint damping only, which brakes the legs without
     /// pushing against the floor. The released joints get zero torque, every torque is
     /// within the descent's limit. `None` when it is over: down and every joint slower
     /// than the rest speed, the timeout passed, or the controller failed (then limp).

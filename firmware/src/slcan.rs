@@ -288,10 +288,10 @@ pub fn encode_frame(frame: &CanFrame) -> Option<Vec<u8, { MAX_LINE + 1 }>> {
         Id::Standard(id) => (b't', u32::from(id.as_raw()), 3),
         Id::Extended(id) => (b'T', id.as_raw(), 8),
     };
-    let kind = if frame.is_remote() {
-        kind - b't' + b'r'
-    } else {
-        kind
+    let kind = match (frame.is_remote(), kind) {
+        (false, k) => k,
+        (true, b't') => b'r',
+        (true, _) => b'R',
     };
     // Capacity: 1 + 8 + 1 + 16 + 1 = 27 <= MAX_LINE + 1, so no push below can fail.
     let _ = out.push(kind);
@@ -517,6 +517,13 @@ mod tests {
         let r = CanFrame::remote_frame(embedded_can::StandardId::new(0x7FF).unwrap(), 2).unwrap();
         let line = encode_frame(&r).unwrap();
         assert_eq!(&line[..], b"r7FF2\r");
+        assert_eq!(decode_all(&line), [Ok(Line::Frame(r))]);
+        // An extended remote frame (its kind letter once came from byte arithmetic that
+        // overflowed in checked builds).
+        let r =
+            CanFrame::remote_frame(embedded_can::ExtendedId::new(0x1ABC_DEF0).unwrap(), 3).unwrap();
+        let line = encode_frame(&r).unwrap();
+        assert_eq!(&line[..], b"R1ABCDEF03\r");
         assert_eq!(decode_all(&line), [Ok(Line::Frame(r))]);
     }
 

@@ -312,6 +312,35 @@ fn an_echo_of_our_own_command_is_not_foreign() {
     assert_eq!(hal.link().counters().rx_foreign_commands, 0);
 }
 
+/// The echo of a command can come back after the next command was queued (a busy bus, a
+/// mailbox that had not sent yet): still our own, not a foreign controller's.
+#[test]
+fn a_late_echo_of_our_previous_command_is_not_foreign() {
+    let (time, mut hal, mut robot) = stood_up();
+    let mut previous: Option<CanFrame> = None;
+    for k in 0..10u8 {
+        let latest = *hal
+            .link()
+            .bus()
+            .tx
+            .iter()
+            .rev()
+            .find(|f| f.standard_id() == Some(0x100))
+            .expect("a command was sent");
+        let bus = hal.link_mut().bus_mut();
+        // The echo of the command before the latest one, one tick late.
+        if let Some(late) = previous {
+            bus.rx.push_back(late);
+        }
+        previous = Some(latest);
+        feed(bus, (k + 20) % 16, false);
+        robot.tick(&mut hal);
+        time.set(time.get() + 1000);
+    }
+    assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
+    assert_eq!(hal.link().counters().rx_foreign_commands, 0);
+}
+
 /// A driver's frame type that carries at most 4 data bytes (as some CAN peripherals'
 /// filter-matched FIFOs are configured): `Frame::new` refuses a longer payload.
 #[derive(Debug, Clone, Copy)]

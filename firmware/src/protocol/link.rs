@@ -147,9 +147,12 @@ pub struct CanLink<C: Can, const TXQ: usize> {
     torque_seq: SeqTracker,
     imu_seq: SeqTracker,
     joint_seq: [SeqTracker; Joint::COUNT],
-    /// The payload of the last `TorqueCommand` sent, to tell an echo of our own from a
-    /// foreign one (compared on the wire: a decoded command holds the quantised torques).
+    /// The payloads of the last two `TorqueCommand`s queued, to tell an echo of our own
+    /// from a foreign one (compared on the wire: a decoded command holds the quantised
+    /// torques). Two, because the echo of one command can arrive after the next was
+    /// queued (a busy bus, a mailbox not yet sent).
     sent_command: Option<[u8; CAN_MAX_DLEN]>,
+    sent_command_before: Option<[u8; CAN_MAX_DLEN]>,
     counters: LinkCounters,
     last_bus_error: Option<ErrorKind>,
 }
@@ -170,6 +173,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             imu_seq: SeqTracker::new(SeqWidth::Bits4),
             joint_seq: [SeqTracker::new(SeqWidth::Bits4); Joint::COUNT],
             sent_command: None,
+            sent_command_before: None,
             counters: LinkCounters::ZERO,
             last_bus_error: None,
         }
@@ -221,7 +225,8 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
         self.counters.rx_messages = self.counters.rx_messages.wrapping_add(1);
         match message {
             Message::TorqueCommand(command) => {
-                if self.sent_command != Some(payload(&message)) {
+                let echo = Some(payload(&message));
+                if self.sent_command != echo && self.sent_command_before != echo {
                     self.counters.rx_foreign_commands =
                         self.counters.rx_foreign_commands.wrapping_add(1);
                 }
@@ -266,9 +271,6 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             self.counters.tx_rejected = self.counters.tx_rejected.wrapping_add(1);
             return Err(SendError::FrameRejected);
         };
-        if let Message::TorqueCommand(_) = message {
-            self.sent_command = Some(payload(message));
-        }
         let id = frame.id();
         // One turn of the queue, dropping frames of this id: `pop_front`/`push_back` keep
         // the order and, unlike `Deque::retain`, carry no bounds checks the optimiser
@@ -290,6 +292,11 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
         match self.tx_queue.push_back(frame) {
             Ok(()) => {
                 self.counters.tx_queued = self.counters.tx_queued.wrapping_add(1);
+                // Only a command that is on its way can come back as an echo.
+                if let Message::TorqueCommand(_) = message {
+                    self.sent_command_before = self.sent_command;
+                    self.sent_command = Some(payload(message));
+                }
                 Ok(())
             }
             Err(_) => {

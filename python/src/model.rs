@@ -84,6 +84,17 @@ fn batch<'a>(
     Ok(Batch { data, width })
 }
 
+/// The state arguments q and qd, (N, 7) each: `(N, q, qd)`.
+fn state_args<'a>(
+    q: &'a PyReadonlyArray2<'_, f32>,
+    qd: &'a PyReadonlyArray2<'_, f32>,
+) -> PyResult<(usize, Batch<'a>, Batch<'a>)> {
+    let q = batch("q", q, DOF, None)?;
+    let n = q.data.len() / DOF;
+    let qd = batch("qd", qd, DOF, Some(n))?;
+    Ok((n, q, qd))
+}
+
 /// The four (N, .) arguments of the dynamics (q, qd, torques, forces), checked against
 /// each other: `(N, q, qd, torques, forces)`.
 type DynamicsArgs<'a> = (usize, Batch<'a>, Batch<'a>, Batch<'a>, Batch<'a>);
@@ -94,9 +105,7 @@ fn dynamics_args<'a>(
     torques: &'a PyReadonlyArray2<'_, f32>,
     forces: &'a PyReadonlyArray2<'_, f32>,
 ) -> PyResult<DynamicsArgs<'a>> {
-    let q = batch("q", q, DOF, None)?;
-    let n = q.data.len() / DOF;
-    let qd = batch("qd", qd, DOF, Some(n))?;
+    let (n, q, qd) = state_args(q, qd)?;
     let m = batch("torques", torques, 4, Some(n))?;
     let f = batch("forces", forces, 4, Some(n))?;
     Ok((n, q, qd, m, f))
@@ -244,9 +253,7 @@ impl Model {
         qdd: PyReadonlyArray2<'py, f32>,
         forces_: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        let q = batch("q", &q, DOF, None)?;
-        let n = q.data.len() / DOF;
-        let qd = batch("qd", &qd, DOF, Some(n))?;
+        let (n, q, qd) = state_args(&q, &qd)?;
         let qdd = batch("qdd", &qdd, DOF, Some(n))?;
         let f = batch("forces", &forces_, 4, Some(n))?;
         let model = self.model;
@@ -342,9 +349,7 @@ impl Model {
         q: PyReadonlyArray2<'py, f32>,
         qd: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let q = batch("q", &q, DOF, None)?;
-        let n = q.data.len() / DOF;
-        let qd = batch("qd", &qd, DOF, Some(n))?;
+        let (n, q, qd) = state_args(&q, &qd)?;
         let model = self.model;
         let out = py.detach(|| {
             let mut v = Vec::with_capacity(n * KINEMATIC_POINTS * 4);
@@ -385,9 +390,7 @@ impl Model {
         q: PyReadonlyArray2<'py, f32>,
         qd: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let q = batch("q", &q, DOF, None)?;
-        let n = q.data.len() / DOF;
-        let qd = batch("qd", &qd, DOF, Some(n))?;
+        let (n, q, qd) = state_args(&q, &qd)?;
         let model = self.model;
         let out = py.detach(|| {
             let mut v = Vec::with_capacity(n * 2);
@@ -465,9 +468,7 @@ pub fn rust_forward_dynamics_seconds(
     qd: PyReadonlyArray2<'_, f32>,
     repeats: usize,
 ) -> PyResult<f64> {
-    let q = batch("q", &q, DOF, None)?;
-    let n = q.data.len() / DOF;
-    let qd = batch("qd", &qd, DOF, Some(n))?;
+    let (n, q, qd) = state_args(&q, &qd)?;
     let states: Vec<State> = (0..n).map(|i| state(q.row(i), qd.row(i))).collect();
     let model = biped_model::Model::new(Params::RABBIT)
         .map_err(|e| ModelError::new_err(format!("Params: {e}")))?;

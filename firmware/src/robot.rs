@@ -8,7 +8,7 @@ use biped_model::{idx, Model, ModelError, Params, Vec2};
 use crate::config::{Config, ConfigError};
 use crate::controller;
 use crate::estimator::{Estimate, Estimator};
-use crate::fault::{Fault, FaultReason, HealthReport, Mode};
+use crate::fault::{Fault, FaultReason, HealthReport, Mode, SafeAction};
 use crate::hal::{Hal, JointCommand};
 use crate::protocol::MotionMode;
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
@@ -97,6 +97,12 @@ pub struct Robot<const N: usize = 64> {
     /// Host `MotionCommand`s refused (speed out of range), saturating.
     motion_commands_refused: u32,
     fault: Option<Fault>,
+    /// What Safe does; `Limp` outside Safe.
+    safe_action: SafeAction,
+    /// When the descent started (µs) and the hip's height above the feet then (m).
+    descent_start: (u64, f32),
+    /// Joints released (zero torque) during the descent, bits `1 << Joint::index()`.
+    released: u8,
     /// Ticks since entering Stand, saturating: servos may still report `disabled` for
     /// the first few while the first enabled commands reach them.
     ticks_in_stand: u32,
@@ -126,6 +132,9 @@ impl<const N: usize> Robot<N> {
             walk_from_bus: false,
             motion_commands_refused: 0,
             fault: None,
+            safe_action: SafeAction::Limp,
+            descent_start: (0, 0.0),
+            released: 0,
             ticks_in_stand: 0,
             ticks_since_report: 0,
             counters: ErrorCounters::default(),
@@ -244,6 +253,8 @@ impl<const N: usize> Robot<N> {
             self.set_mode(Mode::Idle);
         }
         self.fault = None;
+        self.safe_action = SafeAction::Limp;
+        self.released = 0;
         self.stand_requested = false;
         self.walk_requested = None;
         self.walker = None;
@@ -258,6 +269,16 @@ impl<const N: usize> Robot<N> {
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<Fault> {
         self.fault
+    }
+
+    /// What [`Mode::Safe`] is doing; `None` in the other modes.
+    pub fn safe_action(&self) -> Option<SafeAction> {
+        (self.mode == Mode::Safe).then_some(self.safe_action)
+    }
+
+    /// Joints released (zero torque) by the descent, bits `1 << Joint::index()`.
+    pub fn released_joints(&self) -> u8 {
+        self.released
     }
 
     /// Sensor, actuator and model error counters.
@@ -319,13 +340,41 @@ impl<const N: usize> Robot<N> {
         }
     }
 
+    /// Latches the first fault and goes to Safe: a descent if the robot was standing and
+    /// torque is still safe, else limp. A later torque-unsafe fault ends a descent.
     fn enter_safe(&mut self, reason: FaultReason, time_us: u64) {
+        self.enter_safe_with(reason, time_us, false);
+    }
+
+    /// [`Self::enter_safe`]; `limp` forces limp whatever `reason` (a torque-unsafe
+    /// fault seen on the same tick behind a milder first one).
+    fn enter_safe_with(&mut self, reason: FaultReason, time_us: u64, limp: bool) {
+        let limp = limp || reason.torque_is_unsafe();
         if self.fault.is_none() {
             #[cfg(feature = "defmt")]
             defmt::warn!("fault {} at {} us", reason, time_us);
             self.fault = Some(Fault { reason, time_us });
         }
+        if self.mode == Mode::Safe {
+            if limp {
+                self.safe_action = SafeAction::Limp;
+            }
+            return;
+        }
+        let descend = self.mode == Mode::Stand && !limp;
+        self.safe_action = if descend {
+            SafeAction::Descend
+        } else {
+            SafeAction::Limp
+        };
+        self.descent_start = (time_us, self.hip_height(self.estimator.estimate()));
         self.set_mode(Mode::Safe);
+    }
+
+    /// The hip's height above the feet's mean height (m).
+    fn hip_height(&self, est: &Estimate) -> f32 {
+        let k = &est.kinematics;
+        k.hip.pos.y - 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y)
     }
 
     fn run<H: Hal>(&mut self, hal: &mut H, start: TickStart) -> TickRecord {
@@ -371,7 +420,7 @@ impl<const N: usize> Robot<N> {
         } else {
             Expect::Either
         };
-        let measured = sensors::read(
+        let reading = sensors::read(
             hal,
             now,
             stale_us,
@@ -380,23 +429,29 @@ impl<const N: usize> Robot<N> {
             &mut self.counters,
         );
 
-        // Estimator.
+        // Estimator: always, on the readings it can use and predictions for the rest.
         let period_s = self.cfg.period_s();
-        let estimate = match measured {
-            Ok(m) => {
-                let dt = start.dt_us as f32 * 1e-6;
-                Ok(*self.estimator.update(&self.model, &m, dt, 2.0 * period_s))
-            }
-            Err(r) => Err(r),
-        };
-        let sensor_fault = clock_fault.or(bus_fault).or(estimate.err());
+        let dt = start.dt_us as f32 * 1e-6;
+        let est = *self.estimator.update(
+            &self.model,
+            &reading.measurements,
+            reading.predict,
+            dt,
+            2.0 * period_s,
+        );
+        let sensor_fault = clock_fault.or(bus_fault).or(reading.fault);
+        // Any of these anywhere in the tick makes torque unsafe, whichever fault is named.
+        let limp = reading.from_future
+            || bus_fault.is_some()
+            || clock_fault.is_some_and(|r| r.torque_is_unsafe());
 
         // Mode machine and controller.
         let mut cmd = JointCommand::DISABLED;
         let mut saturated = 0;
         match self.mode {
             Mode::Idle => {
-                if self.stand_requested && sensor_fault.is_none() {
+                if self.stand_requested && sensor_fault.is_none() && self.estimator.is_initialised()
+                {
                     self.set_mode(Mode::Stand);
                 }
             }
@@ -404,12 +459,13 @@ impl<const N: usize> Robot<N> {
                 if !self.stand_requested {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
-                    self.enter_safe(r, now);
-                } else if let (Some(v), Ok(est)) = (self.walk_requested, &estimate) {
+                    self.released = reading.release;
+                    self.enter_safe_with(r, now, limp);
+                } else if let Some(v) = self.walk_requested {
                     // Walk starts from a settled stand: the front foot stays, the rear
                     // leg takes the first step.
                     if self.ticks_in_stand > self.cfg.walk_settle_ticks {
-                        self.walker = Some(Walker::from_stand(WalkConfig::DEFAULT, est, v));
+                        self.walker = Some(Walker::from_stand(WalkConfig::DEFAULT, &est, v));
                         self.set_mode(Mode::Walk);
                     }
                 }
@@ -418,28 +474,32 @@ impl<const N: usize> Robot<N> {
                 if !self.stand_requested {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
-                    self.enter_safe(r, now);
+                    self.released = reading.release;
+                    self.enter_safe_with(r, now, limp);
                 } else if self.walk_requested.is_none() {
                     if let Some(w) = self.walker.as_mut() {
                         w.request_stop();
                     }
                 }
             }
-            Mode::Safe => {}
+            Mode::Safe => {
+                if let Some(r) = sensor_fault {
+                    self.enter_safe_with(r, now, limp);
+                }
+                self.released |= reading.release;
+            }
         }
         if self.mode == Mode::Walk {
-            if let Ok(est) = &estimate {
-                match self.walk_torques(est) {
-                    Ok((c, sat, stopped)) => {
-                        cmd = c;
-                        saturated = sat;
-                        if stopped {
-                            // Double support at the touchdown: the stand takes over.
-                            self.set_mode(Mode::Stand);
-                        }
+            match self.walk_torques(&est) {
+                Ok((c, sat, stopped)) => {
+                    cmd = c;
+                    saturated = sat;
+                    if stopped {
+                        // Double support at the touchdown: the stand takes over.
+                        self.set_mode(Mode::Stand);
                     }
-                    Err(r) => self.enter_safe(r, now),
                 }
+                Err(r) => self.enter_safe(r, now),
             }
             self.ticks_in_stand = self.ticks_in_stand.saturating_add(1);
         }
@@ -447,16 +507,25 @@ impl<const N: usize> Robot<N> {
             self.walker = None;
         }
         if self.mode == Mode::Stand && !cmd.enable {
-            if let Ok(est) = &estimate {
-                match self.stand_torques(est) {
-                    Ok((c, sat)) => {
-                        cmd = c;
-                        saturated = sat;
-                    }
-                    Err(r) => self.enter_safe(r, now),
+            match self.stand_torques(&est) {
+                Ok((c, sat)) => {
+                    cmd = c;
+                    saturated = sat;
+                }
+                Err(r) => {
+                    self.enter_safe(r, now);
                 }
             }
             self.ticks_in_stand = self.ticks_in_stand.saturating_add(1);
+        }
+        if self.mode == Mode::Safe && self.safe_action == SafeAction::Descend {
+            match self.descent_torques(&est, now) {
+                Some((c, sat)) => {
+                    cmd = c;
+                    saturated = sat;
+                }
+                None => self.safe_action = SafeAction::Limp,
+            }
         }
 
         // Actuators: always send, so that the servos' command timeouts stay fed.
@@ -468,6 +537,8 @@ impl<const N: usize> Robot<N> {
             let health = HealthReport {
                 mode: self.mode,
                 fault: self.fault.map(|f| f.reason),
+                safe_action: self.safe_action(),
+                predicted: self.counters.predicted(),
                 error_count: self.counters.total(),
                 overruns: self.scheduler.stats().overruns,
             };
@@ -487,6 +558,7 @@ impl<const N: usize> Robot<N> {
             time_us: now,
             mode: self.mode,
             fault: self.fault.map(|f| f.reason),
+            safe_action: self.safe_action(),
             torso_angle: est.state.q[idx::ALPHA],
             torso_rate: est.state.qd[idx::ALPHA],
             base_position: Vec2::new(est.state.q[idx::X0], est.state.q[idx::Y0]),
@@ -533,13 +605,88 @@ impl<const N: usize> Robot<N> {
         ))
     }
 
+    /// One tick of the descent. Upright: the standing controller with its hip target
+    /// sinking from where it was at the fault toward the crouch. Down (the hip below
+    /// [`crate::config::DescentConfig::rest_hip_height_m`] above the feet, or the torso
+    /// tilted beyond [`crate::config::DescentConfig::rest_tilt_rad`]): joint damping only, which brakes the legs without
+    /// pushing against the floor. The released joints get zero torque, every torque is
+    /// within the descent's limit. `None` when it is over: down and every joint slower
+    /// than the rest speed, the timeout passed, or the controller failed (then limp).
+    fn descent_torques(&mut self, est: &Estimate, now_us: u64) -> Option<(JointCommand, u8)> {
+        let d = self.cfg.descent;
+        let (start_us, start_height) = self.descent_start;
+        let elapsed_us = now_us.saturating_sub(start_us);
+        if elapsed_us >= u64::from(d.timeout_us) {
+            return None;
+        }
+        let qd = &est.state.qd;
+        let joint_qd = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
+            .map(|k| qd.get(k).copied().unwrap_or(f32::NAN));
+        // NaN counts as fast: never at rest on a NaN.
+        let at_rest = joint_qd.iter().all(|v| v.abs() <= d.rest_joint_speed_rad_s);
+        let height = self.hip_height(est);
+        let down =
+            !(height > d.rest_hip_height_m) || !(est.state.q[idx::ALPHA].abs() <= d.rest_tilt_rad);
+        let sunk = d.sink_rate_m_s * (elapsed_us as f32 * 1e-6);
+        let mut ccfg = self.cfg.controller;
+        ccfg.hip_height_m = (start_height - sunk).max(d.crouch_hip_height_m);
+        ccfg.hip_torque_limit_nm = d.torque_limit_nm;
+        ccfg.knee_torque_limit_nm = d.torque_limit_nm;
+        ccfg.torso_pitch_rad = d.torso_pitch_rad;
+        ccfg.hip_kp_nm_rad = d.hip_kp_nm_rad;
+        ccfg.hip_kd_nm_s_rad = d.hip_kd_nm_s_rad;
+        let (c, mut saturated) = self.balance_torques(&ccfg, est).ok()?;
+        let mut torques = c.torques.to_array();
+        if down {
+            if at_rest {
+                return None;
+            }
+            // Down: every joint only brakes, so nothing pushes against the floor.
+            for ((t, v), j) in torques.iter_mut().zip(joint_qd).zip(crate::hal::Joint::ALL) {
+                let raw = -d.damping_nm_s_rad * v;
+                saturated &= !(1 << j.index());
+                if !(raw.abs() <= d.torque_limit_nm) {
+                    saturated |= 1 << j.index();
+                }
+                // A NaN velocity gives no torque rather than a saturated one.
+                *t = if raw.is_finite() {
+                    crate::math::clamp_abs(raw, d.torque_limit_nm)
+                } else {
+                    0.0
+                };
+            }
+        }
+        for (t, j) in torques.iter_mut().zip(crate::hal::Joint::ALL) {
+            if self.released & (1 << j.index()) != 0 {
+                *t = 0.0;
+            }
+        }
+        Some((
+            JointCommand {
+                torques: biped_model::JointTorques::from_array(torques),
+                enable: true,
+            },
+            saturated & !self.released,
+        ))
+    }
+
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
     fn stand_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
-        let out = match controller::stand(&self.model, &self.cfg.controller, est) {
+        let cfg = self.cfg.controller;
+        self.balance_torques(&cfg, est)
+    }
+
+    /// The standing controller with `cfg`, and the finiteness guard.
+    fn balance_torques(
+        &mut self,
+        cfg: &crate::config::ControllerConfig,
+        est: &Estimate,
+    ) -> Result<(JointCommand, u8), FaultReason> {
+        let out = match controller::stand(&self.model, cfg, est) {
             Ok(o) => o,
             Err(e) => {
                 self.counters.model_errors = self.counters.model_errors.saturating_add(1);

@@ -54,6 +54,36 @@ pub struct BusFault {
     pub corruption: f64,
 }
 
+/// Bursts of total frame loss on the bus: every frame lost for `length_ns` at the start
+/// of every `period_ns`, from `from_ns` on (EMI bursts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct BusBursts {
+    /// The first burst's start (ns).
+    pub from_ns: u64,
+    /// Each burst's length (ns).
+    pub length_ns: u64,
+    /// From one burst's start to the next (ns), more than `length_ns`.
+    pub period_ns: u64,
+}
+
+impl BusBursts {
+    /// Whether `t_ns` falls inside a burst.
+    pub fn contains(&self, t_ns: u64) -> bool {
+        t_ns >= self.from_ns
+            && (t_ns - self.from_ns)
+                .checked_rem(self.period_ns)
+                .is_some_and(|phase| phase < self.length_ns)
+    }
+}
+
+/// SplitMix64's finaliser: a bijection that scatters nearby seeds.
+fn mix_seed(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// Every injected fault.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Faults {
@@ -63,6 +93,8 @@ pub struct Faults {
     pub imu: ImuFaults,
     /// The bus.
     pub bus: Vec<BusFault>,
+    /// Periodic bursts of total loss on the bus; they win over [`Faults::bus`].
+    pub bus_bursts: Option<BusBursts>,
 }
 
 /// The initial posture of [`WorldConfig::default`]: the hip at the firmware's standing
@@ -215,7 +247,9 @@ impl World {
             .collect();
         let imu = MockImu::new(cfg.imu, cfg.faults.imu.clone(), cfg.seed ^ 0x1A0);
         let mut bus_cfg = cfg.bus;
-        bus_cfg.seed ^= cfg.seed;
+        // Mixed, not XORed: `biped-sim run` and `sweep` set both seeds to `--seed`, and
+        // `s ^ s = 0` gave every seed the same loss pattern.
+        bus_cfg.seed = mix_seed(bus_cfg.seed) ^ cfg.seed;
         let mut pushes = cfg.pushes.clone();
         pushes.sort_by_key(|p| p.time_ns);
         let cfg = WorldConfig { pushes, ..cfg };
@@ -363,14 +397,18 @@ impl World {
             }
             self.pushes_done += 1;
         }
-        let (loss, corruption) = self
-            .cfg
-            .faults
-            .bus
-            .iter()
-            .find(|b| b.window.contains(t))
-            .map(|b| (b.loss, b.corruption))
-            .unwrap_or((self.cfg.bus.loss, self.cfg.bus.corruption));
+        let in_burst = self.cfg.faults.bus_bursts.is_some_and(|b| b.contains(t));
+        let (loss, corruption) = if in_burst {
+            (1.0, 0.0)
+        } else {
+            self.cfg
+                .faults
+                .bus
+                .iter()
+                .find(|b| b.window.contains(t))
+                .map(|b| (b.loss, b.corruption))
+                .unwrap_or((self.cfg.bus.loss, self.cfg.bus.corruption))
+        };
         self.bus.set_injection(loss, corruption);
 
         if let Err(e) = self.plant.refresh() {

@@ -330,6 +330,11 @@ pub fn constraints_of(
     Some((vc, imp))
 }
 
+/// The smoothing of the positive part of joint power per unit phase, `M_j sigma_j`
+/// (N m/rad): small beside the peaks (tens), so the smooth cost is within a few per cent
+/// of the true one.
+pub const SMOOTH_POWER: f64 = 0.5;
+
 /// Phase grid intervals per step (even, for Simpson's rule).
 pub const INTERVALS: usize = 40;
 
@@ -378,6 +383,10 @@ pub struct StepEvaluation {
     pub effort: f64,
     /// Mechanical cost of transport: positive joint work / (m g step length).
     pub cost_of_transport: f64,
+    /// The same with `max(0, P)` replaced by the smooth `(P + sqrt(P^2 + eps^2)) / 2`
+    /// ([`SMOOTH_POWER`]): what the optimiser minimises, since its finite-difference
+    /// Jacobians and quasi-Newton curvature need a differentiable cost.
+    pub smooth_cost_of_transport: f64,
     /// The grid.
     pub nodes: Vec<Node>,
 }
@@ -483,7 +492,7 @@ fn evaluate_step(
     let total_mass = chain.total_mass();
     let g = chain.gravity();
     let mut nodes = Vec::with_capacity(intervals + 1);
-    let (mut time, mut effort, mut work) = (0.0, 0.0, 0.0);
+    let (mut time, mut effort, mut work, mut smooth_work) = (0.0, 0.0, 0.0, 0.0);
     for (i, &z) in zeta.iter().enumerate() {
         let pt = &points[2 * i];
         let th2 = 2.0 * z;
@@ -518,6 +527,13 @@ fn evaluate_step(
             * (0..OUTPUTS)
                 .map(|j| (torques[j] * pt.pose.sigma[3 + j]).max(0.0))
                 .sum::<f64>();
+        smooth_work += w
+            * (0..OUTPUTS)
+                .map(|j| {
+                    let p = torques[j] * pt.pose.sigma[3 + j];
+                    0.5 * (p + (p * p + SMOOTH_POWER * SMOOTH_POWER).sqrt())
+                })
+                .sum::<f64>();
     }
     // The feet's distance at touchdown.
     let pre = pose(chain, &vc, vc.theta_minus);
@@ -533,6 +549,7 @@ fn evaluate_step(
         zeta_end: zeta[intervals],
         effort: effort / step_length,
         cost_of_transport: work / (total_mass * g * step_length),
+        smooth_cost_of_transport: smooth_work / (total_mass * g * step_length),
         nodes,
     })
 }

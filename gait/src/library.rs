@@ -34,7 +34,7 @@ pub struct LibraryGait {
 /// Steps of a calibration walk; the speed is the mean after the first two.
 const CALIBRATION_STEPS: usize = 12;
 /// Design-speed corrections per gait.
-const CALIBRATION_ROUNDS: usize = 4;
+const CALIBRATION_ROUNDS: usize = 6;
 
 /// The table's rounding: what the firmware will run.
 fn as_table(vc: &VirtualConstraints<f64>) -> VirtualConstraints<f64> {
@@ -68,6 +68,9 @@ fn calibrated(
     let mut from = *start;
     let mut best: Option<LibraryGait> = None;
     let mut last_err = String::new();
+    // The last design speed that designed (m/s): a correction that asks for a speed the
+    // limits do not allow falls back halfway towards it.
+    let mut last_ok: Option<f64> = None;
     for _ in 0..CALIBRATION_ROUNDS {
         let d = match design(chain, target, &from) {
             Ok(d) => d,
@@ -75,10 +78,17 @@ fn calibrated(
                 Ok(d) => d,
                 Err(_) => {
                     last_err = e;
-                    break;
+                    match last_ok {
+                        Some(ok) => {
+                            target = 0.5 * (target + ok);
+                            continue;
+                        }
+                        None => break,
+                    }
                 }
             },
         };
+        last_ok = Some(target);
         let w = plant_walk(&d, CALIBRATION_STEPS);
         let walked = w.fall.is_none();
         // A fall or a stall: too little energy to carry on; ask for more speed.
@@ -197,7 +207,7 @@ pub struct Gait {
          ///\n\
          /// Each gait's design speed was corrected until its walk on the compliant plant\n\
          /// (Rk4ImplicitFriction, GroundContact::DEFAULT, the IO-linearising controller, 1 kHz)\n\
-         /// went at the commanded speed, or as near as it got in four rounds.\n\
+         /// went at the commanded speed, or as near as it got in six rounds.\n\
          ///\n\
          /// Made by `biped-gait generate`: for each speed a penalty Levenberg-Marquardt over the\n\
          /// touchdown pose, the free Bezier coefficients and the touchdown phase rate, on the\n\

@@ -49,7 +49,7 @@ const DESIGN_TORQUE: f64 = 76.0;
 const DESIGN_FRICTION: f64 = 0.5;
 const DESIGN_KNEE: f64 = 0.1;
 const DESIGN_CLEARANCE: f64 = 0.06;
-const DESIGN_EIGENVALUE: f64 = 0.56;
+const DESIGN_EIGENVALUE: f64 = 0.50;
 /// Highest swing-foot lift (m).
 const DESIGN_MAX_LIFT: f64 = 0.12;
 /// Least stance normal force (N): well above zero, so the foot stays loaded.
@@ -63,20 +63,33 @@ const DESIGN_TORSO: f64 = 0.45;
 const JOINT_RANGE: f64 = 1.5;
 
 /// Weight of the coefficients' second differences (1/rad).
-const SMOOTHING: f64 = 0.3;
+const SMOOTHING: f64 = 0.1;
 
 /// `max(0, x)`.
 fn hinge(x: f64) -> f64 {
     x.max(0.0)
 }
 
-/// The residuals of a design for a target speed (m/s), with constraint weight `w`.
-pub fn residuals(chain: &Chain<f64>, speed: f64, w: f64, p: &[f64; PARAMS]) -> Option<Vec<f64>> {
+/// Weight of the cost of transport in the merit (the constraints' hinge residuals are of
+/// order one per unit of violation).
+const COT_WEIGHT: f64 = 10.0;
+/// Weight of `integral |u|^2 dt / step length`, per (80 N m)^2: a small regulariser that
+/// keeps the torques smooth where the cost of transport is flat.
+const EFFORT_WEIGHT: f64 = 0.01;
+
+/// A design's merit for a target speed (m/s): the scalar cost (smooth cost of transport
+/// plus the torque regulariser) and the least-squares residuals (smoothness and the
+/// constraints' hinges with weight `w`); the merit is `cost + sum r^2`.
+pub fn residuals(
+    chain: &Chain<f64>,
+    speed: f64,
+    w: f64,
+    p: &[f64; PARAMS],
+) -> Option<(f64, Vec<f64>)> {
     let e = evaluate(chain, p)?;
     let mg = chain.total_mass() * chain.gravity();
     let mut r = Vec::with_capacity(12 * (INTERVALS + 1) + 16);
-    // Mostly the cost of transport; a little effort keeps the torques smooth.
-    r.push((0.01 * e.effort / (80.0 * 80.0) + 10.0 * e.cost_of_transport).sqrt());
+    let cost = COT_WEIGHT * e.smooth_cost_of_transport + EFFORT_WEIGHT * e.effort / (80.0 * 80.0);
     // Smooth outputs: a light penalty on the coefficients' second differences keeps the
     // optimiser away from wiggling shapes the plant's controller cannot follow.
     for c in &e.vc.coeffs {
@@ -121,72 +134,122 @@ pub fn residuals(chain: &Chain<f64>, speed: f64, w: f64, p: &[f64; PARAMS]) -> O
     r.push(w * hinge(0.3 - imp.delta));
     r.push(w * hinge(0.15 - p[param::STEP_LENGTH]) * 10.0);
     r.push(w * hinge(p[param::STEP_LENGTH] - 0.75) * 10.0);
-    Some(r)
+    Some((cost, r))
 }
 
 fn sum_sq(r: &[f64]) -> f64 {
     r.iter().map(|x| x * x).sum()
 }
 
-/// Levenberg-Marquardt on `sum r(p)^2` with forward-difference Jacobians; an evaluation
-/// that fails (`None`) rejects the step. Returns the best point and its cost.
+/// A merit's value: `cost + sum r^2`.
+fn merit(m: &(f64, Vec<f64>)) -> f64 {
+    m.0 + sum_sq(&m.1)
+}
+
+/// Minimises `cost(p) + sum r(p)^2` by a structured quasi-Newton Levenberg-Marquardt: the
+/// residuals' curvature is Gauss-Newton's `2 J^T J` (forward-difference `J`), the scalar
+/// cost's a damped BFGS matrix built from its finite-difference gradients. Gauss-Newton on
+/// `sqrt(cost)` alone, as before, has rank-one curvature in the cost and crawls along its
+/// valleys; the BFGS term gives it the missing directions. An evaluation that fails
+/// (`None`) rejects the step. Returns the best point and its merit.
 pub fn levenberg_marquardt(
-    f: &dyn Fn(&[f64; PARAMS]) -> Option<Vec<f64>>,
+    f: &dyn Fn(&[f64; PARAMS]) -> Option<(f64, Vec<f64>)>,
     p0: &[f64; PARAMS],
     iterations: usize,
 ) -> Option<([f64; PARAMS], f64)> {
     let mut p = *p0;
-    let mut r = f(&p)?;
-    let mut cost = sum_sq(&r);
+    let mut m = f(&p)?;
+    let mut value = merit(&m);
     let mut mu = 1e-3;
+    let mut bfgs = [[0.0; PARAMS]; PARAMS];
+    let mut previous: Option<([f64; PARAMS], [f64; PARAMS])> = None;
     for _ in 0..iterations {
-        // Jacobian columns.
+        let (cost, r) = (&m.0, &m.1);
         let mut jac = vec![[0.0; PARAMS]; r.len()];
+        let mut grad_cost = [0.0; PARAMS];
         for k in 0..PARAMS {
             let h = 1e-6 * p[k].abs().max(1.0);
             let mut pk = p;
             pk[k] += h;
-            let rk = f(&pk)?;
+            let (ck, rk) = f(&pk)?;
             if rk.len() != r.len() {
                 return None;
             }
-            for (row, (a, b)) in jac.iter_mut().zip(rk.iter().zip(&r)) {
+            grad_cost[k] = (ck - cost) / h;
+            for (row, (a, b)) in jac.iter_mut().zip(rk.iter().zip(r)) {
                 row[k] = (a - b) / h;
             }
         }
-        let mut jtj = [[0.0; PARAMS]; PARAMS];
-        let mut jtr = [0.0; PARAMS];
-        for (row, ri) in jac.iter().zip(&r) {
+        // Damped BFGS (Powell): keeps the matrix positive definite when the cost's
+        // curvature along the step is negative or noisy.
+        if let Some((p_old, g_old)) = previous {
+            let sv: [f64; PARAMS] = core::array::from_fn(|i| p[i] - p_old[i]);
+            let yv: [f64; PARAMS] = core::array::from_fn(|i| grad_cost[i] - g_old[i]);
+            let bs: [f64; PARAMS] =
+                core::array::from_fn(|i| (0..PARAMS).map(|j| bfgs[i][j] * sv[j]).sum());
+            let sbs: f64 = (0..PARAMS).map(|i| sv[i] * bs[i]).sum();
+            let sy: f64 = (0..PARAMS).map(|i| sv[i] * yv[i]).sum();
+            if sbs <= 0.0 {
+                // First step (or a null matrix): Shanno-Phua scaling of the identity.
+                let yy: f64 = yv.iter().map(|v| v * v).sum();
+                if sy > 1e-12 * yy.sqrt() * sv.iter().map(|v| v * v).sum::<f64>().sqrt() {
+                    for i in 0..PARAMS {
+                        bfgs[i][i] = yy / sy;
+                    }
+                }
+            } else {
+                let theta = if sy >= 0.2 * sbs {
+                    1.0
+                } else {
+                    0.8 * sbs / (sbs - sy)
+                };
+                let rv: [f64; PARAMS] =
+                    core::array::from_fn(|i| theta * yv[i] + (1.0 - theta) * bs[i]);
+                let sr: f64 = (0..PARAMS).map(|i| sv[i] * rv[i]).sum();
+                if sr > 0.0 {
+                    for i in 0..PARAMS {
+                        for j in 0..PARAMS {
+                            bfgs[i][j] += rv[i] * rv[j] / sr - bs[i] * bs[j] / sbs;
+                        }
+                    }
+                }
+            }
+        }
+        previous = Some((p, grad_cost));
+        let mut hess = bfgs;
+        let mut grad = grad_cost;
+        for (row, ri) in jac.iter().zip(r) {
             for i in 0..PARAMS {
                 if row[i] == 0.0 {
                     continue;
                 }
-                jtr[i] += row[i] * ri;
+                grad[i] += 2.0 * row[i] * ri;
                 for j in 0..PARAMS {
-                    jtj[i][j] += row[i] * row[j];
+                    hess[i][j] += 2.0 * row[i] * row[j];
                 }
             }
         }
+        let floor = 1e-6 * (0..PARAMS).fold(0.0f64, |a, i| a.max(hess[i][i]));
         let mut improved = false;
         for _ in 0..12 {
-            let mut m = jtj;
-            for (i, row) in m.iter_mut().enumerate() {
-                row[i] += mu * (jtj[i][i] + 1e-6);
+            let mut a = hess;
+            for (i, row) in a.iter_mut().enumerate() {
+                row[i] += mu * (hess[i][i] + floor + 1e-9);
             }
-            let Some(dp) = solve(m, jtr.map(|v| -v)) else {
+            let Some(dp) = solve(a, grad.map(|v| -v)) else {
                 mu *= 10.0;
                 continue;
             };
             let trial: [f64; PARAMS] = core::array::from_fn(|i| p[i] + dp[i]);
             match f(&trial) {
-                Some(rt) if rt.len() == r.len() && sum_sq(&rt) < cost => {
-                    let c = sum_sq(&rt);
-                    let gain = cost - c;
+                Some(mt) if mt.1.len() == r.len() && merit(&mt) < value => {
+                    let v = merit(&mt);
+                    let gain = value - v;
                     p = trial;
-                    r = rt;
-                    cost = c;
+                    m = mt;
+                    value = v;
                     mu = (mu / 3.0).max(1e-9);
-                    improved = gain > 1e-12 * cost.max(1e-12);
+                    improved = gain > 1e-12 * value.abs().max(1e-12);
                     break;
                 }
                 _ => mu *= 4.0,
@@ -196,7 +259,7 @@ pub fn levenberg_marquardt(
             break;
         }
     }
-    Some((p, cost))
+    Some((p, value))
 }
 
 /// A first guess for a speed (m/s): a step that grows with speed, both knees bent at

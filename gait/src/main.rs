@@ -75,7 +75,7 @@ pub fn constraints(g: &Gait) -> VirtualConstraints<f64> {
 fn validate(steps: usize, seed: u32) -> ExitCode {
     let chain = Chain::<f64>::new(&Params::RABBIT);
     println!(
-        "command_v  design_v  walked_v  step_m  step_s  peak_Nm  sat%  friction  fr_stance  clear_m  CoT    eig_design  eig_plant  rms_rad  result"
+        "command_v  design_v  walked_v  step_m  step_s  peak_Nm  sat%  friction  fr_stance  clear_m  CoT    eig_design  eig_plant(eps 0.02 0.05)  rms_rad  result"
     );
     let mut all = true;
     for g in &GAITS {
@@ -93,7 +93,7 @@ fn validate(steps: usize, seed: u32) -> ExitCode {
         let ok = r.fall.is_none() && r.steps >= steps;
         all &= ok;
         println!(
-            "{:9.2}  {:8.3}  {:8.3}  {:6.3}  {:6.3}  {:7.1}  {:4.1}  {:8.3}  {:9.3}  {:7.3}  {:5.3}  {:10.3}  {:9}  {:7.4}  {}",
+            "{:9.2}  {:8.3}  {:8.3}  {:6.3}  {:6.3}  {:7.1}  {:4.1}  {:8.3}  {:9.3}  {:7.3}  {:5.3}  {:10.3}  {:24}  {:7.4}  {}",
             g.speed,
             g.design_speed,
             r.mean_speed,
@@ -106,7 +106,8 @@ fn validate(steps: usize, seed: u32) -> ExitCode {
             r.min_clearance,
             r.cost_of_transport,
             eig_design,
-            r.eigenvalue.map_or("-".to_string(), |l| format!("{l:.3}")),
+            r.eigenvalue
+                .map_or("-".to_string(), |[a, b]| format!("{a:.4} {b:.4}")),
             r.output_rms,
             match &r.fall {
                 None => format!("walked {} steps", r.steps),

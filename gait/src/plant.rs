@@ -139,6 +139,19 @@ pub enum Fall {
     Stalled(f32),
 }
 
+/// What an [`Walker::ideal_step`] ended on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IdealEvent {
+    /// A full plant step, no event.
+    None,
+    /// A foot met the ground.
+    Contact,
+    /// The swing foot touched down (the legs have swapped).
+    Touchdown,
+    /// The stance phase crossed [`SECTION_S`] forward.
+    Section,
+}
+
 /// A walk in progress on the compliant plant.
 #[derive(Debug, Clone)]
 pub struct Walker {
@@ -178,6 +191,9 @@ pub struct Walker {
     pub positive_work: f32,
     /// Output error RMS accumulator (rad^2 sum, count).
     pub output_sq: (f32, usize),
+    /// Whether [`Walker::ideal_step`] looks for the swing foot's contact (not in the step
+    /// right after one it found).
+    contact_armed: bool,
 }
 
 /// Touchdown is declared when the swing foot is this far below the ground (m): by then it
@@ -253,6 +269,7 @@ impl Walker {
             peak_stance_friction_at: (0.0, 0.0, 0.0),
             positive_work: 0.0,
             output_sq: (0.0, 0),
+            contact_armed: true,
         }
     }
 
@@ -337,6 +354,184 @@ impl Walker {
         Ok(false)
     }
 
+    /// `zeta = theta'^2 / 2` of the stance leg's phase variable (rad^2/s^2), in f64.
+    pub fn zeta(&self) -> f64 {
+        let qd = match self.stance {
+            Leg::Left => self.state.qd,
+            Leg::Right => swap_legs(&self.state.qd),
+        };
+        let rate = f64::from(phase_variable(&qd));
+        0.5 * rate * rate
+    }
+
+    /// The stance leg's normalised phase `s`, not clamped.
+    fn phase_of(&self, state: &State) -> f32 {
+        let q = match self.stance {
+            Leg::Left => state.q,
+            Leg::Right => swap_legs(&state.q),
+        };
+        self.controller.vc.phase(phase_variable(&q))
+    }
+
+    /// The swing foot's height in `state` (m).
+    fn swing_height(&self, state: &State) -> f32 {
+        match (self.model.kinematics(state), self.stance) {
+            (Ok(k), Leg::Left) => k.right.foot.pos.y,
+            (Ok(k), Leg::Right) => k.left.foot.pos.y,
+            _ => f32::NAN,
+        }
+    }
+
+    /// One plant step of `dt <= PLANT_DT` from `state` under the moments the controller
+    /// gives there: `Rk4ImplicitFriction`'s scheme (tangential forces from backward Euler,
+    /// held over the RK4 stages), with the backward-Euler friction always solved for the
+    /// full [`PLANT_DT`]. For `dt = PLANT_DT` that is the model's step; for the shorter
+    /// steps that end on an event it keeps the friction what the full step would hold,
+    /// where solving it for the short step would weaken the stance foot's grip by the
+    /// step's length and so make the state on the event jump with it.
+    fn controlled_step(&self, state: &State, dt: f32) -> Result<State, Fall> {
+        let cmd = self
+            .controller
+            .command(self.stance, state)
+            .ok_or(Fall::Controller)?;
+        let (model, ground, m) = (&self.model, &self.ground, &cmd.torques);
+        let t = model.trig_terms(&state.q);
+        let held = model
+            .implicit_friction(ground, &t, state, m, PLANT_DT)
+            .map_err(Fall::Plant)?;
+        let accel = |st: &State| -> Result<[f32; DOF], Fall> {
+            let t = model.trig_terms(&st.q);
+            let f = model
+                .held_friction_forces(ground, &t, st, held.tangential)
+                .map_err(Fall::Plant)?;
+            model.forward_dynamics(st, m, &f).map_err(Fall::Plant)
+        };
+        let axpy = |x: &[f32; DOF], h: f32, y: &[f32; DOF]| -> [f32; DOF] {
+            core::array::from_fn(|i| x[i] + h * y[i])
+        };
+        let a1 = held.qdd;
+        let h2 = 0.5 * dt;
+        let s2 = State {
+            q: axpy(&state.q, h2, &state.qd),
+            qd: axpy(&state.qd, h2, &a1),
+        };
+        let a2 = accel(&s2)?;
+        let s3 = State {
+            q: axpy(&state.q, h2, &s2.qd),
+            qd: axpy(&state.qd, h2, &a2),
+        };
+        let a3 = accel(&s3)?;
+        let s4 = State {
+            q: axpy(&state.q, dt, &s3.qd),
+            qd: axpy(&state.qd, dt, &a3),
+        };
+        let a4 = accel(&s4)?;
+        let h6 = dt / 6.0;
+        let mut out = *state;
+        for i in 0..DOF {
+            out.q[i] += h6 * (state.qd[i] + 2.0 * (s2.qd[i] + s3.qd[i]) + s4.qd[i]);
+            out.qd[i] += h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i]);
+        }
+        if out.q.iter().chain(&out.qd).all(|v| v.is_finite()) {
+            Ok(out)
+        } else {
+            Err(Fall::Plant(ModelError::NonFiniteResult))
+        }
+    }
+
+    /// The ideal controller's step: the control law recomputed at every plant step
+    /// ([`PLANT_DT`], no 1 kHz hold) and the events located inside the step by bisection
+    /// on its length, the state left exactly on the event: a foot meeting the ground (the
+    /// swing foot, or the stance foot after a bounce: the contact's damper switches its
+    /// force on with a jump there, so a fixed step grid that straddles it makes the flow
+    /// jump with the state), the swing foot
+    /// reaching [`TOUCHDOWN_DEPTH`] at `s > 0.7` (then the legs swap), the stance phase
+    /// crossing [`SECTION_S`].
+    pub fn ideal_step(&mut self) -> Result<IdealEvent, Fall> {
+        let before = self.state;
+        let s0 = self.phase_of(&before);
+        let after = self.controlled_step(&before, PLANT_DT)?;
+        let touchdown = |w: &Self, st: &State| {
+            w.phase_of(st) > 0.7 && w.swing_height(st) <= -TOUCHDOWN_DEPTH
+        };
+        let section = |w: &Self, st: &State| s0 < SECTION_S && w.phase_of(st) >= SECTION_S;
+        let ground = self.ground.ground_height;
+        // Each foot's height less 3/4 of a step's descent: the contact event stops there,
+        // so the next (full) step meets the ground between its half-step stages and its
+        // last one, with a margin of a quarter step's descent either way. Stopping on
+        // the ground itself would leave the stages a rounding error from it, each
+        // feeling the damper's jump or not at random.
+        let heights = |w: &Self, st: &State| match w.model.kinematics(st) {
+            Ok(k) => [k.left.foot, k.right.foot]
+                .map(|f| f.pos.y + CONTACT_LEAD * PLANT_DT * f.vel.y.min(0.0)),
+            Err(_) => [f32::NAN; 2],
+        };
+        let above = heights(self, &before).map(|h| self.contact_armed && h > ground);
+        self.contact_armed = true;
+        let contact = |w: &Self, st: &State| {
+            let h = heights(w, st);
+            (above[0] && h[0] <= ground) || (above[1] && h[1] <= ground)
+        };
+        let (event, reached): (IdealEvent, &dyn Fn(&Self, &State) -> bool) =
+            if contact(self, &after) {
+                (IdealEvent::Contact, &contact)
+            } else if touchdown(self, &after) {
+                (IdealEvent::Touchdown, &touchdown)
+            } else if section(self, &after) {
+                (IdealEvent::Section, &section)
+            } else {
+                (IdealEvent::None, &touchdown)
+            };
+        let (dt, state) = if event == IdealEvent::None {
+            (PLANT_DT, after)
+        } else {
+            // Bisection on the step length: the event holds at `hi`, not at `lo`.
+            let (mut lo, mut hi, mut at_hi) = (0.0f32, PLANT_DT, after);
+            for _ in 0..EVENT_BISECTIONS {
+                let mid = 0.5 * (lo + hi);
+                let st = self.controlled_step(&before, mid)?;
+                if reached(self, &st) {
+                    hi = mid;
+                    at_hi = st;
+                } else {
+                    lo = mid;
+                }
+            }
+            // The step after a contact event does not look for contact again (it starts
+            // on the event's surface).
+            if event == IdealEvent::Contact {
+                self.contact_armed = false;
+            }
+            (hi, at_hi)
+        };
+        self.state = state;
+        self.time += dt;
+        let q = &self.state.q;
+        let hip_y = q[idx::Y0] - self.model.params().r0 * q[idx::ALPHA].cos();
+        if hip_y < 0.45 {
+            return Err(Fall::Fell("hip below 0.45 m", self.time));
+        }
+        if q[idx::ALPHA].abs() > 1.2 {
+            return Err(Fall::Fell("torso tilted past 1.2 rad", self.time));
+        }
+        if self.time - self.step_start > self.max_step_time {
+            return Err(Fall::Stalled(self.time));
+        }
+        if event == IdealEvent::Touchdown {
+            let (_, x) = self.foot_height(self.stance.other());
+            self.touchdowns.push((self.time, x, q[idx::X0]));
+            self.stance = self.stance.other();
+            self.step_start = self.time;
+        }
+        Ok(event)
+    }
+
+    /// Runs the ideal controller to the next forward crossing of the section.
+    pub fn ideal_run_to_section(&mut self) -> Result<(), Fall> {
+        while self.ideal_step()? != IdealEvent::Section {}
+        Ok(())
+    }
+
     /// Runs until the `n`-th touchdown from now.
     pub fn run_steps(&mut self, n: usize) -> Result<(), Fall> {
         let mut done = 0;
@@ -386,10 +581,10 @@ pub struct WalkReport {
     pub cost_of_transport: f32,
     /// RMS output error (rad).
     pub output_rms: f32,
-    /// The stride map's eigenvalue by finite differences of the step-to-step map of
-    /// `zeta` at mid-swing (rate perturbations at step 10, [`measured_eigenvalue`]),
-    /// if the walk got there.
-    pub eigenvalue: Option<f32>,
+    /// The stride map's dominant eigenvalue on the plant under the ideal controller, by
+    /// central differences on the mid-swing Poincare section with the two perturbation
+    /// sizes of [`EIGEN_EPS`] ([`measured_eigenvalue`]), if the walks got there.
+    pub eigenvalue: Option<[f32; 2]>,
 }
 
 /// Walks `steps` steps of a gait on the compliant plant and measures it.
@@ -438,40 +633,78 @@ pub fn walk(
     }
 }
 
-/// The stride map's dominant eigenvalue on the plant: from step 10's mid-swing, copies
-/// with every rate scaled by `1 + eps`, `eps` in +-2, 4, 6, 8% (on the periodic orbit
-/// that moves the state along the zero dynamics, so no output transient is started);
-/// one stride on, the deviations of `zeta` at mid-swing from the unperturbed walk's,
-/// `d1`, against the initial ones, `d0`: `lambda` is the least-squares slope
-/// `sum d0 d1 / sum d0^2`. The fit over eight sizes averages out the step map's
-/// roughness on the plant (touchdown found at the 1 kHz tick, saturation, the
-/// double-support slip), which makes a single difference unreliable on some gaits.
+/// Relative rate perturbations of the eigenvalue's finite differences: two sizes, each a
+/// central difference, both reported so that agreement to two digits can be read off.
+/// The section map is smooth (see [`measured_eigenvalue`]) but carries f32 rounding of
+/// ~2e-5 rad^2/s^2 in `zeta` after a stride, which at the slow gaits' `zeta ~ 0.09`
+/// needs `eps >= 0.015` for +-0.005; the map is nearly affine in `zeta`, so 5% is still
+/// linear (central differences cancel the curvature to second order). On the 2026-12
+/// table the two agree within 0.003 at every speed; 0.2% and 0.5% scatter by 0.02.
+pub const EIGEN_EPS: [f32; 2] = [0.02, 0.05];
+
+/// Steps walked with the ideal controller before the eigenvalue is measured: the
+/// start's transient (lambda ~ 0.5 per step) is down to ~1e-4 by then.
+pub const EIGEN_SETTLE_STEPS: usize = 12;
+
+/// The section of the stride map: the stance leg's normalised phase `s = 1/2`.
+pub const SECTION_S: f32 = 0.5;
+
+/// Where the ideal controller's contact event stops ahead of a foot's contact, in plant
+/// steps of its descent.
+const CONTACT_LEAD: f32 = 0.75;
+
+/// Bisections that locate an event inside one plant step (the step of 0.25 ms to ~4 ns).
+const EVENT_BISECTIONS: usize = 16;
+
+/// The stride map's dominant eigenvalue on the compliant plant, measured with the ideal
+/// controller ([`Walker::ideal_step`]: the control law recomputed at every plant step,
+/// the events located inside the step by bisection), so the map from section to section
+/// is a continuous, piecewise-smooth function of the state and a finite difference of it
+/// is well-determined. The 1 kHz walk's map is not: whichever tick first sees the
+/// touchdown or the section moves by a millisecond as the state moves, and whichever
+/// plant step first has a foot below the ground takes the damper's jump in force or not,
+/// which is what made the earlier mid-swing fit read 0.16 to 0.6 on like gaits.
+///
+/// The Poincare section is `s = 1/2` of the stance leg (mid-swing), crossed forward, after
+/// [`EIGEN_SETTLE_STEPS`] steps. From the crossing the rates are scaled by `1 +- eps`
+/// (on the periodic orbit that moves the state along the zero dynamics, `zeta =
+/// theta'^2/2` by `(1 +- eps)^2`, and starts no output transient: the output modes, poles
+/// at -20/s, are ~1e-5 a stride later anyway); one stride on, the central difference
+/// `lambda = (zeta1(+) - zeta1(-)) / (zeta0(+) - zeta0(-))`. Returns `lambda` for each of
+/// [`EIGEN_EPS`], or `None` if a walk fails first.
 pub fn measured_eigenvalue(
     params: &Params,
     vc: &VirtualConstraints<f64>,
     rate_plus: f64,
     design_step_time: f64,
     seed: u32,
-) -> Option<f32> {
+) -> Option<[f32; 2]> {
     let mut w = Walker::new(params, vc, rate_plus, design_step_time, seed);
-    w.run_steps(10).ok()?;
-    w.run_to_mid_swing().ok()?;
-    let z0 = w.mid_swings.last()?.1;
-    let start = w.clone();
-    w.run_to_mid_swing().ok()?;
-    let z1 = w.mid_swings.last()?.1;
-    let (mut sxy, mut sxx) = (0.0f32, 0.0f32);
-    for eps in [-0.08f32, -0.06, -0.04, -0.02, 0.02, 0.04, 0.06, 0.08] {
-        let mut p = start.clone();
-        for v in p.state.qd.iter_mut() {
-            *v *= 1.0 + eps;
+    let mut steps = 0;
+    while steps < EIGEN_SETTLE_STEPS {
+        if w.ideal_step().ok()? == IdealEvent::Touchdown {
+            steps += 1;
         }
-        p.run_to_mid_swing().ok()?;
-        let d0 = z0 * ((1.0 + eps) * (1.0 + eps) - 1.0);
-        let d1 = p.mid_swings.last()?.1 - z1;
-        sxy += d0 * d1;
-        sxx += d0 * d0;
     }
-    let slope = sxy / sxx;
-    slope.is_finite().then_some(slope)
+    w.ideal_run_to_section().ok()?;
+    let start = w;
+    let mut out = [0.0f32; 2];
+    for (o, eps) in out.iter_mut().zip(EIGEN_EPS) {
+        let mut z = [[0.0f64; 2]; 2];
+        for (zk, sign) in z.iter_mut().zip([1.0f32, -1.0]) {
+            let mut p = start.clone();
+            for v in p.state.qd.iter_mut() {
+                *v *= 1.0 + sign * eps;
+            }
+            zk[0] = p.zeta();
+            p.ideal_run_to_section().ok()?;
+            zk[1] = p.zeta();
+        }
+        let lambda = (z[0][1] - z[1][1]) / (z[0][0] - z[1][0]);
+        if !lambda.is_finite() {
+            return None;
+        }
+        *o = lambda as f32;
+    }
+    Some(out)
 }

@@ -30,6 +30,9 @@ fn gait_at_0_8_walks_20_steps_on_the_compliant_plant() {
     assert!(r.peak_torque <= 80.0);
     assert!(r.min_clearance >= 0.04, "{}", r.min_clearance);
     assert!(r.mean_speed > 0.5, "{}", r.mean_speed);
-    let lambda = r.eigenvalue.expect("measured");
-    assert!(lambda.abs() < 1.0, "{lambda}");
+    // The ideal-controller stride map is smooth on its section: the two perturbation
+    // sizes agree to two digits, and the walk is stable.
+    let [a, b] = r.eigenvalue.expect("measured");
+    assert!((a - b).abs() < 0.005, "{a} vs {b}");
+    assert!(a.abs() < 1.0, "{a}");
 }

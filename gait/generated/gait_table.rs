@@ -41,9 +41,9 @@ pub struct Gait {
 /// touchdown pose, the free Bezier coefficients and the touchdown phase rate, on the
 /// model's point-mass dynamics with the stance foot pinned and the rigid impact map
 /// (first coefficients = relabelled touchdown pose; second = impact invariance).
-/// Minimises the mechanical cost of transport (and a little integral of |u|^2), subject to
-/// |u| <= 80 N m, |Fx/Fy| <= 0.6, Fy > 0, knees >= 0.05 rad, swing foot >= 5 cm at
-/// mid-swing, |lambda| <= 0.6 for the stride map's eigenvalue, the speed within 0.01 m/s.
+/// Minimises the mechanical cost of transport (smoothed; and a little integral of |u|^2),
+/// subject to |u| <= 80 N m, |Fx/Fy| <= 0.6, Fy > 0, knees >= 0.05 rad, swing foot >= 5 cm
+/// at mid-swing, |lambda| <= 0.5 for the stride map's eigenvalue, the speed within 0.01 m/s.
 pub const GAITS: [Gait; 10] = [
     // 0.29 m/s on the plant (0.252 m/s designed): eigenvalue 0.500, cost of transport 0.395, peak torque 76.9 N m.
     Gait {

@@ -213,9 +213,9 @@ pub struct Gait {
          /// touchdown pose, the free Bezier coefficients and the touchdown phase rate, on the\n\
          /// model's point-mass dynamics with the stance foot pinned and the rigid impact map\n\
          /// (first coefficients = relabelled touchdown pose; second = impact invariance).\n\
-         /// Minimises the mechanical cost of transport (and a little integral of |u|^2), subject to\n\
-         /// |u| <= 80 N m, |Fx/Fy| <= 0.6, Fy > 0, knees >= 0.05 rad, swing foot >= 5 cm at\n\
-         /// mid-swing, |lambda| <= 0.6 for the stride map's eigenvalue, the speed within 0.01 m/s.",
+         /// Minimises the mechanical cost of transport (smoothed; and a little integral of |u|^2),\n\
+         /// subject to |u| <= 80 N m, |Fx/Fy| <= 0.6, Fy > 0, knees >= 0.05 rad, swing foot >= 5 cm\n\
+         /// at mid-swing, |lambda| <= 0.5 for the stride map's eigenvalue, the speed within 0.01 m/s.",
         SPEEDS[0],
         SPEEDS[SPEEDS.len() - 1]
     );

@@ -2,13 +2,16 @@
 //!
 //! Why our own: the problem is ~17 unknowns and ~500 residuals, each evaluation one
 //! zero-dynamics step (tens of microseconds), so a dense Gauss-Newton with
-//! finite-difference Jacobians converges in well under a second per gait. The constraints
-//! enter as hinge residuals `w max(0, g)` whose weight rises in stages (an exterior
-//! penalty), with design margins inside the true limits so that what the penalty leaves
-//! of a violation still meets them; [`check`] then re-evaluates every limit. `argmin` has
-//! no constrained least-squares solver and `optimization_engine` (PANOC) would need the
-//! same residuals and its own tuning for no gain at this size, and neither is in the
-//! workspace's lock file; this keeps the crate dependency-free and bit-reproducible.
+//! finite-difference Jacobians converges in about a second per gait. The merit is the
+//! scalar cost (a smooth mechanical cost of transport plus a small torque regulariser)
+//! plus the squared residuals; the constraints enter as hinge residuals `w max(0, g)`
+//! whose weight rises in stages (an exterior penalty), with design margins inside the
+//! true limits so that what the penalty leaves of a violation still meets them; [`check`]
+//! then re-evaluates every limit. The scalar cost gets its curvature from a damped BFGS
+//! matrix ([`levenberg_marquardt`]). `argmin` has no constrained least-squares solver and
+//! `optimization_engine` (PANOC) would need the same residuals and its own tuning for no
+//! gain at this size, and neither is in the workspace's lock file; this keeps the crate
+//! dependency-free and bit-reproducible.
 
 use crate::chain::Chain;
 use crate::hzd::{evaluate, param, StepEvaluation, INTERVALS, OUTPUTS, PARAMS};
@@ -49,6 +52,10 @@ const DESIGN_TORQUE: f64 = 76.0;
 const DESIGN_FRICTION: f64 = 0.5;
 const DESIGN_KNEE: f64 = 0.1;
 const DESIGN_CLEARANCE: f64 = 0.06;
+/// The stride map's eigenvalue is held at or below 0.5, 0.1 inside the 0.6: the
+/// compliant plant's comes out ~0.02 higher. It is the binding constraint on the cost of
+/// transport (at 0.8 m/s the optimum's CoT against this bound: 0.45: 0.130, 0.50: 0.113,
+/// 0.53: 0.106, 0.55: 0.100, 0.58: 0.093), and the torque bound the other.
 const DESIGN_EIGENVALUE: f64 = 0.50;
 /// Highest swing-foot lift (m).
 const DESIGN_MAX_LIFT: f64 = 0.12;
@@ -62,7 +69,9 @@ const DESIGN_TORSO: f64 = 0.45;
 /// Joint range kept by every design (rad): hips within +-1.5, knees below 1.5.
 const JOINT_RANGE: f64 = 1.5;
 
-/// Weight of the coefficients' second differences (1/rad).
+/// Weight of the coefficients' second differences (1/rad). Lower lets the cost of
+/// transport fall a little further (0.3: 0.121 at 0.8 m/s, 0.1: 0.113, 0.03: 0.110) but
+/// below 0.1 the optimum starts to depend on the first guess (0: 0.126 from the usual one).
 const SMOOTHING: f64 = 0.1;
 
 /// `max(0, x)`.
@@ -80,12 +89,7 @@ const EFFORT_WEIGHT: f64 = 0.01;
 /// A design's merit for a target speed (m/s): the scalar cost (smooth cost of transport
 /// plus the torque regulariser) and the least-squares residuals (smoothness and the
 /// constraints' hinges with weight `w`); the merit is `cost + sum r^2`.
-pub fn residuals(
-    chain: &Chain<f64>,
-    speed: f64,
-    w: f64,
-    p: &[f64; PARAMS],
-) -> Option<(f64, Vec<f64>)> {
+pub fn residuals(chain: &Chain<f64>, speed: f64, w: f64, p: &[f64; PARAMS]) -> Option<Merit> {
     let e = evaluate(chain, p)?;
     let mg = chain.total_mass() * chain.gravity();
     let mut r = Vec::with_capacity(12 * (INTERVALS + 1) + 16);
@@ -141,8 +145,11 @@ fn sum_sq(r: &[f64]) -> f64 {
     r.iter().map(|x| x * x).sum()
 }
 
+/// A design's merit terms: the scalar cost and the least-squares residuals.
+pub type Merit = (f64, Vec<f64>);
+
 /// A merit's value: `cost + sum r^2`.
-fn merit(m: &(f64, Vec<f64>)) -> f64 {
+fn merit(m: &Merit) -> f64 {
     m.0 + sum_sq(&m.1)
 }
 
@@ -153,7 +160,7 @@ fn merit(m: &(f64, Vec<f64>)) -> f64 {
 /// valleys; the BFGS term gives it the missing directions. An evaluation that fails
 /// (`None`) rejects the step. Returns the best point and its merit.
 pub fn levenberg_marquardt(
-    f: &dyn Fn(&[f64; PARAMS]) -> Option<(f64, Vec<f64>)>,
+    f: &dyn Fn(&[f64; PARAMS]) -> Option<Merit>,
     p0: &[f64; PARAMS],
     iterations: usize,
 ) -> Option<([f64; PARAMS], f64)> {

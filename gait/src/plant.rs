@@ -139,7 +139,10 @@ pub enum Fall {
     Stalled(f32),
 }
 
-/// What an [`Walker::ideal_step`] ended on.
+/// Whether a state is past an event.
+type EventTest<'a> = dyn Fn(&Walker, &State) -> bool + 'a;
+
+/// What a [`Walker::ideal_step`] ended on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IdealEvent {
     /// A full plant step, no event.
@@ -451,9 +454,8 @@ impl Walker {
         let before = self.state;
         let s0 = self.phase_of(&before);
         let after = self.controlled_step(&before, PLANT_DT)?;
-        let touchdown = |w: &Self, st: &State| {
-            w.phase_of(st) > 0.7 && w.swing_height(st) <= -TOUCHDOWN_DEPTH
-        };
+        let touchdown =
+            |w: &Self, st: &State| w.phase_of(st) > 0.7 && w.swing_height(st) <= -TOUCHDOWN_DEPTH;
         let section = |w: &Self, st: &State| s0 < SECTION_S && w.phase_of(st) >= SECTION_S;
         let ground = self.ground.ground_height;
         // Each foot's height less 3/4 of a step's descent: the contact event stops there,
@@ -472,16 +474,15 @@ impl Walker {
             let h = heights(w, st);
             (above[0] && h[0] <= ground) || (above[1] && h[1] <= ground)
         };
-        let (event, reached): (IdealEvent, &dyn Fn(&Self, &State) -> bool) =
-            if contact(self, &after) {
-                (IdealEvent::Contact, &contact)
-            } else if touchdown(self, &after) {
-                (IdealEvent::Touchdown, &touchdown)
-            } else if section(self, &after) {
-                (IdealEvent::Section, &section)
-            } else {
-                (IdealEvent::None, &touchdown)
-            };
+        let (event, reached): (IdealEvent, &EventTest) = if contact(self, &after) {
+            (IdealEvent::Contact, &contact)
+        } else if touchdown(self, &after) {
+            (IdealEvent::Touchdown, &touchdown)
+        } else if section(self, &after) {
+            (IdealEvent::Section, &section)
+        } else {
+            (IdealEvent::None, &touchdown)
+        };
         let (dt, state) = if event == IdealEvent::None {
             (PLANT_DT, after)
         } else {

@@ -16,8 +16,10 @@ pub const SPEEDS: [f64; 10] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2]
 
 /// Where the continuation starts (m/s): a speed the first guess reaches directly.
 const SEED_SPEED: f64 = 0.8;
-/// First-stage iterations for the seed gait from the first guess: LM creeps along the
-/// cost of transport's valley there (0.8 m/s: CoT 0.26 after 80, 0.165 after 1500).
+/// First-stage iterations for the seed gait from the first guess: a cap, the solver stops
+/// when a step no longer gains (with the BFGS cost curvature it gets there in about a
+/// second; plain Gauss-Newton on the square root of the cost crept along its valley, 0.8
+/// m/s: CoT 0.26 after 80 iterations, 0.165 after 1500).
 const SEED_ITERATIONS: usize = 1500;
 
 /// A library gait: its design and its walk on the compliant plant.

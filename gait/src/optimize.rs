@@ -48,7 +48,11 @@ impl Limits {
 }
 
 /// The design targets, inside [`Limits::ISSUE`] by a margin.
-const DESIGN_TORQUE: f64 = 76.0;
+///
+/// 70 N m leaves the plant's controller 10 N m for the double-support transient and the
+/// output errors: at 76 the minimum-CoT gaits ran into the 80 N m clamp on ~10% of the
+/// plant's ticks (0.8 m/s), at 70 on ~1%, for 0.001 more cost of transport.
+const DESIGN_TORQUE: f64 = 70.0;
 const DESIGN_FRICTION: f64 = 0.5;
 const DESIGN_KNEE: f64 = 0.1;
 const DESIGN_CLEARANCE: f64 = 0.06;

@@ -36,6 +36,8 @@ pub enum Port {
     Client(u64),
     /// A real CAN interface bridged in (SocketCAN).
     Bridge,
+    /// The simulated host tool ([`crate::host::HostNode`]) sending `MotionCommand`s.
+    Host,
 }
 
 /// Bus parameters.
@@ -138,7 +140,7 @@ impl Node {
     fn new(port: Port) -> Self {
         let order = match port {
             Port::Device(_) | Port::Firmware => QueueOrder::Priority,
-            Port::Client(_) | Port::Bridge => QueueOrder::Fifo,
+            Port::Client(_) | Port::Bridge | Port::Host => QueueOrder::Fifo,
         };
         Node {
             port,

@@ -65,6 +65,12 @@ pub trait Controller {
         Vec::new()
     }
 
+    /// While walking: the steps the controller's walker counted and its last step
+    /// report (length m, time s, speed m/s). `None` by default and when not walking.
+    fn walk_progress(&self) -> Option<(u32, Option<[f32; 3]>)> {
+        None
+    }
+
     /// Starts over, as after a power cycle, when the robot was put back in its initial
     /// state ([`World::reset`]). Nothing by default.
     fn reset(&mut self) {}

@@ -147,6 +147,15 @@ impl Controller for FirmwareController {
         ]
     }
 
+    fn walk_progress(&self) -> Option<(u32, Option<[f32; 3]>)> {
+        self.robot.walker().map(|w| {
+            (
+                w.steps(),
+                w.last_step().map(|s| [s.length_m, s.time_s, s.speed_mps]),
+            )
+        })
+    }
+
     fn reset(&mut self) {
         // The same configuration and parameters were valid at construction: booting again cannot fail,
         // but if it did the running firmware would go on, which is the safe choice.

@@ -11,6 +11,8 @@ pub mod controller;
 pub mod devices;
 pub mod error;
 pub mod firmware;
+pub mod gait;
+pub mod host;
 pub mod noise;
 pub mod output;
 pub mod plant;

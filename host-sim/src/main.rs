@@ -140,6 +140,24 @@ struct WorldArgs {
     /// Scenario bus-burst: from one burst's start to the next (ms), 0.001 ..= 60000.
     #[arg(long, default_value_t = 500.0, value_parser = real(Min::Closed(1e-3), 60_000.0, "ms"))]
     burst_period_ms: f64,
+    /// Scenarios walk and walk-push: the walking speed the host tool commands (m/s),
+    /// within the firmware's gait library (0.3 ..= 1.2).
+    #[arg(long, default_value_t = 0.8, value_parser = real(Min::Closed(-10.0), 10.0, "m/s"))]
+    speed_mps: f64,
+    /// Scenario walk-speeds: how long each speed of 0.5, 0.8, 1.2, 0.3 m/s is held (s),
+    /// 1 ..= 3600.
+    #[arg(long, default_value_t = 8.0, value_parser = real(Min::Closed(1.0), 3600.0, "s"))]
+    speed_hold_s: f64,
+    /// Scenario walk-push: from one push to the next (s), 0.5 ..= 3600.
+    #[arg(long, default_value_t = 4.0, value_parser = real(Min::Closed(0.5), 3600.0, "s"))]
+    push_every_s: f64,
+    /// Scenario walk-push: number of pushes, 1 ..= 10000.
+    #[arg(long, default_value_t = 5, value_parser = value_parser!(u32).range(1..=10_000))]
+    push_count: u32,
+    /// Walking scenarios: steps after the start or a speed change left out of the
+    /// speed-tracking error, 0 ..= 1000.
+    #[arg(long, default_value_t = 5, value_parser = value_parser!(u32).range(0..=1000))]
+    settle_steps: u32,
     /// Seed of every random source (noise, loss, corruption).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -218,6 +236,12 @@ impl WorldArgs {
             fault_time: self.fault_time,
             burst_length: self.burst_length_ms * 1e-3,
             burst_period: self.burst_period_ms * 1e-3,
+            speed_mps: self.speed_mps as f32,
+            speed_hold: self.speed_hold_s,
+            push_every: self.push_every_s,
+            push_count: self.push_count,
+            settle_steps: self.settle_steps,
+            stride_map: true,
         };
         (cfg, params, scenario)
     }
@@ -299,6 +323,10 @@ struct RunArgs {
     /// Keep simulating this long after a fall (s).
     #[arg(long, default_value_t = 1.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
     after_fall: f64,
+    /// Walking scenarios: skip the stride-map eigenvalue (it re-simulates the run up to
+    /// its Poincare section once per state coordinate).
+    #[arg(long)]
+    no_stride_map: bool,
 }
 
 #[derive(Args)]
@@ -511,7 +539,11 @@ fn main() -> ExitCode {
                 progress: !a.quiet,
                 stop_after_fall: Some(a.after_fall),
                 scenario,
-                params,
+                params: ScenarioParams {
+                    // Only the in-process firmware can be re-run from the start.
+                    stride_map: params.stride_map && !a.no_stride_map && pil.is_none(),
+                    ..params
+                },
             };
             match run(cfg, &opts, controller) {
                 Ok(s) => {

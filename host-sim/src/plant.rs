@@ -431,6 +431,20 @@ impl Plant {
         }
     }
 
+    /// Replaces the state (e.g. a perturbation for a finite-difference stride map). A
+    /// non-finite state is refused (counted) and the state stays as it was.
+    pub fn set_state(&mut self, state: State) -> Result<(), ModelError> {
+        if !state.q.iter().all(|v| v.is_finite()) {
+            return Err(self.fail(ModelError::NonFiniteInput(InputKind::Position)));
+        }
+        if !state.qd.iter().all(|v| v.is_finite()) {
+            return Err(self.fail(ModelError::NonFiniteInput(InputKind::Velocity)));
+        }
+        self.state = state;
+        self.fresh = false;
+        self.refresh()
+    }
+
     /// An impulse at the torso mass (N s), e.g. a push. A refused one (non-finite) is
     /// counted and leaves the state as it was.
     pub fn push(&mut self, impulse: Vec2) -> Result<(), ModelError> {

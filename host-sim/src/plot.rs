@@ -14,25 +14,25 @@ const W: f64 = 1200.0;
 const PANEL_H: f64 = 210.0;
 const LEFT: f64 = 70.0;
 const RIGHT: f64 = 150.0;
-const COLORS: [&str; 4] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"];
+pub(crate) const COLORS: [&str; 4] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"];
 const JOINTS: [&str; 4] = ["hip L", "hip R", "knee L", "knee R"];
 const MAX_POINTS: usize = 1500;
 
-struct Panel {
-    x0: f64,
-    y0: f64,
-    w: f64,
-    h: f64,
-    t: (f64, f64),
-    v: (f64, f64),
+pub(crate) struct Panel {
+    pub(crate) x0: f64,
+    pub(crate) y0: f64,
+    pub(crate) w: f64,
+    pub(crate) h: f64,
+    pub(crate) t: (f64, f64),
+    pub(crate) v: (f64, f64),
 }
 
 impl Panel {
-    fn px(&self, t: f64) -> f64 {
+    pub(crate) fn px(&self, t: f64) -> f64 {
         self.x0 + (t - self.t.0) / (self.t.1 - self.t.0).max(1e-9) * self.w
     }
 
-    fn py(&self, v: f64) -> f64 {
+    pub(crate) fn py(&self, v: f64) -> f64 {
         self.y0 + self.h - (v - self.v.0) / (self.v.1 - self.v.0).max(1e-9) * self.h
     }
 }
@@ -48,7 +48,7 @@ fn nice_step(span: f64, n: f64) -> f64 {
     10.0 * mag
 }
 
-fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
@@ -64,7 +64,7 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-fn axes(svg: &mut String, p: &Panel, title: &str, unit: &str) {
+pub(crate) fn axes(svg: &mut String, p: &Panel, title: &str, unit: &str) {
     let _ = write!(
         svg,
         r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#fff" stroke="#888"/>"##,
@@ -125,7 +125,7 @@ fn fmt_num(v: f64, step: f64) -> String {
     format!("{v:.decimals$}")
 }
 
-fn polyline(
+pub(crate) fn polyline(
     svg: &mut String,
     p: &Panel,
     pts: &[(f64, f64)],
@@ -154,7 +154,7 @@ fn polyline(
     );
 }
 
-fn legend(svg: &mut String, p: &Panel, entries: &[(&str, &str, bool)]) {
+pub(crate) fn legend(svg: &mut String, p: &Panel, entries: &[(&str, &str, bool)]) {
     for (i, (name, color, dashed)) in entries.iter().enumerate() {
         let x = p.x0 + p.w + 12.0;
         let y = p.y0 + 14.0 + 16.0 * i as f64;
@@ -480,7 +480,7 @@ fn nearest(rows: &[TraceRow], t: f64) -> &TraceRow {
     }
 }
 
-fn escape(s: &str) -> String {
+pub(crate) fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -16,9 +16,10 @@ use biped_model::{idx, ModelError, State};
 use serde::Serialize;
 
 use crate::controller::{Controller, ControllerStatus};
+use crate::gait::{self, GaitMeter, GaitSummary, PeriodInput, StepRow};
 use crate::output::{OutputDir, PathError};
 use crate::plot;
-use crate::scenario::{Scenario, ScenarioParams};
+use crate::scenario::{Scenario, ScenarioParams, WALK_START_S};
 use crate::time::{ns_from_secs, secs_from_ns};
 use crate::trace::{PlotBuffer, RunningStats, TraceRow, TraceWriter};
 use crate::world::{World, WorldConfig, WorldStats};
@@ -119,6 +120,54 @@ impl RunOptions {
                             len * 1e3
                         ),
                     );
+                }
+                Ok(())
+            }
+            Scenario::Walk | Scenario::WalkSpeeds | Scenario::WalkPush => {
+                let (lo, hi) = (
+                    biped_firmware::walk::min_speed_mps(),
+                    biped_firmware::walk::max_speed_mps(),
+                );
+                let v = p.speed_mps;
+                if self.scenario != Scenario::WalkSpeeds && !(v >= lo && v <= hi) {
+                    return bad(
+                        "--speed-mps",
+                        f64::from(v),
+                        format!("must be within the firmware's gait library, {lo} ..= {hi} m/s"),
+                    );
+                }
+                if self.scenario == Scenario::WalkPush {
+                    if !(p.push_time.is_finite() && p.push_time >= WALK_START_S) {
+                        return bad(
+                            "--push-time",
+                            p.push_time,
+                            format!("must be at or after the start of walking ({WALK_START_S} s)"),
+                        );
+                    }
+                    if !(p.push_every.is_finite() && p.push_every > 0.0) {
+                        return bad("--push-every-s", p.push_every, "must be finite and > 0".into());
+                    }
+                    if p.push_count == 0 {
+                        return bad("--push-count", 0.0, "must be at least 1".into());
+                    }
+                }
+                if self.scenario == Scenario::WalkSpeeds
+                    && !(p.speed_hold.is_finite() && p.speed_hold > 0.0)
+                {
+                    return bad("--speed-hold-s", p.speed_hold, "must be finite and > 0".into());
+                }
+                let last = self.scenario.last_event(p).unwrap_or(WALK_START_S);
+                if !(last < d) {
+                    let what = match self.scenario {
+                        Scenario::Walk => format!("walking starts at {WALK_START_S} s"),
+                        Scenario::WalkSpeeds => format!(
+                            "the speed profile's last change is at {last} s ({WALK_START_S} s + 3 x --speed-hold-s)"
+                        ),
+                        _ => format!(
+                            "the last push can come as late as {last} s (--push-time + (--push-count - 1) x --push-every-s + half of --push-every-s)"
+                        ),
+                    };
+                    return bad("--duration", d, format!("must be longer: {what}"));
                 }
                 Ok(())
             }
@@ -298,6 +347,9 @@ pub struct Summary {
     pub max_controller_tick_us: f64,
     /// Output files.
     pub files: Vec<String>,
+    /// Gait metrics of a walking scenario, from the plant's truth.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gait: Option<GaitSummary>,
 }
 
 impl Summary {
@@ -378,6 +430,9 @@ impl Summary {
             self.world.bus.corrupted,
             self.world.invalid_frames.total()
         ));
+        if let Some(g) = &self.gait {
+            s.push_str(&g.text());
+        }
         s.push_str(&format!(
             "  speed: {:.1} s simulated in {:.3} s wall, {:.3} s CPU on one core = {:.0}x real time (wall), {:.0}x (CPU)\n",
             self.sim_time, self.wall_time, self.cpu_time, self.speed_x_realtime, self.speed_x_realtime_cpu
@@ -436,7 +491,9 @@ fn closed_loop(
     opts: &RunOptions,
     mut trace: impl FnMut(u64, &TraceRow) -> Result<(), RunError>,
     mut plot_rows: Option<&mut PlotBuffer>,
+    mut gait: Option<GaitSink<'_>>,
 ) -> Result<LoopOutcome, RunError> {
+    let plan = world.config().host.clone();
     let period_ns = world.config().period_ns.max(1);
     let ticks = (ns_from_secs(opts.duration) + period_ns / 2) / period_ns;
     let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
@@ -523,6 +580,32 @@ fn closed_loop(
         if let Some(p) = plot_rows.as_deref_mut() {
             p.push(row);
         }
+        if let (Some((meter, steps)), Some(plan)) = (gait.as_mut(), plan.as_ref()) {
+            if mode == Mode::Walk && meter.walk_entered_at.is_none() {
+                meter.walk_entered_at = Some(rec.time());
+            }
+            if let Some((n, last)) = controller.walk_progress() {
+                meter.firmware_steps = meter.firmware_steps.max(n);
+                if let Some(l) = last {
+                    meter.firmware_last_step = Some(l.map(f64::from));
+                }
+            }
+            let kin = world
+                .plant()
+                .model()
+                .kinematics(&rec.state)
+                .map_err(plant_error(rec.time()))?;
+            let input = PeriodInput {
+                record: &rec,
+                kinematics: &kin,
+                period: secs_from_ns(period_ns),
+                command: plan.walk_speed_at(rec.time_ns),
+                up: fell_at.is_none(),
+            };
+            if let Some(step) = meter.add(&input) {
+                steps(&step)?;
+            }
+        }
         if let Some(b) = &bar {
             if k % PROGRESS_EVERY_PERIODS == 0 {
                 b.set_position(k);
@@ -545,6 +628,12 @@ fn closed_loop(
         cpu,
     })
 }
+
+/// The gait meter of a walking run and where its finished steps go.
+type GaitSink<'a> = (
+    &'a mut GaitMeter,
+    &'a mut dyn FnMut(&StepRow) -> Result<(), RunError>,
+);
 
 /// The summary of a finished loop.
 fn summarize(
@@ -582,6 +671,7 @@ fn summarize(
         world: stats,
         max_controller_tick_us: o.max_tick_us,
         files,
+        gait: None,
     }
 }
 
@@ -595,7 +685,14 @@ pub fn simulate(
     opts.validate(secs_from_ns(world_cfg.period_ns))?;
     let mut world = World::new(world_cfg).map_err(RunError::World)?;
     controller.attach(&mut world);
-    let outcome = closed_loop(&mut world, controller.as_mut(), opts, |_, _| Ok(()), None)?;
+    let outcome = closed_loop(
+        &mut world,
+        controller.as_mut(),
+        opts,
+        |_, _| Ok(()),
+        None,
+        None,
+    )?;
     Ok(summarize(
         &world,
         controller.as_ref(),
@@ -604,6 +701,71 @@ pub fn simulate(
         0,
         Vec::new(),
     ))
+}
+
+fn step_err(path: &std::path::Path, tmp: &std::path::Path, action: &'static str, e: io::Error) -> RunError {
+    RunError::Io(PathError {
+        for_file: Some(path.to_path_buf()),
+        ..PathError::new(action, tmp, e)
+    })
+}
+
+/// The section of the stride map: mid-swing crossing `settle_steps + 4` (at least the
+/// 6th), past the first steps' transient.
+fn stride_section(settle_steps: u32) -> u32 {
+    settle_steps.max(2) + 4
+}
+
+/// A walking run's gait summary (with the stride map, if asked for) and its figures,
+/// staged in `out` (their paths appended to `files`).
+#[allow(clippy::too_many_arguments)]
+fn walk_outputs(
+    out: &mut OutputDir,
+    files: &mut Vec<PathBuf>,
+    meter: &GaitMeter,
+    cfg: &WorldConfig,
+    opts: &RunOptions,
+    outcome: &LoopOutcome,
+    friction: f32,
+    title: &str,
+) -> Result<GaitSummary, RunError> {
+    let mut g = meter.summary(outcome.fell_at.is_some(), friction);
+    g.walk_commanded_at = cfg
+        .host
+        .as_ref()
+        .and_then(|p| p.walk_start_ns())
+        .map(secs_from_ns);
+    let section = stride_section(opts.params.settle_steps);
+    if !opts.params.stride_map {
+        g.stride_map_note = Some("not asked for (--no-stride-map, or not the in-process firmware)".into());
+    } else if meter.midswings < section + 2 {
+        g.stride_map_note = Some(format!(
+            "the run walked through {} mid-swing crossings; the section is crossing {section} and a stride two more",
+            meter.midswings
+        ));
+    } else {
+        match gait::stride_map(cfg, biped_firmware::Config::DEFAULT, section) {
+            Ok(m) => g.stride_map = Some(m),
+            Err(e) => g.stride_map_note = Some(e),
+        }
+    }
+    let rows = meter.rows.items();
+    let strip: Vec<_> = meter.strip.iter().copied().collect();
+    let figures: [(&'static str, String); 5] = [
+        ("gait-strip.svg", gait::plots::strip_svg(&strip, &format!("{title}: the last steps"))),
+        ("gait-phase.svg", gait::plots::phase_svg(meter.phase.items(), &format!("{title}: phase portrait"))),
+        ("gait-steps.svg", gait::plots::steps_svg(rows, &format!("{title}: per step"))),
+        (
+            "gait-torques.svg",
+            gait::plots::torques_svg(rows, g.torque_limit, &format!("{title}: torques against the limit")),
+        ),
+        ("walk.html", gait::plots::walk_html(meter.frames.items(), title, &g.text())),
+    ];
+    for (name, body) in figures {
+        out.write(name, body.as_bytes())?;
+        files.push(out.path(name));
+    }
+    Ok(g)
 }
 
 /// Runs a closed loop and writes `trace.csv`, `summary.json` and `plot.svg` into the
@@ -615,6 +777,9 @@ pub fn run(
 ) -> Result<Summary, RunError> {
     opts.validate(secs_from_ns(world_cfg.period_ns))?;
     let seed = world_cfg.seed;
+    let walking = opts.scenario.walks() && world_cfg.host.is_some();
+    // Kept for the stride map's re-runs from time 0.
+    let replay_cfg = walking.then(|| world_cfg.clone());
     let mut world = World::new(world_cfg).map_err(RunError::World)?;
     controller.attach(&mut world);
     let mut out = OutputDir::open(&opts.out)?;
@@ -627,6 +792,27 @@ pub fn run(
     let mut csv = TraceWriter::new(file).map_err(|e| trace_err("writing", e))?;
 
     let mut plot_rows = PlotBuffer::default();
+    let mut meter = GaitMeter::new(
+        &world.plant().config().params,
+        world.plant().config().ground.ground_height,
+        opts.params.settle_steps,
+    );
+    let mut steps_out = None;
+    if walking {
+        let path = out.path("steps.csv");
+        let (file, tmp) = out.create("steps.csv")?;
+        let mut w = io::BufWriter::new(file);
+        io::Write::write_all(&mut w, format!("{}\n", StepRow::CSV_HEADER).as_bytes())
+            .map_err(|e| step_err(&path, &tmp, "writing", e))?;
+        steps_out = Some((w, path, tmp));
+    }
+    let mut write_step = |row: &StepRow| -> Result<(), RunError> {
+        if let Some((w, path, tmp)) = steps_out.as_mut() {
+            io::Write::write_all(w, format!("{}\n", row.csv()).as_bytes())
+                .map_err(|e| step_err(path, tmp, "writing", e))?;
+        }
+        Ok(())
+    };
     let outcome = closed_loop(
         &mut world,
         controller.as_mut(),
@@ -638,11 +824,21 @@ pub fn run(
             Ok(())
         },
         Some(&mut plot_rows),
+        walking.then_some((&mut meter, &mut write_step as &mut dyn FnMut(&StepRow) -> Result<(), RunError>)),
     )?;
     let trace_rows = csv.rows();
     let file = csv.finish().map_err(|e| trace_err("writing", e))?;
     file.sync_all().map_err(|e| trace_err("syncing", e))?;
     drop(file);
+    let mut gait_files = Vec::new();
+    if let Some((w, path, tmp)) = steps_out {
+        let file = w
+            .into_inner()
+            .map_err(|e| step_err(&path, &tmp, "writing", e.into_error()))?;
+        file.sync_all()
+            .map_err(|e| step_err(&path, &tmp, "syncing", e))?;
+        gait_files.push(path);
+    }
 
     let sim_time = world.time();
     let title = format!(
@@ -679,12 +875,26 @@ pub fn run(
     drop(plot_rows);
     let plot_path = out.path("plot.svg");
     out.write("plot.svg", svg.as_bytes())?;
+    let gait_summary = match replay_cfg {
+        Some(cfg) => Some(walk_outputs(
+            &mut out,
+            &mut gait_files,
+            &meter,
+            &cfg,
+            opts,
+            &outcome,
+            world.plant().config().ground.friction,
+            &title,
+        )?),
+        None => None,
+    };
     let summary_path = out.path("summary.json");
     let files = [&trace_path, &summary_path, &plot_path]
-        .iter()
+        .into_iter()
+        .chain(gait_files.iter())
         .map(|p| p.display().to_string())
         .collect();
-    let summary = summarize(
+    let mut summary = summarize(
         &world,
         controller.as_ref(),
         opts,
@@ -692,6 +902,7 @@ pub fn run(
         trace_rows,
         files,
     );
+    summary.gait = gait_summary;
     let json = serde_json::to_string_pretty(&summary).map_err(|e| {
         RunError::Io(PathError::new(
             "encoding",

@@ -71,6 +71,7 @@ pub fn node_name(port: Port) -> String {
         Port::Firmware => "firmware".into(),
         Port::Client(n) => format!("client_{n}"),
         Port::Bridge => "bridge".into(),
+        Port::Host => "host".into(),
     }
 }
 

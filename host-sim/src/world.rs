@@ -27,6 +27,7 @@ use crate::devices::{
     imu_truth, ImuConfig, ImuFaults, ImuStats, ImuTruth, MockImu, MockServo, RxErrors, ServoConfig,
     ServoFaults, ServoStats, Window,
 };
+use crate::host::{HostNode, MotionPlan};
 use crate::plant::{Plant, PlantConfig, PlantStats};
 use crate::time::{secs_from_ns, NS_PER_MS, NS_PER_US};
 
@@ -132,6 +133,8 @@ pub struct WorldConfig {
     pub pushes: Vec<Push>,
     /// Seed of every random source.
     pub seed: u64,
+    /// A host tool on the bus sending `MotionCommand`s along this plan, if any.
+    pub host: Option<MotionPlan>,
 }
 
 impl Default for WorldConfig {
@@ -149,6 +152,7 @@ impl Default for WorldConfig {
             faults: Faults::default(),
             pushes: Vec::new(),
             seed: 1,
+            host: None,
         }
     }
 }
@@ -224,6 +228,7 @@ pub struct World {
     /// A plant error happened in the period being run.
     period_held: bool,
     plant_held_periods: u64,
+    host: Option<HostNode>,
 }
 
 impl World {
@@ -254,6 +259,7 @@ impl World {
         pushes.sort_by_key(|p| p.time_ns);
         let cfg = WorldConfig { pushes, ..cfg };
         Ok(World {
+            host: cfg.host.clone().map(HostNode::new),
             bus: Bus::new(bus_cfg),
             cfg,
             plant,
@@ -300,6 +306,18 @@ impl World {
     /// The plant.
     pub fn plant(&self) -> &Plant {
         &self.plant
+    }
+
+    /// The host tool, if there is one.
+    pub fn host(&self) -> Option<&HostNode> {
+        self.host.as_ref()
+    }
+
+    /// Replaces the plant's state now (between periods), e.g. to perturb it for a
+    /// finite-difference stride map; the devices measure the new state from the next
+    /// period.
+    pub fn set_plant_state(&mut self, state: State) -> Result<(), ModelError> {
+        self.plant.set_state(state)
     }
 
     /// The bus.
@@ -448,6 +466,11 @@ impl World {
         }
         frames.clear();
         self.frames = frames;
+        if let Some(h) = self.host.as_mut() {
+            if let Some(f) = h.poll(t, self.cfg.period_ns) {
+                self.bus.submit(f, Port::Host, t);
+            }
+        }
         self.run_bus(self.controller_time_ns());
         match error {
             Some(e) => {

@@ -601,7 +601,7 @@ impl SweepSpec {
             Scenario::SensorFault | Scenario::ServoFault | Scenario::BusBurst => {
                 Some(("--fault-time", Param::FaultTime, f.params.fault_time))
             }
-            Scenario::Stand => None,
+            Scenario::Stand | Scenario::Walk | Scenario::WalkSpeeds | Scenario::WalkPush => None,
         };
         if let Some((flag, p, t)) = fixed_time {
             let inside = t.is_finite() && t >= 0.0 && t < d;

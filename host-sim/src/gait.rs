@@ -22,13 +22,16 @@ use serde::Serialize;
 
 use crate::world::PeriodRecord;
 
-pub use stride::{stride_map, StrideMap};
+pub use stride::{stride_map, stride_map_with, Rerun, StrideMap};
 
 /// Normal force above which a foot is in contact (N): well above the noise of a
 /// swinging foot brushing the compliant ground, well below a stance foot's ~150 N.
 pub const TOUCHDOWN_FORCE_N: f32 = 30.0;
 /// Normal force below which a foot has lifted off (N) (hysteresis against chatter).
 pub const LIFTOFF_FORCE_N: f32 = 5.0;
+/// Shortest time a foot must have been off the ground for its landing to count as a
+/// touchdown (s): the trailing foot's bounce just after the other foot lands is no step.
+pub const MIN_SWING_S: f64 = 0.1;
 /// Smallest normal force at which the friction ratio `|Fx / Fy|` is counted (N): a
 /// foot just touching or leaving has a meaningless ratio.
 pub const FRICTION_MIN_FORCE_N: f32 = 50.0;
@@ -298,33 +301,43 @@ impl GaitSummary {
     }
 }
 
-/// Which feet are loaded, with hysteresis.
+/// Which feet are loaded, with hysteresis; touchdowns after a real swing.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ContactDetector {
     down: [bool; 2],
+    /// Time off the ground of each foot since its liftoff (s).
+    airborne: [f64; 2],
     last: Option<usize>,
 }
 
 impl ContactDetector {
     /// Feet in contact at the start (standing: both).
     pub fn new(down: [bool; 2]) -> Self {
-        ContactDetector { down, last: None }
+        ContactDetector {
+            down,
+            airborne: [0.0; 2],
+            last: None,
+        }
     }
 
-    /// Updates with the normal forces `[left, right]` (N); returns the foot that touched
-    /// down, if one did and it is not the foot that touched down last (a bounce).
-    pub fn update(&mut self, fy: [f32; 2]) -> Option<usize> {
+    /// Updates with the normal forces `[left, right]` (N) of a sample `dt` (s) after the
+    /// previous one; returns the foot that touched down, if one did after at least
+    /// [`MIN_SWING_S`] off the ground and it is not the foot that touched down last.
+    pub fn update(&mut self, fy: [f32; 2], dt: f64) -> Option<usize> {
         let mut td = None;
         for (i, &f) in fy.iter().enumerate() {
             if self.down[i] {
                 if f < LIFTOFF_FORCE_N {
                     self.down[i] = false;
+                    self.airborne[i] = 0.0;
                 }
             } else if f > TOUCHDOWN_FORCE_N {
                 self.down[i] = true;
-                if self.last != Some(i) {
+                if self.last != Some(i) && self.airborne[i] >= MIN_SWING_S {
                     td = Some(i);
                 }
+            } else {
+                self.airborne[i] += dt;
             }
         }
         if td.is_some() {
@@ -487,7 +500,7 @@ impl GaitMeter {
             self.frames.push((t as f32, pose));
         }
         let fy = [r.foot_forces.left.y, r.foot_forces.right.y];
-        let td = self.contact.update(fy);
+        let td = self.contact.update(fy, p.period);
         let d = k.right.foot.pos.x - k.left.foot.pos.x;
         let ms = self.midswing.update(d);
         let feet_y = [k.left.foot.pos.y, k.right.foot.pos.y];

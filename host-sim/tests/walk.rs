@@ -288,3 +288,90 @@ fn the_walking_flags_are_refused_by_name() {
     }
     let _ = fs::remove_dir_all(out);
 }
+
+/// An oracle: the firmware's own walking controller (`Walker`) on the plant's TRUE
+/// state, its torques applied at the joints directly (no sensors, no bus), released on
+/// the gait library's orbit at 0.8 m/s. It walks (the firmware's
+/// `walk_true_state` test), so it exercises the gait metrics and the stride map on a
+/// real gait, which the closed loop cannot give yet.
+fn oracle_world(speed: f32) -> Result<biped_host_sim::gait::Rerun, String> {
+    use biped_firmware::estimator::Estimate;
+    use biped_firmware::walk::{gait_for_speed, post_impact_state, Leg, WalkConfig, Walker};
+    use biped_model::Vec2;
+
+    let mut world = World::new(WorldConfig::default()).map_err(|e| e.to_string())?;
+    let model = *world.plant().model();
+    let p = model.params();
+    let sink = p.total_mass() * p.g / world.plant().config().ground.stiffness;
+    let start = post_impact_state(&model, &gait_for_speed(speed), sink).map_err(|e| e.to_string())?;
+    world.set_plant_state(start).map_err(|e| e.to_string())?;
+    let mut walker = Walker::new(WalkConfig::DEFAULT, Leg::Left, speed);
+    let ctrl = biped_firmware::Config::DEFAULT.controller;
+    let step = move |w: &mut World| {
+        let _ = w.begin_period();
+        let state = *w.plant().state();
+        let est = Estimate {
+            state,
+            kinematics: w.plant().kinematics(),
+            contact: [true, true],
+            gyro_bias: 0.0,
+            base_accel: Vec2::ZERO,
+            accel_tilt: 0.0,
+        };
+        let torques = walker
+            .tick(&model, &ctrl, &est, 1e-3)
+            .map(|o| o.torques)
+            .unwrap_or(biped_model::JointTorques::ZERO);
+        let _ = w.end_period_with_torques(&torques);
+    };
+    Ok((world, Box::new(step), 0))
+}
+
+#[test]
+fn the_gait_metrics_and_the_stride_map_on_a_walking_oracle() {
+    use biped_host_sim::gait::{stride_map_with, GaitMeter, PeriodInput};
+
+    let (mut world, mut step, _) = oracle_world(0.8).expect("oracle");
+    let params = world.plant().config().params;
+    let mut meter = GaitMeter::new(&params, 0.0, 3);
+    let mut rows = Vec::new();
+    for _ in 0..8000 {
+        step(&mut world);
+        let rec = *world.record();
+        let kin = world.plant().model().kinematics(&rec.state).unwrap();
+        let input = PeriodInput {
+            record: &rec,
+            kinematics: &kin,
+            period: 1e-3,
+            command: Some(0.8),
+            up: rec.state.q[biped_model::idx::ALPHA].abs() < 0.7,
+        };
+        if let Some(r) = meter.add(&input) {
+            rows.push(r);
+        }
+    }
+    let g = meter.summary(false, 0.8);
+    println!("oracle 0.8 m/s, 8 s: {}", g.text());
+    for r in rows.iter().take(4) {
+        println!("  {}", r.csv());
+    }
+    assert!(g.steps >= 12, "{} steps", g.steps);
+    let v = g.mean_speed.unwrap();
+    assert!((0.5..1.1).contains(&v), "mean speed {v}");
+    assert!(g.mean_step_length.unwrap() > 0.2);
+    let cot = g.cost_of_transport.unwrap();
+    assert!(cot > 0.0 && cot < 1.0, "CoT {cot}");
+    assert!(g.min_midswing_clearance.unwrap() > 0.0);
+    // The stride map of a gait that keeps walking: a finite dominant eigenvalue below 1.
+    let m = stride_map_with(&|| oracle_world(0.8), 6).expect("stride map");
+    println!(
+        "oracle stride map at crossing 6 (t {:.3} s): |lambda|max {:.3}, eigenvalues {:?}",
+        m.section_time,
+        m.max_abs_eigenvalue,
+        m.eigenvalues
+            .iter()
+            .map(|e| format!("{:.3}{:+.3}i", e[0], e[1]))
+            .collect::<Vec<_>>()
+    );
+    assert!(m.max_abs_eigenvalue.is_finite() && m.max_abs_eigenvalue < 1.0, "{m:?}");
+}

@@ -90,29 +90,26 @@ fn lerp(a: &State, b: &State, l: f32) -> State {
     s
 }
 
-/// Re-runs the world from time 0 to mid-swing crossing `section`, perturbs coordinate
-/// `perturb` (index into [`COORDINATES`], by `eps`) there, and returns the state at
-/// crossing `section + 2`.
+/// A world ready to run from time 0, what advances it one period (sensors, controller,
+/// plant), and when walking starts (ns): mid-swing crossings count from then on.
+pub type Rerun = (World, Box<dyn FnMut(&mut World)>, u64);
+
+/// Re-runs a world made by `make` from time 0 to mid-swing crossing `section`,
+/// perturbs coordinate `perturb` (index into [`COORDINATES`], by `eps`) there, and
+/// returns the state at crossing `section + 2`.
 fn rerun(
-    cfg: &WorldConfig,
-    fw: biped_firmware::Config,
+    make: &dyn Fn() -> Result<Rerun, String>,
     section: u32,
     perturb: Option<(usize, f64)>,
 ) -> Result<Stride, String> {
-    let mut world = World::new(cfg.clone()).map_err(|e| format!("world: {e}"))?;
-    let mut c = FirmwareController::with_config(cfg, fw).map_err(|e| format!("firmware: {e}"))?;
-    c.attach(&mut world);
-    let plan = cfg.host.clone().ok_or("no host tool: not a walking run")?;
+    let (mut world, mut step, walk_from_ns) = make()?;
     let mut ms = MidSwing::default();
     let mut crossings = 0u32;
     let mut prev = *world.plant().state();
     let mut section_at: Option<(u64, f64)> = None;
     let limit_ticks = 86_400_000u64;
     for _ in 0..limit_ticks {
-        // The plant's refusals hold the state; the stride is then judged by its outcome.
-        let _ = world.begin_period();
-        c.tick(world.controller_time_us());
-        let _ = world.end_period();
+        step(&mut world);
         let state = *world.plant().state();
         let k = world.plant().kinematics();
         let g = world.plant().config().ground.ground_height;
@@ -123,7 +120,7 @@ fn rerun(
                 if perturb.is_some() { " (perturbed re-run)" } else { "" }
             ));
         }
-        let walking = plan.walk_speed_at(world.time_ns()).is_some();
+        let walking = world.time_ns() > walk_from_ns;
         let crossed = ms.update(k.right.foot.pos.x - k.left.foot.pos.x);
         if let (true, Some(lambda)) = (walking, crossed) {
             crossings += 1;
@@ -185,14 +182,41 @@ pub fn stride_map(
     fw: biped_firmware::Config,
     section: u32,
 ) -> Result<StrideMap, String> {
+    let walk_from = cfg
+        .host
+        .as_ref()
+        .and_then(|p| p.walk_start_ns())
+        .ok_or("no host tool asking to walk: not a walking run")?;
+    let make = || -> Result<Rerun, String> {
+        let mut world = World::new(cfg.clone()).map_err(|e| format!("world: {e}"))?;
+        let mut c =
+            FirmwareController::with_config(cfg, fw).map_err(|e| format!("firmware: {e}"))?;
+        c.attach(&mut world);
+        let step = move |w: &mut World| {
+            // A refused step holds the plant's state; the stride is judged by its outcome.
+            let _ = w.begin_period();
+            c.tick(w.controller_time_us());
+            let _ = w.end_period();
+        };
+        Ok((world, Box::new(step), walk_from))
+    };
+    stride_map_with(&make, section)
+}
+
+/// [`stride_map`] of any world and controller: `make` builds the world at time 0 with
+/// what advances it one period. It must be deterministic.
+pub fn stride_map_with(
+    make: &dyn Fn() -> Result<Rerun, String>,
+    section: u32,
+) -> Result<StrideMap, String> {
     let section = section.max(1);
-    let nominal = rerun(cfg, fw, section, None)?;
+    let nominal = rerun(make, section, None)?;
     let y0 = restrict(&nominal.at);
     let n = COORDINATES.len();
     let mut jac = vec![vec![0.0f64; n]; n];
     for (j, &(pos, _, name)) in COORDINATES.iter().enumerate() {
         let eps = if pos { EPS_POSITION } else { EPS_VELOCITY };
-        let out = rerun(cfg, fw, section, Some((j, eps)))
+        let out = rerun(make, section, Some((j, eps)))
             .map_err(|e| format!("perturbing {name}: {e}"))?;
         let y = restrict(&out.at);
         for i in 0..n {

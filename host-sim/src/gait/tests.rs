@@ -253,14 +253,23 @@ fn the_bounded_series_spans_the_whole_input() {
 #[test]
 fn contact_hysteresis_and_bounces() {
     let mut c = ContactDetector::new([true, true]);
-    assert_eq!(c.update([300.0, 2.0]), None); // right lifts off
-    assert_eq!(c.update([300.0, 20.0]), None); // between the thresholds
-    assert_eq!(c.update([300.0, 40.0]), Some(1));
-    assert_eq!(c.update([2.0, 300.0]), None);
-    assert_eq!(c.update([40.0, 300.0]), Some(0));
+    let dt = 0.05;
+    assert_eq!(c.update([300.0, 2.0], dt), None); // right lifts off
+    assert_eq!(c.update([300.0, 20.0], dt), None); // between the thresholds
+    assert_eq!(c.update([300.0, 20.0], dt), None);
+    assert_eq!(c.update([300.0, 40.0], dt), Some(1));
+    assert_eq!(c.update([2.0, 300.0], dt), None);
+    // The left foot lands again after 50 ms in the air: a bounce, not a step.
+    assert_eq!(c.update([40.0, 300.0], dt), None);
+    assert_eq!(c.update([2.0, 300.0], dt), None);
+    assert_eq!(c.update([2.0, 300.0], dt), None);
+    assert_eq!(c.update([2.0, 300.0], dt), None);
+    assert_eq!(c.update([40.0, 300.0], dt), Some(0));
     // The left foot bounces: lifts and lands again, not a step.
-    assert_eq!(c.update([1.0, 300.0]), None);
-    assert_eq!(c.update([60.0, 300.0]), None);
+    assert_eq!(c.update([1.0, 300.0], dt), None);
+    assert_eq!(c.update([1.0, 300.0], dt), None);
+    assert_eq!(c.update([1.0, 300.0], dt), None);
+    assert_eq!(c.update([60.0, 300.0], dt), None);
     assert_eq!(cost_of_transport(10.0, 300.0, 0.0), None);
     assert!((cost_of_transport(30.0, 300.0, 1.0).unwrap() - 0.1).abs() < 1e-12);
 }

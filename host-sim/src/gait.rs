@@ -520,7 +520,8 @@ impl GaitMeter {
         if tick % PHASE_EVERY == 0 {
             if let Some(st) = self.contact.last() {
                 let foot = if st == 0 { k.left.foot } else { k.right.foot };
-                self.phase.push(stance_leg_angle(k.hip.pos, k.hip.vel, foot.pos, foot.vel));
+                self.phase
+                    .push(stance_leg_angle(k.hip.pos, k.hip.vel, foot.pos, foot.vel));
             }
         }
         // Joint work and peaks: the applied moments over the period against the joint
@@ -609,7 +610,10 @@ impl GaitMeter {
     /// Step statistics and speed tracking of one finished step.
     fn account(&mut self, row: &StepRow) {
         if row.clearance.is_finite() {
-            self.min_clearance = Some(self.min_clearance.map_or(row.clearance, |c| c.min(row.clearance)));
+            self.min_clearance = Some(
+                self.min_clearance
+                    .map_or(row.clearance, |c| c.min(row.clearance)),
+            );
         }
         if !row.duration.is_finite() {
             // The first step has no previous touchdown: nothing to time.

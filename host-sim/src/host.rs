@@ -126,7 +126,8 @@ mod tests {
 
     #[test]
     fn the_host_sends_every_20_ms_with_the_plan_in_force() {
-        let plan = MotionPlan::stand_then_walk(100 * NS_PER_MS, &[(0, 0.8), (200 * NS_PER_MS, 1.2)]);
+        let plan =
+            MotionPlan::stand_then_walk(100 * NS_PER_MS, &[(0, 0.8), (200 * NS_PER_MS, 1.2)]);
         let mut h = HostNode::new(plan);
         let mut frames = Vec::new();
         for k in 0..300u64 {

@@ -145,7 +145,11 @@ impl RunOptions {
                         );
                     }
                     if !(p.push_every.is_finite() && p.push_every > 0.0) {
-                        return bad("--push-every-s", p.push_every, "must be finite and > 0".into());
+                        return bad(
+                            "--push-every-s",
+                            p.push_every,
+                            "must be finite and > 0".into(),
+                        );
                     }
                     if p.push_count == 0 {
                         return bad("--push-count", 0.0, "must be at least 1".into());
@@ -154,10 +158,14 @@ impl RunOptions {
                 if self.scenario == Scenario::WalkSpeeds
                     && !(p.speed_hold.is_finite() && p.speed_hold > 0.0)
                 {
-                    return bad("--speed-hold-s", p.speed_hold, "must be finite and > 0".into());
+                    return bad(
+                        "--speed-hold-s",
+                        p.speed_hold,
+                        "must be finite and > 0".into(),
+                    );
                 }
                 let last = self.scenario.last_event(p).unwrap_or(WALK_START_S);
-                if !(last < d) {
+                if last.partial_cmp(&d) != Some(std::cmp::Ordering::Less) {
                     let what = match self.scenario {
                         Scenario::Walk => format!("walking starts at {WALK_START_S} s"),
                         Scenario::WalkSpeeds => format!(
@@ -703,7 +711,12 @@ pub fn simulate(
     ))
 }
 
-fn step_err(path: &std::path::Path, tmp: &std::path::Path, action: &'static str, e: io::Error) -> RunError {
+fn step_err(
+    path: &std::path::Path,
+    tmp: &std::path::Path,
+    action: &'static str,
+    e: io::Error,
+) -> RunError {
     RunError::Io(PathError {
         for_file: Some(path.to_path_buf()),
         ..PathError::new(action, tmp, e)
@@ -737,7 +750,8 @@ fn walk_outputs(
         .map(secs_from_ns);
     let section = stride_section(opts.params.settle_steps);
     if !opts.params.stride_map {
-        g.stride_map_note = Some("not asked for (--no-stride-map, or not the in-process firmware)".into());
+        g.stride_map_note =
+            Some("not asked for (--no-stride-map, or not the in-process firmware)".into());
     } else if meter.midswings < section + 2 {
         g.stride_map_note = Some(format!(
             "the run walked through {} mid-swing crossings; the section is crossing {section} and a stride two more",
@@ -752,14 +766,30 @@ fn walk_outputs(
     let rows = meter.rows.items();
     let strip: Vec<_> = meter.strip.iter().copied().collect();
     let figures: [(&'static str, String); 5] = [
-        ("gait-strip.svg", gait::plots::strip_svg(&strip, &format!("{title}: the last steps"))),
-        ("gait-phase.svg", gait::plots::phase_svg(meter.phase.items(), &format!("{title}: phase portrait"))),
-        ("gait-steps.svg", gait::plots::steps_svg(rows, &format!("{title}: per step"))),
+        (
+            "gait-strip.svg",
+            gait::plots::strip_svg(&strip, &format!("{title}: the last steps")),
+        ),
+        (
+            "gait-phase.svg",
+            gait::plots::phase_svg(meter.phase.items(), &format!("{title}: phase portrait")),
+        ),
+        (
+            "gait-steps.svg",
+            gait::plots::steps_svg(rows, &format!("{title}: per step")),
+        ),
         (
             "gait-torques.svg",
-            gait::plots::torques_svg(rows, g.torque_limit, &format!("{title}: torques against the limit")),
+            gait::plots::torques_svg(
+                rows,
+                g.torque_limit,
+                &format!("{title}: torques against the limit"),
+            ),
         ),
-        ("walk.html", gait::plots::walk_html(meter.frames.items(), title, &g.text())),
+        (
+            "walk.html",
+            gait::plots::walk_html(meter.frames.items(), title, &g.text()),
+        ),
     ];
     for (name, body) in figures {
         out.write(name, body.as_bytes())?;
@@ -824,7 +854,10 @@ pub fn run(
             Ok(())
         },
         Some(&mut plot_rows),
-        walking.then_some((&mut meter, &mut write_step as &mut dyn FnMut(&StepRow) -> Result<(), RunError>)),
+        walking.then_some((
+            &mut meter,
+            &mut write_step as &mut dyn FnMut(&StepRow) -> Result<(), RunError>,
+        )),
     )?;
     let trace_rows = csv.rows();
     let file = csv.finish().map_err(|e| trace_err("writing", e))?;

@@ -46,8 +46,7 @@ pub enum Scenario {
 
 /// When the host tool switches from stand to walk (s): the firmware's settle time in
 /// Stand ([`biped_firmware::Config::walk_settle_ticks`] periods of 1 ms) plus 0.5 s.
-pub const WALK_START_S: f64 =
-    biped_firmware::Config::DEFAULT.walk_settle_ticks as f64 * 1e-3 + 0.5;
+pub const WALK_START_S: f64 = biped_firmware::Config::DEFAULT.walk_settle_ticks as f64 * 1e-3 + 0.5;
 
 /// The speeds of scenario `walk-speeds` (m/s), in order, each held `--speed-hold-s`.
 pub const SPEED_PROFILE: [f32; 4] = [0.5, 0.8, 1.2, 0.3];
@@ -126,10 +125,9 @@ impl Scenario {
     pub fn motion_plan(self, p: &ScenarioParams) -> Option<MotionPlan> {
         let start = ns_from_secs(WALK_START_S);
         match self {
-            Scenario::Walk | Scenario::WalkPush => Some(MotionPlan::stand_then_walk(
-                start,
-                &[(start, p.speed_mps)],
-            )),
+            Scenario::Walk | Scenario::WalkPush => {
+                Some(MotionPlan::stand_then_walk(start, &[(start, p.speed_mps)]))
+            }
             Scenario::WalkSpeeds => {
                 let speeds: Vec<(u64, f32)> = SPEED_PROFILE
                     .iter()

@@ -90,7 +90,8 @@ fn the_host_tool_commands_walking_over_the_bus_and_the_firmware_follows() {
     // The command frames are the only foreign traffic: nothing on the bus refused them.
     assert_eq!(w.stats().invalid_frames.total(), 0);
     // A MotionCommand is what a python-can tool would send: the same bytes.
-    let f = Message::MotionCommand(MotionCommand::new(MotionMode::Walk, 0.8, 0).unwrap()).to_frame();
+    let f =
+        Message::MotionCommand(MotionCommand::new(MotionMode::Walk, 0.8, 0).unwrap()).to_frame();
     assert_eq!(f.can_id(), 0x200);
 }
 
@@ -178,7 +179,10 @@ fn check_text(t: &str) -> Result<(), String> {
     let mut s = t;
     while let Some(i) = s.find('&') {
         let e = &s[i..];
-        if !["&amp;", "&lt;", "&gt;", "&quot;", "&#"].iter().any(|p| e.starts_with(p)) {
+        if !["&amp;", "&lt;", "&gt;", "&quot;", "&#"]
+            .iter()
+            .any(|p| e.starts_with(p))
+        {
             return Err(format!("bare & in {t:?}"));
         }
         s = &s[i + 1..];
@@ -226,7 +230,12 @@ fn a_walking_run_writes_its_steps_figures_and_animation() {
         );
         assert!(out.join(name).is_file(), "{name} not written");
     }
-    for name in ["gait-strip.svg", "gait-phase.svg", "gait-steps.svg", "gait-torques.svg"] {
+    for name in [
+        "gait-strip.svg",
+        "gait-phase.svg",
+        "gait-steps.svg",
+        "gait-torques.svg",
+    ] {
         let svg = fs::read_to_string(out.join(name)).unwrap();
         assert!(svg.starts_with("<svg"), "{name}");
         well_formed(&svg).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -248,13 +257,20 @@ fn a_walking_run_writes_its_steps_figures_and_animation() {
     let frames: Vec<Vec<f64>> = serde_json::from_str(data).expect("trajectory JSON");
     assert!(frames.len() >= 100, "{} frames", frames.len());
     assert!(frames.iter().all(|f| f.len() == 13));
-    assert!(frames.windows(2).all(|w| w[1][0] > w[0][0]), "time not increasing");
+    assert!(
+        frames.windows(2).all(|w| w[1][0] > w[0][0]),
+        "time not increasing"
+    );
     // The summary JSON carries the gait, and the printed summary too.
     let json: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(json["gait"]["steps"].as_u64(), Some(u64::from(g.steps)));
     assert_eq!(json["gait"]["torque_limit"].as_f64(), Some(80.0));
-    assert!(s.text().contains("  walking: commanded at 1.000 s"), "{}", s.text());
+    assert!(
+        s.text().contains("  walking: commanded at 1.000 s"),
+        "{}",
+        s.text()
+    );
     let _ = fs::remove_dir_all(out);
 }
 
@@ -267,13 +283,34 @@ fn the_walking_flags_are_refused_by_name() {
         (&["--scenario", "walk", "--speed-mps", "0.1"], "--speed-mps"),
         (&["--scenario", "walk", "--speed-mps", "nan"], "--speed-mps"),
         (&["--scenario", "walk", "--duration", "0.5"], "--duration"),
-        (&["--scenario", "walk-speeds", "--duration", "20"], "--duration"),
-        (&["--scenario", "walk-speeds", "--speed-hold-s", "0.5"], "--speed-hold-s"),
-        (&["--scenario", "walk-push", "--push-time", "0.5"], "--push-time"),
-        (&["--scenario", "walk-push", "--push-count", "0"], "--push-count"),
-        (&["--scenario", "walk-push", "--push-every-s", "0"], "--push-every-s"),
-        (&["--scenario", "walk-push", "--duration", "5"], "--duration"),
-        (&["--scenario", "walk", "--settle-steps", "5000"], "--settle-steps"),
+        (
+            &["--scenario", "walk-speeds", "--duration", "20"],
+            "--duration",
+        ),
+        (
+            &["--scenario", "walk-speeds", "--speed-hold-s", "0.5"],
+            "--speed-hold-s",
+        ),
+        (
+            &["--scenario", "walk-push", "--push-time", "0.5"],
+            "--push-time",
+        ),
+        (
+            &["--scenario", "walk-push", "--push-count", "0"],
+            "--push-count",
+        ),
+        (
+            &["--scenario", "walk-push", "--push-every-s", "0"],
+            "--push-every-s",
+        ),
+        (
+            &["--scenario", "walk-push", "--duration", "5"],
+            "--duration",
+        ),
+        (
+            &["--scenario", "walk", "--settle-steps", "5000"],
+            "--settle-steps",
+        ),
     ];
     for (args, flag) in cases {
         let o = Command::new(BIN)
@@ -283,7 +320,10 @@ fn the_walking_flags_are_refused_by_name() {
             .expect("run biped-sim");
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(flag), "{args:?}: the message does not name {flag}: {err}");
+        assert!(
+            err.contains(flag),
+            "{args:?}: the message does not name {flag}: {err}"
+        );
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
     let _ = fs::remove_dir_all(out);
@@ -303,7 +343,8 @@ fn oracle_world(speed: f32) -> Result<biped_host_sim::gait::Rerun, String> {
     let model = *world.plant().model();
     let p = model.params();
     let sink = p.total_mass() * p.g / world.plant().config().ground.stiffness;
-    let start = post_impact_state(&model, &gait_for_speed(speed), sink).map_err(|e| e.to_string())?;
+    let start =
+        post_impact_state(&model, &gait_for_speed(speed), sink).map_err(|e| e.to_string())?;
     world.set_plant_state(start).map_err(|e| e.to_string())?;
     let mut walker = Walker::new(WalkConfig::DEFAULT, Leg::Left, speed);
     let ctrl = biped_firmware::Config::DEFAULT.controller;
@@ -362,6 +403,40 @@ fn the_gait_metrics_and_the_stride_map_on_a_walking_oracle() {
     let cot = g.cost_of_transport.unwrap();
     assert!(cot > 0.0 && cot < 1.0, "CoT {cot}");
     assert!(g.min_midswing_clearance.unwrap() > 0.0);
+    // The figures of a real gait are well-formed too (written to $WALK_ORACLE_OUT if set,
+    // to look at).
+    use biped_host_sim::gait::plots;
+    let strip: Vec<_> = meter.strip.iter().copied().collect();
+    let figures = [
+        (
+            "gait-strip.svg",
+            plots::strip_svg(&strip, "oracle: the last steps"),
+        ),
+        (
+            "gait-phase.svg",
+            plots::phase_svg(meter.phase.items(), "oracle: phase portrait"),
+        ),
+        (
+            "gait-steps.svg",
+            plots::steps_svg(meter.rows.items(), "oracle: per step"),
+        ),
+        (
+            "gait-torques.svg",
+            plots::torques_svg(meter.rows.items(), 80.0, "oracle: torques"),
+        ),
+    ];
+    for (name, svg) in &figures {
+        well_formed(svg).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+    if let Some(dir) = std::env::var_os("WALK_ORACLE_OUT") {
+        let dir = PathBuf::from(dir);
+        fs::create_dir_all(&dir).unwrap();
+        for (name, svg) in &figures {
+            fs::write(dir.join(name), svg).unwrap();
+        }
+        let html = plots::walk_html(meter.frames.items(), "oracle", &g.text());
+        fs::write(dir.join("walk.html"), html).unwrap();
+    }
     // The stride map of a gait that keeps walking: a finite dominant eigenvalue below 1.
     let m = stride_map_with(&|| oracle_world(0.8), 6).expect("stride map");
     println!(
@@ -373,5 +448,8 @@ fn the_gait_metrics_and_the_stride_map_on_a_walking_oracle() {
             .map(|e| format!("{:.3}{:+.3}i", e[0], e[1]))
             .collect::<Vec<_>>()
     );
-    assert!(m.max_abs_eigenvalue.is_finite() && m.max_abs_eigenvalue < 1.0, "{m:?}");
+    assert!(
+        m.max_abs_eigenvalue.is_finite() && m.max_abs_eigenvalue < 1.0,
+        "{m:?}"
+    );
 }

@@ -2,6 +2,9 @@
 //! by stabilised elementary similarity transforms, then Francis double-shift QR
 //! (the classic `elmhes` + `hqr` pair). Enough for the stride map's 12x12 Jacobian.
 
+// The algorithm is written in indices, as it is published: iterators would obscure it.
+#![allow(clippy::needless_range_loop)]
+
 /// Iterations allowed per eigenvalue before giving up.
 const MAX_ITERATIONS: u32 = 60;
 
@@ -10,7 +13,9 @@ const MAX_ITERATIONS: u32 = 60;
 /// iteration does not converge.
 pub fn eigenvalues(a: &[Vec<f64>]) -> Option<Vec<(f64, f64)>> {
     let n = a.len();
-    if a.iter().any(|r| r.len() != n || r.iter().any(|v| !v.is_finite())) {
+    if a.iter()
+        .any(|r| r.len() != n || r.iter().any(|v| !v.is_finite()))
+    {
         return None;
     }
     if n == 0 {

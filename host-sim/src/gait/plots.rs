@@ -36,7 +36,9 @@ pub fn strip_svg(strip: &[(f32, Pose)], title: &str) -> String {
     let mut s = String::new();
     let h = 420.0;
     open(&mut s, W, h, title);
-    let xs = strip.iter().flat_map(|(_, p)| p.iter().map(|q| f64::from(q[0])));
+    let xs = strip
+        .iter()
+        .flat_map(|(_, p)| p.iter().map(|q| f64::from(q[0])));
     let (mut x0, mut x1) = range(xs);
     if strip.is_empty() {
         (x0, x1) = (-0.5, 0.5);
@@ -113,7 +115,12 @@ pub fn phase_svg(phase: &[[f32; 2]], title: &str) -> String {
         t: range(phase.iter().map(|a| f64::from(a[0]))),
         v: range(phase.iter().map(|a| f64::from(a[1]))),
     };
-    axes(&mut s, &p, "stance-leg angle (rad, across) vs rate (rad/s, up)", "rad/s");
+    axes(
+        &mut s,
+        &p,
+        "stance-leg angle (rad, across) vs rate (rad/s, up)",
+        "rad/s",
+    );
     if phase.is_empty() {
         empty_note(&mut s, &p, "no single support recorded");
     }
@@ -162,6 +169,11 @@ fn panel_at(i: usize, rows: &[StepRow], values: &[&[(f64, f64)]]) -> Panel {
     }
 }
 
+/// One panel of [`steps_svg`]: title, unit, and its series (name, colour, dashed, points).
+type Panel3<'a> = (&'a str, &'a str, Vec<Series<'a>>);
+/// A named series: name, colour, dashed, points.
+type Series<'a> = (&'a str, &'a str, bool, &'a [(f64, f64)]);
+
 /// Speed (with the command), step length and step time per step.
 pub fn steps_svg(rows: &[StepRow], title: &str) -> String {
     let mut s = String::new();
@@ -171,11 +183,14 @@ pub fn steps_svg(rows: &[StepRow], title: &str) -> String {
     let cmd = step_series(rows, |r| r.command);
     let len = step_series(rows, |r| r.length);
     let dur = step_series(rows, |r| r.duration);
-    let panels: [(&str, &str, Vec<(&str, &str, bool, &[(f64, f64)])>); 3] = [
+    let panels: [Panel3<'_>; 3] = [
         (
             "speed per step (hip displacement / step time)",
             "m/s",
-            vec![("speed", COLORS[0], false, &speed), ("command", "#000", true, &cmd)],
+            vec![
+                ("speed", COLORS[0], false, &speed),
+                ("command", "#000", true, &cmd),
+            ],
         ),
         ("step length", "m", vec![("length", COLORS[2], false, &len)]),
         ("step time", "s", vec![("time", COLORS[3], false, &dur)]),
@@ -234,8 +249,11 @@ pub fn torques_svg(rows: &[StepRow], limit: f64, title: &str) -> String {
         p.x0 + 4.0,
         y - 4.0
     );
-    let entries: Vec<(&str, &str, bool)> =
-        names.iter().zip(COLORS).map(|(n, c)| (*n, c, false)).collect();
+    let entries: Vec<(&str, &str, bool)> = names
+        .iter()
+        .zip(COLORS)
+        .map(|(n, c)| (*n, c, false))
+        .collect();
     legend(&mut s, &p, &entries);
     s.push_str("</svg>");
     s

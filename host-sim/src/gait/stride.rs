@@ -117,7 +117,11 @@ fn rerun(
             return Err(format!(
                 "the robot fell at {:.3} s{}",
                 world.time(),
-                if perturb.is_some() { " (perturbed re-run)" } else { "" }
+                if perturb.is_some() {
+                    " (perturbed re-run)"
+                } else {
+                    ""
+                }
             ));
         }
         let walking = world.time_ns() > walk_from_ns;
@@ -216,13 +220,17 @@ pub fn stride_map_with(
     let mut jac = vec![vec![0.0f64; n]; n];
     for (j, &(pos, _, name)) in COORDINATES.iter().enumerate() {
         let eps = if pos { EPS_POSITION } else { EPS_VELOCITY };
-        let out = rerun(make, section, Some((j, eps)))
-            .map_err(|e| format!("perturbing {name}: {e}"))?;
+        let out =
+            rerun(make, section, Some((j, eps))).map_err(|e| format!("perturbing {name}: {e}"))?;
         let y = restrict(&out.at);
         for i in 0..n {
             // Scaled to the inputs' units on both sides: the eigenvalues are those of
             // the unscaled map (a diagonal similarity).
-            let scale_i = if COORDINATES[i].0 { EPS_POSITION } else { EPS_VELOCITY };
+            let scale_i = if COORDINATES[i].0 {
+                EPS_POSITION
+            } else {
+                EPS_VELOCITY
+            };
             jac[i][j] = (y[i] - y0[i]) / scale_i;
         }
     }

@@ -1,3 +1,5 @@
+#![allow(clippy::needless_range_loop)]
+
 use biped_model::{FootForces, JointTorques, Kinematics, Params, State, Vec2};
 
 use super::eigen::{eigenvalues, spectral_radius};
@@ -30,14 +32,18 @@ fn eigenvalues_of_known_matrices() {
     let (c, s) = (0.6 * 1f64.cos(), 0.6 * 1f64.sin());
     let r = vec![vec![c, -s], vec![s, c]];
     let e = eigenvalues(&r).unwrap();
-    assert!(e.iter().all(|&(re, im)| (re - c).abs() < 1e-12 && (im.abs() - s).abs() < 1e-12), "{e:?}");
+    assert!(
+        e.iter()
+            .all(|&(re, im)| (re - c).abs() < 1e-12 && (im.abs() - s).abs() < 1e-12),
+        "{e:?}"
+    );
     // The companion matrix of (x - 0.3)(x + 0.7)(x^2 + 0.25) = x^4 + 0.4 x^3 + 0.04 x^2 + 0.1 x - 0.0525:
     // moduli 0.3, 0.5, 0.5, 0.7, in a similarity transform that hides the structure.
-    let comp = vec![
-        vec![-0.4, -0.04, -0.1, 0.0525],
-        vec![1.0, 0.0, 0.0, 0.0],
-        vec![0.0, 1.0, 0.0, 0.0],
-        vec![0.0, 0.0, 1.0, 0.0],
+    let comp = [
+        [-0.4, -0.04, -0.1, 0.0525],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
     ];
     let p = [
         [2.0, 1.0, 0.0, 0.5],
@@ -48,10 +54,18 @@ fn eigenvalues_of_known_matrices() {
     // P A P^-1 by solving: build A' = P A, then right-multiply by P^-1 via Gauss-Jordan.
     let inv = invert(&p);
     let pa: Vec<Vec<f64>> = (0..4)
-        .map(|i| (0..4).map(|j| (0..4).map(|k| p[i][k] * comp[k][j]).sum()).collect())
+        .map(|i| {
+            (0..4)
+                .map(|j| (0..4).map(|k| p[i][k] * comp[k][j]).sum())
+                .collect()
+        })
         .collect();
     let sim: Vec<Vec<f64>> = (0..4)
-        .map(|i| (0..4).map(|j| (0..4).map(|k| pa[i][k] * inv[k][j]).sum()).collect())
+        .map(|i| {
+            (0..4)
+                .map(|j| (0..4).map(|k| pa[i][k] * inv[k][j]).sum())
+                .collect()
+        })
         .collect();
     let m = sorted_moduli(&sim);
     for (a, b) in m.iter().zip([0.3, 0.5, 0.5, 0.7]) {
@@ -76,7 +90,10 @@ fn eigenvalues_of_known_matrices() {
     assert!((r - 0.95).abs() < 1e-9, "{r}");
     let pair = 0.2f64.hypot(0.7);
     let m = sorted_moduli(&big);
-    assert!((m[9] - pair).abs() < 1e-9 && (m[10] - pair).abs() < 1e-9, "{m:?}");
+    assert!(
+        (m[9] - pair).abs() < 1e-9 && (m[10] - pair).abs() < 1e-9,
+        "{m:?}"
+    );
     // Refused: not square, not finite.
     assert!(eigenvalues(&[vec![1.0, 2.0]]).is_none());
     assert!(eigenvalues(&[vec![f64::NAN]]).is_none());
@@ -140,7 +157,8 @@ fn synthetic(seconds: f64, command: impl Fn(f64) -> f32) -> Synthetic {
         // from hip_x - L/2 to hip_x + L/2 over it.
         let i = (t / STEP_T).floor();
         let s = (t - i * STEP_T) / STEP_T;
-        let stance_x = V * i * STEP_T + STEP_L / 2.0 - V * STEP_T / 2.0 + V * STEP_T / 2.0 - STEP_L / 2.0 + STEP_L / 2.0;
+        // STEP_L = V STEP_T: each touchdown lands where the next stance foot stands.
+        let stance_x = V * i * STEP_T + STEP_L / 2.0;
         let swing_from = stance_x - STEP_L;
         let swing_x = swing_from + 2.0 * STEP_L * s;
         let swing_y = ARCH * (std::f64::consts::PI * s).sin();
@@ -200,7 +218,10 @@ fn a_known_gait_gives_its_steps_speed_clearance_and_cost_of_transport() {
     close(s.mean_step_time, STEP_T, 1e-9);
     close(s.mean_step_length, STEP_L, 1e-6);
     for r in &g.rows[1..] {
-        assert!((r.speed - V).abs() < 1e-6 && (r.length - STEP_L).abs() < 1e-6, "{r:?}");
+        assert!(
+            (r.speed - V).abs() < 1e-6 && (r.length - STEP_L).abs() < 1e-6,
+            "{r:?}"
+        );
     }
     // Mid-swing: the swing foot passes the stance foot at s = 1/2, at the arch's top.
     close(s.min_midswing_clearance, ARCH, 1e-4);
@@ -277,7 +298,12 @@ fn contact_hysteresis_and_bounces() {
 #[test]
 fn stance_leg_angle_and_rate() {
     // Hip 1 m above and 0.1 m ahead of the foot, moving forward at 1 m/s.
-    let [a, r] = stance_leg_angle(Vec2::new(0.1, 1.0), Vec2::new(1.0, 0.0), Vec2::ZERO, Vec2::ZERO);
+    let [a, r] = stance_leg_angle(
+        Vec2::new(0.1, 1.0),
+        Vec2::new(1.0, 0.0),
+        Vec2::ZERO,
+        Vec2::ZERO,
+    );
     assert!((a - 0.1f32.atan2(1.0)).abs() < 1e-6);
     assert!((r - 1.0 / 1.01).abs() < 1e-5, "{r}");
 }

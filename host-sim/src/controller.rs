@@ -71,6 +71,12 @@ pub trait Controller {
         None
     }
 
+    /// Host `MotionCommand`s the controller refused (e.g. a speed outside its gait
+    /// library), if it counts them. `None` by default.
+    fn motion_commands_refused(&self) -> Option<u32> {
+        None
+    }
+
     /// Starts over, as after a power cycle, when the robot was put back in its initial
     /// state ([`World::reset`]). Nothing by default.
     fn reset(&mut self) {}

@@ -156,6 +156,10 @@ impl Controller for FirmwareController {
         })
     }
 
+    fn motion_commands_refused(&self) -> Option<u32> {
+        Some(self.robot.motion_commands_refused())
+    }
+
     fn reset(&mut self) {
         // The same configuration and parameters were valid at construction: booting again cannot fail,
         // but if it did the running firmware would go on, which is the safe choice.

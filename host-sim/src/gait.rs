@@ -205,6 +205,8 @@ pub struct GaitSummary {
     pub firmware_steps: u32,
     /// The firmware's last step report (length m, time s, speed m/s), if any.
     pub firmware_last_step: Option<[f64; 3]>,
+    /// Host `MotionCommand`s the firmware refused (a speed outside its gait library).
+    pub motion_commands_refused: u32,
     /// Steps measured on the plant (alternating touchdowns after walking was asked for).
     pub steps: u32,
     /// Falls (the run stops after one).
@@ -261,6 +263,12 @@ impl GaitSummary {
             self.firmware_steps,
             self.falls
         );
+        if self.motion_commands_refused > 0 {
+            s.push_str(&format!(
+                "  the firmware refused {} MotionCommands (speed outside its gait library as decoded)\n",
+                self.motion_commands_refused
+            ));
+        }
         s.push_str(&format!(
             "  gait: mean speed {} m/s, step length {} m, step time {} s; speed error {} m/s over {} steps (after {} settle steps)\n",
             o(self.mean_speed, 3),

@@ -740,9 +740,11 @@ fn walk_outputs(
     opts: &RunOptions,
     outcome: &LoopOutcome,
     friction: f32,
+    motion_refused: u32,
     title: &str,
 ) -> Result<GaitSummary, RunError> {
     let mut g = meter.summary(outcome.fell_at.is_some(), friction);
+    g.motion_commands_refused = motion_refused;
     g.walk_commanded_at = cfg
         .host
         .as_ref()
@@ -917,6 +919,7 @@ pub fn run(
             opts,
             &outcome,
             world.plant().config().ground.friction,
+            controller.motion_commands_refused().unwrap_or(0),
             &title,
         )?),
         None => None,

@@ -194,6 +194,22 @@ pub struct SpeedChange {
     pub steps_to_converge: Option<u32>,
 }
 
+/// A push and the steps the gait took to recover from it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PushRecovery {
+    /// When (s).
+    pub time: f64,
+    /// Horizontal impulse (N s).
+    pub impulse: f64,
+    /// Steps finished after the push up to the first whose speed is within
+    /// [`CONVERGED_TOLERANCE_MPS`] of the command (1: the step under way); `None` if
+    /// none was (a fall, or the run ended).
+    pub steps_to_recover: Option<u32>,
+}
+
+/// Steps after a push beyond which it counts as not recovered.
+pub const RECOVERY_HORIZON_STEPS: u32 = 50;
+
 /// Gait metrics of a run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct GaitSummary {
@@ -226,6 +242,8 @@ pub struct GaitSummary {
     pub settle_steps: u32,
     /// Every change of the commanded speed while walking, with its convergence.
     pub speed_changes: Vec<SpeedChange>,
+    /// Every push while walking, with its recovery.
+    pub pushes: Vec<PushRecovery>,
     /// Lowest swing-foot height above the ground at mid-swing (m).
     pub min_midswing_clearance: Option<f64>,
     /// Positive joint work from the first to the last touchdown (J).
@@ -286,6 +304,26 @@ impl GaitSummary {
                 c.to_mps,
                 c.steps_to_converge
                     .map_or_else(|| "never".into(), |n| format!("{n} steps"))
+            ));
+        }
+        if !self.pushes.is_empty() {
+            let worst = self
+                .pushes
+                .iter()
+                .map(|p| p.steps_to_recover)
+                .max_by_key(|n| n.map_or(u32::MAX, |n| n));
+            s.push_str(&format!(
+                "  pushes: {}, recovered (a step within {CONVERGED_TOLERANCE_MPS} m/s of the command) within 5 steps: {}, slowest: {}\n",
+                self.pushes.len(),
+                self.pushes
+                    .iter()
+                    .filter(|p| p.steps_to_recover.is_some_and(|n| n <= 5))
+                    .count(),
+                match worst {
+                    Some(Some(n)) => format!("{n} steps"),
+                    Some(None) => "never".into(),
+                    None => "n/a".into(),
+                }
             ));
         }
         s.push_str(&format!(
@@ -432,7 +470,11 @@ pub struct GaitMeter {
     peak: [f64; 4],
     peak_friction: f64,
     ticks: u64,
+    /// The latest period's start (s).
+    last_time: f64,
     walking_since: Option<f64>,
+    /// Pushes (time s, impulse N s) and, per push, steps since it and its recovery.
+    pushes: Vec<(PushRecovery, u32)>,
     /// Mid-swing crossings while walking (the stride map's sections).
     pub midswings: u32,
     /// When the controller first reported Mode::Walk (s).
@@ -484,7 +526,9 @@ impl GaitMeter {
             peak: [0.0; 4],
             peak_friction: 0.0,
             ticks: 0,
+            last_time: 0.0,
             walking_since: None,
+            pushes: Vec::new(),
             midswings: 0,
             walk_entered_at: None,
             firmware_steps: 0,
@@ -496,11 +540,30 @@ impl GaitMeter {
         }
     }
 
+    /// Also reports the recovery from each of `pushes` (time s, impulse N s).
+    pub fn with_pushes(mut self, pushes: impl IntoIterator<Item = (f64, f64)>) -> Self {
+        self.pushes = pushes
+            .into_iter()
+            .map(|(time, impulse)| {
+                (
+                    PushRecovery {
+                        time,
+                        impulse,
+                        steps_to_recover: None,
+                    },
+                    0,
+                )
+            })
+            .collect();
+        self
+    }
+
     /// Takes one period; returns the step that a touchdown in it finished, if any.
     pub fn add(&mut self, p: &PeriodInput<'_>) -> Option<StepRow> {
         let r = p.record;
         let k = p.kinematics;
         let t = r.time();
+        self.last_time = t;
         let tick = self.ticks;
         self.ticks += 1;
         let pose = pose(k);
@@ -617,6 +680,15 @@ impl GaitMeter {
 
     /// Step statistics and speed tracking of one finished step.
     fn account(&mut self, row: &StepRow) {
+        let err = (row.speed - row.command).abs();
+        for (p, n) in self.pushes.iter_mut() {
+            if p.time < row.time && p.steps_to_recover.is_none() && *n < RECOVERY_HORIZON_STEPS {
+                *n += 1;
+                if err <= CONVERGED_TOLERANCE_MPS {
+                    p.steps_to_recover = Some(*n);
+                }
+            }
+        }
         if row.clearance.is_finite() {
             self.min_clearance = Some(
                 self.min_clearance
@@ -681,6 +753,13 @@ impl GaitMeter {
             speed_error_steps: self.err_n,
             settle_steps: self.settle_steps,
             speed_changes: self.changes.clone(),
+            // Only the pushes that happened: a run stopped after a fall ends early.
+            pushes: self
+                .pushes
+                .iter()
+                .filter(|(p, _)| p.time <= self.last_time)
+                .map(|(p, _)| *p)
+                .collect(),
             min_midswing_clearance: self.min_clearance,
             positive_work: work,
             distance,

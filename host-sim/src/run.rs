@@ -828,6 +828,13 @@ pub fn run(
         &world.plant().config().params,
         world.plant().config().ground.ground_height,
         opts.params.settle_steps,
+    )
+    .with_pushes(
+        world
+            .config()
+            .pushes
+            .iter()
+            .map(|p| (secs_from_ns(p.time_ns), f64::from(p.impulse[0]))),
     );
     let mut steps_out = None;
     if walking {

@@ -146,7 +146,11 @@ const ARCH: f64 = 0.08;
 
 fn synthetic(seconds: f64, command: impl Fn(f64) -> f32) -> Synthetic {
     let params = Params::RABBIT;
-    let mut meter = GaitMeter::new(&params, 0.0, 2);
+    // A "push" at 3.2 s: the synthetic gait is always on speed, so it recovers with the
+    // step under way; one at 9.8 s has no step after it; one at 20 s, after the end,
+    // never happened.
+    let mut meter =
+        GaitMeter::new(&params, 0.0, 2).with_pushes([(3.2, 10.0), (9.8, -10.0), (20.0, 10.0)]);
     let mut rows = Vec::new();
     let dt = 1e-3;
     let n = (seconds / dt).round() as u64;
@@ -234,6 +238,9 @@ fn a_known_gait_gives_its_steps_speed_clearance_and_cost_of_transport() {
     assert!((s.peak_friction_ratio - 0.2).abs() < 1e-6);
     close(s.speed_error_mean, 0.0, 1e-6);
     assert!(s.speed_changes.is_empty());
+    assert_eq!(s.pushes.len(), 2);
+    assert_eq!(s.pushes[0].steps_to_recover, Some(1));
+    assert_eq!(s.pushes[1].steps_to_recover, None);
 }
 
 #[test]
@@ -254,8 +261,12 @@ fn a_speed_change_is_tracked_and_its_convergence_counted() {
     assert!((e - want).abs() < 1e-6, "{e} vs {want}");
     // A change that is met: back to 0.8 converges at once.
     let g = synthetic(12.0, |t| if t < 3.9 { 0.5 } else { 0.8 });
-    let c = g.meter.summary(false, 1.0).speed_changes[0];
+    let s = g.meter.summary(false, 1.0);
+    let c = s.speed_changes[0];
     assert_eq!(c.steps_to_converge, Some(0));
+    // Off speed until 3.9 s (steps 2..=7 at 0.8 against 0.5): the push at 3.2 s is
+    // recovered at the first step on speed, step 8 ending at 4.0 s, the 2nd after it.
+    assert_eq!(s.pushes[0].steps_to_recover, Some(2));
 }
 
 #[test]

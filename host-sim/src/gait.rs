@@ -337,8 +337,15 @@ impl GaitSummary {
         ));
         match (&self.stride_map, &self.stride_map_note) {
             (Some(m), _) => s.push_str(&format!(
-                "  stride map: dominant |eigenvalue| {:.3} ({}x{} Jacobian at the mid-swing of step {})\n",
-                m.max_abs_eigenvalue, m.dim, m.dim, m.section_step
+                "  stride map: dominant |eigenvalue| {:.3} ({}x{} Jacobian at mid-swing crossing {}; {:.3} / {:.3} / {:.3} at 0.5 / 1 / 2 x the perturbation: {})\n",
+                m.max_abs_eigenvalue,
+                m.dim,
+                m.dim,
+                m.section_step,
+                m.max_abs_by_scale.first().copied().unwrap_or(f64::NAN),
+                m.max_abs_by_scale.get(1).copied().unwrap_or(f64::NAN),
+                m.max_abs_by_scale.get(2).copied().unwrap_or(f64::NAN),
+                if m.well_determined { "well determined" } else { "POORLY DETERMINED (the map is rough at this scale)" }
             )),
             (None, Some(n)) => s.push_str(&format!("  stride map: not measured: {n}\n")),
             (None, None) => {}
@@ -399,20 +406,26 @@ impl ContactDetector {
 }
 
 /// Mid-swing events: the feet's horizontal order changes (the swing foot passes the
-/// stance foot). Returns the interpolation fraction from the previous sample.
+/// stance foot), at most once per [`MIN_SWING_S`] (feet hovering about each other, or
+/// moved across by a perturbation, make no new swing).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MidSwing {
     prev: Option<f32>,
+    last: Option<f64>,
 }
 
 impl MidSwing {
-    /// Updates with `x_right - x_left` (m); `Some(lambda)` when it changed sign between
-    /// the previous sample and this one, at `prev + lambda (this - prev)`.
-    pub fn update(&mut self, d: f32) -> Option<f32> {
+    /// Updates with `x_right - x_left` (m) at time `t` (s); `Some(lambda)` when it changed
+    /// sign between the previous sample and this one, at `prev + lambda (this - prev)`.
+    pub fn update(&mut self, d: f32, t: f64) -> Option<f32> {
         let out = match self.prev {
             Some(p) if (p < 0.0) != (d < 0.0) && p != d => Some((p / (p - d)).clamp(0.0, 1.0)),
             _ => None,
-        };
+        }
+        .filter(|_| self.last.is_none_or(|l| t - l >= MIN_SWING_S));
+        if out.is_some() {
+            self.last = Some(t);
+        }
         self.prev = Some(d);
         out
     }
@@ -573,7 +586,7 @@ impl GaitMeter {
         let fy = [r.foot_forces.left.y, r.foot_forces.right.y];
         let td = self.contact.update(fy, p.period);
         let d = k.right.foot.pos.x - k.left.foot.pos.x;
-        let ms = self.midswing.update(d);
+        let ms = self.midswing.update(d, t);
         let feet_y = [k.left.foot.pos.y, k.right.foot.pos.y];
         let walking = p.command.is_some() && p.up;
         if !walking {

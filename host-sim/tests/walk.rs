@@ -440,9 +440,11 @@ fn the_gait_metrics_and_the_stride_map_on_a_walking_oracle() {
     // The stride map of a gait that keeps walking: a finite dominant eigenvalue below 1.
     let m = stride_map_with(&|| oracle_world(0.8), 6).expect("stride map");
     println!(
-        "oracle stride map at crossing 6 (t {:.3} s): |lambda|max {:.3}, eigenvalues {:?}",
+        "oracle stride map at crossing 6 (t {:.3} s): |lambda|max {:.3} (by scale {:?}, spread {:.2}), eigenvalues {:?}",
         m.section_time,
         m.max_abs_eigenvalue,
+        m.max_abs_by_scale,
+        m.spread,
         m.eigenvalues
             .iter()
             .map(|e| format!("{:.3}{:+.3}i", e[0], e[1]))

@@ -7,7 +7,10 @@
 //! section's period in exactly the state and RNG state of the others. There the plant's
 //! state is perturbed along one coordinate; the run goes on for one stride (two
 //! mid-swing crossings) and the state at that crossing, interpolated linearly between
-//! the two periods around it, is one column of the Jacobian.
+//! the two periods around it, gives one column of the Jacobian by central differences,
+//! at three perturbation sizes ([`SCALES`]); their spread says how well the eigenvalue
+//! is determined (a map made rough by impacts timed to the 1 ms period, saturated
+//! torques or slipping feet gives a different one at each size).
 //!
 //! Coordinates: `alpha`, the four joint angles and all seven velocities (12). Left out:
 //! `x0` (walking is invariant to it) and `y0`, which the stance foot's contact fixes
@@ -45,6 +48,14 @@ pub const COORDINATES: [(bool, usize, &str); 12] = [
 pub const EPS_POSITION: f64 = 2e-3;
 /// Perturbation of a rate (rad/s, m/s).
 pub const EPS_VELOCITY: f64 = 2e-2;
+/// The perturbations are these multiples of [`EPS_POSITION`] and [`EPS_VELOCITY`]: a
+/// map that is smooth at the perturbations' scale gives the same eigenvalue at each; a
+/// rough one (impacts timed to the 1 ms period, saturated torques, slipping feet) does
+/// not, and the spread says so.
+pub const SCALES: [f64; 3] = [0.5, 1.0, 2.0];
+/// Largest relative spread of the dominant |eigenvalue| over [`SCALES`] for which it is
+/// called well determined.
+pub const MAX_SPREAD: f64 = 0.25;
 /// Most periods a stride may take before a re-run is given up (3 s at 1 kHz).
 pub const MAX_STRIDE_TICKS: u64 = 3000;
 
@@ -58,13 +69,21 @@ pub struct StrideMap {
     pub section_time: f64,
     /// Jacobian size.
     pub dim: usize,
-    /// Perturbation of the angles (rad) and of the rates (rad/s, m/s).
+    /// Base perturbation of the angles (rad) and of the rates (rad/s, m/s).
     pub epsilon: [f64; 2],
-    /// The largest |eigenvalue|.
+    /// The multiples of `epsilon` the map was measured at (central differences).
+    pub scales: Vec<f64>,
+    /// The dominant |eigenvalue| at each scale.
+    pub max_abs_by_scale: Vec<f64>,
+    /// The dominant |eigenvalue|: the median over the scales.
     pub max_abs_eigenvalue: f64,
-    /// Every eigenvalue (re, im).
+    /// (largest - smallest) / median of `max_abs_by_scale`.
+    pub spread: f64,
+    /// `spread` within [`MAX_SPREAD`]: the finite differences agree.
+    pub well_determined: bool,
+    /// Every eigenvalue (re, im) at the middle scale.
     pub eigenvalues: Vec<[f64; 2]>,
-    /// The Jacobian, row-major.
+    /// The Jacobian at the middle scale, row-major, in units of the perturbations.
     pub jacobian: Vec<Vec<f64>>,
 }
 
@@ -125,7 +144,9 @@ fn rerun(
             ));
         }
         let walking = world.time_ns() > walk_from_ns;
-        let crossed = ms.update(k.right.foot.pos.x - k.left.foot.pos.x);
+        // A perturbation at the section may move the feet across each other again: the
+        // detector's refractory time keeps that from counting as the next crossing.
+        let crossed = ms.update(k.right.foot.pos.x - k.left.foot.pos.x, world.time());
         if let (true, Some(lambda)) = (walking, crossed) {
             crossings += 1;
             if crossings == section {
@@ -154,8 +175,6 @@ fn rerun(
                     world
                         .set_plant_state(s)
                         .map_err(|e| format!("perturbation refused: {e}"))?;
-                    // The crossing detector keeps the unperturbed sample: a position
-                    // perturbation of 2 mrad does not move the feet across each other.
                 }
             }
             if crossings == section + 2 {
@@ -215,33 +234,51 @@ pub fn stride_map_with(
 ) -> Result<StrideMap, String> {
     let section = section.max(1);
     let nominal = rerun(make, section, None)?;
-    let y0 = restrict(&nominal.at);
     let n = COORDINATES.len();
-    let mut jac = vec![vec![0.0f64; n]; n];
-    for (j, &(pos, _, name)) in COORDINATES.iter().enumerate() {
-        let eps = if pos { EPS_POSITION } else { EPS_VELOCITY };
-        let out =
-            rerun(make, section, Some((j, eps))).map_err(|e| format!("perturbing {name}: {e}"))?;
-        let y = restrict(&out.at);
-        for i in 0..n {
-            // Scaled to the inputs' units on both sides: the eigenvalues are those of
-            // the unscaled map (a diagonal similarity).
-            let scale_i = if COORDINATES[i].0 {
-                EPS_POSITION
-            } else {
-                EPS_VELOCITY
-            };
-            jac[i][j] = (y[i] - y0[i]) / scale_i;
+    let base = |i: usize| {
+        if COORDINATES[i].0 {
+            EPS_POSITION
+        } else {
+            EPS_VELOCITY
         }
+    };
+    let mut per_scale = Vec::new();
+    for &k in &SCALES {
+        // Central differences, in units of the perturbation on both sides (a diagonal
+        // similarity of the map's Jacobian: the same eigenvalues).
+        let mut jac = vec![vec![0.0f64; n]; n];
+        for (j, &(_, _, name)) in COORDINATES.iter().enumerate() {
+            let eps = k * base(j);
+            let plus = rerun(make, section, Some((j, eps)))
+                .map_err(|e| format!("perturbing {name} by +{eps}: {e}"))?;
+            let minus = rerun(make, section, Some((j, -eps)))
+                .map_err(|e| format!("perturbing {name} by -{eps}: {e}"))?;
+            let (yp, ym) = (restrict(&plus.at), restrict(&minus.at));
+            for i in 0..n {
+                jac[i][j] = (yp[i] - ym[i]) / (2.0 * k * base(i));
+            }
+        }
+        let eig = eigen::eigenvalues(&jac).ok_or("the eigenvalue iteration did not converge")?;
+        let max_abs = eig.iter().map(|&(r, i)| r.hypot(i)).fold(0.0, f64::max);
+        per_scale.push((max_abs, eig, jac));
     }
-    let eig = eigen::eigenvalues(&jac).ok_or("the eigenvalue iteration did not converge")?;
-    let max_abs = eig.iter().map(|&(r, i)| r.hypot(i)).fold(0.0, f64::max);
+    let by_scale: Vec<f64> = per_scale.iter().map(|p| p.0).collect();
+    let mut sorted = by_scale.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let spread = (sorted[sorted.len() - 1] - sorted[0]) / median.max(1e-12);
+    // The eigenvalues and Jacobian reported are those of the middle perturbation.
+    let (_, eig, jac) = per_scale.swap_remove(SCALES.len() / 2);
     Ok(StrideMap {
         section_step: section,
         section_time: nominal.section_time,
         dim: n,
         epsilon: [EPS_POSITION, EPS_VELOCITY],
-        max_abs_eigenvalue: max_abs,
+        scales: SCALES.to_vec(),
+        max_abs_by_scale: by_scale,
+        max_abs_eigenvalue: median,
+        spread,
+        well_determined: spread <= MAX_SPREAD,
         eigenvalues: eig.iter().map(|&(r, i)| [r, i]).collect(),
         jacobian: jac,
     })

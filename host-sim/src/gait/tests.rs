@@ -318,3 +318,17 @@ fn stance_leg_angle_and_rate() {
     assert!((a - 0.1f32.atan2(1.0)).abs() < 1e-6);
     assert!((r - 1.0 / 1.01).abs() < 1e-5, "{r}");
 }
+
+#[test]
+fn mid_swing_crossings_with_a_refractory_time() {
+    let mut m = MidSwing::default();
+    assert_eq!(m.update(-0.1, 0.0), None);
+    // Crossing between 0.001 s samples: -0.1 -> 0.3 crosses a quarter of the way.
+    assert_eq!(m.update(0.3, 0.001), Some(0.25));
+    // Back across 50 ms later: the feet hovering, no new swing.
+    assert_eq!(m.update(-0.01, 0.05), None);
+    assert_eq!(m.update(0.01, 0.06), None);
+    // A real next swing.
+    let l = m.update(-0.2, 0.4).expect("a crossing");
+    assert!((l - 0.01 / 0.21).abs() < 1e-6, "{l}");
+}

@@ -71,6 +71,14 @@ pub trait Controller {
         None
     }
 
+    /// While walking: the outputs' errors `[beta_st, beta_sw, gamma_st, gamma_sw]` (rad)
+    /// of the state `truth` against the walking controller's own virtual constraints at
+    /// the phase of `truth`. `None` by default and when not walking.
+    fn walk_tracking_error(&self, truth: &State) -> Option<[f32; 4]> {
+        let _ = truth;
+        None
+    }
+
     /// Host `MotionCommand`s the controller refused (e.g. a speed outside its gait
     /// library), if it counts them. `None` by default.
     fn motion_commands_refused(&self) -> Option<u32> {

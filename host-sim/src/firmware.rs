@@ -156,6 +156,19 @@ impl Controller for FirmwareController {
         })
     }
 
+    fn walk_tracking_error(&self, truth: &State) -> Option<[f32; 4]> {
+        use biped_firmware::walk::{phase_variable, Leg};
+        use biped_model::idx;
+        let w = self.robot.walker()?;
+        // The walker's outputs, in its order: stance and swing hip, stance and swing knee.
+        let joints = match w.stance() {
+            Leg::Left => [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R],
+            Leg::Right => [idx::BETA_R, idx::BETA_L, idx::GAMMA_R, idx::GAMMA_L],
+        };
+        let d = w.gait().desired(phase_variable(&truth.q, w.stance()));
+        Some([0, 1, 2, 3].map(|k| truth.q[joints[k]] - d.h[k]))
+    }
+
     fn motion_commands_refused(&self) -> Option<u32> {
         Some(self.robot.motion_commands_refused())
     }

@@ -260,9 +260,12 @@ pub struct GaitSummary {
     pub peak_friction_ratio: f64,
     /// The ground's friction coefficient.
     pub friction_coefficient: f64,
-    /// RMS joint tracking error: not measured, the firmware does not expose its
-    /// outputs' targets over its HAL or the bus.
+    /// RMS joint tracking error while walking (rad): the plant's true joint angles
+    /// against the walking controller's virtual constraints at the true phase, over all
+    /// four outputs.
     pub tracking_rms: Option<f64>,
+    /// The same per output, stance hip, swing hip, stance knee, swing knee (rad).
+    pub tracking_rms_outputs: Option<[f64; 4]>,
     /// The stride map's dominant eigenvalue, if measured.
     pub stride_map: Option<StrideMap>,
     /// Why the stride map was not measured, if it was not.
@@ -324,6 +327,12 @@ impl GaitSummary {
                     Some(None) => "never".into(),
                     None => "n/a".into(),
                 }
+            ));
+        }
+        if let (Some(r), Some(o)) = (self.tracking_rms, self.tracking_rms_outputs) {
+            s.push_str(&format!(
+                "  tracking RMS {r:.4} rad (stance hip {:.4}, swing hip {:.4}, stance knee {:.4}, swing knee {:.4})\n",
+                o[0], o[1], o[2], o[3]
             ));
         }
         s.push_str(&format!(
@@ -488,6 +497,8 @@ pub struct GaitMeter {
     walking_since: Option<f64>,
     /// Pushes (time s, impulse N s) and, per push, steps since it and its recovery.
     pushes: Vec<(PushRecovery, u32)>,
+    /// Sums of squared tracking errors per output, and their count.
+    tracking: ([f64; 4], u64),
     /// Mid-swing crossings while walking (the stride map's sections).
     pub midswings: u32,
     /// When the controller first reported Mode::Walk (s).
@@ -542,6 +553,7 @@ impl GaitMeter {
             last_time: 0.0,
             walking_since: None,
             pushes: Vec::new(),
+            tracking: ([0.0; 4], 0),
             midswings: 0,
             walk_entered_at: None,
             firmware_steps: 0,
@@ -569,6 +581,17 @@ impl GaitMeter {
             })
             .collect();
         self
+    }
+
+    /// Takes the walking controller's output errors of one period (rad), for the RMS
+    /// tracking error.
+    pub fn add_tracking(&mut self, err: [f32; 4]) {
+        if err.iter().all(|e| e.is_finite()) {
+            for (s, e) in self.tracking.0.iter_mut().zip(err) {
+                *s += f64::from(e) * f64::from(e);
+            }
+            self.tracking.1 += 1;
+        }
     }
 
     /// Takes one period; returns the step that a touchdown in it finished, if any.
@@ -781,6 +804,11 @@ impl GaitMeter {
             torque_limit: TORQUE_LIMIT_NM,
             peak_friction_ratio: self.peak_friction,
             friction_coefficient: f64::from(friction),
+            tracking_rms: (self.tracking.1 > 0).then(|| {
+                (self.tracking.0.iter().sum::<f64>() / (4.0 * self.tracking.1 as f64)).sqrt()
+            }),
+            tracking_rms_outputs: (self.tracking.1 > 0)
+                .then(|| self.tracking.0.map(|s| (s / self.tracking.1 as f64).sqrt())),
             walk_entered_at: self.walk_entered_at,
             firmware_steps: self.firmware_steps,
             firmware_last_step: self.firmware_last_step,

@@ -598,6 +598,11 @@ fn closed_loop(
                     meter.firmware_last_step = Some(l.map(f64::from));
                 }
             }
+            if fell_at.is_none() {
+                if let Some(e) = controller.walk_tracking_error(&rec.state) {
+                    meter.add_tracking(e);
+                }
+            }
             let kin = world
                 .plant()
                 .model()

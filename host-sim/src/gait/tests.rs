@@ -238,6 +238,8 @@ fn a_known_gait_gives_its_steps_speed_clearance_and_cost_of_transport() {
     assert!((s.peak_friction_ratio - 0.2).abs() < 1e-6);
     close(s.speed_error_mean, 0.0, 1e-6);
     assert!(s.speed_changes.is_empty());
+    // No controller errors given: no tracking figure.
+    assert_eq!(s.tracking_rms, None);
     assert_eq!(s.pushes.len(), 2);
     assert_eq!(s.pushes[0].steps_to_recover, Some(1));
     assert_eq!(s.pushes[1].steps_to_recover, None);
@@ -331,4 +333,21 @@ fn mid_swing_crossings_with_a_refractory_time() {
     // A real next swing.
     let l = m.update(-0.2, 0.4).expect("a crossing");
     assert!((l - 0.01 / 0.21).abs() < 1e-6, "{l}");
+}
+
+#[test]
+fn tracking_rms_over_the_outputs() {
+    let mut m = GaitMeter::new(&Params::RABBIT, 0.0, 0);
+    m.add_tracking([0.1, 0.0, 0.0, 0.0]);
+    m.add_tracking([0.1, 0.0, 0.2, 0.0]);
+    m.add_tracking([f32::NAN, 0.0, 0.0, 0.0]); // refused
+    let s = m.summary(false, 1.0);
+    let o = s.tracking_rms_outputs.unwrap();
+    assert!(
+        (o[0] - 0.1).abs() < 1e-7 && (o[2] - 0.02f64.sqrt()).abs() < 1e-7,
+        "{o:?}"
+    );
+    assert_eq!((o[1], o[3]), (0.0, 0.0));
+    let want = ((0.01 + 0.01 + 0.04) / 8.0f64).sqrt();
+    assert!((s.tracking_rms.unwrap() - want).abs() < 1e-7);
 }

@@ -41,6 +41,8 @@ pub const TORQUE_LIMIT_NM: f64 = 80.0;
 pub const CONVERGED_TOLERANCE_MPS: f64 = 0.05;
 /// Consecutive steps within the tolerance that make a convergence.
 pub const CONVERGED_RUN: usize = 3;
+/// Mid-swing crossing times kept for the stride map's determinism check.
+pub const CROSSING_TIMES: usize = 2048;
 /// Points kept per plotted series.
 pub const PLOT_CAPACITY: usize = 2000;
 /// Frames kept for the HTML animation.
@@ -501,6 +503,9 @@ pub struct GaitMeter {
     tracking: ([f64; 4], u64),
     /// Mid-swing crossings while walking (the stride map's sections).
     pub midswings: u32,
+    /// The times of the first [`CROSSING_TIMES`] of them (s): a re-run must reproduce
+    /// them.
+    pub crossing_times: Vec<f64>,
     /// When the controller first reported Mode::Walk (s).
     pub walk_entered_at: Option<f64>,
     /// The largest step count the controller's walker reported.
@@ -555,6 +560,7 @@ impl GaitMeter {
             pushes: Vec::new(),
             tracking: ([0.0; 4], 0),
             midswings: 0,
+            crossing_times: Vec::new(),
             walk_entered_at: None,
             firmware_steps: 0,
             firmware_last_step: None,
@@ -659,6 +665,9 @@ impl GaitMeter {
         }
         if let Some(lambda) = ms {
             self.midswings += 1;
+            if self.crossing_times.len() < CROSSING_TIMES {
+                self.crossing_times.push(t);
+            }
             // The swing foot is the higher one; its height at the crossing, interpolated.
             let lerp = |a: f32, b: f32| f64::from(a + lambda * (b - a));
             let h = lerp(self.prev_feet_y[0], feet_y[0]).max(lerp(self.prev_feet_y[1], feet_y[1]))

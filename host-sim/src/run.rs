@@ -766,7 +766,16 @@ fn walk_outputs(
         ));
     } else {
         match gait::stride_map(cfg, biped_firmware::Config::DEFAULT, section) {
-            Ok(m) => g.stride_map = Some(m),
+            // The re-runs stand for this run only if they reach its section when it did.
+            Ok(m) => match meter.crossing_times.get(section as usize - 1) {
+                Some(&t) if (t - m.section_time).abs() < 1e-9 => g.stride_map = Some(m),
+                t => {
+                    g.stride_map_note = Some(format!(
+                        "the re-run reached the section at {:.4} s, the run at {t:?} s: not deterministic",
+                        m.section_time
+                    ))
+                }
+            },
             Err(e) => g.stride_map_note = Some(e),
         }
     }

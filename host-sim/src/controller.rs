@@ -65,6 +65,26 @@ pub trait Controller {
         Vec::new()
     }
 
+    /// While walking: the steps the controller's walker counted and its last step
+    /// report (length m, time s, speed m/s). `None` by default and when not walking.
+    fn walk_progress(&self) -> Option<(u32, Option<[f32; 3]>)> {
+        None
+    }
+
+    /// While walking: the outputs' errors `[beta_st, beta_sw, gamma_st, gamma_sw]` (rad)
+    /// of the state `truth` against the walking controller's own virtual constraints at
+    /// the phase of `truth`. `None` by default and when not walking.
+    fn walk_tracking_error(&self, truth: &State) -> Option<[f32; 4]> {
+        let _ = truth;
+        None
+    }
+
+    /// Host `MotionCommand`s the controller refused (e.g. a speed outside its gait
+    /// library), if it counts them. `None` by default.
+    fn motion_commands_refused(&self) -> Option<u32> {
+        None
+    }
+
     /// Starts over, as after a power cycle, when the robot was put back in its initial
     /// state ([`World::reset`]). Nothing by default.
     fn reset(&mut self) {}

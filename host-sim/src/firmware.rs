@@ -147,6 +147,32 @@ impl Controller for FirmwareController {
         ]
     }
 
+    fn walk_progress(&self) -> Option<(u32, Option<[f32; 3]>)> {
+        self.robot.walker().map(|w| {
+            (
+                w.steps(),
+                w.last_step().map(|s| [s.length_m, s.time_s, s.speed_mps]),
+            )
+        })
+    }
+
+    fn walk_tracking_error(&self, truth: &State) -> Option<[f32; 4]> {
+        use biped_firmware::walk::{phase_variable, Leg};
+        use biped_model::idx;
+        let w = self.robot.walker()?;
+        // The walker's outputs, in its order: stance and swing hip, stance and swing knee.
+        let joints = match w.stance() {
+            Leg::Left => [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R],
+            Leg::Right => [idx::BETA_R, idx::BETA_L, idx::GAMMA_R, idx::GAMMA_L],
+        };
+        let d = w.gait().desired(phase_variable(&truth.q, w.stance()));
+        Some([0, 1, 2, 3].map(|k| truth.q[joints[k]] - d.h[k]))
+    }
+
+    fn motion_commands_refused(&self) -> Option<u32> {
+        Some(self.robot.motion_commands_refused())
+    }
+
     fn reset(&mut self) {
         // The same configuration and parameters were valid at construction: booting again cannot fail,
         // but if it did the running firmware would go on, which is the safe choice.

@@ -161,7 +161,7 @@ impl Config {
         max_consecutive_overruns: 5,
         clock_stall_ticks: 3,
         health_period_ticks: 100,
-        walk_settle_ticks: 500,
+        walk_settle_ticks: 2000,
         motion_command_timeout_ms: 200,
         sensors: SensorLimits {
             // The wire range of `ImuSample`: a rate at full scale is clipped, not believed.

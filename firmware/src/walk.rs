@@ -76,43 +76,120 @@ impl Leg {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct WalkConfig {
-    /// Output stiffness (1/s^2): `y'' = -kp y - kd y'`.
-    pub output_kp_s2: f32,
-    /// Output damping (1/s).
-    pub output_kd_s: f32,
-    /// Touchdown is looked for only past this phase `s`.
+    /// Swing hip stiffness (N m/rad) on `beta_sw - h_1(s)`.
+    pub swing_hip_kp: f32,
+    /// Swing hip damping (N m s/rad).
+    pub swing_hip_kd: f32,
+    /// Swing knee stiffness (N m/rad) on `gamma_sw - h_3(s)`.
+    pub swing_knee_kp: f32,
+    /// Swing knee damping (N m s/rad).
+    pub swing_knee_kd: f32,
+    /// Stance knee stiffness (N m/rad) on `gamma_st - h_2(s)`.
+    pub stance_knee_kp: f32,
+    /// Stance knee damping (N m s/rad).
+    pub stance_knee_kd: f32,
+    /// Torso stiffness (N m/rad) on the world-frame torso angle, through the stance hip.
+    pub torso_kp: f32,
+    /// Torso damping (N m s/rad).
+    pub torso_kd: f32,
+    /// The orbital energy is averaged over this phase range.
+    pub energy_phase_lo: f32,
+    /// ... up to this phase; the placement acts after it.
+    pub energy_phase_hi: f32,
+    /// The wanted mid-stance speed as a fraction of the command.
+    pub mid_speed_ratio: f32,
+    /// The placement moves the foot at most this far from the gait's half step (m).
+    pub max_placement_m: f32,
+    /// Tilt correction at each touchdown, per radian of the feet's slope.
+    pub touchdown_tilt_gain: f32,
+    /// Gyro-bias correction at each touchdown (rad/s per rad/s of tilt drift).
+    pub touchdown_bias_gain: f32,
+    /// The loaded stance foot's sink into the ground (m).
+    pub stance_sink_m: f32,
+    /// Crossover of the Walker's own tilt toward the estimator's (rad/s).
+    pub tilt_crossover_rad_s: f32,
+    /// The stance knee's reference is at most this (rad).
+    pub stance_knee_max_rad: f32,
+    /// Time constant of the phase-rate and hip-velocity filters (s).
+    pub rate_time_constant_s: f32,
+    /// Take the phase with the torso's reference instead of its estimate (robust to a
+    /// tilt-estimate error, but it stalls where the gait's torso angle rises with the
+    /// phase as fast as the phase).
+    pub phase_from_reference: bool,
+    /// Time constant of the hip-velocity filter for the foot placement (s).
+    pub velocity_time_constant_s: f32,
+    /// The phase rate used for the references is at least this fraction of the gait's
+    /// mean rate `(theta- - theta+) / step_time`: never zero or backward.
+    pub min_rate_fraction: f32,
+    /// Foot placement: the swing hip target moves by this times the hip's velocity
+    /// error (rad per m/s), forward when too fast.
+    pub placement_gain: f32,
+    /// A start from a stand walks a gait at least this fast at first (m/s).
+    pub launch_speed_mps: f32,
+    /// The same for the first step from a stand (0..=1).
+    pub launch_placement_gain: f32,
+    /// Swing-knee bend added in the first step from a stand, at its middle (rad): the
+    /// foot clears the ground on a step that starts from double support.
+    pub launch_clearance_rad: f32,
+    /// Touchdown is looked for only past this phase `s` ...
     pub touchdown_phase: f32,
+    /// ... and once the swing foot has been this high above the stance foot (m).
+    pub lift_height_m: f32,
     /// Touchdown: the swing foot at most this high above the stance foot (m).
     pub touchdown_height_m: f32,
     /// Touchdown also: the swing foot within this height of the stance foot (m) ...
     pub touchdown_band_m: f32,
     /// ... and descending slower than this relative to it (m/s): it has stopped.
     pub touchdown_speed_m_s: f32,
-    /// Per-step speed correction: the gait's speed moves by this times the step's speed
-    /// error (m/s per m/s).
+    /// Per-step speed regulation: the foot placement's velocity reference moves by this
+    /// times the step's speed error (m/s per m/s).
     pub speed_gain: f32,
-    /// The correction stays within this of the command (m/s).
+    /// The speed regulation's offset stays within this (m/s).
     pub max_correction_mps: f32,
-    /// Steps after a start before the speed correction begins.
+    /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
+    /// A stop is completed at a touchdown once the last step was at most this fast (m/s);
+    /// until then the walk slows to the library's slowest gait.
+    pub stop_speed_mps: f32,
 }
 
 impl WalkConfig {
-    /// Defaults: output poles at -20 rad/s (as the gait library was validated with),
-    /// touchdown past `s = 0.7`, a fifth of the step's speed error corrected per step
-    /// from the fourth step on, within 0.1 m/s of the command: a larger gain or a switch
-    /// of gait in the first steps upsets the walk (each gait switch breaks the impact
-    /// invariance of the constraints a little).
+    /// Defaults (tuned in closed loop on the simulation HAL, `tests/walk_closed_loop.rs`).
     pub const DEFAULT: WalkConfig = WalkConfig {
-        output_kp_s2: 400.0,
-        output_kd_s: 40.0,
-        touchdown_phase: 0.7,
-        touchdown_height_m: 0.0,
+        swing_hip_kp: 800.0,
+        swing_hip_kd: 15.0,
+        swing_knee_kp: 300.0,
+        swing_knee_kd: 2.0,
+        stance_knee_kp: 150.0,
+        stance_knee_kd: 2.0,
+        torso_kp: 200.0,
+        torso_kd: 15.0,
+        energy_phase_lo: 0.2,
+        energy_phase_hi: 0.5,
+        mid_speed_ratio: 0.9,
+        max_placement_m: 0.15,
+        touchdown_tilt_gain: 0.0,
+        touchdown_bias_gain: 0.0,
+        stance_sink_m: 0.004,
+        tilt_crossover_rad_s: 0.05,
+        stance_knee_max_rad: 3.0,
+        rate_time_constant_s: 0.02,
+        phase_from_reference: false,
+        velocity_time_constant_s: 0.05,
+        min_rate_fraction: 0.3,
+        placement_gain: 0.0,
+        launch_speed_mps: 1.0,
+        launch_placement_gain: 1.0,
+        launch_clearance_rad: 0.4,
+        touchdown_phase: 0.6,
+        lift_height_m: 0.02,
+        touchdown_height_m: 0.004,
         touchdown_band_m: 0.01,
         touchdown_speed_m_s: 0.05,
         speed_gain: 0.2,
-        max_correction_mps: 0.1,
-        settle_steps: 3,
+        max_correction_mps: 0.3,
+        settle_steps: 2,
+        stop_speed_mps: 0.45,
     };
 }
 
@@ -251,7 +328,15 @@ impl Gait {
     pub fn desired(&self, theta: f32) -> Desired {
         let span = self.theta_minus - self.theta_plus;
         let inv = if span.abs() > 1e-6 { 1.0 / span } else { 0.0 };
-        let s = clamp((theta - self.theta_plus) * inv, 0.0, 1.0);
+        self.desired_at((theta - self.theta_plus) * inv)
+    }
+
+    /// The virtual constraints and their derivatives in `theta` at the normalised phase
+    /// `s` (clamped to `[0, 1]`).
+    pub fn desired_at(&self, s: f32) -> Desired {
+        let span = self.theta_minus - self.theta_plus;
+        let inv = if span.abs() > 1e-6 { 1.0 / span } else { 0.0 };
+        let s = clamp(s, 0.0, 1.0);
         let mut d = Desired {
             s,
             ..Desired::default()
@@ -268,6 +353,15 @@ impl Gait {
             *ddh = d2 * inv * inv;
         }
         d
+    }
+
+    /// The mean phase rate `(theta- - theta+) / step_time` (rad/s).
+    pub fn mean_rate(&self) -> f32 {
+        if self.step_time > 0.0 {
+            (self.theta_minus - self.theta_plus) / self.step_time
+        } else {
+            0.0
+        }
     }
 }
 
@@ -320,6 +414,47 @@ pub struct Walker {
     stop_requested: bool,
     steps: u32,
     last_step: Option<StepReport>,
+    /// The normalised phase, never decreasing within a step.
+    phase: f32,
+    /// Low-passed phase rate (rad/s).
+    rate: f32,
+    /// Low-passed hip velocity (m/s, world x).
+    hip_vel: f32,
+    /// The torso reference of the previous tick (rad): the phase is taken with it, so a
+    /// tilt-estimate error does not move the phase.
+    alpha_ref: f32,
+    /// The step has not yet recorded where its outputs started.
+    step_start_pending: bool,
+    /// This step is the first from a stand.
+    launching: bool,
+    /// The phase at the step's start and the outputs' offsets from the references there
+    /// (`[alpha, beta_sw, gamma_st, gamma_sw]`), blended out over the step.
+    s0: f32,
+    offset: [f32; 4],
+    /// The outputs at the step's start.
+    start: [f32; 4],
+    /// The swing foot has lifted this step.
+    lifted: bool,
+    /// Hip velocity at mid-stance this step (m/s), once seen.
+    mid_vel: Option<f32>,
+    /// The speed regulation's offset on the foot placement's reference (m/s).
+    vel_offset: f32,
+    /// Joint angles of the last two ticks (`[beta_l, beta_r, gamma_l, gamma_r]`, rad),
+    /// newest first, and how many are valid: the joint rates are differenced from
+    /// them, as the servos' own filtered velocities lag by several milliseconds.
+    angles: [[f32; 4]; 2],
+    angles_valid: u8,
+    /// Debug.
+    pub dbg: [f32; 6],
+    /// Orbital energy sum over mid-stance (m^2/s^2) and its sample count.
+    energy_sum: f32,
+    energy_n: u32,
+    /// The swing foot's aim ahead of the hip this tick (m).
+    x_fp: f32,
+    /// The torso's own tilt (rad) and the gyro bias frozen at the start (rad/s).
+    tilt: f32,
+    bias: f32,
+    tilt_init: bool,
 }
 
 /// Gauss-Jordan elimination with partial pivoting on an augmented 5x6 system, by
@@ -406,45 +541,106 @@ fn dot(a: &[f32; DOF], b: &[f32; DOF]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// The linear inverted pendulum's foot-placement margin behind the capture point for a
+/// periodic gait of `gait`'s step length at `speed_mps` (m): with the hip `z` high,
+/// `omega = sqrt(g / z)` and the mid-stance speed `v`, a step of length `L` lands with
+/// the hip `L / 2` behind the new foot at the speed `sqrt(v^2 + omega^2 L^2 / 4)`.
+fn placement_margin(g: f32, gait: &Gait, speed_mps: f32) -> f32 {
+    const HIP_HEIGHT_M: f32 = 0.75;
+    let omega2 = g / HIP_HEIGHT_M;
+    let half = 0.5 * gait.step_length;
+    let v = 0.9 * speed_mps;
+    crate::math::sqrt(v * v / omega2 + half * half) - half
+}
+
+/// The nominal torso angle at a phase: `alpha = theta + h_0 - h_2 / 2` (rad), and its
+/// derivative in `theta`.
+fn nominal_alpha(gait: &Gait, d: &Desired) -> (f32, f32) {
+    let [h0, _, h2, _] = d.h;
+    let [dh0, _, dh2, _] = d.dh;
+    let theta = gait.theta_plus + d.s * (gait.theta_minus - gait.theta_plus);
+    (theta + h0 - 0.5 * h2, 1.0 + dh0 - 0.5 * dh2)
+}
+
 impl Walker {
     /// A walker for `command_mps` (clamped to the library), `stance` on the ground: the
     /// swing leg takes the first step.
     pub fn new(cfg: WalkConfig, stance: Leg, command_mps: f32) -> Self {
         let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
+        let gait = gait_for_speed(v);
+        let (alpha_ref, _) = nominal_alpha(&gait, &gait.desired_at(0.0));
         Walker {
             cfg,
             stance,
-            gait: gait_for_speed(v),
+            gait,
             command_mps: v,
             gait_speed_mps: v,
             ticks_in_step: 0,
             stop_requested: false,
             steps: 0,
             last_step: None,
+            phase: 0.0,
+            rate: gait.rate_plus,
+            hip_vel: v,
+            alpha_ref,
+            step_start_pending: true,
+            launching: false,
+            s0: 0.0,
+            offset: [0.0; 4],
+            start: [0.0; 4],
+            lifted: false,
+            mid_vel: None,
+            vel_offset: 0.0,
+            angles: [[0.0; 4]; 2],
+            angles_valid: 0,
+            dbg: [0.0; 6],
+            energy_sum: 0.0,
+            energy_n: 0,
+            x_fp: 0.0,
+            tilt: 0.0,
+            bias: 0.0,
+            tilt_init: false,
         }
     }
 
-    /// A walker starting from a double-support stand: the front foot (larger `x`) is the
-    /// stance foot, the rear leg swings first.
+    /// A walker starting from a double-support stand. The REAR foot (smaller `x`) is the
+    /// stance foot and the front leg swings first: the centre of mass is then ahead of
+    /// the stance foot and falls forward over it, which gives the first step its phase
+    /// rate (from the front foot the body would fall back). The first step blends the
+    /// outputs from the standing pose into the gait and bends the swing knee to lift the
+    /// front foot.
     pub fn from_stand(cfg: WalkConfig, est: &Estimate, command_mps: f32) -> Self {
         let k = &est.kinematics;
-        let stance = if k.left.foot.pos.x >= k.right.foot.pos.x {
+        let stance = if k.left.foot.pos.x <= k.right.foot.pos.x {
             Leg::Left
         } else {
             Leg::Right
         };
-        Walker::new(cfg, stance, command_mps)
+        // A start takes a gait at least `launch_speed_mps` fast: the slower gaits of the
+        // library do not build up the phase rate from a stand and stall in the third
+        // step. The speed regulation's offset then brings the walk to the command.
+        let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
+        let launch = v.max(cfg.launch_speed_mps).min(max_speed_mps());
+        let mut w = Walker::new(cfg, stance, launch);
+        w.command_mps = v;
+        w.vel_offset = launch - v;
+        w.launching = true;
+        w.rate = 0.0;
+        w.hip_vel = 0.0;
+        w.alpha_ref = est.state.q[idx::ALPHA];
+        w
     }
 
     /// Sets the speed command (clamped to the library's range; NaN is ignored: the
-    /// caller validates commands before they get here).
+    /// caller validates commands before they get here). It applies from the next step.
     pub fn set_command(&mut self, command_mps: f32) {
         if command_mps.is_finite() {
             self.command_mps = clamp(command_mps, min_speed_mps(), max_speed_mps());
         }
     }
 
-    /// Asks to stop at the next touchdown.
+    /// Asks to stop: the walk slows to the slowest gait and stops at the first
+    /// touchdown after a step at most [`WalkConfig::stop_speed_mps`] fast.
     pub fn request_stop(&mut self) {
         self.stop_requested = true;
     }
@@ -469,39 +665,61 @@ impl Walker {
         self.last_step
     }
 
-    /// The speed the gait is interpolated at (the command plus the per-step correction,
-    /// m/s).
+    /// The speed the gait is interpolated at (m/s).
     pub fn gait_speed_mps(&self) -> f32 {
         self.gait_speed_mps
     }
 
-    /// One tick: moments for the estimate, then touchdown detection and the leg swap.
-    pub fn tick<T: Trig>(
-        &mut self,
-        model: &Model<T>,
-        ctrl: &ControllerConfig,
-        est: &Estimate,
-        period_s: f32,
-    ) -> Result<WalkOutput, ModelError> {
-        let s = &est.state;
-        let joints = self.stance.joints();
-        let theta = phase_variable(&s.q, self.stance);
-        let rate = phase_variable(&s.qd, self.stance);
-        let d = self.gait.desired(theta);
-        let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
+    /// The speed regulation's offset on the foot placement's velocity reference (m/s).
+    pub fn velocity_offset_mps(&self) -> f32 {
+        self.vel_offset
+    }
 
-        // 2. q'' affine in the base accelerations: q'' = p + E [x0'', y0'', theta''].
-        let kp = self.cfg.output_kp_s2;
-        let kd = self.cfg.output_kd_s;
+    /// The Walker's own torso tilt (rad).
+    pub fn tilt(&self) -> f32 {
+        self.tilt
+    }
+
+    /// The normalised phase of the current step (never decreasing within it).
+    pub fn phase(&self) -> f32 {
+        self.phase
+    }
+
+    #[doc(hidden)]
+    pub fn _unused(&self) -> f32 {
+        self.vel_offset
+    }
+
+    /// The feed-forward: the model's inverse dynamics along the gait at the estimated
+    /// positions, with the outputs' nominal velocities and accelerations at phase rate
+    /// `rate` (no feedback, so no noisy velocity enters the solve), the stance foot
+    /// pinned: a 5x5 solve for the base accelerations, `theta''` and the foot force.
+    fn feed_forward<T: Trig>(
+        &self,
+        model: &Model<T>,
+        state: &State,
+        d: &Desired,
+        rate: f32,
+    ) -> Result<[f32; 4], ModelError> {
+        let joints = self.stance.joints();
+        let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
+        let mut s = *state;
+        let [_, _, dh2, _] = d.dh;
+        let [dh0, ..] = d.dh;
+        // Nominal velocities of the outputs and the torso.
+        for (&j, dh) in joints.iter().zip(&d.dh) {
+            if let Some(v) = s.qd.get_mut(j) {
+                *v = dh * rate;
+            }
+        }
+        if let Some(v) = s.qd.get_mut(idx::ALPHA) {
+            *v = (1.0 + dh0 - 0.5 * dh2) * rate;
+        }
         let mut c = [0.0f32; 4];
-        for ((((cj, &j), h), dh), ddh) in c.iter_mut().zip(&joints).zip(&d.h).zip(&d.dh).zip(&d.ddh)
-        {
-            let y = get(&s.q, j) - h;
-            let yd = get(&s.qd, j) - dh * rate;
-            *cj = ddh * rate * rate - kp * y - kd * yd;
+        for (cj, ddh) in c.iter_mut().zip(&d.ddh) {
+            *cj = ddh * rate * rate;
         }
         let [c0, _, c2, _] = c;
-        let [dh0, _, dh2, _] = d.dh;
         // alpha = theta + beta_st - gamma_st / 2, so
         // alpha'' = (c0 - c2 / 2) + (1 + dh0 - dh2 / 2) theta''.
         let mut p = [0.0f32; DOF];
@@ -524,12 +742,11 @@ impl Walker {
             *x = 1.0;
             *y = 1.0;
         }
-
-        // 3. Base rows of A q'' - J^T F = b0 and J q'' = -J'q'.
+        // Base rows of A q'' - J^T F = b0 and J q'' = -J'q'.
         let t = model.trig_terms(&s.q);
         let a = model.mass_matrix(&t);
         let b0 = model.rhs(&t, &s.qd, &JointTorques::ZERO, &FootForces::default());
-        let (jx, jy, jdqd) = foot_jacobian(model, s, self.stance);
+        let (jx, jy, jdqd) = foot_jacobian(model, &s, self.stance);
         let ap = a.mul_vec(&p);
         let ae = [a.mul_vec(&e_x), a.mul_vec(&e_y), a.mul_vec(&e_alpha)];
         let cols = [&e_x, &e_y, &e_alpha];
@@ -578,9 +795,328 @@ impl Walker {
                 right: force,
             },
         };
-        let id = model.inverse_dynamics(s, &qdd, &forces)?;
+        let id = model.inverse_dynamics(&s, &qdd, &forces)?;
+        Ok(id.torques.to_array())
+    }
 
-        let mut torques = id.torques.to_array();
+    /// One tick: moments for the estimate, then touchdown detection and the leg swap.
+    ///
+    /// Joint-space PD on the outputs (torso in the world frame through the stance hip,
+    /// the stance knee, the swing hip and knee) about the gait's references at the
+    /// phase, plus the inverse-dynamics feed-forward along the gait.
+    pub fn tick<T: Trig>(
+        &mut self,
+        model: &Model<T>,
+        ctrl: &ControllerConfig,
+        est: &Estimate,
+        period_s: f32,
+    ) -> Result<WalkOutput, ModelError> {
+        let cfg = self.cfg;
+        let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
+
+        // 0. The torso's own tilt: the gyro with the bias frozen at the walk's start,
+        //    pulled slowly toward the estimator's tilt. The estimator's corrections
+        //    (feet taken as both down while the swing foot is still above the ground,
+        //    the accelerometer through the impacts) jolt its tilt and bias by several
+        //    hundredths of a radian at each touchdown; averaged over steps they are right.
+        if !self.tilt_init {
+            self.tilt_init = true;
+            self.tilt = get(&est.state.q, idx::ALPHA);
+            self.bias = est.gyro_bias;
+        }
+        let tilt_rate = get(&est.state.qd, idx::ALPHA) + self.bias - est.gyro_bias;
+        let pull = clamp(cfg.tilt_crossover_rad_s * period_s, 0.0, 1.0);
+        self.tilt += tilt_rate * period_s;
+        self.tilt += pull * (get(&est.state.q, idx::ALPHA) - self.tilt);
+        let delta = self.tilt - get(&est.state.q, idx::ALPHA);
+        let mut own = est.state;
+        if let (Some(a), Some(ad)) = (own.q.get_mut(idx::ALPHA), own.qd.get_mut(idx::ALPHA)) {
+            *a = self.tilt;
+            *ad = tilt_rate;
+        }
+        let s = &own;
+        let joints = self.stance.joints();
+        let [j_bst, j_bsw, j_gst, j_gsw] = joints;
+        let k = &est.kinematics;
+        let (st, sw) = match self.stance {
+            Leg::Left => (k.left.foot, k.right.foot),
+            Leg::Right => (k.right.foot, k.left.foot),
+        };
+        // The estimate's points relative to the stance foot, turned with the body by the
+        // tilt difference `delta` (a body turned by `+delta` turns its vectors by
+        // `-delta`); the rates' own change with `delta'` is left out.
+        let (sd, cd) = T::sin_cos(delta);
+        let turn = |v: Vec2| Vec2::new(v.x * cd + v.y * sd, v.y * cd - v.x * sd);
+        let sw_rel = turn(sw.pos - st.pos);
+        let sw_rel_vel = turn(sw.vel - st.vel);
+        let hip_rel = turn(k.hip.pos - st.pos);
+        let gait = self.gait;
+        let span = gait.theta_minus - gait.theta_plus;
+        let inv = if span.abs() > 1e-6 { 1.0 / span } else { 0.0 };
+
+        // Joint rates: the angles differenced over two periods (1 ms of lag, the
+        // encoder's step over 2 ms of noise), the servos' velocities until there are two.
+        let now = [
+            get(&s.q, idx::BETA_L),
+            get(&s.q, idx::BETA_R),
+            get(&s.q, idx::GAMMA_L),
+            get(&s.q, idx::GAMMA_R),
+        ];
+        let mut qd = s.qd;
+        if self.angles_valid >= 2 && period_s > 0.0 {
+            let [_, older] = self.angles;
+            for ((&j, n), o) in [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
+                .iter()
+                .zip(&now)
+                .zip(&older)
+            {
+                if let Some(v) = qd.get_mut(j) {
+                    *v = (n - o) / (2.0 * period_s);
+                }
+            }
+        }
+        let [newest, _] = self.angles;
+        self.angles = [now, newest];
+        self.angles_valid = self.angles_valid.saturating_add(1).min(2);
+        let measured_rate = [
+            get(&s.qd, idx::ALPHA),
+            get(&qd, j_bsw),
+            get(&qd, j_gst),
+            get(&qd, j_gsw),
+        ];
+
+        // 1. Phase, from the joints and the torso REFERENCE (a tilt-estimate error does
+        //    not move it), never backward; the rate from the estimate, low-passed and
+        //    kept at least a fraction of the gait's mean rate.
+        let theta = if cfg.phase_from_reference {
+            self.alpha_ref - get(&s.q, j_bst) + 0.5 * get(&s.q, j_gst)
+        } else {
+            phase_variable(&s.q, self.stance)
+        };
+        let rate_meas = phase_variable(&qd, self.stance);
+        let tc = cfg.rate_time_constant_s.max(period_s);
+        let a = clamp(period_s / tc, 0.0, 1.0);
+        self.rate += a * (rate_meas - self.rate);
+        // The hip's velocity over the stance foot taken as pinned (the base velocity
+        // cancels): the estimator's odometry mixes in a foot still taken to be down.
+        // From the stance leg's joint rates (differenced) and the gyro:
+        // `x_hip - x_foot = l1 sin(thigh) + l2 sin(shank)`, thigh `= alpha - beta_st`,
+        // shank `= thigh + gamma_st`.
+        let pm = model.params();
+        let thigh = get(&s.q, idx::ALPHA) - get(&s.q, j_bst);
+        let (_, c_th) = T::sin_cos(thigh);
+        let (_, c_sh) = T::sin_cos(thigh + get(&s.q, j_gst));
+        let w_th = get(&s.qd, idx::ALPHA) - get(&qd, j_bst);
+        let v_hip = (pm.l1 * c_th + pm.l2 * c_sh) * w_th + pm.l2 * c_sh * get(&qd, j_gst);
+        let av = clamp(period_s / cfg.velocity_time_constant_s.max(period_s), 0.0, 1.0);
+        self.hip_vel += av * (v_hip - self.hip_vel);
+        let mean_rate = gait.mean_rate();
+        let rate = clamp(
+            self.rate,
+            cfg.min_rate_fraction * mean_rate,
+            4.0 * mean_rate.max(0.1),
+        );
+        let s_meas = clamp((theta - gait.theta_plus) * inv, 0.0, 1.0);
+        if s_meas > self.phase {
+            self.phase = s_meas;
+        }
+        let d = gait.desired_at(self.phase);
+        let (alpha_nom, dalpha_nom) = nominal_alpha(&gait, &d);
+        let [h0, h1, h2, h3] = d.h;
+        let _ = h0;
+        let [_, dh1, dh2, dh3] = d.dh;
+        let nominal = [alpha_nom, h1, h2, h3];
+        let nominal_rate = [dalpha_nom * rate, dh1 * rate, dh2 * rate, dh3 * rate];
+        // The library's stance knee crouches to about 0.75 rad after the impact, where
+        // holding the body takes nearly the whole knee torque: a straighter stance knee
+        // leaves the feedback some authority.
+        let mut nominal = nominal;
+        let mut nominal_rate = nominal_rate;
+        if let ([_, _, n2, _], [_, _, nd2, _]) = (&mut nominal, &mut nominal_rate) {
+            if *n2 > cfg.stance_knee_max_rad {
+                *n2 = cfg.stance_knee_max_rad;
+                *nd2 = 0.0;
+            }
+        }
+        let measured = [
+            get(&s.q, idx::ALPHA),
+            get(&s.q, j_bsw),
+            get(&s.q, j_gst),
+            get(&s.q, j_gsw),
+        ];
+        // 2. The step's start: the outputs' offsets from the references, blended out
+        //    over the step (from a stand, over the whole first step).
+        if self.step_start_pending {
+            self.step_start_pending = false;
+            self.s0 = self.phase;
+            self.start = measured;
+            for ((o, m), n) in self.offset.iter_mut().zip(&measured).zip(&nominal) {
+                *o = m - n;
+            }
+        }
+        let blend_span = if self.launching {
+            (1.0 - self.s0).max(0.05)
+        } else {
+            0.5
+        };
+        let b = clamp((self.phase - self.s0) / blend_span, 0.0, 1.0);
+        let db = if b < 1.0 { rate * inv / blend_span } else { 0.0 };
+        let mut reference = nominal;
+        let mut reference_rate = nominal_rate;
+        for (((r, rd), o), i) in reference
+            .iter_mut()
+            .zip(reference_rate.iter_mut())
+            .zip(&self.offset)
+            .zip(0..4)
+        {
+            // From a stand the torso and the stance knee keep their pose through the
+            // first step (the next step blends them in): only the swing leg moves, so
+            // the body falls forward over the stance foot without a push up.
+            if self.launching && (i == 0 || i == 2) {
+                *r = self.start.get(i).copied().unwrap_or(*r);
+                *rd = 0.0;
+            } else {
+                *r += (1.0 - b) * o;
+                *rd -= db * o;
+            }
+        }
+        if self.launching {
+            let [_, _, _, r3] = &mut reference;
+            // Lift early, and be extended again before the foot comes down.
+            let bl = clamp(b * (1.0 / 0.6), 0.0, 1.0);
+            *r3 += cfg.launch_clearance_rad * 4.0 * bl * (1.0 - bl);
+        }
+
+        // 3. Foot placement on the linear inverted pendulum over the stance foot: its
+        //    orbital energy `E = v^2 - omega^2 d^2` (hip velocity `v`, hip `d` ahead of
+        //    the foot) is averaged over mid-stance, where the estimate is calm, then
+        //    fixed for the step. The swing foot is aimed at the gait's half step `L / 2`
+        //    ahead of the hip, moved by the difference between the touchdown speed that
+        //    `E` gives and the one the wanted mid-stance speed gives:
+        //    `x = L/2 + (sqrt(E + omega^2 L^2/4) - sqrt(v_w^2 + omega^2 L^2/4)) / omega`
+        //    (forward when too fast: the next step starts slower).
+        let pm = model.params();
+        let z = hip_rel.y.max(0.3);
+        let omega2 = pm.g / z;
+        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching
+        {
+            let d_hip = hip_rel.x;
+            self.energy_sum += self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip;
+            self.energy_n = self.energy_n.saturating_add(1);
+        }
+        let target = if self.stop_requested {
+            min_speed_mps()
+        } else {
+            self.command_mps
+        };
+        let half = 0.5 * gait.step_length;
+        // From a stand the step starts late in the phase: the energy is the current one.
+        let energy = if self.launching {
+            let d_hip = hip_rel.x;
+            Some(self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip)
+        } else if self.energy_n > 0 && self.phase > cfg.energy_phase_hi {
+            Some(self.energy_sum / self.energy_n as f32)
+        } else {
+            None
+        };
+        let x_fp = if let Some(e) = energy {
+            let vw = (cfg.mid_speed_ratio * target).max(0.0);
+            let w2h2 = omega2 * half * half;
+            let omega = crate::math::sqrt(omega2);
+            let shift = (crate::math::sqrt((e + w2h2).max(0.0)) - crate::math::sqrt(vw * vw + w2h2))
+                / omega.max(1.0);
+            half + clamp_abs(shift, cfg.max_placement_m)
+        } else {
+            half
+        };
+        let [_, _, _, g_sw] = reference;
+        let (_, cg) = T::sin_cos(g_sw);
+        let leg = crate::math::sqrt(pm.l1 * pm.l1 + pm.l2 * pm.l2 + 2.0 * pm.l1 * pm.l2 * cg);
+        let inv_leg = 1.0 / leg.max(0.1);
+        let asin = |r: f32| {
+            let r = clamp(r, -0.95, 0.95);
+            crate::math::atan2(r, crate::math::sqrt(1.0 - r * r))
+        };
+        // The leg axis at `-asin(x / leg)` from vertical; beta moves opposite to it.
+        let dbeta = asin(x_fp * inv_leg) - asin(half * inv_leg);
+        let from = if self.launching {
+            self.s0
+        } else {
+            cfg.energy_phase_hi
+        };
+        let gain = if self.launching {
+            cfg.launch_placement_gain
+        } else {
+            cfg.placement_gain
+        };
+        let w = gain * clamp((self.phase - from) * 4.0, 0.0, 1.0);
+        let [_, r1, _, _] = &mut reference;
+        *r1 += w * dbeta;
+        self.x_fp = x_fp;
+        self.alpha_ref = reference[0];
+
+        // 4. Feed-forward plus PD.
+        let ff = self.feed_forward(model, s, &d, rate)?;
+        let mut fb = [0.0f32; 4];
+        let gains = [
+            (cfg.torso_kp, cfg.torso_kd),
+            (cfg.swing_hip_kp, cfg.swing_hip_kd),
+            (cfg.stance_knee_kp, cfg.stance_knee_kd),
+            (cfg.swing_knee_kp, cfg.swing_knee_kd),
+        ];
+        for ((((f, (kp, kd)), r), rd), (m, md)) in fb
+            .iter_mut()
+            .zip(gains)
+            .zip(&reference)
+            .zip(&reference_rate)
+            .zip(measured.iter().zip(&measured_rate))
+        {
+            *f = kp * (r - m) + kd * (rd - md);
+        }
+        let slot = |i: usize| match i {
+            i if i == idx::BETA_L => 0usize,
+            i if i == idx::BETA_R => 1,
+            i if i == idx::GAMMA_L => 2,
+            _ => 3,
+        };
+        let [f_torso, f_bsw, f_gst, f_gsw] = fb;
+        self.dbg = [
+            self.x_fp,
+            reference[1] - measured[1],
+            reference[2] - measured[2],
+            reference[3] - measured[3],
+            self.hip_vel,
+            get(&s.qd, idx::ALPHA),
+        ];
+        // ff is in model joint order [beta_l, beta_r, gamma_l, gamma_r].
+        let mut torques = ff;
+        // The torso is turned by the sum of the hip moments: the stance hip gives the
+        // torso's feedback less the swing hip's. The torso comes first: the swing hip's
+        // feedback is cut so that the stance hip stays within its limit (a swing hip
+        // pulling at its limit would otherwise throw the torso back through the stance
+        // hip's compensation).
+        let hip_lim = ctrl.hip_torque_limit_nm;
+        let ff_st = torques.get(slot(j_bst)).copied().unwrap_or(0.0);
+        let ff_sw = torques.get(slot(j_bsw)).copied().unwrap_or(0.0);
+        let f_torso = clamp_abs(f_torso, hip_lim);
+        // ff_st + f_torso - f_bsw within [-lim, lim]  <=>  f_bsw within
+        // [ff_st + f_torso - lim, ff_st + f_torso + lim].
+        let base = ff_st + f_torso;
+        let f_bsw = clamp(f_bsw, base - hip_lim, base + hip_lim);
+        // ... and the swing hip's own limit.
+        let f_bsw = clamp(f_bsw, -hip_lim - ff_sw, hip_lim - ff_sw);
+        if let Some(t) = torques.get_mut(slot(j_bst)) {
+            *t += f_torso - f_bsw;
+        }
+        if let Some(t) = torques.get_mut(slot(j_bsw)) {
+            *t += f_bsw;
+        }
+        if let Some(t) = torques.get_mut(slot(j_gst)) {
+            *t += f_gst;
+        }
+        if let Some(t) = torques.get_mut(slot(j_gsw)) {
+            *t += f_gsw;
+        }
         let (mut saturated, mut non_finite) = (0u8, 0u8);
         let limits = [
             ctrl.hip_torque_limit_nm,
@@ -598,13 +1134,8 @@ impl Walker {
             *tq = clamp_abs(*tq, lim);
         }
 
-        // 4. Touchdown from the estimated kinematics.
+        // 5. Touchdown from the estimated kinematics.
         self.ticks_in_step = self.ticks_in_step.saturating_add(1);
-        let k = &est.kinematics;
-        let (st, sw) = match self.stance {
-            Leg::Left => (k.left.foot, k.right.foot),
-            Leg::Right => (k.right.foot, k.left.foot),
-        };
         let mut out = WalkOutput {
             torques: JointTorques::from_array(torques),
             saturated,
@@ -613,41 +1144,75 @@ impl Walker {
             touchdown: false,
             stopped: false,
         };
+        let height = sw_rel.y;
+        if height >= cfg.lift_height_m {
+            self.lifted = true;
+        }
         // Below the stance foot, or near it and stopped (the impact): the second rule
         // still fires when a tilt-estimate error makes the landed foot look a few mm high
         // (0.01 rad over a 0.45 m step is 4.5 mm).
-        let height = sw.pos.y - st.pos.y;
-        let sinking = sw.vel.y - st.vel.y;
-        let landed = height <= self.cfg.touchdown_height_m
-            || (height <= self.cfg.touchdown_band_m && sinking >= -self.cfg.touchdown_speed_m_s);
-        if d.s > self.cfg.touchdown_phase && landed {
-            let time_s = self.ticks_in_step as f32 * period_s;
-            let length_m = sw.pos.x - st.pos.x;
-            let speed_mps = if time_s > 0.0 { length_m / time_s } else { 0.0 };
-            self.last_step = Some(StepReport {
-                length_m,
-                time_s,
-                speed_mps,
-            });
-            // The per-step speed regulation: an integral of the step speed error.
-            // The first steps from a start are a transient, not the gait's speed.
-            let error = if self.steps >= self.cfg.settle_steps {
-                self.command_mps - speed_mps
-            } else {
-                0.0
-            };
-            let corrected = self.gait_speed_mps + self.cfg.speed_gain * error;
-            let room = self.cfg.max_correction_mps;
-            let corrected = clamp(corrected, self.command_mps - room, self.command_mps + room);
-            self.gait_speed_mps = clamp(corrected, min_speed_mps(), max_speed_mps());
-            self.gait = gait_for_speed(self.gait_speed_mps);
-            self.stance = self.stance.other();
-            self.ticks_in_step = 0;
-            self.steps = self.steps.saturating_add(1);
-            out.touchdown = true;
-            out.stopped = self.stop_requested;
+        let sinking = sw_rel_vel.y;
+        let landed = height <= cfg.touchdown_height_m
+            || (height <= cfg.touchdown_band_m && sinking >= -cfg.touchdown_speed_m_s);
+        if self.lifted && d.s > cfg.touchdown_phase && landed {
+            // Both feet on the level ground: the height left between them is the tilt's
+            // error (the landed foot looks `L * error` high over a step `L` when the
+            // tilt is too low), less the loaded stance foot's sink. It corrects the tilt
+            // and, divided by the step's time, the frozen gyro bias.
+            if sw_rel.x > 0.15 {
+                let err = (sw_rel.y - cfg.stance_sink_m) / sw_rel.x;
+                let err = clamp_abs(err, 0.05);
+                self.tilt += cfg.touchdown_tilt_gain * err;
+                let t_step = (self.ticks_in_step.max(1) as f32 * period_s).max(0.1);
+                self.bias += cfg.touchdown_bias_gain * err / t_step;
+            }
+            self.touchdown(period_s, sw_rel.x, &mut out);
         }
         Ok(out)
+    }
+
+    /// The leg swap and the per-step bookkeeping at a touchdown.
+    fn touchdown(&mut self, period_s: f32, length_m: f32, out: &mut WalkOutput) {
+        let time_s = self.ticks_in_step as f32 * period_s;
+        let speed_mps = if time_s > 0.0 { length_m / time_s } else { 0.0 };
+        self.last_step = Some(StepReport {
+            length_m,
+            time_s,
+            speed_mps,
+        });
+        let cfg = self.cfg;
+        // The per-step speed regulation: an integral of the step speed error on the
+        // foot placement's reference. The first steps from a start are a transient.
+        let target = if self.stop_requested {
+            min_speed_mps()
+        } else {
+            self.command_mps
+        };
+        // The per-step speed regulation: the gait is interpolated at the command plus an
+        // integral of the step speed error (a faster gait of the library for a walk that
+        // is too slow), within `max_correction_mps` of the command.
+        if self.steps >= cfg.settle_steps {
+            self.vel_offset = clamp_abs(
+                self.vel_offset + cfg.speed_gain * (target - speed_mps),
+                cfg.max_correction_mps,
+            );
+        }
+        self.gait_speed_mps = clamp(target + self.vel_offset, min_speed_mps(), max_speed_mps());
+        self.gait = gait_for_speed(self.gait_speed_mps);
+        self.stance = self.stance.other();
+        self.ticks_in_step = 0;
+        self.steps = self.steps.saturating_add(1);
+        self.phase = 0.0;
+        self.step_start_pending = true;
+        self.launching = false;
+        self.lifted = false;
+        self.mid_vel = None;
+        self.energy_sum = 0.0;
+        self.energy_n = 0;
+        // The new stance leg's phase rate: the old swing leg's, at the same torso.
+        self.rate = self.rate.max(0.0);
+        out.touchdown = true;
+        out.stopped = self.stop_requested && speed_mps <= cfg.stop_speed_mps;
     }
 }
 

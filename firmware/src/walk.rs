@@ -104,8 +104,11 @@ pub struct WalkConfig {
     pub touchdown_tilt_gain: f32,
     /// Gyro-bias correction at each touchdown (rad/s per rad/s of tilt drift).
     pub touchdown_bias_gain: f32,
-    /// The loaded stance foot's sink into the ground (m).
-    pub stance_sink_m: f32,
+    /// The trailing foot's height above the leading one at that tick on level ground
+    /// (m): it carries the weight and has sunk deeper into the ground.
+    pub trailing_foot_height_m: f32,
+    /// The tick of a step at which the feet's heights correct the tilt.
+    pub tilt_check_tick: u32,
     /// Crossover of the Walker's own tilt toward the estimator's (rad/s).
     pub tilt_crossover_rad_s: f32,
     /// The stance knee's reference is at most this (rad).
@@ -121,6 +124,9 @@ pub struct WalkConfig {
     /// The phase rate used for the references is at least this fraction of the gait's
     /// mean rate `(theta- - theta+) / step_time`: never zero or backward.
     pub min_rate_fraction: f32,
+    /// ... and at most this multiple of it: the feed-forward grows with the rate squared,
+    /// and a gait run too fast asks the stance foot to pull on the ground (it lifts off).
+    pub max_rate_fraction: f32,
     /// Foot placement: the swing hip target moves by this times the hip's velocity
     /// error (rad per m/s), forward when too fast.
     pub placement_gain: f32,
@@ -170,15 +176,17 @@ impl WalkConfig {
         max_placement_m: 0.15,
         touchdown_tilt_gain: 0.0,
         touchdown_bias_gain: 0.0,
-        stance_sink_m: 0.004,
-        tilt_crossover_rad_s: 0.05,
+        tilt_check_tick: 3,
+        trailing_foot_height_m: -0.003,
+        tilt_crossover_rad_s: 0.02,
         stance_knee_max_rad: 3.0,
         rate_time_constant_s: 0.02,
         phase_from_reference: false,
         velocity_time_constant_s: 0.05,
         min_rate_fraction: 0.3,
+        max_rate_fraction: 1.3,
         placement_gain: 0.0,
-        launch_speed_mps: 1.0,
+        launch_speed_mps: 0.0,
         launch_placement_gain: 1.0,
         launch_clearance_rad: 0.4,
         touchdown_phase: 0.6,
@@ -186,7 +194,7 @@ impl WalkConfig {
         touchdown_height_m: 0.004,
         touchdown_band_m: 0.01,
         touchdown_speed_m_s: 0.05,
-        speed_gain: 0.2,
+        speed_gain: 0.0,
         max_correction_mps: 0.3,
         settle_steps: 2,
         stop_speed_mps: 0.45,
@@ -455,6 +463,8 @@ pub struct Walker {
     tilt: f32,
     bias: f32,
     tilt_init: bool,
+    /// The last step's time (s).
+    last_step_time_s: f32,
 }
 
 /// Gauss-Jordan elimination with partial pivoting on an augmented 5x6 system, by
@@ -600,6 +610,7 @@ impl Walker {
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
+            last_step_time_s: 0.5,
         }
     }
 
@@ -914,7 +925,7 @@ impl Walker {
         let rate = clamp(
             self.rate,
             cfg.min_rate_fraction * mean_rate,
-            4.0 * mean_rate.max(0.1),
+            cfg.max_rate_fraction * mean_rate.max(0.1),
         );
         let s_meas = clamp((theta - gait.theta_plus) * inv, 0.0, 1.0);
         if s_meas > self.phase {
@@ -1145,6 +1156,17 @@ impl Walker {
             stopped: false,
         };
         let height = sw_rel.y;
+        // A few milliseconds after a touchdown both feet are still on the level ground:
+        // the height between them is the tilt's error (the trailing foot looks
+        // `L * error` high over a step `L` when the tilt is too high). It corrects the
+        // tilt and, divided by the step's time, the frozen gyro bias. (At the touchdown
+        // itself the height is what the detection's threshold let through: no news.)
+        if self.ticks_in_step == cfg.tilt_check_tick && sw_rel.x < -0.15 && height.abs() < 0.02 {
+            let err = clamp_abs((height - cfg.trailing_foot_height_m) / -sw_rel.x, 0.05);
+            self.tilt -= cfg.touchdown_tilt_gain * err;
+            let t_step = self.last_step_time_s.max(0.1);
+            self.bias -= cfg.touchdown_bias_gain * err / t_step;
+        }
         if height >= cfg.lift_height_m {
             self.lifted = true;
         }
@@ -1159,13 +1181,7 @@ impl Walker {
             // error (the landed foot looks `L * error` high over a step `L` when the
             // tilt is too low), less the loaded stance foot's sink. It corrects the tilt
             // and, divided by the step's time, the frozen gyro bias.
-            if sw_rel.x > 0.15 {
-                let err = (sw_rel.y - cfg.stance_sink_m) / sw_rel.x;
-                let err = clamp_abs(err, 0.05);
-                self.tilt += cfg.touchdown_tilt_gain * err;
-                let t_step = (self.ticks_in_step.max(1) as f32 * period_s).max(0.1);
-                self.bias += cfg.touchdown_bias_gain * err / t_step;
-            }
+            self.last_step_time_s = self.ticks_in_step as f32 * period_s;
             self.touchdown(period_s, sw_rel.x, &mut out);
         }
         Ok(out)

@@ -234,6 +234,6 @@ fn probe() {
     for seed in 1..=seeds {
         let w = walk_from_stand(seed, Params::RABBIT, speed, steps);
         let sp: Vec<String> = w.true_speeds.iter().map(|v| format!("{v:.2}")).collect();
-        println!("seed {seed}: {} steps fell {} {:?} speeds {}", w.steps.len(), w.fell, w.fault.map(|f| f.reason), sp.join(" "));
+        println!("seed {seed}: {} steps fell {} {:?} last20 {:.3} speeds {}", w.steps.len(), w.fell, w.fault.map(|f| f.reason), w.mean_last(20), sp.join(" "));
     }
 }

@@ -139,7 +139,9 @@ pub struct Config {
     /// ticks; 100 is 10 Hz at 1 kHz, as the bus budget assumes.
     pub health_period_ticks: u32,
     /// Walking starts only after this many ticks of standing, so that the stand has
-    /// settled (0.5 s at 1 kHz).
+    /// settled and the estimator's gyro bias has converged (2 s at 1 kHz): the walking
+    /// controller integrates the gyro with the bias it finds at the start, and 0.5 s left
+    /// it off by enough to drift the tilt by 0.01 rad in 5 s.
     pub walk_settle_ticks: u32,
     /// A host's `MotionCommand` asking to walk is kept this long (ms) after the last one
     /// arrived; then the robot stops walking (stands) until a new one comes.

@@ -462,8 +462,8 @@ impl<const N: usize> Robot<N> {
                     self.released = reading.release;
                     self.enter_safe_with(r, now, limp);
                 } else if let Some(v) = self.walk_requested {
-                    // Walk starts from a settled stand: the front foot stays, the rear
-                    // leg takes the first step.
+                    // Walk starts from a settled stand: the rear foot stays, the front
+                    // leg takes the first step (see `Walker::from_stand`).
                     if self.ticks_in_stand > self.cfg.walk_settle_ticks {
                         self.walker = Some(Walker::from_stand(WalkConfig::DEFAULT, &est, v));
                         self.set_mode(Mode::Walk);

@@ -1,38 +1,77 @@
 //! The walking controller: hybrid-zero-dynamics virtual constraints from the gait
-//! library ([`table::GAITS`], made by `biped-gait`), tracked by input-output
-//! linearisation on the model with the stance foot assumed pinned, plus PD on the
-//! outputs.
+//! library ([`table::GAITS`], made by `biped-gait`), degree-5 Bezier polynomials in the
+//! phase, tracked by joint PD about them plus the model's inverse-dynamics feed-forward
+//! along the gait (no input-output linearisation through estimated velocities).
 //!
 //! Each tick, in stance-leg coordinates (`q_a = [beta_st, beta_sw, gamma_st, gamma_sw]`):
-//! 1. Phase `theta = alpha - beta_st + gamma_st / 2` (rad) and its rate from the
-//!    estimate; `s = (theta - theta+) / (theta- - theta+)` clamped to `[0, 1]`.
-//! 2. Wanted output accelerations `q_a'' = h' theta'' + h'' theta'^2 - kp y - kd y'`,
-//!    `y = q_a - h(theta)`; with `alpha = theta + beta_st - gamma_st / 2` every `q''` is
-//!    then affine in `(x0'', y0'', theta'')`.
-//! 3. Those three and the stance foot's force `F` (5 unknowns) from the base rows of
-//!    `A q'' = b + J^T F` and the pinned foot `J q'' = -J' q'` (a 5x5 solve, not the 13x13
-//!    of the whole system); the joint moments then from the model's inverse dynamics
-//!    ([`Model::inverse_dynamics`]) with that `q''` and `F`: the feed-forward and the PD
-//!    in one.
-//! 4. Touchdown from the estimate: past `s = 0.7`, the swing foot at or below the stance
-//!    foot in the estimated kinematics (joint angles and tilt only, no odometry). Then the
-//!    legs swap, the step's length (foot to foot) and time give the step's speed, and the
-//!    gait for the next step is interpolated from the library at a speed corrected by
-//!    the error: an integral per step, so the measured speed follows the command.
+//! 0. Torso tilt: the Walker's own, the gyro integrated with the bias frozen at the walk's
+//!    start, pulled slowly ([`WalkConfig::tilt_crossover_rad_s`]) toward the estimator's
+//!    tilt, whose corrections jolt by up to 0.3 rad around touchdowns while walking.
+//!    The estimate's foot and hip positions are turned by the difference.
+//! 1. Phase `theta = alpha - beta_st + gamma_st / 2` (rad); `s` never decreases within a
+//!    step. The phase rate (rad/s) is low-passed and kept within
+//!    [`WalkConfig::min_rate_fraction`]..[`WalkConfig::max_rate_fraction`] of the gait's
+//!    mean rate: never zero or backward at a start, and never so high that the
+//!    feed-forward (which grows with the rate squared) pulls the stance foot off the
+//!    ground.
+//! 2. References: `h(s)` with the torso in the world frame (`alpha_d = theta + h_0 -
+//!    h_2/2` of the gait at `s`) instead of `beta_st`, the other three joints' `h_1..h_3`.
+//!    The outputs' offsets at a step's start are blended out over half a step; from a
+//!    stand over the whole first step, with the torso and stance knee held and a
+//!    swing-knee bend so the front foot clears.
+//! 3. Foot placement (linear inverted pendulum on the stance foot): the orbital energy
+//!    averaged over mid-stance sets where the swing foot lands relative to the gait's half
+//!    step. Used in the first step from a stand and while stopping; in a normal step its
+//!    gain is [`WalkConfig::placement_gain`] (0: the library's own placement is what walks).
+//! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
+//!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
+//!    estimated positions with the outputs' nominal velocities and accelerations at the
+//!    (clamped) phase rate, stance foot pinned: the 5x5 solve for the base accelerations,
+//!    `theta''` and the foot force, then [`Model::inverse_dynamics`]. Feedback: joint PD,
+//!    the torso's through the stance hip less the swing hip's feedback; the swing hip's
+//!    feedback is cut so the stance hip stays within its limit (the torso comes first).
+//! 5. Touchdown from the estimate (never the plant): past [`WalkConfig::touchdown_phase`],
+//!    once the swing foot has lifted, the swing foot within a few mm of the stance foot's
+//!    height (or stopped near it) in the estimated kinematics turned by the Walker's tilt.
+//!    Then the legs swap; the torque computed in that tick is the old stance's and acts
+//!    one period later, the next tick's is the new stance's. The step's length (foot to
+//!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
+//!    interpolated from the library at the command plus an integral of the step speed
+//!    error, never below [`WalkConfig::min_gait_speed_mps`].
 //!
-//! Stopping: a stop request is honoured at the next touchdown, in double support, where
-//! the standing controller takes over.
+//! Starting from a stand: the REAR foot stays (the centre of mass is ahead of it and falls
+//! forward, which gives the first step its phase rate) and the first gait is at least
+//! [`WalkConfig::launch_speed_mps`]. Stopping: one capture-point step, then Stand at the
+//! next touchdown (see the status: not yet soft enough).
 //!
-//! # Status (measured, `tests/walk_true_state.rs`, `tests/walk_closed_loop.rs`)
+//! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
+//! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
-//! Given the plant's TRUE state at 1 kHz without a torque delay it walks every gait of the
-//! library (20 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s; mean speed within 0.03 m/s). It is
-//! not yet robust to what the real loop adds, each found alone on the true state: a
-//! one-period torque delay (falls at 0.5 m/s), a 2-5 ms lag on the joint velocities
-//! (0.3 m/s drifts or falls), a tilt-estimate error of +0.01 rad (0.3 and 0.8 m/s stall
-//! after a step). In closed loop on the simulation HAL (estimator, servo velocity filter,
-//! quantisation, delay) it falls within the first step, launched mid-stride or from a
-//! stand (where the first step also lacks a starting motion: the phase rate is zero).
+//! - 0.8 m/s, 200 steps, seeds 1..=5: 200, 200, 85 (stall), 200, 68 (stall). The walk
+//!   goes at 0.93-1.2 m/s, not 0.8: the library's gaits below about 0.95 m/s lose speed
+//!   step by step and stall in closed loop (they walk on the true state with the delay),
+//!   so the gait is kept at or above 0.95 m/s. 20 seeds x 1000 steps (`--ignored`
+//!   `report_1000_steps_20_seeds`): none reaches 1000; 68..893 steps, median about 140,
+//!   7 falls and 13 stalls (standing still in double support).
+//! - Commanded 0.3, 0.5, 1.0, 1.2 m/s, 60 steps (seed 1): all sustained; mean plant speed
+//!   over the last 20 steps 0.94, 0.94, 0.99, 1.21 m/s (errors +0.64, +0.44, -0.01,
+//!   +0.01). 1.2 m/s walks 200 steps for seeds 1..=5 at 1.20-1.22 m/s.
+//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s after 7 steps; 0.5 -> 0.8 m/s
+//!   never (both below the slowest gait that walks).
+//! - Stop request: not met; the stand takes over at about 1 m/s and a knee goes out of
+//!   range 0.5 s later.
+//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.015
+//!   m/s); +20 % falls after 14 steps, +10 kg torso in the first step from the stand.
+//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 4 of 6 recovered (within
+//!   0.1 m/s of the speed before for 3 steps) after 6, 4, 11 and 1 steps; +10 at 0.7
+//!   stalls, -10 at 0.1 walks on without settling within 0.1 m/s.
+//! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
+//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.27, 0.78, 1.05, 1.15 m/s), with or without the
+//!   one-period torque delay; the 0.5 m/s gait falls after 7-9 steps. Launched mid-stride
+//!   in closed loop (`Robot::launch_walking`) it falls within a few steps: the Walker's
+//!   tilt starts from the estimator's first, accelerometer-only, tilt (0.026 rad off).
+//! - Not measured in this change: instructions per tick on the M4F (the tick adds three
+//!   sin/cos, two square roots and two atan2 to the 5x5 solve and one inverse dynamics).
 
 pub mod bezier;
 pub mod table;
@@ -100,25 +139,10 @@ pub struct WalkConfig {
     pub mid_speed_ratio: f32,
     /// The placement moves the foot at most this far from the gait's half step (m).
     pub max_placement_m: f32,
-    /// Tilt correction at each touchdown, per radian of the feet's slope.
-    pub touchdown_tilt_gain: f32,
-    /// Gyro-bias correction at each touchdown (rad/s per rad/s of tilt drift).
-    pub touchdown_bias_gain: f32,
-    /// The trailing foot's height above the leading one at that tick on level ground
-    /// (m): it carries the weight and has sunk deeper into the ground.
-    pub trailing_foot_height_m: f32,
-    /// The tick of a step at which the feet's heights correct the tilt.
-    pub tilt_check_tick: u32,
     /// Crossover of the Walker's own tilt toward the estimator's (rad/s).
     pub tilt_crossover_rad_s: f32,
-    /// The stance knee's reference is at most this (rad).
-    pub stance_knee_max_rad: f32,
-    /// Time constant of the phase-rate and hip-velocity filters (s).
+    /// Time constant of the phase-rate filter (s).
     pub rate_time_constant_s: f32,
-    /// Take the phase with the torso's reference instead of its estimate (robust to a
-    /// tilt-estimate error, but it stalls where the gait's torso angle rises with the
-    /// phase as fast as the phase).
-    pub phase_from_reference: bool,
     /// Time constant of the hip-velocity filter for the foot placement (s).
     pub velocity_time_constant_s: f32,
     /// The phase rate used for the references is at least this fraction of the gait's
@@ -127,12 +151,19 @@ pub struct WalkConfig {
     /// ... and at most this multiple of it: the feed-forward grows with the rate squared,
     /// and a gait run too fast asks the stance foot to pull on the ground (it lifts off).
     pub max_rate_fraction: f32,
-    /// Foot placement: the swing hip target moves by this times the hip's velocity
-    /// error (rad per m/s), forward when too fast.
+    /// The foot placement's weight in a normal step (0..=1; 0: the library's own).
     pub placement_gain: f32,
+    /// The gait is never interpolated below this speed (m/s): in closed loop the
+    /// library's slower gaits lose speed step by step and stall (measured, see the
+    /// module's status).
+    pub min_gait_speed_mps: f32,
+    /// The foot placement's gain while stopping (0..=1).
+    pub stop_placement_gain: f32,
+    /// A stop is completed at the latest this many steps after it was asked for.
+    pub stop_steps: u32,
     /// A start from a stand walks a gait at least this fast at first (m/s).
     pub launch_speed_mps: f32,
-    /// The same for the first step from a stand (0..=1).
+    /// The foot placement's weight in the first step from a stand (0..=1).
     pub launch_placement_gain: f32,
     /// Swing-knee bend added in the first step from a stand, at its middle (rad): the
     /// foot clears the ground on a step that starts from double support.
@@ -147,15 +178,15 @@ pub struct WalkConfig {
     pub touchdown_band_m: f32,
     /// ... and descending slower than this relative to it (m/s): it has stopped.
     pub touchdown_speed_m_s: f32,
-    /// Per-step speed regulation: the foot placement's velocity reference moves by this
-    /// times the step's speed error (m/s per m/s).
+    /// Per-step speed regulation: the gait's speed moves by this times the step's speed
+    /// error (m/s per m/s).
     pub speed_gain: f32,
-    /// The speed regulation's offset stays within this (m/s).
+    /// The speed regulation's offset stays within this of the command (m/s).
     pub max_correction_mps: f32,
     /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
-    /// A stop is completed at a touchdown once the last step was at most this fast (m/s);
-    /// until then the walk slows to the library's slowest gait.
+    /// A stop is completed at a touchdown once the last step was at most this fast (m/s),
+    /// or [`WalkConfig::stop_steps`] after the request.
     pub stop_speed_mps: f32,
 }
 
@@ -174,19 +205,16 @@ impl WalkConfig {
         energy_phase_hi: 0.5,
         mid_speed_ratio: 0.9,
         max_placement_m: 0.15,
-        touchdown_tilt_gain: 0.0,
-        touchdown_bias_gain: 0.0,
-        tilt_check_tick: 3,
-        trailing_foot_height_m: -0.003,
         tilt_crossover_rad_s: 0.02,
-        stance_knee_max_rad: 3.0,
         rate_time_constant_s: 0.02,
-        phase_from_reference: false,
         velocity_time_constant_s: 0.05,
         min_rate_fraction: 0.3,
         max_rate_fraction: 1.3,
         placement_gain: 0.0,
-        launch_speed_mps: 0.0,
+        stop_placement_gain: 1.0,
+        stop_steps: 1,
+        launch_speed_mps: 1.0,
+        min_gait_speed_mps: 0.95,
         launch_placement_gain: 1.0,
         launch_clearance_rad: 0.4,
         touchdown_phase: 0.6,
@@ -194,7 +222,7 @@ impl WalkConfig {
         touchdown_height_m: 0.004,
         touchdown_band_m: 0.01,
         touchdown_speed_m_s: 0.05,
-        speed_gain: 0.0,
+        speed_gain: 0.1,
         max_correction_mps: 0.3,
         settle_steps: 2,
         stop_speed_mps: 0.45,
@@ -426,11 +454,8 @@ pub struct Walker {
     phase: f32,
     /// Low-passed phase rate (rad/s).
     rate: f32,
-    /// Low-passed hip velocity (m/s, world x).
+    /// Low-passed hip velocity over the stance foot taken as pinned (m/s).
     hip_vel: f32,
-    /// The torso reference of the previous tick (rad): the phase is taken with it, so a
-    /// tilt-estimate error does not move the phase.
-    alpha_ref: f32,
     /// The step has not yet recorded where its outputs started.
     step_start_pending: bool,
     /// This step is the first from a stand.
@@ -443,8 +468,6 @@ pub struct Walker {
     start: [f32; 4],
     /// The swing foot has lifted this step.
     lifted: bool,
-    /// Hip velocity at mid-stance this step (m/s), once seen.
-    mid_vel: Option<f32>,
     /// The speed regulation's offset on the foot placement's reference (m/s).
     vel_offset: f32,
     /// Joint angles of the last two ticks (`[beta_l, beta_r, gamma_l, gamma_r]`, rad),
@@ -452,8 +475,8 @@ pub struct Walker {
     /// them, as the servos' own filtered velocities lag by several milliseconds.
     angles: [[f32; 4]; 2],
     angles_valid: u8,
-    /// Debug.
-    pub dbg: [f32; 6],
+    /// The outputs' errors `reference - measured` of the last tick (rad).
+    errors: [f32; 4],
     /// Orbital energy sum over mid-stance (m^2/s^2) and its sample count.
     energy_sum: f32,
     energy_n: u32,
@@ -463,8 +486,8 @@ pub struct Walker {
     tilt: f32,
     bias: f32,
     tilt_init: bool,
-    /// The last step's time (s).
-    last_step_time_s: f32,
+    /// Steps since the stop request.
+    stop_steps: u32,
 }
 
 /// Gauss-Jordan elimination with partial pivoting on an augmented 5x6 system, by
@@ -551,18 +574,6 @@ fn dot(a: &[f32; DOF], b: &[f32; DOF]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// The linear inverted pendulum's foot-placement margin behind the capture point for a
-/// periodic gait of `gait`'s step length at `speed_mps` (m): with the hip `z` high,
-/// `omega = sqrt(g / z)` and the mid-stance speed `v`, a step of length `L` lands with
-/// the hip `L / 2` behind the new foot at the speed `sqrt(v^2 + omega^2 L^2 / 4)`.
-fn placement_margin(g: f32, gait: &Gait, speed_mps: f32) -> f32 {
-    const HIP_HEIGHT_M: f32 = 0.75;
-    let omega2 = g / HIP_HEIGHT_M;
-    let half = 0.5 * gait.step_length;
-    let v = 0.9 * speed_mps;
-    crate::math::sqrt(v * v / omega2 + half * half) - half
-}
-
 /// The nominal torso angle at a phase: `alpha = theta + h_0 - h_2 / 2` (rad), and its
 /// derivative in `theta`.
 fn nominal_alpha(gait: &Gait, d: &Desired) -> (f32, f32) {
@@ -578,7 +589,6 @@ impl Walker {
     pub fn new(cfg: WalkConfig, stance: Leg, command_mps: f32) -> Self {
         let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
         let gait = gait_for_speed(v);
-        let (alpha_ref, _) = nominal_alpha(&gait, &gait.desired_at(0.0));
         Walker {
             cfg,
             stance,
@@ -592,25 +602,23 @@ impl Walker {
             phase: 0.0,
             rate: gait.rate_plus,
             hip_vel: v,
-            alpha_ref,
             step_start_pending: true,
             launching: false,
             s0: 0.0,
             offset: [0.0; 4],
             start: [0.0; 4],
             lifted: false,
-            mid_vel: None,
             vel_offset: 0.0,
             angles: [[0.0; 4]; 2],
             angles_valid: 0,
-            dbg: [0.0; 6],
+            errors: [0.0; 4],
             energy_sum: 0.0,
             energy_n: 0,
             x_fp: 0.0,
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
-            last_step_time_s: 0.5,
+            stop_steps: 0,
         }
     }
 
@@ -638,7 +646,6 @@ impl Walker {
         w.launching = true;
         w.rate = 0.0;
         w.hip_vel = 0.0;
-        w.alpha_ref = est.state.q[idx::ALPHA];
         w
     }
 
@@ -691,14 +698,20 @@ impl Walker {
         self.tilt
     }
 
+    /// The outputs' errors `reference - measured` of the last tick, `[alpha (torso,
+    /// world frame), beta_sw, gamma_st, gamma_sw]` (rad).
+    pub fn output_errors(&self) -> [f32; 4] {
+        self.errors
+    }
+
+    /// Where the swing foot was aimed ahead of the hip in the last tick (m).
+    pub fn foot_aim_m(&self) -> f32 {
+        self.x_fp
+    }
+
     /// The normalised phase of the current step (never decreasing within it).
     pub fn phase(&self) -> f32 {
         self.phase
-    }
-
-    #[doc(hidden)]
-    pub fn _unused(&self) -> f32 {
-        self.vel_offset
     }
 
     /// The feed-forward: the model's inverse dynamics along the gait at the estimated
@@ -899,11 +912,9 @@ impl Walker {
         // 1. Phase, from the joints and the torso REFERENCE (a tilt-estimate error does
         //    not move it), never backward; the rate from the estimate, low-passed and
         //    kept at least a fraction of the gait's mean rate.
-        let theta = if cfg.phase_from_reference {
-            self.alpha_ref - get(&s.q, j_bst) + 0.5 * get(&s.q, j_gst)
-        } else {
-            phase_variable(&s.q, self.stance)
-        };
+        // (Taking it with the torso's reference instead of its estimate stalls where the
+        // gait's torso angle rises with the phase about as fast as the phase.)
+        let theta = phase_variable(&s.q, self.stance);
         let rate_meas = phase_variable(&qd, self.stance);
         let tc = cfg.rate_time_constant_s.max(period_s);
         let a = clamp(period_s / tc, 0.0, 1.0);
@@ -919,7 +930,11 @@ impl Walker {
         let (_, c_sh) = T::sin_cos(thigh + get(&s.q, j_gst));
         let w_th = get(&s.qd, idx::ALPHA) - get(&qd, j_bst);
         let v_hip = (pm.l1 * c_th + pm.l2 * c_sh) * w_th + pm.l2 * c_sh * get(&qd, j_gst);
-        let av = clamp(period_s / cfg.velocity_time_constant_s.max(period_s), 0.0, 1.0);
+        let av = clamp(
+            period_s / cfg.velocity_time_constant_s.max(period_s),
+            0.0,
+            1.0,
+        );
         self.hip_vel += av * (v_hip - self.hip_vel);
         let mean_rate = gait.mean_rate();
         let rate = clamp(
@@ -938,17 +953,6 @@ impl Walker {
         let [_, dh1, dh2, dh3] = d.dh;
         let nominal = [alpha_nom, h1, h2, h3];
         let nominal_rate = [dalpha_nom * rate, dh1 * rate, dh2 * rate, dh3 * rate];
-        // The library's stance knee crouches to about 0.75 rad after the impact, where
-        // holding the body takes nearly the whole knee torque: a straighter stance knee
-        // leaves the feedback some authority.
-        let mut nominal = nominal;
-        let mut nominal_rate = nominal_rate;
-        if let ([_, _, n2, _], [_, _, nd2, _]) = (&mut nominal, &mut nominal_rate) {
-            if *n2 > cfg.stance_knee_max_rad {
-                *n2 = cfg.stance_knee_max_rad;
-                *nd2 = 0.0;
-            }
-        }
         let measured = [
             get(&s.q, idx::ALPHA),
             get(&s.q, j_bsw),
@@ -971,7 +975,11 @@ impl Walker {
             0.5
         };
         let b = clamp((self.phase - self.s0) / blend_span, 0.0, 1.0);
-        let db = if b < 1.0 { rate * inv / blend_span } else { 0.0 };
+        let db = if b < 1.0 {
+            rate * inv / blend_span
+        } else {
+            0.0
+        };
         let mut reference = nominal;
         let mut reference_rate = nominal_rate;
         for (((r, rd), o), i) in reference
@@ -1009,17 +1017,12 @@ impl Walker {
         let pm = model.params();
         let z = hip_rel.y.max(0.3);
         let omega2 = pm.g / z;
-        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching
-        {
+        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching {
             let d_hip = hip_rel.x;
             self.energy_sum += self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip;
             self.energy_n = self.energy_n.saturating_add(1);
         }
-        let target = if self.stop_requested {
-            min_speed_mps()
-        } else {
-            self.command_mps
-        };
+        let target = self.gait_speed_mps;
         let half = 0.5 * gait.step_length;
         // From a stand the step starts late in the phase: the energy is the current one.
         let energy = if self.launching {
@@ -1031,10 +1034,16 @@ impl Walker {
             None
         };
         let x_fp = if let Some(e) = energy {
-            let vw = (cfg.mid_speed_ratio * target).max(0.0);
+            // Stopping: aim for a walk that comes to rest over the next foot.
+            let vw = if self.stop_requested {
+                0.0
+            } else {
+                (cfg.mid_speed_ratio * target).max(0.0)
+            };
             let w2h2 = omega2 * half * half;
             let omega = crate::math::sqrt(omega2);
-            let shift = (crate::math::sqrt((e + w2h2).max(0.0)) - crate::math::sqrt(vw * vw + w2h2))
+            let shift = (crate::math::sqrt((e + w2h2).max(0.0))
+                - crate::math::sqrt(vw * vw + w2h2))
                 / omega.max(1.0);
             half + clamp_abs(shift, cfg.max_placement_m)
         } else {
@@ -1057,6 +1066,8 @@ impl Walker {
         };
         let gain = if self.launching {
             cfg.launch_placement_gain
+        } else if self.stop_requested {
+            cfg.stop_placement_gain
         } else {
             cfg.placement_gain
         };
@@ -1064,7 +1075,6 @@ impl Walker {
         let [_, r1, _, _] = &mut reference;
         *r1 += w * dbeta;
         self.x_fp = x_fp;
-        self.alpha_ref = reference[0];
 
         // 4. Feed-forward plus PD.
         let ff = self.feed_forward(model, s, &d, rate)?;
@@ -1091,14 +1101,9 @@ impl Walker {
             _ => 3,
         };
         let [f_torso, f_bsw, f_gst, f_gsw] = fb;
-        self.dbg = [
-            self.x_fp,
-            reference[1] - measured[1],
-            reference[2] - measured[2],
-            reference[3] - measured[3],
-            self.hip_vel,
-            get(&s.qd, idx::ALPHA),
-        ];
+        for ((e, r), m) in self.errors.iter_mut().zip(&reference).zip(&measured) {
+            *e = r - m;
+        }
         // ff is in model joint order [beta_l, beta_r, gamma_l, gamma_r].
         let mut torques = ff;
         // The torso is turned by the sum of the hip moments: the stance hip gives the
@@ -1156,17 +1161,6 @@ impl Walker {
             stopped: false,
         };
         let height = sw_rel.y;
-        // A few milliseconds after a touchdown both feet are still on the level ground:
-        // the height between them is the tilt's error (the trailing foot looks
-        // `L * error` high over a step `L` when the tilt is too high). It corrects the
-        // tilt and, divided by the step's time, the frozen gyro bias. (At the touchdown
-        // itself the height is what the detection's threshold let through: no news.)
-        if self.ticks_in_step == cfg.tilt_check_tick && sw_rel.x < -0.15 && height.abs() < 0.02 {
-            let err = clamp_abs((height - cfg.trailing_foot_height_m) / -sw_rel.x, 0.05);
-            self.tilt -= cfg.touchdown_tilt_gain * err;
-            let t_step = self.last_step_time_s.max(0.1);
-            self.bias -= cfg.touchdown_bias_gain * err / t_step;
-        }
         if height >= cfg.lift_height_m {
             self.lifted = true;
         }
@@ -1181,7 +1175,6 @@ impl Walker {
             // error (the landed foot looks `L * error` high over a step `L` when the
             // tilt is too low), less the loaded stance foot's sink. It corrects the tilt
             // and, divided by the step's time, the frozen gyro bias.
-            self.last_step_time_s = self.ticks_in_step as f32 * period_s;
             self.touchdown(period_s, sw_rel.x, &mut out);
         }
         Ok(out)
@@ -1213,7 +1206,10 @@ impl Walker {
                 cfg.max_correction_mps,
             );
         }
-        self.gait_speed_mps = clamp(target + self.vel_offset, min_speed_mps(), max_speed_mps());
+        // No wind-up beyond the gaits there are.
+        let slowest = cfg.min_gait_speed_mps.max(min_speed_mps());
+        self.vel_offset = clamp(self.vel_offset, slowest - target, max_speed_mps() - target);
+        self.gait_speed_mps = clamp(target + self.vel_offset, slowest, max_speed_mps());
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
@@ -1222,13 +1218,16 @@ impl Walker {
         self.step_start_pending = true;
         self.launching = false;
         self.lifted = false;
-        self.mid_vel = None;
         self.energy_sum = 0.0;
         self.energy_n = 0;
         // The new stance leg's phase rate: the old swing leg's, at the same torso.
         self.rate = self.rate.max(0.0);
         out.touchdown = true;
-        out.stopped = self.stop_requested && speed_mps <= cfg.stop_speed_mps;
+        if self.stop_requested {
+            self.stop_steps = self.stop_steps.saturating_add(1);
+        }
+        out.stopped = self.stop_requested
+            && (speed_mps <= cfg.stop_speed_mps || self.stop_steps >= cfg.stop_steps);
     }
 }
 

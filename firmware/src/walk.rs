@@ -47,36 +47,43 @@
 //! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
-//! - 0.8 m/s, 200 steps, seeds 1..=5: 200, 200, 85 (stall), 200, 68 (stall). The walk
-//!   goes at 0.93-1.2 m/s, not 0.8: the library's gaits below about 0.95 m/s lose speed
-//!   step by step and stall in closed loop (they walk on the true state with the delay),
-//!   so the gait is kept at or above 0.95 m/s. 20 seeds x 1000 steps (`--ignored`
-//!   `report_1000_steps_20_seeds`): none reaches 1000; 68..893 steps, median about 140,
-//!   7 falls and 13 stalls (standing still in double support).
+//! The per-seed figures are chaotic: a change of a few 1e-5 N m in the feed-forward
+//! reshuffles which seeds stall. The statistics are what to read.
+//! - 0.8 m/s, 200 steps, seeds 1..=5: 91 (stall), 99 (stall), 200, 200, 58 (stall).
+//!   The walk goes at 0.93-1.23 m/s, not 0.8: the library's gaits below about 0.95 m/s
+//!   lose speed step by step and stall in closed loop (they walk on the true state with
+//!   the delay), so the gait is kept at or above 0.95 m/s. 20 seeds x 1000 steps
+//!   (`--ignored report_1000_steps_20_seeds`): 3 reach 1000; the others 53..669 steps
+//!   (median about 130), 5 falls and 12 stalls. A stall is the swing foot planted short of
+//!   the phase with the body at rest between the feet: standing still in Walk.
 //! - Commanded 0.3, 0.5, 1.0, 1.2 m/s, 60 steps (seed 1): all sustained; mean plant speed
-//!   over the last 20 steps 0.94, 0.94, 0.99, 1.21 m/s (errors +0.64, +0.44, -0.01,
-//!   +0.01). 1.2 m/s walks 200 steps for seeds 1..=5 at 1.20-1.22 m/s.
-//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s after 7 steps; 0.5 -> 0.8 m/s
-//!   never (both below the slowest gait that walks).
-//! - Stop request: not met; the stand takes over at about 1 m/s and a knee goes out of
-//!   range 0.5 s later.
-//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.015
-//!   m/s); +20 % falls after 14 steps, +10 kg torso in the first step from the stand.
-//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 4 of 6 recovered (within
-//!   0.1 m/s of the speed before for 3 steps) after 6, 4, 11 and 1 steps; +10 at 0.7
-//!   stalls, -10 at 0.1 walks on without settling within 0.1 m/s.
+//!   over the last 20 steps 0.93, 0.93, 0.99, 1.21 m/s (errors +0.63, +0.43, -0.01,
+//!   +0.01).
+//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s (3 steps running) after 5
+//!   steps; 0.5 -> 0.8 m/s never (both below the slowest gait that walks).
+//! - Stop request: NOT met; the stand takes over at about 1 m/s after one braking step
+//!   and a knee goes out of range (`JointInvalid`) 0.45 s later.
+//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.046
+//!   m/s); +20 % falls after 9 steps, +10 kg torso in the first step from the stand.
+//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 5 of 6 recovered (within
+//!   0.1 m/s of the speed before for 3 steps) after 13, 2, 14, 10, 5 steps; +10 N s at
+//!   s = 0.7 stalls.
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
-//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.27, 0.78, 1.05, 1.15 m/s), with or without the
+//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.28, 0.78, 1.05, 1.15 m/s), with or without the
 //!   one-period torque delay; the 0.5 m/s gait falls after 7-9 steps. Launched mid-stride
 //!   in closed loop (`Robot::launch_walking`) it falls within a few steps: the Walker's
 //!   tilt starts from the estimator's first, accelerometer-only, tilt (0.026 rad off).
-//! - Not measured in this change: instructions per tick on the M4F (the tick adds three
-//!   sin/cos, two square roots and two atan2 to the 5x5 solve and one inverse dynamics).
+//! - Cost: the Walker's tick alone on the M4F (QEMU `walk_tick` image, true state, 0.8
+//!   m/s): 3822 instructions median, 4342 max (5102 / 5822 before the inverse dynamics
+//!   reused the feed-forward's `A`, `b` and trig terms). The whole walking Robot tick
+//!   (sensors, estimator, this) is not measured: there is no closed-loop QEMU image yet.
 
 pub mod bezier;
 pub mod table;
 
-use biped_model::{idx, FootForces, JointTorques, Model, ModelError, State, Trig, Vec2, DOF};
+use biped_model::{
+    idx, FootForces, JointTorques, Model, ModelError, State, Trig, TrigTerms, Vec2, DOF,
+};
 
 use crate::config::ControllerConfig;
 use crate::estimator::Estimate;
@@ -531,11 +538,11 @@ fn solve5(mut m: [[f32; 6]; 5]) -> Option<[f32; 5]> {
 /// The stance foot's Jacobian rows `(dx/dq, dy/dq)` and `J' q'` (m/s^2).
 fn foot_jacobian<T: Trig>(
     model: &Model<T>,
+    t: &TrigTerms,
     s: &State,
     stance: Leg,
 ) -> ([f32; DOF], [f32; DOF], Vec2) {
     let p = model.params();
-    let t = model.trig_terms(&s.q);
     let [beta, _, gamma, _] = stance.joints();
     let (thigh, shank) = match stance {
         Leg::Left => (t.thigh_l, t.shank_l),
@@ -568,6 +575,28 @@ fn foot_jacobian<T: Trig>(
         p.r0 * ca * ad * ad + p.l1 * thigh.cos * w1 * w1 + p.l2 * shank.cos * w2 * w2,
     );
     (jx, jy, jdqd)
+}
+
+/// The joint rows of the inverse dynamics, `M = (A q'')_joint - b_joint - (J^T F)_joint`
+/// (N m, `[beta_l, beta_r, gamma_l, gamma_r]`), from `A q''`, the right-hand side `b` with
+/// no moments and no foot forces, and the stance foot's Jacobian rows and force: what
+/// [`Model::inverse_dynamics`] gives, without recomputing `A` and `b`.
+fn joint_moments(
+    aqdd: &[f32; DOF],
+    b0: &[f32; DOF],
+    jx: &[f32; DOF],
+    jy: &[f32; DOF],
+    force: Vec2,
+) -> [f32; 4] {
+    let mut out = [0.0f32; 4];
+    for (o, &j) in out
+        .iter_mut()
+        .zip(&[idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R])
+    {
+        let get = |v: &[f32; DOF]| v.get(j).copied().unwrap_or(0.0);
+        *o = get(aqdd) - get(b0) - get(jx) * force.x - get(jy) * force.y;
+    }
+    out
 }
 
 fn dot(a: &[f32; DOF], b: &[f32; DOF]) -> f32 {
@@ -721,6 +750,7 @@ impl Walker {
     fn feed_forward<T: Trig>(
         &self,
         model: &Model<T>,
+        t: &TrigTerms,
         state: &State,
         d: &Desired,
         rate: f32,
@@ -767,10 +797,9 @@ impl Walker {
             *y = 1.0;
         }
         // Base rows of A q'' - J^T F = b0 and J q'' = -J'q'.
-        let t = model.trig_terms(&s.q);
-        let a = model.mass_matrix(&t);
-        let b0 = model.rhs(&t, &s.qd, &JointTorques::ZERO, &FootForces::default());
-        let (jx, jy, jdqd) = foot_jacobian(model, &s, self.stance);
+        let a = model.mass_matrix(t);
+        let b0 = model.rhs(t, &s.qd, &JointTorques::ZERO, &FootForces::default());
+        let (jx, jy, jdqd) = foot_jacobian(model, t, &s, self.stance);
         let ap = a.mul_vec(&p);
         let ae = [a.mul_vec(&e_x), a.mul_vec(&e_y), a.mul_vec(&e_alpha)];
         let cols = [&e_x, &e_y, &e_alpha];
@@ -804,23 +833,19 @@ impl Walker {
             -jdqd.y - dot(&jy, &p),
         ];
         let [ux, uy, ua, fx, fy] = solve5(m).ok_or(ModelError::NonFiniteResult)?;
-        let mut qdd = p;
-        for ((q, x), (y, al)) in qdd.iter_mut().zip(&e_x).zip(e_y.iter().zip(&e_alpha)) {
-            *q += ux * x + uy * y + ua * al;
+        // `A q''` from the products already made (q'' = p + E u), then the joint rows of
+        // the inverse dynamics without recomputing the trig terms, `A` and `b`.
+        let [ax, ay, aa] = &ae;
+        let mut aqdd = ap;
+        for (((v, x), y), al) in aqdd.iter_mut().zip(ax).zip(ay).zip(aa) {
+            *v += ux * x + uy * y + ua * al;
         }
-        let force = Vec2::new(fx, fy);
-        let forces = match self.stance {
-            Leg::Left => FootForces {
-                left: force,
-                right: Vec2::ZERO,
-            },
-            Leg::Right => FootForces {
-                left: Vec2::ZERO,
-                right: force,
-            },
-        };
-        let id = model.inverse_dynamics(&s, &qdd, &forces)?;
-        Ok(id.torques.to_array())
+        let out = joint_moments(&aqdd, &b0, &jx, &jy, Vec2::new(fx, fy));
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(out)
+        } else {
+            Err(ModelError::NonFiniteResult)
+        }
     }
 
     /// One tick: moments for the estimate, then touchdown detection and the leg swap.
@@ -925,9 +950,12 @@ impl Walker {
         // `x_hip - x_foot = l1 sin(thigh) + l2 sin(shank)`, thigh `= alpha - beta_st`,
         // shank `= thigh + gamma_st`.
         let pm = model.params();
-        let thigh = get(&s.q, idx::ALPHA) - get(&s.q, j_bst);
-        let (_, c_th) = T::sin_cos(thigh);
-        let (_, c_sh) = T::sin_cos(thigh + get(&s.q, j_gst));
+        // One set of trig terms for the tick (the feed-forward's too).
+        let trig = model.trig_terms(&s.q);
+        let (c_th, c_sh) = match self.stance {
+            Leg::Left => (trig.thigh_l.cos, trig.shank_l.cos),
+            Leg::Right => (trig.thigh_r.cos, trig.shank_r.cos),
+        };
         let w_th = get(&s.qd, idx::ALPHA) - get(&qd, j_bst);
         let v_hip = (pm.l1 * c_th + pm.l2 * c_sh) * w_th + pm.l2 * c_sh * get(&qd, j_gst);
         let av = clamp(
@@ -1024,41 +1052,6 @@ impl Walker {
         }
         let target = self.gait_speed_mps;
         let half = 0.5 * gait.step_length;
-        // From a stand the step starts late in the phase: the energy is the current one.
-        let energy = if self.launching {
-            let d_hip = hip_rel.x;
-            Some(self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip)
-        } else if self.energy_n > 0 && self.phase > cfg.energy_phase_hi {
-            Some(self.energy_sum / self.energy_n as f32)
-        } else {
-            None
-        };
-        let x_fp = if let Some(e) = energy {
-            // Stopping: aim for a walk that comes to rest over the next foot.
-            let vw = if self.stop_requested {
-                0.0
-            } else {
-                (cfg.mid_speed_ratio * target).max(0.0)
-            };
-            let w2h2 = omega2 * half * half;
-            let omega = crate::math::sqrt(omega2);
-            let shift = (crate::math::sqrt((e + w2h2).max(0.0))
-                - crate::math::sqrt(vw * vw + w2h2))
-                / omega.max(1.0);
-            half + clamp_abs(shift, cfg.max_placement_m)
-        } else {
-            half
-        };
-        let [_, _, _, g_sw] = reference;
-        let (_, cg) = T::sin_cos(g_sw);
-        let leg = crate::math::sqrt(pm.l1 * pm.l1 + pm.l2 * pm.l2 + 2.0 * pm.l1 * pm.l2 * cg);
-        let inv_leg = 1.0 / leg.max(0.1);
-        let asin = |r: f32| {
-            let r = clamp(r, -0.95, 0.95);
-            crate::math::atan2(r, crate::math::sqrt(1.0 - r * r))
-        };
-        // The leg axis at `-asin(x / leg)` from vertical; beta moves opposite to it.
-        let dbeta = asin(x_fp * inv_leg) - asin(half * inv_leg);
         let from = if self.launching {
             self.s0
         } else {
@@ -1072,12 +1065,51 @@ impl Walker {
             cfg.placement_gain
         };
         let w = gain * clamp((self.phase - from) * 4.0, 0.0, 1.0);
-        let [_, r1, _, _] = &mut reference;
-        *r1 += w * dbeta;
+        // (Only worked out when it acts: it costs a few hundred instructions.)
+        let mut x_fp = half;
+        if w > 0.0 {
+            // From a stand the step starts late in the phase: the energy is the current one.
+            let energy = if self.launching {
+                let d_hip = hip_rel.x;
+                Some(self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip)
+            } else if self.energy_n > 0 && self.phase > cfg.energy_phase_hi {
+                Some(self.energy_sum / self.energy_n as f32)
+            } else {
+                None
+            };
+            x_fp = if let Some(e) = energy {
+                // Stopping: aim for a walk that comes to rest over the next foot.
+                let vw = if self.stop_requested {
+                    0.0
+                } else {
+                    (cfg.mid_speed_ratio * target).max(0.0)
+                };
+                let w2h2 = omega2 * half * half;
+                let omega = crate::math::sqrt(omega2);
+                let shift = (crate::math::sqrt((e + w2h2).max(0.0))
+                    - crate::math::sqrt(vw * vw + w2h2))
+                    / omega.max(1.0);
+                half + clamp_abs(shift, cfg.max_placement_m)
+            } else {
+                half
+            };
+            let [_, _, _, g_sw] = reference;
+            let (_, cg) = T::sin_cos(g_sw);
+            let leg = crate::math::sqrt(pm.l1 * pm.l1 + pm.l2 * pm.l2 + 2.0 * pm.l1 * pm.l2 * cg);
+            let inv_leg = 1.0 / leg.max(0.1);
+            let asin = |r: f32| {
+                let r = clamp(r, -0.95, 0.95);
+                crate::math::atan2(r, crate::math::sqrt(1.0 - r * r))
+            };
+            // The leg axis at `-asin(x / leg)` from vertical; beta moves opposite to it.
+            let dbeta = asin(x_fp * inv_leg) - asin(half * inv_leg);
+            let [_, r1, _, _] = &mut reference;
+            *r1 += w * dbeta;
+        }
         self.x_fp = x_fp;
 
         // 4. Feed-forward plus PD.
-        let ff = self.feed_forward(model, s, &d, rate)?;
+        let ff = self.feed_forward(model, &trig, s, &d, rate)?;
         let mut fb = [0.0f32; 4];
         let gains = [
             (cfg.torso_kp, cfg.torso_kd),
@@ -1248,6 +1280,41 @@ mod tests {
         // Out of range and NaN clamp to the ends.
         assert_eq!(gait_for_speed(5.0), GAITS[9]);
         assert_eq!(gait_for_speed(f32::NAN), GAITS[0]);
+    }
+
+    #[test]
+    fn joint_moments_match_the_models_inverse_dynamics() {
+        let model =
+            Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
+        let gait = gait_for_speed(0.8);
+        let mut s = post_impact_state(&model, &gait, 0.003).unwrap();
+        s.qd = [0.3, -0.1, 0.7, -1.2, 2.1, 0.4, -3.0];
+        let qdd = [1.0, -2.0, 0.5, 3.0, -4.0, 2.5, -1.5];
+        for stance in [Leg::Left, Leg::Right] {
+            let f = Vec2::new(40.0, 300.0);
+            let forces = match stance {
+                Leg::Left => FootForces {
+                    left: f,
+                    right: Vec2::ZERO,
+                },
+                Leg::Right => FootForces {
+                    left: Vec2::ZERO,
+                    right: f,
+                },
+            };
+            let want = model.inverse_dynamics(&s, &qdd, &forces).unwrap().torques;
+            let t = model.trig_terms(&s.q);
+            let aqdd = model.mass_matrix(&t).mul_vec(&qdd);
+            let b0 = model.rhs(&t, &s.qd, &JointTorques::ZERO, &FootForces::default());
+            let (jx, jy, _) = foot_jacobian(&model, &t, &s, stance);
+            let got = joint_moments(&aqdd, &b0, &jx, &jy, f);
+            for (g, w) in got.iter().zip(want.to_array()) {
+                assert!(
+                    (g - w).abs() < 1e-3 * (1.0 + w.abs()),
+                    "{got:?} vs {want:?}"
+                );
+            }
+        }
     }
 
     #[test]

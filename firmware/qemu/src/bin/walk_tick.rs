@@ -1,7 +1,8 @@
 //! The walking controller's tick (`biped_firmware::walk::Walker::tick`: phase, Bezier,
 //! the 5x5 pinned-foot solve, inverse dynamics, touchdown) on the M4F, measured while it
 //! walks the compliant plant at 0.8 m/s for 2 s given the plant's TRUE state (the closed
-//! loop through the estimator does not walk yet: see `firmware/src/walk.rs`).
+//! loop through the estimator is measured on the host: `firmware/tests/walk_closed_loop.rs`
+//! and the status in `firmware/src/walk.rs`).
 //! Instructions per tick (the controller only, not the plant); exit 0 only if it took
 //! at least 3 steps without a fall or a refused tick.
 

@@ -217,7 +217,7 @@ impl WalkConfig {
         velocity_time_constant_s: 0.05,
         min_rate_fraction: 0.3,
         max_rate_fraction: 1.3,
-        placement_gain: 0.0,
+        placement_gain: 0.3,
         stop_placement_gain: 1.0,
         stop_steps: 1,
         launch_speed_mps: 1.0,

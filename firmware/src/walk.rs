@@ -21,8 +21,9 @@
 //!    swing-knee bend so the front foot clears.
 //! 3. Foot placement (linear inverted pendulum on the stance foot): the orbital energy
 //!    averaged over mid-stance sets where the swing foot lands relative to the gait's half
-//!    step. Used in the first step from a stand and while stopping; in a normal step its
-//!    gain is [`WalkConfig::placement_gain`] (0: the library's own placement is what walks).
+//!    step. Fully in the first step from a stand and while stopping, at
+//!    [`WalkConfig::placement_gain`] (0.3) in a normal step: without it most walks stall
+//!    within a few hundred steps (20 seeds x 1000 at 0.8 m/s: 3 reached 1000, 12 stalls).
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
 //!    estimated positions with the outputs' nominal velocities and accelerations at the
@@ -47,34 +48,35 @@
 //! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
-//! The per-seed figures are chaotic: a change of a few 1e-5 N m in the feed-forward
-//! reshuffles which seeds stall. The statistics are what to read.
-//! - 0.8 m/s, 200 steps, seeds 1..=5: 91 (stall), 99 (stall), 200, 200, 58 (stall).
-//!   The walk goes at 0.93-1.23 m/s, not 0.8: the library's gaits below about 0.95 m/s
-//!   lose speed step by step and stall in closed loop (they walk on the true state with
-//!   the delay), so the gait is kept at or above 0.95 m/s. 20 seeds x 1000 steps
-//!   (`--ignored report_1000_steps_20_seeds`): 3 reach 1000; the others 53..669 steps
-//!   (median about 130), 5 falls and 12 stalls. A stall is the swing foot planted short of
-//!   the phase with the body at rest between the feet: standing still in Walk.
+//! Per-seed figures are chaotic (a change of 1e-5 N m in the feed-forward reshuffles
+//! which seeds fail); the statistics are what to read.
+//! - 0.8 m/s, seeds 1..=5: 200 steps each without a fall. 20 seeds x 1000 steps
+//!   (`--ignored report_1000_steps_20_seeds`): 19 walk 1000 steps, 0 falls, 1 stall
+//!   (seed 9 after 445 steps: the swing foot planted short, the body at rest between the
+//!   feet). But the walk goes at 0.96-0.98 m/s, not 0.8: the library's gaits below about
+//!   0.95 m/s lose speed step by step and stall in closed loop (they walk on the true
+//!   state), so the gait is kept at or above [`WalkConfig::min_gait_speed_mps`].
 //! - Commanded 0.3, 0.5, 1.0, 1.2 m/s, 60 steps (seed 1): all sustained; mean plant speed
-//!   over the last 20 steps 0.93, 0.93, 0.99, 1.21 m/s (errors +0.63, +0.43, -0.01,
-//!   +0.01).
-//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s (3 steps running) after 5
-//!   steps; 0.5 -> 0.8 m/s never (both below the slowest gait that walks).
+//!   over the last 20 steps 0.96, 0.96, 0.975, 1.21 m/s (errors +0.66, +0.46, -0.025,
+//!   +0.009): met at 1.0 and 1.2 only.
+//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s (3 steps running) after 11
+//!   steps (target 10); 0.5 -> 0.8 m/s never (both below the slowest gait that walks).
 //! - Stop request: NOT met; the stand takes over at about 1 m/s after one braking step
-//!   and a knee goes out of range (`JointInvalid`) 0.45 s later.
-//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.046
-//!   m/s); +20 % falls after 9 steps, +10 kg torso in the first step from the stand.
-//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 5 of 6 recovered (within
-//!   0.1 m/s of the speed before for 3 steps) after 13, 2, 14, 10, 5 steps; +10 N s at
-//!   s = 0.7 stalls.
+//!   and a knee goes out of range (`JointInvalid`) 0.47 s later.
+//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.020
+//!   m/s); +20 % falls after 10 steps, +10 kg torso in the first step from the stand.
+//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 2 of 6 recovered (within
+//!   0.1 m/s of the speed before for 3 steps), -10 N s at s = 0.1 and 0.4 after 2 and 9
+//!   steps; the forward pushes end in stalls (s = 0.1, 0.7) or a fall (s = 0.4), -10 N s
+//!   at s = 0.7 stalls.
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
-//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.28, 0.78, 1.05, 1.15 m/s), with or without the
-//!   one-period torque delay; the 0.5 m/s gait falls after 7-9 steps. Launched mid-stride
-//!   in closed loop (`Robot::launch_walking`) it falls within a few steps: the Walker's
-//!   tilt starts from the estimator's first, accelerometer-only, tilt (0.026 rad off).
+//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.34, 0.82, 1.04, 1.16 m/s); the 0.5 m/s gait falls
+//!   after 7 steps. With the one-period torque delay (`WALK_DELAY=1`) 0.8 m/s stalls after
+//!   13 steps and 0.5 m/s falls after 12. Launched mid-stride in closed loop
+//!   (`Robot::launch_walking`) it falls within a few steps: the Walker's tilt starts from
+//!   the estimator's first, accelerometer-only, tilt (0.026 rad off).
 //! - Cost: the Walker's tick alone on the M4F (QEMU `walk_tick` image, true state, 0.8
-//!   m/s): 3822 instructions median, 4342 max (5102 / 5822 before the inverse dynamics
+//!   m/s): 3822 instructions median, 4862 max (5102 / 5822 before the inverse dynamics
 //!   reused the feed-forward's `A`, `b` and trig terms). The whole walking Robot tick
 //!   (sensors, estimator, this) is not measured: there is no closed-loop QEMU image yet.
 

@@ -73,8 +73,9 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32) -> (u32, f32,
 /// Every gait of the library on the true state, the closed loop's floor on the gait speed
 /// (`min_gait_speed_mps`) off: the control law itself, without the estimator. The 0.5 m/s
 /// gait falls within 10 steps with this controller (printed; the others must walk 20
-/// steps within 0.06 m/s of their speed: 1.2 m/s goes at 1.148 m/s without the delay,
-/// 1.155 with it). `WALK_DELAY=1` adds the one-period torque delay.
+/// steps within 0.06 m/s of their speed: 1.2 m/s goes at 1.16 m/s). `WALK_DELAY=1` adds
+/// the one-period torque delay (then 0.8 m/s stalls after 13 steps too: printed, and
+/// the assertion fails).
 #[test]
 fn walks_every_speed_on_the_true_state() {
     let cfg = WalkConfig {

@@ -75,10 +75,12 @@
 //!   13 steps and 0.5 m/s falls after 12. Launched mid-stride in closed loop
 //!   (`Robot::launch_walking`) it falls within a few steps: the Walker's tilt starts from
 //!   the estimator's first, accelerometer-only, tilt (0.026 rad off).
-//! - Cost: the Walker's tick alone on the M4F (QEMU `walk_tick` image, true state, 0.8
-//!   m/s): 3822 instructions median, 4862 max (5102 / 5822 before the inverse dynamics
-//!   reused the feed-forward's `A`, `b` and trig terms). The whole walking Robot tick
-//!   (sensors, estimator, this) is not measured: there is no closed-loop QEMU image yet.
+//! - Cost on the M4F (QEMU, `-icount shift=0`): the whole walking Robot tick (sensors,
+//!   estimator, this controller) in closed loop on the `sim` plant, `firmware_walk`
+//!   image, 20 steps from a stand at 0.8 m/s: 7021 instructions median, 8381 max: over
+//!   the 5000 / 8000 budget. The Walker's tick alone (measured with the former
+//!   `walk_tick` image on the true state): 3822 median, 4862 max (5102 / 5822 before the
+//!   inverse dynamics reused the feed-forward's `A`, `b` and trig terms).
 
 pub mod bezier;
 pub mod table;

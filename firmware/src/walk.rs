@@ -1,43 +1,93 @@
 //! The walking controller: hybrid-zero-dynamics virtual constraints from the gait
-//! library ([`table::GAITS`], made by `biped-gait`), tracked by input-output
-//! linearisation on the model with the stance foot assumed pinned, plus PD on the
-//! outputs.
+//! library ([`table::GAITS`], made by `biped-gait`), degree-5 Bezier polynomials in the
+//! phase, tracked by joint PD about them plus the model's inverse-dynamics feed-forward
+//! along the gait (no input-output linearisation through estimated velocities).
 //!
 //! Each tick, in stance-leg coordinates (`q_a = [beta_st, beta_sw, gamma_st, gamma_sw]`):
-//! 1. Phase `theta = alpha - beta_st + gamma_st / 2` (rad) and its rate from the
-//!    estimate; `s = (theta - theta+) / (theta- - theta+)` clamped to `[0, 1]`.
-//! 2. Wanted output accelerations `q_a'' = h' theta'' + h'' theta'^2 - kp y - kd y'`,
-//!    `y = q_a - h(theta)`; with `alpha = theta + beta_st - gamma_st / 2` every `q''` is
-//!    then affine in `(x0'', y0'', theta'')`.
-//! 3. Those three and the stance foot's force `F` (5 unknowns) from the base rows of
-//!    `A q'' = b + J^T F` and the pinned foot `J q'' = -J' q'` (a 5x5 solve, not the 13x13
-//!    of the whole system); the joint moments then from the model's inverse dynamics
-//!    ([`Model::inverse_dynamics`]) with that `q''` and `F`: the feed-forward and the PD
-//!    in one.
-//! 4. Touchdown from the estimate: past `s = 0.7`, the swing foot at or below the stance
-//!    foot in the estimated kinematics (joint angles and tilt only, no odometry). Then the
-//!    legs swap, the step's length (foot to foot) and time give the step's speed, and the
-//!    gait for the next step is interpolated from the library at a speed corrected by
-//!    the error: an integral per step, so the measured speed follows the command.
+//! 0. Torso tilt: the Walker's own, the gyro integrated with the bias frozen at the walk's
+//!    start, pulled slowly ([`WalkConfig::tilt_crossover_rad_s`]) toward the estimator's
+//!    tilt, whose corrections jolt by up to 0.3 rad around touchdowns while walking.
+//!    The estimate's foot and hip positions are turned by the difference.
+//! 1. Phase `theta = alpha - beta_st + gamma_st / 2` (rad); `s` never decreases within a
+//!    step. The phase rate (rad/s) is low-passed and kept within
+//!    [`WalkConfig::min_rate_fraction`]..[`WalkConfig::max_rate_fraction`] of the gait's
+//!    mean rate: never zero or backward at a start, and never so high that the
+//!    feed-forward (which grows with the rate squared) pulls the stance foot off the
+//!    ground.
+//! 2. References: `h(s)` with the torso in the world frame (`alpha_d = theta + h_0 -
+//!    h_2/2` of the gait at `s`) instead of `beta_st`, the other three joints' `h_1..h_3`.
+//!    The outputs' offsets at a step's start are blended out over half a step; from a
+//!    stand over the whole first step, with the torso and stance knee held and a
+//!    swing-knee bend so the front foot clears.
+//! 3. Foot placement (linear inverted pendulum on the stance foot): the orbital energy
+//!    averaged over mid-stance sets where the swing foot lands relative to the gait's half
+//!    step. Fully in the first step from a stand and while stopping, at
+//!    [`WalkConfig::placement_gain`] (0.3) in a normal step: without it most walks stall
+//!    within a few hundred steps (20 seeds x 1000 at 0.8 m/s: 3 reached 1000, 12 stalls).
+//! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
+//!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
+//!    estimated positions with the outputs' nominal velocities and accelerations at the
+//!    (clamped) phase rate, stance foot pinned: the 5x5 solve for the base accelerations,
+//!    `theta''` and the foot force, then [`Model::inverse_dynamics`]. Feedback: joint PD,
+//!    the torso's through the stance hip less the swing hip's feedback; the swing hip's
+//!    feedback is cut so the stance hip stays within its limit (the torso comes first).
+//! 5. Touchdown from the estimate (never the plant): past [`WalkConfig::touchdown_phase`],
+//!    once the swing foot has lifted, the swing foot within a few mm of the stance foot's
+//!    height (or stopped near it) in the estimated kinematics turned by the Walker's tilt.
+//!    Then the legs swap; the torque computed in that tick is the old stance's and acts
+//!    one period later, the next tick's is the new stance's. The step's length (foot to
+//!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
+//!    interpolated from the library at the command plus an integral of the step speed
+//!    error, never below [`WalkConfig::min_gait_speed_mps`].
 //!
-//! Stopping: a stop request is honoured at the next touchdown, in double support, where
-//! the standing controller takes over.
+//! Starting from a stand: the REAR foot stays (the centre of mass is ahead of it and falls
+//! forward, which gives the first step its phase rate) and the first gait is at least
+//! [`WalkConfig::launch_speed_mps`]. Stopping: one capture-point step, then Stand at the
+//! next touchdown (see the status: not yet soft enough).
 //!
-//! # Status (measured, `tests/walk_true_state.rs`, `tests/walk_closed_loop.rs`)
+//! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
+//! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
-//! Given the plant's TRUE state at 1 kHz without a torque delay it walks every gait of the
-//! library (20 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s; mean speed within 0.03 m/s). It is
-//! not yet robust to what the real loop adds, each found alone on the true state: a
-//! one-period torque delay (falls at 0.5 m/s), a 2-5 ms lag on the joint velocities
-//! (0.3 m/s drifts or falls), a tilt-estimate error of +0.01 rad (0.3 and 0.8 m/s stall
-//! after a step). In closed loop on the simulation HAL (estimator, servo velocity filter,
-//! quantisation, delay) it falls within the first step, launched mid-stride or from a
-//! stand (where the first step also lacks a starting motion: the phase rate is zero).
+//! Per-seed figures are chaotic (a change of 1e-5 N m in the feed-forward reshuffles
+//! which seeds fail); the statistics are what to read.
+//! - 0.8 m/s, seeds 1..=5: 200 steps each without a fall. 20 seeds x 1000 steps
+//!   (`--ignored report_1000_steps_20_seeds`): 19 walk 1000 steps, 0 falls, 1 stall
+//!   (seed 9 after 445 steps: the swing foot planted short, the body at rest between the
+//!   feet). But the walk goes at 0.96-0.98 m/s, not 0.8: the library's gaits below about
+//!   0.95 m/s lose speed step by step and stall in closed loop (they walk on the true
+//!   state), so the gait is kept at or above [`WalkConfig::min_gait_speed_mps`].
+//! - Commanded 0.3, 0.5, 1.0, 1.2 m/s, 60 steps (seed 1): all sustained; mean plant speed
+//!   over the last 20 steps 0.96, 0.96, 0.975, 1.21 m/s (errors +0.66, +0.46, -0.025,
+//!   +0.009): met at 1.0 and 1.2 only.
+//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s (3 steps running) after 11
+//!   steps (target 10); 0.5 -> 0.8 m/s never (both below the slowest gait that walks).
+//! - Stop request: NOT met; the stand takes over at about 1 m/s after one braking step
+//!   and a knee goes out of range (`JointInvalid`) 0.47 s later.
+//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.020
+//!   m/s); +20 % falls after 10 steps, +10 kg torso in the first step from the stand.
+//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 2 of 6 recovered (within
+//!   0.1 m/s of the speed before for 3 steps), -10 N s at s = 0.1 and 0.4 after 2 and 9
+//!   steps; the forward pushes end in stalls (s = 0.1, 0.7) or a fall (s = 0.4), -10 N s
+//!   at s = 0.7 stalls.
+//! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
+//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.34, 0.82, 1.04, 1.16 m/s); the 0.5 m/s gait falls
+//!   after 7 steps. With the one-period torque delay (`WALK_DELAY=1`) 0.8 m/s stalls after
+//!   13 steps and 0.5 m/s falls after 12. Launched mid-stride in closed loop
+//!   (`Robot::launch_walking`) it falls within a few steps: the Walker's tilt starts from
+//!   the estimator's first, accelerometer-only, tilt (0.026 rad off).
+//! - Cost on the M4F (QEMU, `-icount shift=0`): the whole walking Robot tick (sensors,
+//!   estimator, this controller) in closed loop on the `sim` plant, `firmware_walk`
+//!   image, 20 steps from a stand at 0.8 m/s: 7021 instructions median, 8381 max: over
+//!   the 5000 / 8000 budget. The Walker's tick alone (measured with the former
+//!   `walk_tick` image on the true state): 3822 median, 4862 max (5102 / 5822 before the
+//!   inverse dynamics reused the feed-forward's `A`, `b` and trig terms).
 
 pub mod bezier;
 pub mod table;
 
-use biped_model::{idx, FootForces, JointTorques, Model, ModelError, State, Trig, Vec2, DOF};
+use biped_model::{
+    idx, FootForces, JointTorques, Model, ModelError, State, Trig, TrigTerms, Vec2, DOF,
+};
 
 use crate::config::ControllerConfig;
 use crate::estimator::Estimate;
@@ -76,43 +126,117 @@ impl Leg {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct WalkConfig {
-    /// Output stiffness (1/s^2): `y'' = -kp y - kd y'`.
-    pub output_kp_s2: f32,
-    /// Output damping (1/s).
-    pub output_kd_s: f32,
-    /// Touchdown is looked for only past this phase `s`.
+    /// Swing hip stiffness (N m/rad) on `beta_sw - h_1(s)`.
+    pub swing_hip_kp: f32,
+    /// Swing hip damping (N m s/rad).
+    pub swing_hip_kd: f32,
+    /// Swing knee stiffness (N m/rad) on `gamma_sw - h_3(s)`.
+    pub swing_knee_kp: f32,
+    /// Swing knee damping (N m s/rad).
+    pub swing_knee_kd: f32,
+    /// Stance knee stiffness (N m/rad) on `gamma_st - h_2(s)`.
+    pub stance_knee_kp: f32,
+    /// Stance knee damping (N m s/rad).
+    pub stance_knee_kd: f32,
+    /// Torso stiffness (N m/rad) on the world-frame torso angle, through the stance hip.
+    pub torso_kp: f32,
+    /// Torso damping (N m s/rad).
+    pub torso_kd: f32,
+    /// The orbital energy is averaged over this phase range.
+    pub energy_phase_lo: f32,
+    /// ... up to this phase; the placement acts after it.
+    pub energy_phase_hi: f32,
+    /// The wanted mid-stance speed as a fraction of the command.
+    pub mid_speed_ratio: f32,
+    /// The placement moves the foot at most this far from the gait's half step (m).
+    pub max_placement_m: f32,
+    /// Crossover of the Walker's own tilt toward the estimator's (rad/s).
+    pub tilt_crossover_rad_s: f32,
+    /// Time constant of the phase-rate filter (s).
+    pub rate_time_constant_s: f32,
+    /// Time constant of the hip-velocity filter for the foot placement (s).
+    pub velocity_time_constant_s: f32,
+    /// The phase rate used for the references is at least this fraction of the gait's
+    /// mean rate `(theta- - theta+) / step_time`: never zero or backward.
+    pub min_rate_fraction: f32,
+    /// ... and at most this multiple of it: the feed-forward grows with the rate squared,
+    /// and a gait run too fast asks the stance foot to pull on the ground (it lifts off).
+    pub max_rate_fraction: f32,
+    /// The foot placement's weight in a normal step (0..=1; 0: the library's own).
+    pub placement_gain: f32,
+    /// The gait is never interpolated below this speed (m/s): in closed loop the
+    /// library's slower gaits lose speed step by step and stall (measured, see the
+    /// module's status).
+    pub min_gait_speed_mps: f32,
+    /// The foot placement's gain while stopping (0..=1).
+    pub stop_placement_gain: f32,
+    /// A stop is completed at the latest this many steps after it was asked for.
+    pub stop_steps: u32,
+    /// A start from a stand walks a gait at least this fast at first (m/s).
+    pub launch_speed_mps: f32,
+    /// The foot placement's weight in the first step from a stand (0..=1).
+    pub launch_placement_gain: f32,
+    /// Swing-knee bend added in the first step from a stand, at its middle (rad): the
+    /// foot clears the ground on a step that starts from double support.
+    pub launch_clearance_rad: f32,
+    /// Touchdown is looked for only past this phase `s` ...
     pub touchdown_phase: f32,
+    /// ... and once the swing foot has been this high above the stance foot (m).
+    pub lift_height_m: f32,
     /// Touchdown: the swing foot at most this high above the stance foot (m).
     pub touchdown_height_m: f32,
     /// Touchdown also: the swing foot within this height of the stance foot (m) ...
     pub touchdown_band_m: f32,
     /// ... and descending slower than this relative to it (m/s): it has stopped.
     pub touchdown_speed_m_s: f32,
-    /// Per-step speed correction: the gait's speed moves by this times the step's speed
+    /// Per-step speed regulation: the gait's speed moves by this times the step's speed
     /// error (m/s per m/s).
     pub speed_gain: f32,
-    /// The correction stays within this of the command (m/s).
+    /// The speed regulation's offset stays within this of the command (m/s).
     pub max_correction_mps: f32,
-    /// Steps after a start before the speed correction begins.
+    /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
+    /// A stop is completed at a touchdown once the last step was at most this fast (m/s),
+    /// or [`WalkConfig::stop_steps`] after the request.
+    pub stop_speed_mps: f32,
 }
 
 impl WalkConfig {
-    /// Defaults: output poles at -20 rad/s (as the gait library was validated with),
-    /// touchdown past `s = 0.7`, a fifth of the step's speed error corrected per step
-    /// from the fourth step on, within 0.1 m/s of the command: a larger gain or a switch
-    /// of gait in the first steps upsets the walk (each gait switch breaks the impact
-    /// invariance of the constraints a little).
+    /// Defaults (tuned in closed loop on the simulation HAL, `tests/walk_closed_loop.rs`).
     pub const DEFAULT: WalkConfig = WalkConfig {
-        output_kp_s2: 400.0,
-        output_kd_s: 40.0,
-        touchdown_phase: 0.7,
-        touchdown_height_m: 0.0,
+        swing_hip_kp: 800.0,
+        swing_hip_kd: 15.0,
+        swing_knee_kp: 300.0,
+        swing_knee_kd: 2.0,
+        stance_knee_kp: 150.0,
+        stance_knee_kd: 2.0,
+        torso_kp: 200.0,
+        torso_kd: 15.0,
+        energy_phase_lo: 0.2,
+        energy_phase_hi: 0.5,
+        mid_speed_ratio: 0.9,
+        max_placement_m: 0.15,
+        tilt_crossover_rad_s: 0.02,
+        rate_time_constant_s: 0.02,
+        velocity_time_constant_s: 0.05,
+        min_rate_fraction: 0.3,
+        max_rate_fraction: 1.3,
+        placement_gain: 0.3,
+        stop_placement_gain: 1.0,
+        stop_steps: 1,
+        launch_speed_mps: 1.0,
+        min_gait_speed_mps: 0.95,
+        launch_placement_gain: 1.0,
+        launch_clearance_rad: 0.4,
+        touchdown_phase: 0.6,
+        lift_height_m: 0.02,
+        touchdown_height_m: 0.004,
         touchdown_band_m: 0.01,
         touchdown_speed_m_s: 0.05,
-        speed_gain: 0.2,
-        max_correction_mps: 0.1,
-        settle_steps: 3,
+        speed_gain: 0.1,
+        max_correction_mps: 0.3,
+        settle_steps: 2,
+        stop_speed_mps: 0.45,
     };
 }
 
@@ -251,7 +375,15 @@ impl Gait {
     pub fn desired(&self, theta: f32) -> Desired {
         let span = self.theta_minus - self.theta_plus;
         let inv = if span.abs() > 1e-6 { 1.0 / span } else { 0.0 };
-        let s = clamp((theta - self.theta_plus) * inv, 0.0, 1.0);
+        self.desired_at((theta - self.theta_plus) * inv)
+    }
+
+    /// The virtual constraints and their derivatives in `theta` at the normalised phase
+    /// `s` (clamped to `[0, 1]`).
+    pub fn desired_at(&self, s: f32) -> Desired {
+        let span = self.theta_minus - self.theta_plus;
+        let inv = if span.abs() > 1e-6 { 1.0 / span } else { 0.0 };
+        let s = clamp(s, 0.0, 1.0);
         let mut d = Desired {
             s,
             ..Desired::default()
@@ -268,6 +400,15 @@ impl Gait {
             *ddh = d2 * inv * inv;
         }
         d
+    }
+
+    /// The mean phase rate `(theta- - theta+) / step_time` (rad/s).
+    pub fn mean_rate(&self) -> f32 {
+        if self.step_time > 0.0 {
+            (self.theta_minus - self.theta_plus) / self.step_time
+        } else {
+            0.0
+        }
     }
 }
 
@@ -320,6 +461,44 @@ pub struct Walker {
     stop_requested: bool,
     steps: u32,
     last_step: Option<StepReport>,
+    /// The normalised phase, never decreasing within a step.
+    phase: f32,
+    /// Low-passed phase rate (rad/s).
+    rate: f32,
+    /// Low-passed hip velocity over the stance foot taken as pinned (m/s).
+    hip_vel: f32,
+    /// The step has not yet recorded where its outputs started.
+    step_start_pending: bool,
+    /// This step is the first from a stand.
+    launching: bool,
+    /// The phase at the step's start and the outputs' offsets from the references there
+    /// (`[alpha, beta_sw, gamma_st, gamma_sw]`), blended out over the step.
+    s0: f32,
+    offset: [f32; 4],
+    /// The outputs at the step's start.
+    start: [f32; 4],
+    /// The swing foot has lifted this step.
+    lifted: bool,
+    /// The speed regulation's offset on the foot placement's reference (m/s).
+    vel_offset: f32,
+    /// Joint angles of the last two ticks (`[beta_l, beta_r, gamma_l, gamma_r]`, rad),
+    /// newest first, and how many are valid: the joint rates are differenced from
+    /// them, as the servos' own filtered velocities lag by several milliseconds.
+    angles: [[f32; 4]; 2],
+    angles_valid: u8,
+    /// The outputs' errors `reference - measured` of the last tick (rad).
+    errors: [f32; 4],
+    /// Orbital energy sum over mid-stance (m^2/s^2) and its sample count.
+    energy_sum: f32,
+    energy_n: u32,
+    /// The swing foot's aim ahead of the hip this tick (m).
+    x_fp: f32,
+    /// The torso's own tilt (rad) and the gyro bias frozen at the start (rad/s).
+    tilt: f32,
+    bias: f32,
+    tilt_init: bool,
+    /// Steps since the stop request.
+    stop_steps: u32,
 }
 
 /// Gauss-Jordan elimination with partial pivoting on an augmented 5x6 system, by
@@ -363,11 +542,11 @@ fn solve5(mut m: [[f32; 6]; 5]) -> Option<[f32; 5]> {
 /// The stance foot's Jacobian rows `(dx/dq, dy/dq)` and `J' q'` (m/s^2).
 fn foot_jacobian<T: Trig>(
     model: &Model<T>,
+    t: &TrigTerms,
     s: &State,
     stance: Leg,
 ) -> ([f32; DOF], [f32; DOF], Vec2) {
     let p = model.params();
-    let t = model.trig_terms(&s.q);
     let [beta, _, gamma, _] = stance.joints();
     let (thigh, shank) = match stance {
         Leg::Left => (t.thigh_l, t.shank_l),
@@ -402,8 +581,39 @@ fn foot_jacobian<T: Trig>(
     (jx, jy, jdqd)
 }
 
+/// The joint rows of the inverse dynamics, `M = (A q'')_joint - b_joint - (J^T F)_joint`
+/// (N m, `[beta_l, beta_r, gamma_l, gamma_r]`), from `A q''`, the right-hand side `b` with
+/// no moments and no foot forces, and the stance foot's Jacobian rows and force: what
+/// [`Model::inverse_dynamics`] gives, without recomputing `A` and `b`.
+fn joint_moments(
+    aqdd: &[f32; DOF],
+    b0: &[f32; DOF],
+    jx: &[f32; DOF],
+    jy: &[f32; DOF],
+    force: Vec2,
+) -> [f32; 4] {
+    let mut out = [0.0f32; 4];
+    for (o, &j) in out
+        .iter_mut()
+        .zip(&[idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R])
+    {
+        let get = |v: &[f32; DOF]| v.get(j).copied().unwrap_or(0.0);
+        *o = get(aqdd) - get(b0) - get(jx) * force.x - get(jy) * force.y;
+    }
+    out
+}
+
 fn dot(a: &[f32; DOF], b: &[f32; DOF]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The nominal torso angle at a phase: `alpha = theta + h_0 - h_2 / 2` (rad), and its
+/// derivative in `theta`.
+fn nominal_alpha(gait: &Gait, d: &Desired) -> (f32, f32) {
+    let [h0, _, h2, _] = d.h;
+    let [dh0, _, dh2, _] = d.dh;
+    let theta = gait.theta_plus + d.s * (gait.theta_minus - gait.theta_plus);
+    (theta + h0 - 0.5 * h2, 1.0 + dh0 - 0.5 * dh2)
 }
 
 impl Walker {
@@ -411,40 +621,77 @@ impl Walker {
     /// swing leg takes the first step.
     pub fn new(cfg: WalkConfig, stance: Leg, command_mps: f32) -> Self {
         let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
+        let gait = gait_for_speed(v);
         Walker {
             cfg,
             stance,
-            gait: gait_for_speed(v),
+            gait,
             command_mps: v,
             gait_speed_mps: v,
             ticks_in_step: 0,
             stop_requested: false,
             steps: 0,
             last_step: None,
+            phase: 0.0,
+            rate: gait.rate_plus,
+            hip_vel: v,
+            step_start_pending: true,
+            launching: false,
+            s0: 0.0,
+            offset: [0.0; 4],
+            start: [0.0; 4],
+            lifted: false,
+            vel_offset: 0.0,
+            angles: [[0.0; 4]; 2],
+            angles_valid: 0,
+            errors: [0.0; 4],
+            energy_sum: 0.0,
+            energy_n: 0,
+            x_fp: 0.0,
+            tilt: 0.0,
+            bias: 0.0,
+            tilt_init: false,
+            stop_steps: 0,
         }
     }
 
-    /// A walker starting from a double-support stand: the front foot (larger `x`) is the
-    /// stance foot, the rear leg swings first.
+    /// A walker starting from a double-support stand. The REAR foot (smaller `x`) is the
+    /// stance foot and the front leg swings first: the centre of mass is then ahead of
+    /// the stance foot and falls forward over it, which gives the first step its phase
+    /// rate (from the front foot the body would fall back). The first step blends the
+    /// outputs from the standing pose into the gait and bends the swing knee to lift the
+    /// front foot.
     pub fn from_stand(cfg: WalkConfig, est: &Estimate, command_mps: f32) -> Self {
         let k = &est.kinematics;
-        let stance = if k.left.foot.pos.x >= k.right.foot.pos.x {
+        let stance = if k.left.foot.pos.x <= k.right.foot.pos.x {
             Leg::Left
         } else {
             Leg::Right
         };
-        Walker::new(cfg, stance, command_mps)
+        // A start takes a gait at least `launch_speed_mps` fast: the slower gaits of the
+        // library do not build up the phase rate from a stand and stall in the third
+        // step. The speed regulation's offset then brings the walk to the command.
+        let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
+        let launch = v.max(cfg.launch_speed_mps).min(max_speed_mps());
+        let mut w = Walker::new(cfg, stance, launch);
+        w.command_mps = v;
+        w.vel_offset = launch - v;
+        w.launching = true;
+        w.rate = 0.0;
+        w.hip_vel = 0.0;
+        w
     }
 
     /// Sets the speed command (clamped to the library's range; NaN is ignored: the
-    /// caller validates commands before they get here).
+    /// caller validates commands before they get here). It applies from the next step.
     pub fn set_command(&mut self, command_mps: f32) {
         if command_mps.is_finite() {
             self.command_mps = clamp(command_mps, min_speed_mps(), max_speed_mps());
         }
     }
 
-    /// Asks to stop at the next touchdown.
+    /// Asks to stop: the walk slows to the slowest gait and stops at the first
+    /// touchdown after a step at most [`WalkConfig::stop_speed_mps`] fast.
     pub fn request_stop(&mut self) {
         self.stop_requested = true;
     }
@@ -469,39 +716,68 @@ impl Walker {
         self.last_step
     }
 
-    /// The speed the gait is interpolated at (the command plus the per-step correction,
-    /// m/s).
+    /// The speed the gait is interpolated at (m/s).
     pub fn gait_speed_mps(&self) -> f32 {
         self.gait_speed_mps
     }
 
-    /// One tick: moments for the estimate, then touchdown detection and the leg swap.
-    pub fn tick<T: Trig>(
-        &mut self,
-        model: &Model<T>,
-        ctrl: &ControllerConfig,
-        est: &Estimate,
-        period_s: f32,
-    ) -> Result<WalkOutput, ModelError> {
-        let s = &est.state;
-        let joints = self.stance.joints();
-        let theta = phase_variable(&s.q, self.stance);
-        let rate = phase_variable(&s.qd, self.stance);
-        let d = self.gait.desired(theta);
-        let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
+    /// The speed regulation's offset on the foot placement's velocity reference (m/s).
+    pub fn velocity_offset_mps(&self) -> f32 {
+        self.vel_offset
+    }
 
-        // 2. q'' affine in the base accelerations: q'' = p + E [x0'', y0'', theta''].
-        let kp = self.cfg.output_kp_s2;
-        let kd = self.cfg.output_kd_s;
+    /// The Walker's own torso tilt (rad).
+    pub fn tilt(&self) -> f32 {
+        self.tilt
+    }
+
+    /// The outputs' errors `reference - measured` of the last tick, `[alpha (torso,
+    /// world frame), beta_sw, gamma_st, gamma_sw]` (rad).
+    pub fn output_errors(&self) -> [f32; 4] {
+        self.errors
+    }
+
+    /// Where the swing foot was aimed ahead of the hip in the last tick (m).
+    pub fn foot_aim_m(&self) -> f32 {
+        self.x_fp
+    }
+
+    /// The normalised phase of the current step (never decreasing within it).
+    pub fn phase(&self) -> f32 {
+        self.phase
+    }
+
+    /// The feed-forward: the model's inverse dynamics along the gait at the estimated
+    /// positions, with the outputs' nominal velocities and accelerations at phase rate
+    /// `rate` (no feedback, so no noisy velocity enters the solve), the stance foot
+    /// pinned: a 5x5 solve for the base accelerations, `theta''` and the foot force.
+    fn feed_forward<T: Trig>(
+        &self,
+        model: &Model<T>,
+        t: &TrigTerms,
+        state: &State,
+        d: &Desired,
+        rate: f32,
+    ) -> Result<[f32; 4], ModelError> {
+        let joints = self.stance.joints();
+        let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
+        let mut s = *state;
+        let [_, _, dh2, _] = d.dh;
+        let [dh0, ..] = d.dh;
+        // Nominal velocities of the outputs and the torso.
+        for (&j, dh) in joints.iter().zip(&d.dh) {
+            if let Some(v) = s.qd.get_mut(j) {
+                *v = dh * rate;
+            }
+        }
+        if let Some(v) = s.qd.get_mut(idx::ALPHA) {
+            *v = (1.0 + dh0 - 0.5 * dh2) * rate;
+        }
         let mut c = [0.0f32; 4];
-        for ((((cj, &j), h), dh), ddh) in c.iter_mut().zip(&joints).zip(&d.h).zip(&d.dh).zip(&d.ddh)
-        {
-            let y = get(&s.q, j) - h;
-            let yd = get(&s.qd, j) - dh * rate;
-            *cj = ddh * rate * rate - kp * y - kd * yd;
+        for (cj, ddh) in c.iter_mut().zip(&d.ddh) {
+            *cj = ddh * rate * rate;
         }
         let [c0, _, c2, _] = c;
-        let [dh0, _, dh2, _] = d.dh;
         // alpha = theta + beta_st - gamma_st / 2, so
         // alpha'' = (c0 - c2 / 2) + (1 + dh0 - dh2 / 2) theta''.
         let mut p = [0.0f32; DOF];
@@ -524,12 +800,10 @@ impl Walker {
             *x = 1.0;
             *y = 1.0;
         }
-
-        // 3. Base rows of A q'' - J^T F = b0 and J q'' = -J'q'.
-        let t = model.trig_terms(&s.q);
-        let a = model.mass_matrix(&t);
-        let b0 = model.rhs(&t, &s.qd, &JointTorques::ZERO, &FootForces::default());
-        let (jx, jy, jdqd) = foot_jacobian(model, s, self.stance);
+        // Base rows of A q'' - J^T F = b0 and J q'' = -J'q'.
+        let a = model.mass_matrix(t);
+        let b0 = model.rhs(t, &s.qd, &JointTorques::ZERO, &FootForces::default());
+        let (jx, jy, jdqd) = foot_jacobian(model, t, &s, self.stance);
         let ap = a.mul_vec(&p);
         let ae = [a.mul_vec(&e_x), a.mul_vec(&e_y), a.mul_vec(&e_alpha)];
         let cols = [&e_x, &e_y, &e_alpha];
@@ -563,24 +837,338 @@ impl Walker {
             -jdqd.y - dot(&jy, &p),
         ];
         let [ux, uy, ua, fx, fy] = solve5(m).ok_or(ModelError::NonFiniteResult)?;
-        let mut qdd = p;
-        for ((q, x), (y, al)) in qdd.iter_mut().zip(&e_x).zip(e_y.iter().zip(&e_alpha)) {
-            *q += ux * x + uy * y + ua * al;
+        // `A q''` from the products already made (q'' = p + E u), then the joint rows of
+        // the inverse dynamics without recomputing the trig terms, `A` and `b`.
+        let [ax, ay, aa] = &ae;
+        let mut aqdd = ap;
+        for (((v, x), y), al) in aqdd.iter_mut().zip(ax).zip(ay).zip(aa) {
+            *v += ux * x + uy * y + ua * al;
         }
-        let force = Vec2::new(fx, fy);
-        let forces = match self.stance {
-            Leg::Left => FootForces {
-                left: force,
-                right: Vec2::ZERO,
-            },
-            Leg::Right => FootForces {
-                left: Vec2::ZERO,
-                right: force,
-            },
-        };
-        let id = model.inverse_dynamics(s, &qdd, &forces)?;
+        let out = joint_moments(&aqdd, &b0, &jx, &jy, Vec2::new(fx, fy));
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(out)
+        } else {
+            Err(ModelError::NonFiniteResult)
+        }
+    }
 
-        let mut torques = id.torques.to_array();
+    /// One tick: moments for the estimate, then touchdown detection and the leg swap.
+    ///
+    /// Joint-space PD on the outputs (torso in the world frame through the stance hip,
+    /// the stance knee, the swing hip and knee) about the gait's references at the
+    /// phase, plus the inverse-dynamics feed-forward along the gait.
+    pub fn tick<T: Trig>(
+        &mut self,
+        model: &Model<T>,
+        ctrl: &ControllerConfig,
+        est: &Estimate,
+        period_s: f32,
+    ) -> Result<WalkOutput, ModelError> {
+        let cfg = self.cfg;
+        let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
+
+        // 0. The torso's own tilt: the gyro with the bias frozen at the walk's start,
+        //    pulled slowly toward the estimator's tilt. The estimator's corrections
+        //    (feet taken as both down while the swing foot is still above the ground,
+        //    the accelerometer through the impacts) jolt its tilt and bias by several
+        //    hundredths of a radian at each touchdown; averaged over steps they are right.
+        if !self.tilt_init {
+            self.tilt_init = true;
+            self.tilt = get(&est.state.q, idx::ALPHA);
+            self.bias = est.gyro_bias;
+        }
+        let tilt_rate = get(&est.state.qd, idx::ALPHA) + self.bias - est.gyro_bias;
+        let pull = clamp(cfg.tilt_crossover_rad_s * period_s, 0.0, 1.0);
+        self.tilt += tilt_rate * period_s;
+        self.tilt += pull * (get(&est.state.q, idx::ALPHA) - self.tilt);
+        let delta = self.tilt - get(&est.state.q, idx::ALPHA);
+        let mut own = est.state;
+        if let (Some(a), Some(ad)) = (own.q.get_mut(idx::ALPHA), own.qd.get_mut(idx::ALPHA)) {
+            *a = self.tilt;
+            *ad = tilt_rate;
+        }
+        let s = &own;
+        let joints = self.stance.joints();
+        let [j_bst, j_bsw, j_gst, j_gsw] = joints;
+        let k = &est.kinematics;
+        let (st, sw) = match self.stance {
+            Leg::Left => (k.left.foot, k.right.foot),
+            Leg::Right => (k.right.foot, k.left.foot),
+        };
+        // The estimate's points relative to the stance foot, turned with the body by the
+        // tilt difference `delta` (a body turned by `+delta` turns its vectors by
+        // `-delta`); the rates' own change with `delta'` is left out.
+        let (sd, cd) = T::sin_cos(delta);
+        let turn = |v: Vec2| Vec2::new(v.x * cd + v.y * sd, v.y * cd - v.x * sd);
+        let sw_rel = turn(sw.pos - st.pos);
+        let sw_rel_vel = turn(sw.vel - st.vel);
+        let hip_rel = turn(k.hip.pos - st.pos);
+        let gait = self.gait;
+        let span = gait.theta_minus - gait.theta_plus;
+        let inv = if span.abs() > 1e-6 { 1.0 / span } else { 0.0 };
+
+        // Joint rates: the angles differenced over two periods (1 ms of lag, the
+        // encoder's step over 2 ms of noise), the servos' velocities until there are two.
+        let now = [
+            get(&s.q, idx::BETA_L),
+            get(&s.q, idx::BETA_R),
+            get(&s.q, idx::GAMMA_L),
+            get(&s.q, idx::GAMMA_R),
+        ];
+        let mut qd = s.qd;
+        if self.angles_valid >= 2 && period_s > 0.0 {
+            let [_, older] = self.angles;
+            for ((&j, n), o) in [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R]
+                .iter()
+                .zip(&now)
+                .zip(&older)
+            {
+                if let Some(v) = qd.get_mut(j) {
+                    *v = (n - o) / (2.0 * period_s);
+                }
+            }
+        }
+        let [newest, _] = self.angles;
+        self.angles = [now, newest];
+        self.angles_valid = self.angles_valid.saturating_add(1).min(2);
+        let measured_rate = [
+            get(&s.qd, idx::ALPHA),
+            get(&qd, j_bsw),
+            get(&qd, j_gst),
+            get(&qd, j_gsw),
+        ];
+
+        // 1. Phase, from the joints and the torso REFERENCE (a tilt-estimate error does
+        //    not move it), never backward; the rate from the estimate, low-passed and
+        //    kept at least a fraction of the gait's mean rate.
+        // (Taking it with the torso's reference instead of its estimate stalls where the
+        // gait's torso angle rises with the phase about as fast as the phase.)
+        let theta = phase_variable(&s.q, self.stance);
+        let rate_meas = phase_variable(&qd, self.stance);
+        let tc = cfg.rate_time_constant_s.max(period_s);
+        let a = clamp(period_s / tc, 0.0, 1.0);
+        self.rate += a * (rate_meas - self.rate);
+        // The hip's velocity over the stance foot taken as pinned (the base velocity
+        // cancels): the estimator's odometry mixes in a foot still taken to be down.
+        // From the stance leg's joint rates (differenced) and the gyro:
+        // `x_hip - x_foot = l1 sin(thigh) + l2 sin(shank)`, thigh `= alpha - beta_st`,
+        // shank `= thigh + gamma_st`.
+        let pm = model.params();
+        // One set of trig terms for the tick (the feed-forward's too).
+        let trig = model.trig_terms(&s.q);
+        let (c_th, c_sh) = match self.stance {
+            Leg::Left => (trig.thigh_l.cos, trig.shank_l.cos),
+            Leg::Right => (trig.thigh_r.cos, trig.shank_r.cos),
+        };
+        let w_th = get(&s.qd, idx::ALPHA) - get(&qd, j_bst);
+        let v_hip = (pm.l1 * c_th + pm.l2 * c_sh) * w_th + pm.l2 * c_sh * get(&qd, j_gst);
+        let av = clamp(
+            period_s / cfg.velocity_time_constant_s.max(period_s),
+            0.0,
+            1.0,
+        );
+        self.hip_vel += av * (v_hip - self.hip_vel);
+        let mean_rate = gait.mean_rate();
+        let rate = clamp(
+            self.rate,
+            cfg.min_rate_fraction * mean_rate,
+            cfg.max_rate_fraction * mean_rate.max(0.1),
+        );
+        let s_meas = clamp((theta - gait.theta_plus) * inv, 0.0, 1.0);
+        if s_meas > self.phase {
+            self.phase = s_meas;
+        }
+        let d = gait.desired_at(self.phase);
+        let (alpha_nom, dalpha_nom) = nominal_alpha(&gait, &d);
+        let [h0, h1, h2, h3] = d.h;
+        let _ = h0;
+        let [_, dh1, dh2, dh3] = d.dh;
+        let nominal = [alpha_nom, h1, h2, h3];
+        let nominal_rate = [dalpha_nom * rate, dh1 * rate, dh2 * rate, dh3 * rate];
+        let measured = [
+            get(&s.q, idx::ALPHA),
+            get(&s.q, j_bsw),
+            get(&s.q, j_gst),
+            get(&s.q, j_gsw),
+        ];
+        // 2. The step's start: the outputs' offsets from the references, blended out
+        //    over the step (from a stand, over the whole first step).
+        if self.step_start_pending {
+            self.step_start_pending = false;
+            self.s0 = self.phase;
+            self.start = measured;
+            for ((o, m), n) in self.offset.iter_mut().zip(&measured).zip(&nominal) {
+                *o = m - n;
+            }
+        }
+        let blend_span = if self.launching {
+            (1.0 - self.s0).max(0.05)
+        } else {
+            0.5
+        };
+        let b = clamp((self.phase - self.s0) / blend_span, 0.0, 1.0);
+        let db = if b < 1.0 {
+            rate * inv / blend_span
+        } else {
+            0.0
+        };
+        let mut reference = nominal;
+        let mut reference_rate = nominal_rate;
+        for (((r, rd), o), i) in reference
+            .iter_mut()
+            .zip(reference_rate.iter_mut())
+            .zip(&self.offset)
+            .zip(0..4)
+        {
+            // From a stand the torso and the stance knee keep their pose through the
+            // first step (the next step blends them in): only the swing leg moves, so
+            // the body falls forward over the stance foot without a push up.
+            if self.launching && (i == 0 || i == 2) {
+                *r = self.start.get(i).copied().unwrap_or(*r);
+                *rd = 0.0;
+            } else {
+                *r += (1.0 - b) * o;
+                *rd -= db * o;
+            }
+        }
+        if self.launching {
+            let [_, _, _, r3] = &mut reference;
+            // Lift early, and be extended again before the foot comes down.
+            let bl = clamp(b * (1.0 / 0.6), 0.0, 1.0);
+            *r3 += cfg.launch_clearance_rad * 4.0 * bl * (1.0 - bl);
+        }
+
+        // 3. Foot placement on the linear inverted pendulum over the stance foot: its
+        //    orbital energy `E = v^2 - omega^2 d^2` (hip velocity `v`, hip `d` ahead of
+        //    the foot) is averaged over mid-stance, where the estimate is calm, then
+        //    fixed for the step. The swing foot is aimed at the gait's half step `L / 2`
+        //    ahead of the hip, moved by the difference between the touchdown speed that
+        //    `E` gives and the one the wanted mid-stance speed gives:
+        //    `x = L/2 + (sqrt(E + omega^2 L^2/4) - sqrt(v_w^2 + omega^2 L^2/4)) / omega`
+        //    (forward when too fast: the next step starts slower).
+        let pm = model.params();
+        let z = hip_rel.y.max(0.3);
+        let omega2 = pm.g / z;
+        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching {
+            let d_hip = hip_rel.x;
+            self.energy_sum += self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip;
+            self.energy_n = self.energy_n.saturating_add(1);
+        }
+        let target = self.gait_speed_mps;
+        let half = 0.5 * gait.step_length;
+        let from = if self.launching {
+            self.s0
+        } else {
+            cfg.energy_phase_hi
+        };
+        let gain = if self.launching {
+            cfg.launch_placement_gain
+        } else if self.stop_requested {
+            cfg.stop_placement_gain
+        } else {
+            cfg.placement_gain
+        };
+        let w = gain * clamp((self.phase - from) * 4.0, 0.0, 1.0);
+        // (Only worked out when it acts: it costs a few hundred instructions.)
+        let mut x_fp = half;
+        if w > 0.0 {
+            // From a stand the step starts late in the phase: the energy is the current one.
+            let energy = if self.launching {
+                let d_hip = hip_rel.x;
+                Some(self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip)
+            } else if self.energy_n > 0 && self.phase > cfg.energy_phase_hi {
+                Some(self.energy_sum / self.energy_n as f32)
+            } else {
+                None
+            };
+            x_fp = if let Some(e) = energy {
+                // Stopping: aim for a walk that comes to rest over the next foot.
+                let vw = if self.stop_requested {
+                    0.0
+                } else {
+                    (cfg.mid_speed_ratio * target).max(0.0)
+                };
+                let w2h2 = omega2 * half * half;
+                let omega = crate::math::sqrt(omega2);
+                let shift = (crate::math::sqrt((e + w2h2).max(0.0))
+                    - crate::math::sqrt(vw * vw + w2h2))
+                    / omega.max(1.0);
+                half + clamp_abs(shift, cfg.max_placement_m)
+            } else {
+                half
+            };
+            let [_, _, _, g_sw] = reference;
+            let (_, cg) = T::sin_cos(g_sw);
+            let leg = crate::math::sqrt(pm.l1 * pm.l1 + pm.l2 * pm.l2 + 2.0 * pm.l1 * pm.l2 * cg);
+            let inv_leg = 1.0 / leg.max(0.1);
+            let asin = |r: f32| {
+                let r = clamp(r, -0.95, 0.95);
+                crate::math::atan2(r, crate::math::sqrt(1.0 - r * r))
+            };
+            // The leg axis at `-asin(x / leg)` from vertical; beta moves opposite to it.
+            let dbeta = asin(x_fp * inv_leg) - asin(half * inv_leg);
+            let [_, r1, _, _] = &mut reference;
+            *r1 += w * dbeta;
+        }
+        self.x_fp = x_fp;
+
+        // 4. Feed-forward plus PD.
+        let ff = self.feed_forward(model, &trig, s, &d, rate)?;
+        let mut fb = [0.0f32; 4];
+        let gains = [
+            (cfg.torso_kp, cfg.torso_kd),
+            (cfg.swing_hip_kp, cfg.swing_hip_kd),
+            (cfg.stance_knee_kp, cfg.stance_knee_kd),
+            (cfg.swing_knee_kp, cfg.swing_knee_kd),
+        ];
+        for ((((f, (kp, kd)), r), rd), (m, md)) in fb
+            .iter_mut()
+            .zip(gains)
+            .zip(&reference)
+            .zip(&reference_rate)
+            .zip(measured.iter().zip(&measured_rate))
+        {
+            *f = kp * (r - m) + kd * (rd - md);
+        }
+        let slot = |i: usize| match i {
+            i if i == idx::BETA_L => 0usize,
+            i if i == idx::BETA_R => 1,
+            i if i == idx::GAMMA_L => 2,
+            _ => 3,
+        };
+        let [f_torso, f_bsw, f_gst, f_gsw] = fb;
+        for ((e, r), m) in self.errors.iter_mut().zip(&reference).zip(&measured) {
+            *e = r - m;
+        }
+        // ff is in model joint order [beta_l, beta_r, gamma_l, gamma_r].
+        let mut torques = ff;
+        // The torso is turned by the sum of the hip moments: the stance hip gives the
+        // torso's feedback less the swing hip's. The torso comes first: the swing hip's
+        // feedback is cut so that the stance hip stays within its limit (a swing hip
+        // pulling at its limit would otherwise throw the torso back through the stance
+        // hip's compensation).
+        let hip_lim = ctrl.hip_torque_limit_nm;
+        let ff_st = torques.get(slot(j_bst)).copied().unwrap_or(0.0);
+        let ff_sw = torques.get(slot(j_bsw)).copied().unwrap_or(0.0);
+        let f_torso = clamp_abs(f_torso, hip_lim);
+        // ff_st + f_torso - f_bsw within [-lim, lim]  <=>  f_bsw within
+        // [ff_st + f_torso - lim, ff_st + f_torso + lim].
+        let base = ff_st + f_torso;
+        let f_bsw = clamp(f_bsw, base - hip_lim, base + hip_lim);
+        // ... and the swing hip's own limit.
+        let f_bsw = clamp(f_bsw, -hip_lim - ff_sw, hip_lim - ff_sw);
+        if let Some(t) = torques.get_mut(slot(j_bst)) {
+            *t += f_torso - f_bsw;
+        }
+        if let Some(t) = torques.get_mut(slot(j_bsw)) {
+            *t += f_bsw;
+        }
+        if let Some(t) = torques.get_mut(slot(j_gst)) {
+            *t += f_gst;
+        }
+        if let Some(t) = torques.get_mut(slot(j_gsw)) {
+            *t += f_gsw;
+        }
         let (mut saturated, mut non_finite) = (0u8, 0u8);
         let limits = [
             ctrl.hip_torque_limit_nm,
@@ -598,13 +1186,8 @@ impl Walker {
             *tq = clamp_abs(*tq, lim);
         }
 
-        // 4. Touchdown from the estimated kinematics.
+        // 5. Touchdown from the estimated kinematics.
         self.ticks_in_step = self.ticks_in_step.saturating_add(1);
-        let k = &est.kinematics;
-        let (st, sw) = match self.stance {
-            Leg::Left => (k.left.foot, k.right.foot),
-            Leg::Right => (k.right.foot, k.left.foot),
-        };
         let mut out = WalkOutput {
             torques: JointTorques::from_array(torques),
             saturated,
@@ -613,41 +1196,74 @@ impl Walker {
             touchdown: false,
             stopped: false,
         };
+        let height = sw_rel.y;
+        if height >= cfg.lift_height_m {
+            self.lifted = true;
+        }
         // Below the stance foot, or near it and stopped (the impact): the second rule
         // still fires when a tilt-estimate error makes the landed foot look a few mm high
         // (0.01 rad over a 0.45 m step is 4.5 mm).
-        let height = sw.pos.y - st.pos.y;
-        let sinking = sw.vel.y - st.vel.y;
-        let landed = height <= self.cfg.touchdown_height_m
-            || (height <= self.cfg.touchdown_band_m && sinking >= -self.cfg.touchdown_speed_m_s);
-        if d.s > self.cfg.touchdown_phase && landed {
-            let time_s = self.ticks_in_step as f32 * period_s;
-            let length_m = sw.pos.x - st.pos.x;
-            let speed_mps = if time_s > 0.0 { length_m / time_s } else { 0.0 };
-            self.last_step = Some(StepReport {
-                length_m,
-                time_s,
-                speed_mps,
-            });
-            // The per-step speed regulation: an integral of the step speed error.
-            // The first steps from a start are a transient, not the gait's speed.
-            let error = if self.steps >= self.cfg.settle_steps {
-                self.command_mps - speed_mps
-            } else {
-                0.0
-            };
-            let corrected = self.gait_speed_mps + self.cfg.speed_gain * error;
-            let room = self.cfg.max_correction_mps;
-            let corrected = clamp(corrected, self.command_mps - room, self.command_mps + room);
-            self.gait_speed_mps = clamp(corrected, min_speed_mps(), max_speed_mps());
-            self.gait = gait_for_speed(self.gait_speed_mps);
-            self.stance = self.stance.other();
-            self.ticks_in_step = 0;
-            self.steps = self.steps.saturating_add(1);
-            out.touchdown = true;
-            out.stopped = self.stop_requested;
+        let sinking = sw_rel_vel.y;
+        let landed = height <= cfg.touchdown_height_m
+            || (height <= cfg.touchdown_band_m && sinking >= -cfg.touchdown_speed_m_s);
+        if self.lifted && d.s > cfg.touchdown_phase && landed {
+            // Both feet on the level ground: the height left between them is the tilt's
+            // error (the landed foot looks `L * error` high over a step `L` when the
+            // tilt is too low), less the loaded stance foot's sink. It corrects the tilt
+            // and, divided by the step's time, the frozen gyro bias.
+            self.touchdown(period_s, sw_rel.x, &mut out);
         }
         Ok(out)
+    }
+
+    /// The leg swap and the per-step bookkeeping at a touchdown.
+    fn touchdown(&mut self, period_s: f32, length_m: f32, out: &mut WalkOutput) {
+        let time_s = self.ticks_in_step as f32 * period_s;
+        let speed_mps = if time_s > 0.0 { length_m / time_s } else { 0.0 };
+        self.last_step = Some(StepReport {
+            length_m,
+            time_s,
+            speed_mps,
+        });
+        let cfg = self.cfg;
+        // The per-step speed regulation: an integral of the step speed error on the
+        // foot placement's reference. The first steps from a start are a transient.
+        let target = if self.stop_requested {
+            min_speed_mps()
+        } else {
+            self.command_mps
+        };
+        // The per-step speed regulation: the gait is interpolated at the command plus an
+        // integral of the step speed error (a faster gait of the library for a walk that
+        // is too slow), within `max_correction_mps` of the command.
+        if self.steps >= cfg.settle_steps {
+            self.vel_offset = clamp_abs(
+                self.vel_offset + cfg.speed_gain * (target - speed_mps),
+                cfg.max_correction_mps,
+            );
+        }
+        // No wind-up beyond the gaits there are.
+        let slowest = cfg.min_gait_speed_mps.max(min_speed_mps());
+        self.vel_offset = clamp(self.vel_offset, slowest - target, max_speed_mps() - target);
+        self.gait_speed_mps = clamp(target + self.vel_offset, slowest, max_speed_mps());
+        self.gait = gait_for_speed(self.gait_speed_mps);
+        self.stance = self.stance.other();
+        self.ticks_in_step = 0;
+        self.steps = self.steps.saturating_add(1);
+        self.phase = 0.0;
+        self.step_start_pending = true;
+        self.launching = false;
+        self.lifted = false;
+        self.energy_sum = 0.0;
+        self.energy_n = 0;
+        // The new stance leg's phase rate: the old swing leg's, at the same torso.
+        self.rate = self.rate.max(0.0);
+        out.touchdown = true;
+        if self.stop_requested {
+            self.stop_steps = self.stop_steps.saturating_add(1);
+        }
+        out.stopped = self.stop_requested
+            && (speed_mps <= cfg.stop_speed_mps || self.stop_steps >= cfg.stop_steps);
     }
 }
 
@@ -668,6 +1284,41 @@ mod tests {
         // Out of range and NaN clamp to the ends.
         assert_eq!(gait_for_speed(5.0), GAITS[9]);
         assert_eq!(gait_for_speed(f32::NAN), GAITS[0]);
+    }
+
+    #[test]
+    fn joint_moments_match_the_models_inverse_dynamics() {
+        let model =
+            Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
+        let gait = gait_for_speed(0.8);
+        let mut s = post_impact_state(&model, &gait, 0.003).unwrap();
+        s.qd = [0.3, -0.1, 0.7, -1.2, 2.1, 0.4, -3.0];
+        let qdd = [1.0, -2.0, 0.5, 3.0, -4.0, 2.5, -1.5];
+        for stance in [Leg::Left, Leg::Right] {
+            let f = Vec2::new(40.0, 300.0);
+            let forces = match stance {
+                Leg::Left => FootForces {
+                    left: f,
+                    right: Vec2::ZERO,
+                },
+                Leg::Right => FootForces {
+                    left: Vec2::ZERO,
+                    right: f,
+                },
+            };
+            let want = model.inverse_dynamics(&s, &qdd, &forces).unwrap().torques;
+            let t = model.trig_terms(&s.q);
+            let aqdd = model.mass_matrix(&t).mul_vec(&qdd);
+            let b0 = model.rhs(&t, &s.qd, &JointTorques::ZERO, &FootForces::default());
+            let (jx, jy, _) = foot_jacobian(&model, &t, &s, stance);
+            let got = joint_moments(&aqdd, &b0, &jx, &jy, f);
+            for (g, w) in got.iter().zip(want.to_array()) {
+                assert!(
+                    (g - w).abs() < 1e-3 * (1.0 + w.abs()),
+                    "{got:?} vs {want:?}"
+                );
+            }
+        }
     }
 
     #[test]

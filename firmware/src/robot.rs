@@ -52,6 +52,12 @@ impl core::fmt::Display for RobotError {
 
 impl core::error::Error for RobotError {}
 
+/// A walking speed within this of the gait library's range (m/s) is taken as the range's
+/// end: half of [`MotionCommand`](crate::protocol::MotionCommand)'s 0.01 m/s step, so that
+/// 0.30 m/s on the wire (0.29999998 decoded) is the slowest gait, not a refusal.
+pub const WALK_SPEED_TOLERANCE_MPS: f32 =
+    0.5 * crate::protocol::motion_command::field::SPEED.factor;
+
 /// Why [`Robot::request_walk`] refused a speed command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -159,9 +165,13 @@ impl<const N: usize> Robot<N> {
     /// next step. Implies a stand request. A NaN, infinite or out-of-range speed is
     /// refused and changes nothing.
     pub fn request_walk(&mut self, speed_mps: f32) -> Result<(), WalkCommandError> {
-        if !(speed_mps >= walk::min_speed_mps() && speed_mps <= walk::max_speed_mps()) {
+        let (lo, hi) = (walk::min_speed_mps(), walk::max_speed_mps());
+        if !(speed_mps >= lo - WALK_SPEED_TOLERANCE_MPS
+            && speed_mps <= hi + WALK_SPEED_TOLERANCE_MPS)
+        {
             return Err(WalkCommandError::SpeedOutOfRange(speed_mps));
         }
+        let speed_mps = crate::math::clamp(speed_mps, lo, hi);
         self.stand_requested = true;
         self.walk_requested = Some(speed_mps);
         if let Some(w) = self.walker.as_mut() {

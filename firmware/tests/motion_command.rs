@@ -157,3 +157,38 @@ fn stale_walk_command_stops_walking_and_idle_goes_limp() {
     });
     assert_eq!(robot.mode(), Mode::Idle);
 }
+
+#[test]
+fn the_library_ends_sent_over_the_wire_are_taken() {
+    // 0.30 m/s is raw 30, which decodes to 0.29999998: below the slowest gait by rounding
+    // only. Each end of the library and the ends' LSB neighbours outside are tried.
+    let lo = biped_firmware::walk::min_speed_mps();
+    let hi = biped_firmware::walk::max_speed_mps();
+    let (robot, requests) = run(60, |k| match k {
+        0 => Some(command(MotionMode::Stand, 0.0, 0)),
+        10 => Some(command(MotionMode::Walk, lo, 1)),
+        20 => Some(command(MotionMode::Walk, hi, 2)),
+        30 => Some(command(MotionMode::Walk, lo - 0.01, 3)),
+        40 => Some(command(MotionMode::Walk, hi + 0.01, 4)),
+        _ => None,
+    });
+    let near =
+        |r: Option<f32>, v: f32| r.is_some_and(|r| (r - v).abs() < 1e-6 && r >= lo && r <= hi);
+    assert!(
+        near(requests[15], lo),
+        "the slowest gait over the wire: {:?}",
+        requests[15]
+    );
+    assert!(
+        near(requests[25], hi),
+        "the fastest gait over the wire: {:?}",
+        requests[25]
+    );
+    assert!(
+        near(requests[55], hi),
+        "a step outside changed the request: {:?}",
+        requests[55]
+    );
+    assert_eq!(robot.motion_commands_refused(), 2);
+    assert!(biped_firmware::WALK_SPEED_TOLERANCE_MPS < 0.01);
+}

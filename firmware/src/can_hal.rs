@@ -17,7 +17,8 @@ use crate::hal::{
     Sensors,
 };
 use crate::protocol::{
-    self, CanLink, FaultCode, Heartbeat, Message, Node, NodeState, RxFrame, Status,
+    self, CanLink, ControllerMode, FaultCode, Heartbeat, Message, MotionStatus, Node, NodeState,
+    RxFrame, Status,
 };
 
 /// The CAN HAL: a [`CanLink`] with a transmit queue of `TXQ` frames, and a clock.
@@ -26,6 +27,7 @@ pub struct CanHal<C: Can, K: Clock, const TXQ: usize = 8> {
     clock: K,
     tx_seq: u8,
     status_seq: u8,
+    motion_seq: u8,
     heartbeat_counter: u8,
 }
 
@@ -37,6 +39,7 @@ impl<C: Can, K: Clock, const TXQ: usize> CanHal<C, K, TXQ> {
             clock,
             tx_seq: 0,
             status_seq: 0,
+            motion_seq: 0,
             heartbeat_counter: 0,
         }
     }
@@ -166,10 +169,28 @@ impl<C: Can, K: Clock, const TXQ: usize> Actuators for CanHal<C, K, TXQ> {
             counter: self.heartbeat_counter,
         };
         self.heartbeat_counter = self.heartbeat_counter.wrapping_add(1);
+        let mode = match health.mode {
+            Mode::Idle => ControllerMode::Idle,
+            Mode::Stand => ControllerMode::Stand,
+            Mode::Walk => ControllerMode::Walk,
+            Mode::Safe => ControllerMode::Safe,
+        };
+        // A NaN speed is reported as 0 rather than not at all: the mode still matters.
+        let finite = |v: Option<f32>| v.filter(|v| v.is_finite()).unwrap_or(0.0);
+        let motion = MotionStatus::new(
+            mode,
+            u16::try_from(health.steps).unwrap_or(u16::MAX),
+            finite(health.walk_command_mps),
+            finite(health.step_speed_mps),
+            self.motion_seq,
+        )
+        .map_err(|_| ActuatorError::Encode)?;
+        self.motion_seq = self.motion_seq.wrapping_add(1);
         let node = Node::Mcu;
         let a = self.link.send(&Message::Status { node, status });
         let b = self.link.send(&Message::Heartbeat { node, heartbeat });
+        let c = self.link.send(&Message::MotionStatus(motion));
         self.link.flush();
-        a.and(b).map_err(ActuatorError::from)
+        a.and(b).and(c).map_err(ActuatorError::from)
     }
 }

@@ -162,4 +162,11 @@ pub struct HealthReport {
     pub error_count: u32,
     /// Control-loop overruns since boot.
     pub overruns: u32,
+    /// Steps walked since the walk began (touchdowns); 0 when not walking.
+    pub steps: u32,
+    /// The walking speed asked for (m/s), while walking.
+    pub walk_command_mps: Option<f32>,
+    /// The last step's speed as the firmware estimated it (m/s), while walking after the
+    /// first step.
+    pub step_speed_mps: Option<f32>,
 }

@@ -551,6 +551,13 @@ impl<const N: usize> Robot<N> {
                 predicted: self.counters.predicted(),
                 error_count: self.counters.total(),
                 overruns: self.scheduler.stats().overruns,
+                steps: self.walker.as_ref().map_or(0, Walker::steps),
+                walk_command_mps: self.walker.as_ref().and(self.walk_requested),
+                step_speed_mps: self
+                    .walker
+                    .as_ref()
+                    .and_then(Walker::last_step)
+                    .map(|s| s.speed_mps),
             };
             if hal.report(&health).is_err() {
                 self.counters.command_errors = self.counters.command_errors.saturating_add(1);

@@ -6,8 +6,8 @@ use std::collections::VecDeque;
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::protocol::frame::{CAN_ERR_FLAG, CAN_RTR_FLAG};
 use biped_firmware::protocol::{
-    self, CanFrame, CanLink, FaultCode, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags,
-    Message, Node, NodeState,
+    self, CanFrame, CanLink, ControllerMode, FaultCode, ImuFlags, ImuSample, Joint, JointFeedback,
+    JointFlags, Message, Node, NodeState,
 };
 use biped_firmware::{Clock, Config, FaultReason, Mode, Robot};
 use biped_model::Params;
@@ -90,8 +90,9 @@ fn frames_in_torque_command_out() {
     }
     assert_eq!(robot.mode(), Mode::Stand, "{:?}", robot.fault());
     let tx = &hal.link().bus().tx;
-    // 20 torque commands, plus the MCU's Status and Heartbeat of the first tick.
-    assert_eq!(tx.len(), 22);
+    // 20 torque commands, plus the MCU's Status, Heartbeat and MotionStatus of the first
+    // tick.
+    assert_eq!(tx.len(), 23);
     let last = Message::parse(tx.last().expect("sent")).expect("valid frame");
     match last {
         Message::TorqueCommand(c) => {
@@ -122,6 +123,7 @@ fn health_is_published_at_10_hz_and_carries_the_fault() {
     assert_eq!(robot.mode(), Mode::Safe);
     let mut statuses = Vec::new();
     let mut heartbeats = Vec::new();
+    let mut motion = Vec::new();
     for f in &hal.link().bus().tx {
         match Message::parse(f).expect("every frame sent is valid") {
             Message::Status { node, status } => {
@@ -132,11 +134,20 @@ fn health_is_published_at_10_hz_and_carries_the_fault() {
                 assert_eq!(node, Node::Mcu);
                 heartbeats.push(heartbeat);
             }
+            Message::MotionStatus(m) => motion.push(m.mode()),
             Message::TorqueCommand(_) => {}
             other => panic!("unexpected {other:?}"),
         }
     }
-    // Ticks 0, 100 and 200.
+    // Ticks 0, 100 and 200; MotionStatus names the controller's mode, Status the node's.
+    assert_eq!(
+        motion,
+        [
+            ControllerMode::Stand,
+            ControllerMode::Stand,
+            ControllerMode::Safe
+        ]
+    );
     assert_eq!(statuses.len(), 3);
     assert_eq!(heartbeats.len(), 3);
     assert_eq!(
@@ -420,9 +431,13 @@ fn a_frame_the_bus_cannot_carry_is_frame_rejected() {
         predicted: 0,
         error_count: 0,
         overruns: 0,
+        steps: 0,
+        walk_command_mps: None,
+        step_speed_mps: None,
     };
+    // Status and MotionStatus are 8 bytes: both refused.
     assert_eq!(hal.report(&health), Err(ActuatorError::FrameRejected));
-    assert_eq!(hal.link().counters().tx_rejected, 2);
+    assert_eq!(hal.link().counters().tx_rejected, 3);
     let sent: Vec<_> = hal
         .link()
         .bus()

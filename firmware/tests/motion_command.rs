@@ -5,8 +5,9 @@ use std::collections::VecDeque;
 
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::protocol::{
-    CanFrame, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message, MotionCommand,
-    MotionCommandPacket, MotionMode, ProtocolError,
+    CanFrame, ControllerMode, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
+    MotionCommand, MotionCommandPacket, MotionMode, MotionStatus, MotionStatusPacket,
+    ProtocolError,
 };
 use biped_firmware::{Clock, Config, Mode, Robot};
 use biped_model::Params;
@@ -22,12 +23,14 @@ impl embedded_can::Error for BusError {
 #[derive(Default)]
 struct MockBus {
     rx: VecDeque<CanFrame>,
+    tx: Vec<CanFrame>,
 }
 
 impl embedded_can::nb::Can for MockBus {
     type Frame = CanFrame;
     type Error = BusError;
-    fn transmit(&mut self, _frame: &CanFrame) -> nb::Result<Option<CanFrame>, BusError> {
+    fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, BusError> {
+        self.tx.push(*frame);
         Ok(None)
     }
     fn receive(&mut self) -> nb::Result<CanFrame, BusError> {
@@ -72,6 +75,15 @@ fn command(mode: MotionMode, speed: f32, seq: u8) -> CanFrame {
 /// A robot on the CAN HAL, fed sensor frames each tick; `host(tick)` gives the host's
 /// frame for that tick, if any. Returns the robot after `ticks`.
 fn run(ticks: u32, host: impl Fn(u32) -> Option<CanFrame>) -> (Robot<8>, Vec<Option<f32>>) {
+    let (robot, requests, _) = run_sent(ticks, host);
+    (robot, requests)
+}
+
+/// [`run`], also returning every frame the MCU sent.
+fn run_sent(
+    ticks: u32,
+    host: impl Fn(u32) -> Option<CanFrame>,
+) -> (Robot<8>, Vec<Option<f32>>, Vec<CanFrame>) {
     let time = std::rc::Rc::new(std::cell::Cell::new(0u64));
     let mut hal: Hal = CanHal::new(MockBus::default(), FakeClock(time.clone()));
     let mut robot: Robot<8> = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
@@ -87,7 +99,8 @@ fn run(ticks: u32, host: impl Fn(u32) -> Option<CanFrame>) -> (Robot<8>, Vec<Opt
         requests.push(robot.walk_request());
         time.set(time.get() + 1000);
     }
-    (robot, requests)
+    let sent = std::mem::take(&mut hal.link_mut().bus_mut().tx);
+    (robot, requests, sent)
 }
 
 #[test]
@@ -191,4 +204,70 @@ fn the_library_ends_sent_over_the_wire_are_taken() {
     );
     assert_eq!(robot.motion_commands_refused(), 2);
     assert!(biped_firmware::WALK_SPEED_TOLERANCE_MPS < 0.01);
+}
+
+/// The MCU answers with `MotionStatus` (0x201) beside its `Status`: the controller's mode,
+/// which `Status` (node state Operational for Idle, Stand and Walk alike) does not carry.
+#[test]
+fn the_mcu_reports_its_controller_mode_in_motion_status() {
+    let (robot, _, sent) = run_sent(350, |k| match k {
+        0 => Some(command(MotionMode::Stand, 0.0, 0)),
+        250 => Some(command(MotionMode::Idle, 0.0, 1)),
+        _ => None,
+    });
+    assert_eq!(robot.mode(), Mode::Idle);
+    let reports: Vec<MotionStatus> = sent
+        .iter()
+        .filter_map(|f| match Message::parse(f) {
+            Ok(Message::MotionStatus(m)) => Some(m),
+            _ => None,
+        })
+        .collect();
+    // One per housekeeping period (100 ms), from the first tick.
+    assert_eq!(reports.len(), 4, "{reports:?}");
+    let modes: Vec<_> = reports.iter().map(|m| m.mode()).collect();
+    assert_eq!(
+        modes,
+        [
+            ControllerMode::Stand,
+            ControllerMode::Stand,
+            ControllerMode::Stand,
+            ControllerMode::Idle
+        ]
+    );
+    assert!(reports
+        .iter()
+        .all(|m| m.steps() == 0 && m.speed_command_mps() == 0.0));
+    let seqs: Vec<_> = reports.iter().map(|m| m.seq()).collect();
+    assert_eq!(seqs, [0, 1, 2, 3]);
+}
+
+#[test]
+fn motion_status_layout_and_refusals() {
+    let m = MotionStatus::new(ControllerMode::Walk, 513, 0.8, -0.25, 9).unwrap();
+    let frame = Message::MotionStatus(m).to_frame();
+    assert_eq!(frame.can_id(), 0x201);
+    assert_eq!(frame.data(), &[2, 0x01, 0x02, 80, 0, 0xE7, 0xFF, 9]);
+    match Message::parse(&frame) {
+        Ok(Message::MotionStatus(d)) => {
+            assert_eq!(
+                (d.mode(), d.steps(), d.seq()),
+                (ControllerMode::Walk, 513, 9)
+            );
+            assert!((d.speed_command_mps() - 0.8).abs() < 1e-6);
+            assert!((d.step_speed_mps() + 0.25).abs() < 1e-6);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        MotionStatus::new(ControllerMode::Safe, 0, f32::NAN, 0.0, 0),
+        Err(ProtocolError::NotFinite)
+    );
+    let mut bytes = *frame.data().first_chunk::<8>().unwrap();
+    bytes[0] |= 0x04;
+    assert_eq!(
+        MotionStatus::parse(&MotionStatusPacket::new_unchecked(&bytes[..])),
+        Err(ProtocolError::ReservedBitsSet)
+    );
+    const { assert!(MotionStatus::ID > MotionCommand::ID && MotionStatus::ID < 0x300) };
 }

@@ -16,9 +16,9 @@
 use std::collections::BTreeMap;
 
 use biped_firmware::protocol::{
-    dbc, FaultCode, Heartbeat, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
-    MessageSpec, MotionCommand, MotionMode, Node, NodeState, SignalSpec, Status, TorqueCommand,
-    MESSAGES,
+    dbc, ControllerMode, FaultCode, Heartbeat, ImuFlags, ImuSample, Joint, JointFeedback,
+    JointFlags, Message, MessageSpec, MotionCommand, MotionMode, MotionStatus, Node, NodeState,
+    SignalSpec, Status, TorqueCommand, MESSAGES,
 };
 
 const DBC_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/biped.dbc");
@@ -323,6 +323,13 @@ fn expected(message: &Message) -> Vec<(&'static str, f64, f64)> {
             ("speed", clamp(c.speed_mps(), 327.67), 0.005),
             ("seq", f64::from(c.seq()), 0.0),
         ],
+        Message::MotionStatus(m) => vec![
+            ("mode", f64::from(m.mode().code()), 0.0),
+            ("steps", f64::from(m.steps()), 0.0),
+            ("speed_command", clamp(m.speed_command_mps(), 327.67), 0.005),
+            ("step_speed", clamp(m.step_speed_mps(), 327.67), 0.005),
+            ("seq", f64::from(m.seq()), 0.0),
+        ],
     }
 }
 
@@ -395,6 +402,19 @@ fn sample_messages() -> Vec<Message> {
     {
         out.push(Message::MotionCommand(
             MotionCommand::new(mode, speed, (i * 51) as u8).unwrap(),
+        ));
+    }
+    for (i, (mode, steps, command, step)) in [
+        (ControllerMode::Idle, 0, 0.0, 0.0),
+        (ControllerMode::Stand, 1, 0.3, -0.01),
+        (ControllerMode::Walk, 65535, 1.2, 0.83),
+        (ControllerMode::Safe, 300, 327.67, -1000.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        out.push(Message::MotionStatus(
+            MotionStatus::new(mode, steps, command, step, (i * 77) as u8).unwrap(),
         ));
     }
     for (i, node) in Node::ALL.into_iter().enumerate() {

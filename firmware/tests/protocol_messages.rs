@@ -460,7 +460,7 @@ fn message_parse_errors_are_distinct() {
         })
     );
     for unknown in [
-        0x000, 0x120, 0x125, 0x1FF, 0x201, 0x300, 0x306, 0x309, 0x30C, 0x700, 0x7FF,
+        0x000, 0x120, 0x125, 0x1FF, 0x202, 0x300, 0x306, 0x309, 0x30C, 0x700, 0x7FF,
     ] {
         assert_eq!(
             Message::parse_payload(unknown, &[0; 8]),
@@ -506,7 +506,7 @@ fn every_id_in_the_table_parses_and_nothing_else_does() {
             }
         }
     }
-    assert_eq!(MESSAGES.len(), 21);
+    assert_eq!(MESSAGES.len(), 22);
     assert!(MESSAGES.windows(2).all(|w| w[0].id < w[1].id));
 }
 
@@ -617,10 +617,10 @@ fn bus_budget() {
 
     assert_eq!(
         budget::bits_per_second(MESSAGES, Stuffing::Nominal),
-        103_000 + 103_000 + 4 * 87_000 + 50 * 79 + 7 * 10 * 111 + 7 * 10 * 63
+        103_000 + 103_000 + 4 * 87_000 + 50 * 79 + 10 * 111 + 7 * 10 * 111 + 7 * 10 * 63
     );
-    assert_eq!(budget::NOMINAL_LOAD_PPM, 570_130);
-    assert_eq!(budget::WORST_CASE_LOAD_PPM, 689_450);
+    assert_eq!(budget::NOMINAL_LOAD_PPM, 571_240);
+    assert_eq!(budget::WORST_CASE_LOAD_PPM, 690_800);
     // Checked when the test compiles: a protocol change that breaks the budget fails the build
     // of this test.
     const {

@@ -72,9 +72,9 @@ pub const fn bus_load_ppm(messages: &[MessageSpec], bitrate_bps: u32, stuffing: 
     }
 }
 
-/// The protocol's nominal bus load at [`BITRATE_BPS`] (ppm): 570_130, i.e. 57.0 %.
+/// The protocol's nominal bus load at [`BITRATE_BPS`] (ppm): 571_240, i.e. 57.1 %.
 pub const NOMINAL_LOAD_PPM: u32 = bus_load_ppm(super::MESSAGES, BITRATE_BPS, Stuffing::Nominal);
 
-/// The protocol's worst-case-stuffing bus load at [`BITRATE_BPS`] (ppm): 689_450, i.e. 68.9 %.
+/// The protocol's worst-case-stuffing bus load at [`BITRATE_BPS`] (ppm): 690_800, i.e. 69.1 %.
 pub const WORST_CASE_LOAD_PPM: u32 =
     bus_load_ppm(super::MESSAGES, BITRATE_BPS, Stuffing::WorstCase);

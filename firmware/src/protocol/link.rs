@@ -9,8 +9,8 @@ use heapless::Deque;
 use super::frame::CAN_MAX_DLEN;
 use super::seq::{SeqEvent, SeqTracker, SeqWidth};
 use super::{
-    CanFrame, Heartbeat, ImuSample, Joint, JointFeedback, Message, MotionCommand, Node,
-    ProtocolError, Status, TorqueCommand,
+    CanFrame, Heartbeat, ImuSample, Joint, JointFeedback, Message, MotionCommand, MotionStatus,
+    Node, ProtocolError, Status, TorqueCommand,
 };
 
 /// Most frames one [`CanLink::poll`] reads, so that a babbling node or a HAL that keeps
@@ -142,6 +142,7 @@ pub struct CanLink<C: Can, const TXQ: usize> {
     torque_command: Option<Timestamped<TorqueCommand>>,
     imu_sample: Option<Timestamped<ImuSample>>,
     motion_command: Option<Timestamped<MotionCommand>>,
+    motion_status: Option<Timestamped<MotionStatus>>,
     joint_feedback: [Option<Timestamped<JointFeedback>>; Joint::COUNT],
     status: [Option<Timestamped<Status>>; Node::COUNT],
     heartbeat: [Option<Timestamped<Heartbeat>>; Node::COUNT],
@@ -168,6 +169,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             torque_command: None,
             imu_sample: None,
             motion_command: None,
+            motion_status: None,
             joint_feedback: [None; Joint::COUNT],
             status: [None; Node::COUNT],
             heartbeat: [None; Node::COUNT],
@@ -253,6 +255,9 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
             }
             Message::MotionCommand(command) => {
                 self.motion_command = Some(stamp(command, now_us));
+            }
+            Message::MotionStatus(status) => {
+                self.motion_status = Some(stamp(status, now_us));
             }
             Message::Status { node, status } => {
                 if let Some(slot) = self.status.get_mut(node.index()) {
@@ -360,6 +365,11 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
         self.motion_command.as_ref()
     }
 
+    /// The latest `MotionStatus` from the MCU (for a host tool built on this link).
+    pub const fn motion_status(&self) -> Option<&Timestamped<MotionStatus>> {
+        self.motion_status.as_ref()
+    }
+
     /// The latest `JointFeedback` of a joint.
     pub fn joint_feedback(&self, joint: Joint) -> Option<&Timestamped<JointFeedback>> {
         self.joint_feedback.get(joint.index())?.as_ref()
@@ -417,6 +427,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
         self.torque_command = None;
         self.imu_sample = None;
         self.motion_command = None;
+        self.motion_status = None;
         self.joint_feedback = [None; Joint::COUNT];
         self.status = [None; Node::COUNT];
         self.heartbeat = [None; Node::COUNT];

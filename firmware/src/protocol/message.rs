@@ -8,6 +8,7 @@ use super::heartbeat::{self, Heartbeat, HeartbeatPacket};
 use super::imu_sample::{self, ImuSample, ImuSamplePacket};
 use super::joint_feedback::{self, JointFeedback, JointFeedbackPacket};
 use super::motion_command::{self, MotionCommand, MotionCommandPacket};
+use super::motion_status::{self, MotionStatus, MotionStatusPacket};
 use super::signal::MessageSpec;
 use super::status::{self, Status, StatusPacket};
 use super::torque_command::{self, TorqueCommand, TorqueCommandPacket};
@@ -30,6 +31,8 @@ pub enum Message {
     },
     /// 0x200, host tool → MCU.
     MotionCommand(MotionCommand),
+    /// 0x201, MCU → host tool.
+    MotionStatus(MotionStatus),
     /// 0x300 + node id, any node.
     Status {
         /// The sender, from the identifier.
@@ -53,6 +56,7 @@ enum Kind {
     ImuSample,
     JointFeedback(Joint),
     MotionCommand,
+    MotionStatus,
     Status(Node),
     Heartbeat(Node),
 }
@@ -63,6 +67,7 @@ impl Kind {
             torque_command::ID => Some(Kind::TorqueCommand),
             imu_sample::ID => Some(Kind::ImuSample),
             motion_command::ID => Some(Kind::MotionCommand),
+            motion_status::ID => Some(Kind::MotionStatus),
             _ => {
                 if let Some(joint) = Joint::from_feedback_id(id) {
                     Some(Kind::JointFeedback(joint))
@@ -81,6 +86,7 @@ impl Kind {
             Kind::ImuSample => imu_sample::DLC,
             Kind::JointFeedback(_) => joint_feedback::DLC,
             Kind::MotionCommand => motion_command::DLC,
+            Kind::MotionStatus => motion_status::DLC,
             Kind::Status(_) => status::DLC,
             Kind::Heartbeat(_) => heartbeat::DLC,
         }
@@ -101,6 +107,7 @@ impl Message {
             Message::ImuSample(_) => imu_sample::ID,
             Message::JointFeedback { joint, .. } => joint.feedback_id(),
             Message::MotionCommand(_) => motion_command::ID,
+            Message::MotionStatus(_) => motion_status::ID,
             Message::Status { node, .. } => node.status_id(),
             Message::Heartbeat { node, .. } => node.heartbeat_id(),
         }
@@ -121,6 +128,7 @@ impl Message {
             Message::ImuSample(_) => imu_sample::DLC,
             Message::JointFeedback { .. } => joint_feedback::DLC,
             Message::MotionCommand(_) => motion_command::DLC,
+            Message::MotionStatus(_) => motion_status::DLC,
             Message::Status { .. } => status::DLC,
             Message::Heartbeat { .. } => heartbeat::DLC,
         }
@@ -133,6 +141,7 @@ impl Message {
             Message::ImuSample(_) => Node::Imu,
             Message::JointFeedback { joint, .. } => joint.node(),
             Message::MotionCommand(_) => Node::Host,
+            Message::MotionStatus(_) => Node::Mcu,
             Message::Status { node, .. } | Message::Heartbeat { node, .. } => *node,
         }
     }
@@ -190,6 +199,9 @@ impl Message {
             Kind::MotionCommand => Message::MotionCommand(MotionCommand::parse(
                 &MotionCommandPacket::new_unchecked(data),
             )?),
+            Kind::MotionStatus => Message::MotionStatus(MotionStatus::parse(
+                &MotionStatusPacket::new_unchecked(data),
+            )?),
             Kind::Status(node) => Message::Status {
                 node,
                 status: Status::parse(&StatusPacket::new_unchecked(data))?,
@@ -212,6 +224,7 @@ impl Message {
                 feedback.emit(&mut JointFeedbackPacket::new_unchecked(data))
             }
             Message::MotionCommand(m) => m.emit(&mut MotionCommandPacket::new_unchecked(data)),
+            Message::MotionStatus(m) => m.emit(&mut MotionStatusPacket::new_unchecked(data)),
             Message::Status { status, .. } => status.emit(&mut StatusPacket::new_unchecked(data)),
             Message::Heartbeat { heartbeat, .. } => {
                 heartbeat.emit(&mut HeartbeatPacket::new_unchecked(data))
@@ -250,6 +263,7 @@ const MCU_PEERS: &[Node] = &[
     Node::Imu,
 ];
 const MCU_ONLY: &[Node] = &[Node::Mcu];
+const HOST_ONLY: &[Node] = &[Node::Host];
 
 /// Control period: TorqueCommand, ImuSample and JointFeedback are sent every 1 ms.
 pub const CONTROL_PERIOD_MS: u16 = 1;
@@ -328,7 +342,7 @@ const fn heartbeat_spec(node: Node) -> MessageSpec {
     }
 }
 
-/// Every message of the protocol (21 identifiers), in identifier order: the table that
+/// Every message of the protocol (22 identifiers), in identifier order: the table that
 /// `biped.dbc` is generated from (by [`dbc::write`](super::dbc::write)).
 pub const MESSAGES: &[MessageSpec] = &[
     MessageSpec {
@@ -374,6 +388,19 @@ pub const MESSAGES: &[MessageSpec] = &[
                   about every 20 ms. Speed 0.01 m/s; the MCU refuses (and counts) a speed \
                   outside its gait library, and stops walking when commands stop. Bits 2..7 \
                   reserved, 0; mode 3 reserved.",
+    },
+    MessageSpec {
+        name: "MotionStatus",
+        id: motion_status::ID,
+        dlc: motion_status::DLC,
+        sender: Node::Mcu,
+        receivers: HOST_ONLY,
+        cycle_time_ms: HOUSEKEEPING_PERIOD_MS,
+        signals: motion_status::SIGNALS,
+        signal_docs: motion_status::SIGNAL_DOCS,
+        comment: "The MCU's controller mode (idle, stand, walk, safe), steps walked, the \
+                  walking speed it follows and its last step's measured speed, with its \
+                  Status every 100 ms. Speeds 0.01 m/s. Bits 2..7 reserved, 0.",
     },
     status_spec(Node::HipLeftServo),
     status_spec(Node::HipRightServo),

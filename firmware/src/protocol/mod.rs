@@ -60,11 +60,12 @@
 //! | ImuSample | 7 | 1000 | 103 | 125 | 103 000 | 125 000 |
 //! | JointFeedback ×4 | 5 | 4000 | 87 | 105 | 348 000 | 420 000 |
 //! | MotionCommand | 4 | 50 | 79 | 95 | 3 950 | 4 750 |
+//! | MotionStatus | 8 | 10 | 111 | 135 | 1 110 | 1 350 |
 //! | Status ×7 nodes | 8 | 70 | 111 | 135 | 7 770 | 9 450 |
 //! | Heartbeat ×7 nodes | 2 | 70 | 63 | 75 | 4 410 | 5 250 |
-//! | **total** | | 6 190 | | | **570 130 (57.0 %)** | **689 450 (68.9 %)** |
+//! | **total** | | 6 200 | | | **571 240 (57.1 %)** | **690 800 (69.1 %)** |
 //!
-//! So at 1 Mbit/s each 1 ms control period spends 570 µs (nominal) to 689 µs (worst-case
+//! So at 1 Mbit/s each 1 ms control period spends 571 µs (nominal) to 691 µs (worst-case
 //! stuffing) on the bus, of which the five sensor frames of a period take 451–545 µs and
 //! the command 103–125 µs. This is why the signals are packed (all four torques in one
 //! frame, 12-bit torques, 4-bit counters): there is about 31 % left in the worst case
@@ -85,6 +86,7 @@ pub mod joint_feedback;
 pub mod link;
 mod message;
 pub mod motion_command;
+pub mod motion_status;
 mod node;
 pub mod seq;
 mod signal;
@@ -99,6 +101,7 @@ pub use joint_feedback::{JointFeedback, JointFeedbackPacket, JointFlags};
 pub use link::{CanLink, LinkCounters, RxFrame, SendError, Timestamped};
 pub use message::{message_spec, Message, CONTROL_PERIOD_MS, HOUSEKEEPING_PERIOD_MS, MESSAGES};
 pub use motion_command::{MotionCommand, MotionCommandPacket, MotionMode};
+pub use motion_status::{ControllerMode, MotionStatus, MotionStatusPacket};
 pub use node::{FaultCode, Joint, Node, NodeState};
 pub use seq::{SeqEvent, SeqTracker, SeqWidth};
 pub use signal::{MessageSpec, SignalDoc, SignalSpec};

@@ -1,0 +1,186 @@
+//! `MotionStatus`, id 0x201, DLC 8, MCU → host tool, with the MCU's `Status` every 100 ms:
+//! what the controller is doing (its mode, not only the node state `Status` gives), the
+//! steps walked, the walking speed it follows and the last step's measured speed. The
+//! answer to [`MotionCommand`](super::MotionCommand), so a tool can close its own loop.
+//!
+//! Priority: just below `MotionCommand` (0x200), above all housekeeping.
+//!
+//! Signals and layout: [`field`]; bits 2..8 are reserved and must be 0 (refused as
+//! [`ProtocolError::ReservedBitsSet`]).
+
+use super::ProtocolError;
+
+/// Identifier.
+pub const ID: u16 = 0x201;
+/// Data length.
+pub const DLC: u8 = 8;
+
+/// The controller mode codes on the wire, for the DBC's value table.
+pub const MODE_VALUES: &[(i32, &str)] = &[(0, "Idle"), (1, "Stand"), (2, "Walk"), (3, "Safe")];
+
+signals! {
+    /// Field layout and scaling (speeds ±327.67 m/s on the wire, 0.01 m/s steps).
+    pub mod field {}
+
+    /// A read/write view of a `MotionStatus` payload. Never panics: on a buffer shorter
+    /// than [`DLC`] missing bits read as 0 and writes to them are dropped;
+    /// [`new_checked`](Self::new_checked) refuses such a buffer.
+    packet MotionStatusPacket;
+
+    signals {
+        /// The controller's mode: 0 idle, 1 stand, 2 walk, 3 safe.
+        MODE = unsigned("mode", 0, 2, "")
+            => mode -> u8, set_mode(u8), values = MODE_VALUES;
+        /// Steps walked since the walk began (touchdowns), saturating; 0 when not walking.
+        STEPS = unsigned("steps", 8, 16, "") => steps -> u16, set_steps(u16);
+        /// The walking speed being followed, forward positive; 0 when not walking.
+        SPEED_COMMAND = signed("speed_command", 24, 16, 0.01, "m/s")
+            => speed_command_raw -> i16, set_speed_command_raw(i16);
+        /// The last step's speed (its length over its time) as the MCU estimated it; 0
+        /// before the first step.
+        STEP_SPEED = signed("step_speed", 40, 16, 0.01, "m/s")
+            => step_speed_raw -> i16, set_step_speed_raw(i16);
+        /// Sequence counter, +1 per frame modulo 256.
+        SEQ = unsigned("seq", 56, 8, "") => seq -> u8, set_seq(u8);
+    }
+    reserved {
+        /// Reserved bits 2..8: 0 (a frame with any set is refused). Not a DBC signal.
+        RESERVED = unsigned("reserved", 2, 6, "") => reserved -> u8, set_reserved(u8);
+    }
+}
+
+/// The controller mode as `MotionStatus` carries it (the firmware's
+/// [`Mode`](crate::Mode), which the protocol does not depend on).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ControllerMode {
+    /// Outputs off.
+    Idle,
+    /// Standing.
+    Stand,
+    /// Walking.
+    Walk,
+    /// A fault latched.
+    Safe,
+}
+
+impl ControllerMode {
+    /// The wire code.
+    pub const fn code(self) -> u8 {
+        match self {
+            ControllerMode::Idle => 0,
+            ControllerMode::Stand => 1,
+            ControllerMode::Walk => 2,
+            ControllerMode::Safe => 3,
+        }
+    }
+
+    /// The mode of a 2-bit wire code (every code is one; `None` above 3).
+    pub const fn from_code(code: u8) -> Option<ControllerMode> {
+        match code {
+            0 => Some(ControllerMode::Idle),
+            1 => Some(ControllerMode::Stand),
+            2 => Some(ControllerMode::Walk),
+            3 => Some(ControllerMode::Safe),
+            _ => None,
+        }
+    }
+}
+
+/// The MCU's motion report.
+///
+/// Fields are private so that the speeds are finite: [`new`](Self::new) refuses NaN and
+/// infinity. Speeds beyond the wire range saturate on emit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MotionStatus {
+    mode: ControllerMode,
+    steps: u16,
+    speed_command_mps: f32,
+    step_speed_mps: f32,
+    seq: u8,
+}
+
+impl MotionStatus {
+    /// Identifier.
+    pub const ID: u16 = ID;
+    /// Data length.
+    pub const DLC: u8 = DLC;
+
+    /// A report; fails with [`ProtocolError::NotFinite`] on a NaN or infinite speed.
+    pub fn new(
+        mode: ControllerMode,
+        steps: u16,
+        speed_command_mps: f32,
+        step_speed_mps: f32,
+        seq: u8,
+    ) -> Result<Self, ProtocolError> {
+        if speed_command_mps.is_finite() && step_speed_mps.is_finite() {
+            Ok(MotionStatus {
+                mode,
+                steps,
+                speed_command_mps,
+                step_speed_mps,
+                seq,
+            })
+        } else {
+            Err(ProtocolError::NotFinite)
+        }
+    }
+
+    /// The controller's mode.
+    pub const fn mode(&self) -> ControllerMode {
+        self.mode
+    }
+
+    /// Steps walked since the walk began.
+    pub const fn steps(&self) -> u16 {
+        self.steps
+    }
+
+    /// The walking speed followed (m/s).
+    pub const fn speed_command_mps(&self) -> f32 {
+        self.speed_command_mps
+    }
+
+    /// The last step's speed (m/s).
+    pub const fn step_speed_mps(&self) -> f32 {
+        self.step_speed_mps
+    }
+
+    /// Sequence counter.
+    pub const fn seq(&self) -> u8 {
+        self.seq
+    }
+
+    /// Decodes a payload. Fails with [`ProtocolError::Truncated`] on a short buffer and
+    /// [`ProtocolError::ReservedBitsSet`] on reserved bits.
+    pub fn parse<T: AsRef<[u8]>>(packet: &MotionStatusPacket<T>) -> Result<Self, ProtocolError> {
+        packet.check_len()?;
+        if packet.reserved() != 0 {
+            return Err(ProtocolError::ReservedBitsSet);
+        }
+        // Two bits: every code is a mode.
+        let mode =
+            ControllerMode::from_code(packet.mode()).ok_or(ProtocolError::ReservedBitsSet)?;
+        Ok(MotionStatus {
+            mode,
+            steps: packet.steps(),
+            speed_command_mps: field::SPEED_COMMAND.decode(packet.speed_command_raw().into()),
+            step_speed_mps: field::STEP_SPEED.decode(packet.step_speed_raw().into()),
+            seq: packet.seq(),
+        })
+    }
+
+    /// Encodes into a payload of at least [`DLC`] bytes (the speeds saturated to the wire
+    /// range).
+    pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut MotionStatusPacket<T>) {
+        packet.set_mode(self.mode.code());
+        packet.set_reserved(0);
+        packet.set_steps(self.steps);
+        let data = packet.buffer.as_mut();
+        field::SPEED_COMMAND.write_raw(data, field::SPEED_COMMAND.encode(self.speed_command_mps));
+        field::STEP_SPEED.write_raw(data, field::STEP_SPEED.encode(self.step_speed_mps));
+        packet.set_seq(self.seq);
+    }
+}

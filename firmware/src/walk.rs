@@ -199,6 +199,15 @@ pub struct WalkConfig {
     /// A stop is completed at a touchdown once the last step was at most this fast (m/s),
     /// or [`WalkConfig::stop_steps`] after the request.
     pub stop_speed_mps: f32,
+    /// At a touchdown the landed foot's height over the stance foot, less
+    /// [`WalkConfig::touchdown_level_m`], over the step's length is the tilt's error (both
+    /// feet are on level ground); this fraction of it is taken out of the Walker's tilt.
+    pub touchdown_tilt_gain: f32,
+    /// The landed foot's apparent height at a touchdown with the tilt right (m): where
+    /// the detection fires.
+    pub touchdown_level_m: f32,
+    /// The level check is made this many ticks after a touchdown.
+    pub level_check_ticks: u32,
 }
 
 impl WalkConfig {
@@ -208,15 +217,15 @@ impl WalkConfig {
         swing_hip_kd: 15.0,
         swing_knee_kp: 300.0,
         swing_knee_kd: 2.0,
-        stance_knee_kp: 150.0,
-        stance_knee_kd: 2.0,
+        stance_knee_kp: 400.0,
+        stance_knee_kd: 8.0,
         torso_kp: 200.0,
         torso_kd: 15.0,
         energy_phase_lo: 0.2,
         energy_phase_hi: 0.5,
         mid_speed_ratio: 0.9,
         max_placement_m: 0.15,
-        tilt_crossover_rad_s: 0.02,
+        tilt_crossover_rad_s: 0.0,
         rate_time_constant_s: 0.02,
         velocity_time_constant_s: 0.05,
         min_rate_fraction: 0.3,
@@ -224,8 +233,8 @@ impl WalkConfig {
         placement_gain: 0.3,
         stop_placement_gain: 1.0,
         stop_steps: 1,
-        launch_speed_mps: 1.0,
-        min_gait_speed_mps: 0.95,
+        launch_speed_mps: 0.5,
+        min_gait_speed_mps: 0.3,
         launch_placement_gain: 1.0,
         launch_clearance_rad: 0.4,
         touchdown_phase: 0.6,
@@ -237,6 +246,9 @@ impl WalkConfig {
         max_correction_mps: 0.3,
         settle_steps: 2,
         stop_speed_mps: 0.45,
+        touchdown_tilt_gain: 0.0,
+        touchdown_level_m: 0.0,
+        level_check_ticks: 15,
     };
 }
 
@@ -672,7 +684,7 @@ impl Walker {
         // library do not build up the phase rate from a stand and stall in the third
         // step. The speed regulation's offset then brings the walk to the command.
         let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
-        let launch = v.max(cfg.launch_speed_mps).min(max_speed_mps());
+        let launch = clamp(cfg.launch_speed_mps, min_speed_mps(), max_speed_mps());
         let mut w = Walker::new(cfg, stance, launch);
         w.command_mps = v;
         w.vel_offset = launch - v;
@@ -1197,6 +1209,13 @@ impl Walker {
             stopped: false,
         };
         let height = sw_rel.y;
+        // Shortly after a touchdown both feet are still on the level ground: the rear
+        // foot's apparent height over the stance foot, over their horizontal distance, is
+        // the tilt's error (the whole chain turned about the stance foot).
+        if self.steps > 0 && self.ticks_in_step == cfg.level_check_ticks && sw_rel.x < -0.1 {
+            let e = (height - cfg.touchdown_level_m) / sw_rel.x;
+            self.tilt += cfg.touchdown_tilt_gain * clamp_abs(e, 0.05);
+        }
         if height >= cfg.lift_height_m {
             self.lifted = true;
         }

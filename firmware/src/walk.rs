@@ -208,6 +208,12 @@ pub struct WalkConfig {
     pub touchdown_level_m: f32,
     /// The level check is made this many ticks after a touchdown.
     pub level_check_ticks: u32,
+    /// The level check's error over the step's time corrects the frozen gyro bias by
+    /// this fraction (rad/s per rad/s).
+    pub touchdown_bias_gain: f32,
+    /// The speed regulation may ask the foot placement for up to this much beyond the
+    /// library's slowest and fastest gaits (m/s).
+    pub max_beyond_mps: f32,
 }
 
 impl WalkConfig {
@@ -246,9 +252,11 @@ impl WalkConfig {
         max_correction_mps: 0.3,
         settle_steps: 2,
         stop_speed_mps: 0.45,
-        touchdown_tilt_gain: 0.0,
-        touchdown_level_m: 0.0,
-        level_check_ticks: 15,
+        touchdown_tilt_gain: 0.5,
+        touchdown_level_m: 0.0016,
+        level_check_ticks: 5,
+        touchdown_bias_gain: 0.1,
+        max_beyond_mps: 0.3,
     };
 }
 
@@ -469,6 +477,8 @@ pub struct Walker {
     gait: Gait,
     command_mps: f32,
     gait_speed_mps: f32,
+    /// The speed the foot placement aims at (m/s): the gait's, or beyond the library.
+    place_speed_mps: f32,
     ticks_in_step: u32,
     stop_requested: bool,
     steps: u32,
@@ -511,6 +521,8 @@ pub struct Walker {
     tilt_init: bool,
     /// Steps since the stop request.
     stop_steps: u32,
+    /// The last level check's tilt error (rad).
+    level_error: f32,
 }
 
 /// Gauss-Jordan elimination with partial pivoting on an augmented 5x6 system, by
@@ -640,6 +652,7 @@ impl Walker {
             gait,
             command_mps: v,
             gait_speed_mps: v,
+            place_speed_mps: v,
             ticks_in_step: 0,
             stop_requested: false,
             steps: 0,
@@ -664,6 +677,7 @@ impl Walker {
             bias: 0.0,
             tilt_init: false,
             stop_steps: 0,
+            level_error: 0.0,
         }
     }
 
@@ -736,6 +750,11 @@ impl Walker {
     /// The speed regulation's offset on the foot placement's velocity reference (m/s).
     pub fn velocity_offset_mps(&self) -> f32 {
         self.vel_offset
+    }
+
+    /// The tilt error the last level check found after a touchdown (rad).
+    pub fn level_error(&self) -> f32 {
+        self.level_error
     }
 
     /// The Walker's own torso tilt (rad).
@@ -1066,7 +1085,9 @@ impl Walker {
             self.energy_sum += self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip;
             self.energy_n = self.energy_n.saturating_add(1);
         }
-        let target = self.gait_speed_mps;
+        // The placement aims at the regulated speed, which may lie beyond the library's
+        // ends (the end gaits walk slower or faster than their speed in closed loop).
+        let target = self.place_speed_mps;
         let half = 0.5 * gait.step_length;
         let from = if self.launching {
             self.s0
@@ -1214,7 +1235,12 @@ impl Walker {
         // the tilt's error (the whole chain turned about the stance foot).
         if self.steps > 0 && self.ticks_in_step == cfg.level_check_ticks && sw_rel.x < -0.1 {
             let e = (height - cfg.touchdown_level_m) / sw_rel.x;
-            self.tilt += cfg.touchdown_tilt_gain * clamp_abs(e, 0.05);
+            self.level_error = e;
+            let e = clamp_abs(e, 0.05);
+            self.tilt += cfg.touchdown_tilt_gain * e;
+            // A steady error is the frozen gyro bias's: its rate over a step.
+            let step_s = self.gait.step_time.max(0.2);
+            self.bias += cfg.touchdown_bias_gain * e / step_s;
         }
         if height >= cfg.lift_height_m {
             self.lifted = true;
@@ -1263,8 +1289,13 @@ impl Walker {
         }
         // No wind-up beyond the gaits there are.
         let slowest = cfg.min_gait_speed_mps.max(min_speed_mps());
-        self.vel_offset = clamp(self.vel_offset, slowest - target, max_speed_mps() - target);
-        self.gait_speed_mps = clamp(target + self.vel_offset, slowest, max_speed_mps());
+        // Beyond the library's ends only the foot placement acts on the offset, by at most
+        // `max_beyond_mps`: no wind-up past what it can do.
+        let lo = slowest - cfg.max_beyond_mps;
+        let hi = max_speed_mps() + cfg.max_beyond_mps;
+        self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
+        self.place_speed_mps = target + self.vel_offset;
+        self.gait_speed_mps = clamp(self.place_speed_mps, slowest, max_speed_mps());
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;

@@ -5,7 +5,7 @@
 //!
 //! Run with `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`;
 //! `-- --ignored --nocapture` adds the 20-seed report (1000 steps each) and a tuning probe
-//! (`WALK_SPEED`, `WALK_SEEDS`, `WALK_STEPS`). `WALK_DEBUG=1` prints every step and, every
+//! (`WALK_SPEED`, `WALK_SEEDS` or `WALK_SEED_LIST`, `WALK_STEPS`). `WALK_DEBUG=1` prints every step and, every
 //! `WALK_EVERY` ticks (default 20), the estimate against the truth.
 //!
 //! The per-step speeds asserted on are the plant's (torso x over the step's time), not
@@ -49,7 +49,7 @@ fn start(seed: u64) -> (Robot<64>, SimHal) {
 struct Walk {
     /// The Walker's per-step reports, in order.
     steps: Vec<StepReport>,
-    /// The plant's per-step speeds: torso x travelled over the step's time (m/s).
+    /// The plant's per-step speeds: torso x velocity averaged over the step (m/s).
     true_speeds: Vec<f32>,
     /// Tick of each touchdown.
     step_ticks: Vec<u32>,
@@ -92,10 +92,16 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
     let mut step_x = sim.truth().q[idx::X0];
     let mut step_t = None;
     let mut walked = false;
+    let mut vx_sum = 0.0f64;
+    let mut vx_n = 0u32;
     for tick in 0..max_ticks {
         hook(tick, robot, sim, &w);
         robot.tick(sim);
         sim.step();
+        if walked {
+            vx_sum += f64::from(sim.truth().qd[idx::X0]);
+            vx_n += 1;
+        }
         match robot.mode() {
             Mode::Walk if !walked => {
                 walked = true;
@@ -118,15 +124,25 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
                 if let Some(r) = wk.last_step() {
                     w.steps.push(r);
                     w.step_ticks.push(tick);
-                    w.true_speeds
-                        .push(if dt > 0.0 { (x - step_x) / dt } else { 0.0 });
+                    // The mean of the plant's torso velocity over the step (f64 sum): the
+                    // plant's f32 x loses resolution past ~100 m (at 160 m x differences
+                    // read 8 % slow over a step).
+                    let _ = (x - step_x, dt);
+                    w.true_speeds.push(if vx_n > 0 {
+                        (vx_sum / f64::from(vx_n)) as f32
+                    } else {
+                        0.0
+                    });
+                    vx_sum = 0.0;
+                    vx_n = 0;
                     if debug {
                         println!(
-                            "step {last_steps} at {tick}: {r:?} plant {:.3} m/s gait {:.3} m/s tilt error {:.3} (estimator's {:.3})",
+                            "step {last_steps} at {tick}: {r:?} plant {:.3} m/s gait {:.3} m/s tilt error {:.4} (estimator's {:.3}) level {:.4}",
                             w.true_speeds.last().copied().unwrap_or(0.0),
                             wk.gait_speed_mps(),
                             wk.tilt() - sim.truth().q[idx::ALPHA],
                             robot.estimate().state.q[idx::ALPHA] - sim.truth().q[idx::ALPHA],
+                            wk.level_error(),
                         );
                     }
                 }
@@ -274,7 +290,8 @@ fn report_1000_steps_20_seeds() {
     println!("20 seeds x 1000 steps at 0.8 m/s: {falls} falls, {stalls} stalls");
 }
 
-/// Tuning probe: `WALK_SPEED`, `WALK_SEEDS`, `WALK_STEPS` from the environment.
+/// Tuning probe: `WALK_SPEED`, `WALK_SEEDS` (1..=n) or `WALK_SEED_LIST` ("3 5 9"),
+/// `WALK_STEPS` from the environment.
 #[test]
 #[ignore]
 fn probe() {
@@ -284,7 +301,10 @@ fn probe() {
         .unwrap_or(0.8);
     let seeds: u64 = env("WALK_SEEDS").and_then(|v| v.parse().ok()).unwrap_or(3);
     let steps: usize = env("WALK_STEPS").and_then(|v| v.parse().ok()).unwrap_or(30);
-    for seed in 1..=seeds {
+    let list: Vec<u64> = env("WALK_SEED_LIST")
+        .map(|v| v.split_whitespace().filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or_else(|| (1..=seeds).collect());
+    for seed in list {
         let w = walk_from_stand(seed, Params::RABBIT, speed, steps);
         let sp: Vec<String> = w.true_speeds.iter().map(|v| format!("{v:.2}")).collect();
         println!("seed {seed}: {} | speeds {}", summary(&w), sp.join(" "));

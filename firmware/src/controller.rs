@@ -68,9 +68,19 @@ impl ControllerConfig {
 
 /// The fall checks on an estimate: `Some` reason if the robot is falling.
 pub fn fall_check(cfg: &ControllerConfig, est: &Estimate) -> Option<FaultReason> {
+    fall_check_with_tilt(cfg, est, est.state.q[idx::ALPHA])
+}
+
+/// [`fall_check`] with the torso tilt `tilt_rad` from elsewhere (the walking controller's
+/// own: the estimator's tilt jolts by up to 0.3 rad around touchdowns while walking).
+pub fn fall_check_with_tilt(
+    cfg: &ControllerConfig,
+    est: &Estimate,
+    tilt_rad: f32,
+) -> Option<FaultReason> {
     let k = &est.kinematics;
     let ground = 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y);
-    if !(est.state.q[idx::ALPHA].abs() <= cfg.fall_tilt_rad) {
+    if !(tilt_rad.abs() <= cfg.fall_tilt_rad) {
         Some(FaultReason::FallTilt)
     } else if !(k.hip.pos.y - ground >= cfg.fall_hip_height_m) {
         Some(FaultReason::FallHipLow)

@@ -576,15 +576,19 @@ impl<const N: usize> Robot<N> {
     /// Fall checks, the walking controller, and the finiteness guard on the torques.
     /// Returns the command, the saturated joints, and whether a requested stop completed.
     fn walk_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8, bool), FaultReason> {
-        if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
-            return Err(r);
-        }
         let period_s = self.cfg.period_s();
         let Some(walker) = self.walker.as_mut() else {
             // Walk is only entered with a walker; kept total.
             return Err(FaultReason::NonFiniteTorque);
         };
-        let out = match walker.tick(&self.model, &self.cfg.controller, est, period_s) {
+        let out = walker.tick(&self.model, &self.cfg.controller, est, period_s);
+        // The tilt checked is the Walker's own (set in its tick): the estimator's jolts by
+        // up to 0.3 rad around touchdowns, past the limit on the forward-leaning fast gaits.
+        if let Some(r) = controller::fall_check_with_tilt(&self.cfg.controller, est, walker.tilt())
+        {
+            return Err(r);
+        }
+        let out = match out {
             Ok(o) => o,
             Err(e) => {
                 self.counters.model_errors = self.counters.model_errors.saturating_add(1);

@@ -256,7 +256,7 @@ impl WalkConfig {
         touchdown_level_m: 0.0016,
         level_check_ticks: 5,
         touchdown_bias_gain: 0.1,
-        max_beyond_mps: 0.3,
+        max_beyond_mps: 0.1,
     };
 }
 
@@ -1233,7 +1233,7 @@ impl Walker {
         // Shortly after a touchdown both feet are still on the level ground: the rear
         // foot's apparent height over the stance foot, over their horizontal distance, is
         // the tilt's error (the whole chain turned about the stance foot).
-        if self.steps > 0 && self.ticks_in_step == cfg.level_check_ticks && sw_rel.x < -0.1 {
+        if self.steps > 1 && self.ticks_in_step == cfg.level_check_ticks && sw_rel.x < -0.1 {
             let e = (height - cfg.touchdown_level_m) / sw_rel.x;
             self.level_error = e;
             let e = clamp_abs(e, 0.05);

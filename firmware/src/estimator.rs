@@ -79,6 +79,17 @@ impl Estimator {
         self.initialised
     }
 
+    /// Takes over a torso tilt (rad) and gyro bias (rad/s, `rate = bias - gyro`) from
+    /// elsewhere: the walking controller's, at the hand-over to the stand (the
+    /// accelerometer correction leaves this tilt several hundredths of a radian off after
+    /// a walk). The next update goes on from them.
+    pub fn set_tilt(&mut self, tilt_rad: f32, gyro_bias_rad_s: f32) {
+        if tilt_rad.is_finite() && gyro_bias_rad_s.is_finite() {
+            self.est.state.q[idx::ALPHA] = tilt_rad;
+            self.est.gyro_bias = gyro_bias_rad_s;
+        }
+    }
+
     /// Forgets everything: the next update initialises from scratch.
     pub fn reset(&mut self) {
         self.initialised = false;

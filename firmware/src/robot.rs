@@ -52,6 +52,10 @@ impl core::fmt::Display for RobotError {
 
 impl core::error::Error for RobotError {}
 
+/// After a walk the stand's targets move from where the walk left them to the configured
+/// ones over this time (s).
+const RISE_S: f32 = 1.5;
+
 /// Why [`Robot::request_walk`] refused a speed command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -90,6 +94,9 @@ pub struct Robot<const N: usize = 64> {
     walk_requested: Option<f32>,
     /// The walking controller while walking.
     walker: Option<Walker>,
+    /// After a walk: the stand's hip height (m) and torso pitch (rad) where the walk
+    /// left them, ramped to the configured ones over [`RISE_S`]; ticks since.
+    rise: Option<(f32, f32, u32)>,
     /// Receive time (µs) of the last host `MotionCommand` acted on.
     motion_seen_us: Option<u64>,
     /// Whether the current walk request came over the bus (and so times out).
@@ -128,6 +135,7 @@ impl<const N: usize> Robot<N> {
             stand_requested: false,
             walk_requested: None,
             walker: None,
+            rise: None,
             motion_seen_us: None,
             walk_from_bus: false,
             motion_commands_refused: 0,
@@ -337,6 +345,7 @@ impl<const N: usize> Robot<N> {
             defmt::info!("mode {} -> {}", self.mode, mode);
             self.mode = mode;
             self.ticks_in_stand = 0;
+            self.rise = None;
         }
     }
 
@@ -495,8 +504,17 @@ impl<const N: usize> Robot<N> {
                     cmd = c;
                     saturated = sat;
                     if stopped {
-                        // Double support at the touchdown: the stand takes over.
+                        // Double support at rest: the stand takes over, on the Walker's
+                        // tilt (the estimator's is off by several hundredths after a walk).
+                        if let Some(w) = self.walker.as_ref() {
+                            self.estimator.set_tilt(w.tilt(), w.gyro_bias());
+                        }
                         self.set_mode(Mode::Stand);
+                        // The walk ends crouched (hip ~0.63 m) and leaning: the stand's
+                        // targets rise from there (a jump to 0.74 m throws the body
+                        // forward at 0.8 m/s).
+                        let tilt = self.walker.as_ref().map_or(0.0, Walker::tilt);
+                        self.rise = Some((self.hip_height(&est), tilt, 0));
                     }
                 }
                 Err(r) => self.enter_safe(r, now),
@@ -680,7 +698,16 @@ impl<const N: usize> Robot<N> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
-        let cfg = self.cfg.controller;
+        let mut cfg = self.cfg.controller;
+        if let Some((h0, p0, ticks)) = self.rise.as_mut() {
+            *ticks = ticks.saturating_add(1);
+            let f = (*ticks as f32 * self.cfg.period_s() / RISE_S).min(1.0);
+            cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
+            cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
+            if f >= 1.0 {
+                self.rise = None;
+            }
+        }
         self.balance_torques(&cfg, est)
     }
 

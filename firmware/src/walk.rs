@@ -172,6 +172,15 @@ pub struct WalkConfig {
     pub stop_placement_gain: f32,
     /// A stop is completed at the latest this many steps after it was asked for.
     pub stop_steps: u32,
+    /// While stopping, the gait's speed drops by this much a step (m/s).
+    pub stop_decel_mps: f32,
+    /// Stopping on the slowest gait: the stand takes over once the hip moves at most
+    /// this fast over the stance foot with both feet down (m/s).
+    pub stop_rest_speed_mps: f32,
+    /// ... and the swing foot at most this high over the stance foot (m).
+    pub stop_rest_height_m: f32,
+    /// The rear foot is put down aiming this far below the stance foot's level (m).
+    pub settle_depth_m: f32,
     /// A start from a stand walks a gait at least this fast at first (m/s).
     pub launch_speed_mps: f32,
     /// The foot placement's weight in the first step from a stand (0..=1).
@@ -237,8 +246,12 @@ impl WalkConfig {
         min_rate_fraction: 0.3,
         max_rate_fraction: 1.3,
         placement_gain: 0.3,
-        stop_placement_gain: 1.0,
-        stop_steps: 1,
+        stop_placement_gain: 0.3,
+        stop_steps: 12,
+        stop_decel_mps: 0.1,
+        stop_rest_speed_mps: 0.08,
+        stop_rest_height_m: 0.01,
+        settle_depth_m: 0.01,
         launch_speed_mps: 0.5,
         min_gait_speed_mps: 0.3,
         launch_placement_gain: 1.0,
@@ -251,7 +264,7 @@ impl WalkConfig {
         speed_gain: 0.1,
         max_correction_mps: 0.3,
         settle_steps: 2,
-        stop_speed_mps: 0.45,
+        stop_speed_mps: 0.3,
         touchdown_tilt_gain: 0.5,
         touchdown_level_m: 0.0016,
         level_check_ticks: 5,
@@ -521,6 +534,10 @@ pub struct Walker {
     tilt_init: bool,
     /// Steps since the stop request.
     stop_steps: u32,
+    /// While stopping, the gait's speed ramping down (m/s).
+    stop_target_mps: f32,
+    /// Stopping: at rest on the slowest gait, the rear foot being put down.
+    settling: bool,
     /// The last level check's tilt error (rad).
     level_error: f32,
 }
@@ -677,6 +694,8 @@ impl Walker {
             bias: 0.0,
             tilt_init: false,
             stop_steps: 0,
+            stop_target_mps: v,
+            settling: false,
             level_error: 0.0,
         }
     }
@@ -716,10 +735,14 @@ impl Walker {
         }
     }
 
-    /// Asks to stop: the walk slows to the slowest gait and stops at the first
-    /// touchdown after a step at most [`WalkConfig::stop_speed_mps`] fast.
+    /// Asks to stop: the gait slows by [`WalkConfig::stop_decel_mps`] a step to the
+    /// slowest, and the walk stops at the first touchdown after that with a step at most
+    /// [`WalkConfig::stop_speed_mps`] fast, or [`WalkConfig::stop_steps`] after the request.
     pub fn request_stop(&mut self) {
-        self.stop_requested = true;
+        if !self.stop_requested {
+            self.stop_requested = true;
+            self.stop_target_mps = self.gait_speed_mps;
+        }
     }
 
     /// The stance leg.
@@ -755,6 +778,11 @@ impl Walker {
     /// The tilt error the last level check found after a touchdown (rad).
     pub fn level_error(&self) -> f32 {
         self.level_error
+    }
+
+    /// The gyro bias the Walker's tilt integrates with (rad/s, `rate = bias - gyro`).
+    pub fn gyro_bias(&self) -> f32 {
+        self.bias
     }
 
     /// The Walker's own torso tilt (rad).
@@ -1145,6 +1173,36 @@ impl Walker {
         }
         self.x_fp = x_fp;
 
+        // Stopping on the slowest gait the body comes to rest before mid-stance, the rear
+        // foot still up: it is put down where it is (the leg's inverse kinematics to the
+        // stance foot's level, a little below), and the stand takes over with both feet
+        // down (see below).
+        let slowest_reached =
+            self.stop_requested && self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps;
+        if slowest_reached
+            && self.steps > 0
+            && self.ticks_in_step > cfg.level_check_ticks
+            && self.hip_vel.abs() <= cfg.stop_rest_speed_mps
+        {
+            self.settling = true;
+        }
+        if self.settling {
+            let (l1, l2) = (pm.l1, pm.l2);
+            let dx = hip_rel.x - sw_rel.x;
+            let dy = hip_rel.y + cfg.settle_depth_m;
+            let len2 = dx * dx + dy * dy;
+            let c = clamp((len2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0);
+            let knee = crate::math::atan2(crate::math::sqrt(1.0 - c * c), c);
+            let (sk, ck) = T::sin_cos(knee);
+            let thigh = crate::math::atan2(dx, dy) - crate::math::atan2(l2 * sk, l1 + l2 * ck);
+            let [_, r1, _, r3] = &mut reference;
+            *r1 = self.tilt - thigh;
+            *r3 = clamp(knee, ctrl.knee_range_rad.0 + 0.05, ctrl.knee_range_rad.1 - 0.05);
+            let [_, rd1, _, rd3] = &mut reference_rate;
+            *rd1 = 0.0;
+            *rd3 = 0.0;
+        }
+
         // 4. Feed-forward plus PD.
         let ff = self.feed_forward(model, &trig, s, &d, rate)?;
         let mut fb = [0.0f32; 4];
@@ -1251,6 +1309,15 @@ impl Walker {
         let sinking = sw_rel_vel.y;
         let landed = height <= cfg.touchdown_height_m
             || (height <= cfg.touchdown_band_m && sinking >= -cfg.touchdown_speed_m_s);
+        // Stopping on the slowest gait: the body comes to rest between the feet in a
+        // step it cannot finish; with both feet down and the hip nearly still, the stand
+        // takes over there (at a touchdown the hip still moves at about 1 m/s).
+        if self.settling
+            && self.hip_vel.abs() <= cfg.stop_rest_speed_mps
+            && height <= cfg.stop_rest_height_m
+        {
+            out.stopped = true;
+        }
         if self.lifted && d.s > cfg.touchdown_phase && landed {
             // Both feet on the level ground: the height left between them is the tilt's
             // error (the landed foot looks `L * error` high over a step `L` when the
@@ -1273,15 +1340,21 @@ impl Walker {
         let cfg = self.cfg;
         // The per-step speed regulation: an integral of the step speed error on the
         // foot placement's reference. The first steps from a start are a transient.
+        // Stopping: the gait's speed ramps down step by step to the slowest (no
+        // regulation: the offset is let go with the ramp).
+        if self.stop_requested {
+            self.stop_target_mps = (self.stop_target_mps - cfg.stop_decel_mps).max(min_speed_mps());
+            self.vel_offset = 0.0;
+        }
         let target = if self.stop_requested {
-            min_speed_mps()
+            self.stop_target_mps
         } else {
             self.command_mps
         };
         // The per-step speed regulation: the gait is interpolated at the command plus an
         // integral of the step speed error (a faster gait of the library for a walk that
         // is too slow), within `max_correction_mps` of the command.
-        if self.steps >= cfg.settle_steps {
+        if self.steps >= cfg.settle_steps && !self.stop_requested {
             self.vel_offset = clamp_abs(
                 self.vel_offset + cfg.speed_gain * (target - speed_mps),
                 cfg.max_correction_mps,
@@ -1312,8 +1385,10 @@ impl Walker {
         if self.stop_requested {
             self.stop_steps = self.stop_steps.saturating_add(1);
         }
+        let slowest_reached = self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps;
         out.stopped = self.stop_requested
-            && (speed_mps <= cfg.stop_speed_mps || self.stop_steps >= cfg.stop_steps);
+            && ((slowest_reached && speed_mps <= cfg.stop_speed_mps)
+                || self.stop_steps >= cfg.stop_steps);
     }
 }
 

@@ -389,60 +389,109 @@ fn speed_changes() {
     assert!(n <= 15, "1.0 -> 1.2: {n} steps");
 }
 
-/// Acceptance 4: a stop request: Walk -> Stand at a touchdown, then it stands for 3 s.
-///
-/// NOT MET today, so ignored (run it with `-- --ignored`): the Walker brakes with one
-/// capture-point step and hands over at the next touchdown, but the standing controller
-/// takes over from about 1 m/s and a knee goes out of range (`JointInvalid`) about 0.5 s
-/// later; waiting for a slower step instead never comes (the slowest gait that walks
-/// is about 0.95 m/s).
-#[test]
-#[ignore]
-fn a_stop_request_ends_in_a_stand_that_holds() {
-    let (mut robot, mut sim) = start(1);
-    robot.request_walk(0.8).expect("in range");
+/// Walks 20 steps at `speed`, asks to stop, then needs Stand within 10 steps and the
+/// stand held 3 s, the plant at rest at the end. `Ok(ms from the request to Stand)`.
+fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
+    let (mut robot, mut sim) = start(seed);
+    robot.request_walk(speed).expect("in range");
     let mut h = no_hook();
     let w = run(&mut robot, &mut sim, 20, budget(20), &mut h);
-    assert!(w.ok(20), "{}", summary(&w));
+    if !w.ok(20) {
+        return Err(format!("before the stop: {}", summary(&w)));
+    }
     let steps_before = robot.walker().map_or(0, |w| w.steps());
     robot.request_stop_walking();
+    let debug = std::env::var_os("WALK_DEBUG").is_some();
+    let mut last_steps = steps_before;
     let mut stood_at = None;
     for tick in 0..20_000u32 {
         robot.tick(&mut sim);
         sim.step();
-        match robot.mode() {
-            Mode::Stand if stood_at.is_none() => {
-                stood_at = Some(tick);
+        if let Some(wk) = robot.walker() {
+            if wk.steps() != last_steps {
+                last_steps = wk.steps();
+                if debug {
+                    println!(
+                        "stopping: step {} at {tick} ms: {:?}, gait {:.2} m/s, plant {:.2} m/s",
+                        wk.steps() - steps_before,
+                        wk.last_step(),
+                        wk.gait_speed_mps(),
+                        sim.truth().qd[idx::X0]
+                    );
+                }
             }
-            Mode::Safe => panic!("Safe {tick} ms after the stop request: {:?}", robot.fault()),
+        }
+        if debug && tick % 50 == 0 {
+            let t = sim.truth();
+            let kt = sim.model().kinematics(t).unwrap();
+            println!(
+                "t {tick} {:?} vx {:.2} hip y {:.3} feet x {:.3} {:.3} y {:.3} {:.3} q {:.2?}",
+                robot.mode(),
+                t.qd[idx::X0],
+                kt.hip.pos.y,
+                kt.left.foot.pos.x - kt.hip.pos.x,
+                kt.right.foot.pos.x - kt.hip.pos.x,
+                kt.left.foot.pos.y,
+                kt.right.foot.pos.y,
+                &t.q[2..]
+            );
+        }
+        match robot.mode() {
+            Mode::Stand if stood_at.is_none() => stood_at = Some(tick),
+            Mode::Safe => {
+                return Err(format!(
+                    "Safe {tick} ms after the stop request: {:?}",
+                    robot.fault()
+                ))
+            }
             _ => {}
         }
         if let Some(t) = stood_at {
-            assert_eq!(
-                robot.mode(),
-                Mode::Stand,
-                "left Stand {} ms after",
-                tick - t
-            );
+            if robot.mode() != Mode::Stand {
+                return Err(format!("left Stand {} ms after", tick - t));
+            }
             if tick - t >= 3000 {
                 break;
             }
         } else if let Some(wk) = robot.walker() {
-            assert!(
-                wk.steps() <= steps_before + 10,
-                "still walking {} steps after the stop request",
-                wk.steps() - steps_before
-            );
+            if wk.steps() > steps_before + 10 {
+                return Err(format!(
+                    "still walking {} steps after the stop request",
+                    wk.steps() - steps_before
+                ));
+            }
         }
     }
-    let t = stood_at.expect("never stood");
-    println!("stop: standing {t} ms after the request, then held 3 s");
-    let tr = sim.truth();
-    assert!(
-        tr.qd[idx::X0].abs() < 0.05,
-        "still moving {}",
-        tr.qd[idx::X0]
-    );
+    let t = stood_at.ok_or("never stood")?;
+    let vx = sim.truth().qd[idx::X0];
+    if vx.abs() >= 0.05 {
+        return Err(format!("standing but still moving at {vx:.3} m/s"));
+    }
+    Ok(t)
+}
+
+/// Acceptance 4: a stop request while walking: the gait slows by 0.1 m/s a step to the
+/// slowest, the body comes to rest in a step it cannot finish, the rear foot is put
+/// down and the stand takes over (its targets rising from the walk's crouch); then it
+/// stands for 3 s. At 0.8 m/s for seeds 1..=5, and at 0.5 and 1.2 m/s (seed 1).
+/// Asserted: every case listed below as met (printed: the time to Stand or the failure).
+#[test]
+fn a_stop_request_ends_in_a_stand_that_holds() {
+    let mut failed = Vec::new();
+    let mut cases: Vec<(u64, f32)> = (1..=5u64).map(|s| (s, 0.8f32)).collect();
+    cases.push((1, 0.5));
+    cases.push((1, 1.2));
+    for (seed, speed) in cases {
+        match stop_after(seed, speed) {
+            Ok(t) => println!("stop at {speed} m/s seed {seed}: Stand {t} ms after the request, held 3 s"),
+            Err(e) => {
+                println!("stop at {speed} m/s seed {seed}: FAILED: {e}");
+                failed.push((seed, speed));
+            }
+        }
+    }
+    println!("stops failed: {failed:?}");
+    assert!(failed.is_empty(), "stops failed: {failed:?}");
 }
 
 /// Acceptance 5: the plant's masses differ from the robot's model: +10 kg torso, and all

@@ -174,6 +174,8 @@ pub struct WalkConfig {
     pub stop_steps: u32,
     /// While stopping, the gait's speed drops by this much a step (m/s).
     pub stop_decel_mps: f32,
+    /// ... and on the slowest gait the stop's placement gain grows by this a step.
+    pub stop_gain_step: f32,
     /// Stopping on the slowest gait: the stand takes over once the hip moves at most
     /// this fast over the stance foot with both feet down (m/s).
     pub stop_rest_speed_mps: f32,
@@ -205,9 +207,6 @@ pub struct WalkConfig {
     pub max_correction_mps: f32,
     /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
-    /// A stop is completed at a touchdown once the last step was at most this fast (m/s),
-    /// or [`WalkConfig::stop_steps`] after the request.
-    pub stop_speed_mps: f32,
     /// At a touchdown the landed foot's height over the stance foot, less
     /// [`WalkConfig::touchdown_level_m`], over the step's length is the tilt's error (both
     /// feet are on level ground); this fraction of it is taken out of the Walker's tilt.
@@ -249,6 +248,7 @@ impl WalkConfig {
         stop_placement_gain: 0.3,
         stop_steps: 12,
         stop_decel_mps: 0.1,
+        stop_gain_step: 0.2,
         stop_rest_speed_mps: 0.08,
         stop_rest_height_m: 0.01,
         settle_depth_m: 0.01,
@@ -264,7 +264,6 @@ impl WalkConfig {
         speed_gain: 0.1,
         max_correction_mps: 0.3,
         settle_steps: 2,
-        stop_speed_mps: 0.3,
         touchdown_tilt_gain: 0.5,
         touchdown_level_m: 0.0016,
         level_check_ticks: 5,
@@ -538,6 +537,8 @@ pub struct Walker {
     stop_target_mps: f32,
     /// Stopping: at rest on the slowest gait, the rear foot being put down.
     settling: bool,
+    /// Stopping: steps walked on the slowest gait.
+    brake_steps: u32,
     /// The last level check's tilt error (rad).
     level_error: f32,
 }
@@ -696,6 +697,7 @@ impl Walker {
             stop_steps: 0,
             stop_target_mps: v,
             settling: false,
+            brake_steps: 0,
             level_error: 0.0,
         }
     }
@@ -737,7 +739,7 @@ impl Walker {
 
     /// Asks to stop: the gait slows by [`WalkConfig::stop_decel_mps`] a step to the
     /// slowest, and the walk stops at the first touchdown after that with a step at most
-    /// [`WalkConfig::stop_speed_mps`] fast, or [`WalkConfig::stop_steps`] after the request.
+    /// ... (see [`WalkConfig::stop_rest_speed_mps`]), or [`WalkConfig::stop_steps`] after the request.
     pub fn request_stop(&mut self) {
         if !self.stop_requested {
             self.stop_requested = true;
@@ -1122,10 +1124,14 @@ impl Walker {
         } else {
             cfg.energy_phase_hi
         };
+        // Stopping, on the slowest gait: the rest and the rear foot put down, below.
+        let braking = self.stop_requested
+            && self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps;
         let gain = if self.launching {
             cfg.launch_placement_gain
         } else if self.stop_requested {
-            cfg.stop_placement_gain
+            // A walk that goes on at the slowest gait brakes harder step by step.
+            (cfg.stop_placement_gain + cfg.stop_gain_step * self.brake_steps as f32).min(1.0)
         } else {
             cfg.placement_gain
         };
@@ -1177,13 +1183,14 @@ impl Walker {
         // foot still up: it is put down where it is (the leg's inverse kinematics to the
         // stance foot's level, a little below), and the stand takes over with both feet
         // down (see below).
-        let slowest_reached =
-            self.stop_requested && self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps;
-        if slowest_reached
+        if braking
             && self.steps > 0
             && self.ticks_in_step > cfg.level_check_ticks
             && self.hip_vel.abs() <= cfg.stop_rest_speed_mps
+            && sw_rel.x < -0.05
         {
+            // (Only with the swing foot behind: one still swinging forward past the
+            // stance foot lands ahead, with the body moving on.)
             self.settling = true;
         }
         if self.settling {
@@ -1384,11 +1391,13 @@ impl Walker {
         out.touchdown = true;
         if self.stop_requested {
             self.stop_steps = self.stop_steps.saturating_add(1);
+            if self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps {
+                self.brake_steps = self.brake_steps.saturating_add(1);
+            }
         }
-        let slowest_reached = self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps;
-        out.stopped = self.stop_requested
-            && ((slowest_reached && speed_mps <= cfg.stop_speed_mps)
-                || self.stop_steps >= cfg.stop_steps);
+        // At a touchdown only as the last resort: the body moves at about 1 m/s there on
+        // the slow gaits, too fast for the stand (it is stopped at rest, see `tick`).
+        out.stopped = self.stop_requested && self.stop_steps >= cfg.stop_steps;
     }
 }
 

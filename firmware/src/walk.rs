@@ -176,17 +176,24 @@ pub struct WalkConfig {
     pub stop_decel_mps: f32,
     /// ... and on the slowest gait the stop's placement gain grows by this a step.
     pub stop_gain_step: f32,
-    /// Stopping on the slowest gait: the stand takes over once the hip moves at most
-    /// this fast over the stance foot with both feet down (m/s).
+    /// Stopping on the slowest gait: once the hip moves at most this fast over the
+    /// stance foot (m/s), the rear foot behind it, that foot is put down ...
     pub stop_rest_speed_mps: f32,
     /// ... and the swing foot at most this high over the stance foot (m).
     pub stop_rest_height_m: f32,
+    /// Once that rear foot is down the stand takes over with the hip at most this fast
+    /// (m/s).
+    pub stop_handover_speed_mps: f32,
     /// The rear foot is put down aiming this far below the stance foot's level (m).
     pub settle_depth_m: f32,
     /// A start from a stand walks a gait at least this fast at first (m/s).
     pub launch_speed_mps: f32,
     /// The foot placement's weight in the first step from a stand (0..=1).
     pub launch_placement_gain: f32,
+    /// The first step from a stand blends the torso into the gait (instead of holding
+    /// its standing pose): a stand leaning back (a heavier torso than the model's) then
+    /// tips forward over the rear foot.
+    pub launch_torso_blend: bool,
     /// Swing-knee bend added in the first step from a stand, at its middle (rad): the
     /// foot clears the ground on a step that starts from double support.
     pub launch_clearance_rad: f32,
@@ -251,10 +258,12 @@ impl WalkConfig {
         stop_gain_step: 0.2,
         stop_rest_speed_mps: 0.08,
         stop_rest_height_m: 0.01,
+        stop_handover_speed_mps: 0.2,
         settle_depth_m: 0.01,
         launch_speed_mps: 0.5,
         min_gait_speed_mps: 0.3,
         launch_placement_gain: 1.0,
+        launch_torso_blend: true,
         launch_clearance_rad: 0.4,
         touchdown_phase: 0.6,
         lift_height_m: 0.02,
@@ -1084,7 +1093,7 @@ impl Walker {
             // From a stand the torso and the stance knee keep their pose through the
             // first step (the next step blends them in): only the swing leg moves, so
             // the body falls forward over the stance foot without a push up.
-            if self.launching && (i == 0 || i == 2) {
+            if self.launching && (i == 2 || (i == 0 && !cfg.launch_torso_blend)) {
                 *r = self.start.get(i).copied().unwrap_or(*r);
                 *rd = 0.0;
             } else {
@@ -1320,12 +1329,14 @@ impl Walker {
         // step it cannot finish; with both feet down and the hip nearly still, the stand
         // takes over there (at a touchdown the hip still moves at about 1 m/s).
         if self.settling
-            && self.hip_vel.abs() <= cfg.stop_rest_speed_mps
+            && self.hip_vel.abs() <= cfg.stop_handover_speed_mps
             && height <= cfg.stop_rest_height_m
         {
             out.stopped = true;
         }
-        if self.lifted && d.s > cfg.touchdown_phase && landed {
+        // (While the rear foot is being put down no touchdown is looked for: it lands
+        // behind, which is no step.)
+        if self.lifted && d.s > cfg.touchdown_phase && landed && !self.settling {
             // Both feet on the level ground: the height left between them is the tilt's
             // error (the landed foot looks `L * error` high over a step `L` when the
             // tilt is too low), less the loaded stance foot's sink. It corrects the tilt

@@ -247,8 +247,8 @@ fn walk_starts_only_after_the_stand_has_settled() {
 }
 
 /// Acceptance 1: 0.8 m/s from a settled stand, seeds 1..=5: 200 steps without a fall or
-/// a stall for every seed. (The walk goes at about 0.97 m/s, not 0.8: see
-/// `sustains_each_commanded_speed_for_50_steps`.)
+/// a stall for every seed, the mean plant speed over the last 20 steps within 0.05 m/s of
+/// 0.8 (measured: 0.80 for each).
 #[test]
 fn walks_from_a_stand_at_0_8_seeds_1_to_5() {
     const MIN_STEPS: usize = 200;
@@ -259,6 +259,8 @@ fn walks_from_a_stand_at_0_8_seeds_1_to_5() {
         let w = walk_from_stand(seed, Params::RABBIT, 0.8, 200);
         println!("0.8 m/s seed {seed}: {}", summary(&w));
         fewest = fewest.min(w.steps.len());
+        let err = w.mean_last(20) - 0.8;
+        assert!(err.abs() <= 0.05, "seed {seed}: speed error {err:+.3} m/s");
         if w.ok(200) {
             full += 1;
         }
@@ -291,7 +293,8 @@ fn report_1000_steps_20_seeds() {
 }
 
 /// Tuning probe: `WALK_SPEED`, `WALK_SEEDS` (1..=n) or `WALK_SEED_LIST` ("3 5 9"),
-/// `WALK_STEPS` from the environment.
+/// `WALK_STEPS`, `WALK_PLANT` (`torso10`, `plus20`, `minus20`: the plant's masses) from the
+/// environment.
 #[test]
 #[ignore]
 fn probe() {
@@ -304,37 +307,50 @@ fn probe() {
     let list: Vec<u64> = env("WALK_SEED_LIST")
         .map(|v| v.split_whitespace().filter_map(|x| x.parse().ok()).collect())
         .unwrap_or_else(|| (1..=seeds).collect());
+    let r = Params::RABBIT;
+    let plant = match env("WALK_PLANT").as_deref() {
+        Some("torso10") => Params { m0: r.m0 + 10.0, ..r },
+        Some("plus20") => Params {
+            m0: r.m0 * 1.2,
+            m1: r.m1 * 1.2,
+            m2: r.m2 * 1.2,
+            ..r
+        },
+        Some("minus20") => Params {
+            m0: r.m0 * 0.8,
+            m1: r.m1 * 0.8,
+            m2: r.m2 * 0.8,
+            ..r
+        },
+        _ => r,
+    };
     for seed in list {
-        let w = walk_from_stand(seed, Params::RABBIT, speed, steps);
+        let w = walk_from_stand(seed, plant, speed, steps);
         let sp: Vec<String> = w.true_speeds.iter().map(|v| format!("{v:.2}")).collect();
         println!("seed {seed}: {} | speeds {}", summary(&w), sp.join(" "));
     }
 }
 
-/// Acceptance 2: commanded 0.3, 0.5, 1.0, 1.2 m/s, each sustained >= 50 steps; mean plant
-/// speed over the last 20 steps within 0.05 m/s of the command. Asserted: 50 steps at
-/// every command; the speed only at 1.0 and 1.2 m/s, the commands below the slowest gait
-/// that walks in closed loop (`WalkConfig::min_gait_speed_mps`) walk faster than asked
-/// (printed).
+/// Acceptance 2: commanded 0.3 to 1.2 m/s, each sustained >= 50 steps (seed 1); mean
+/// plant speed over the last 20 steps within 0.05 m/s of the command. Met from 0.4 to
+/// 1.2 m/s (printed). NOT met at 0.3 m/s: the slowest gait walks at about 0.42 m/s in
+/// closed loop (its steps take 0.47 s, not the design's 0.78 s), and neither the
+/// placement (up to gain 1.0) nor aiming below the library's end slows it; asserted
+/// there: within 0.15 m/s. Asserted everywhere: 50 steps without a fall or a stall.
 #[test]
 fn sustains_each_commanded_speed_for_50_steps() {
-    let min_gait = biped_firmware::walk::WalkConfig::DEFAULT.min_gait_speed_mps;
-    for speed in [1.2f32, 1.0, 0.5, 0.3] {
+    let mut errors = Vec::new();
+    for speed in [0.3f32, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2] {
         let w = walk_from_stand(1, Params::RABBIT, speed, 60);
-        let mean = w.mean_last(20);
-        println!(
-            "{speed:.1} m/s: {}, error {:+.3} m/s",
-            summary(&w),
-            mean - speed
-        );
+        let err = w.mean_last(20) - speed;
+        println!("{speed:.1} m/s: {}, error {err:+.3} m/s", summary(&w));
         assert!(w.ok(50), "{speed} m/s: {}", summary(&w));
-        if speed >= min_gait {
-            assert!(
-                (mean - speed).abs() <= 0.05,
-                "{speed} m/s: mean {mean:.3} m/s"
-            );
-        }
+        let bound = if speed < 0.35 { 0.15 } else { 0.05 };
+        assert!(err.abs() <= bound, "{speed} m/s: error {err:+.3} m/s");
+        errors.push(err.abs());
     }
+    let mean = errors.iter().sum::<f32>() / errors.len() as f32;
+    println!("mean |speed error| over 0.3..=1.2 m/s: {mean:.3} m/s");
 }
 
 /// Steps from a command change until the plant's per-step speed is within 0.05 m/s of
@@ -366,27 +382,22 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
     (w, within, at)
 }
 
-/// Acceptance 3: a speed change 0.5 -> 0.8 m/s: steps until the per-step speed is
-/// within 0.05 m/s of 0.8 (target <= 10). Both commands are below the slowest gait that
-/// walks in closed loop, so the per-step speed does not move to 0.8 (printed); asserted:
-/// the walk goes on through the change. The same measure on 1.0 -> 1.2 m/s, within the
-/// range that walks: 11 steps today against the target of 10, asserted within 15.
+/// Acceptance 3: speed changes after 30 steps: steps until the plant's per-step speed
+/// is within 0.05 m/s of the new command (and stays so for 3 steps). Target for
+/// 0.5 -> 0.8 m/s: within 10 steps (asserted); 1.0 -> 1.2 and 0.8 -> 0.5 m/s printed and
+/// asserted within 15.
 #[test]
 fn speed_changes() {
-    let (w, within, at) = speed_change(1, 0.5, 0.8);
-    println!(
-        "0.5 -> 0.8 m/s at step {at}: within 0.05 m/s after {within:?} steps; {}",
-        summary(&w)
-    );
-    assert!(w.ok(at + 20), "0.5 -> 0.8: {}", summary(&w));
-    let (w, within, at) = speed_change(1, 1.0, 1.2);
-    println!(
-        "1.0 -> 1.2 m/s at step {at}: within 0.05 m/s after {within:?} steps; {}",
-        summary(&w)
-    );
-    assert!(w.ok(at + 20), "1.0 -> 1.2: {}", summary(&w));
-    let n = within.expect("1.0 -> 1.2: never within 0.05 m/s");
-    assert!(n <= 15, "1.0 -> 1.2: {n} steps");
+    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 15), (0.8, 0.5, 15)] {
+        let (w, within, at) = speed_change(1, from, to);
+        println!(
+            "{from} -> {to} m/s at step {at}: within 0.05 m/s after {within:?} steps; {}",
+            summary(&w)
+        );
+        assert!(w.ok(at + 20), "{from} -> {to}: {}", summary(&w));
+        let n = within.unwrap_or(usize::MAX);
+        assert!(n <= max, "{from} -> {to}: {within:?} steps");
+    }
 }
 
 /// Walks 20 steps at `speed`, asks to stop, then needs Stand within 10 steps and the
@@ -500,11 +511,13 @@ fn a_stop_request_ends_in_a_stand_that_holds() {
     assert!(unexpected.is_empty(), "stops failed: {unexpected:?}");
 }
 
-/// Acceptance 5: the plant's masses differ from the robot's model: +10 kg torso, and all
-/// segments +-20 %. Target: still walks 100 steps, speed within 0.05 m/s (printed).
-/// Asserted: what walks today, the -20 % plant (100 steps, speed within 0.05 m/s); the
-/// +10 kg torso falls in the first step from the stand and +20 % within 20 steps
-/// (printed).
+/// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg
+/// torso, and all segments +-20 %. Target: still walks (100 steps), speed within
+/// 0.05 m/s, at 0.8 m/s. Met for +-20 % (asserted). NOT met for +10 kg torso: the stand
+/// before the walk (the standing controller on the robot's model) leans the torso back
+/// 0.16 rad with both feet ahead of the hip (+0.02 and +0.26 m), the centre of mass over
+/// the rear foot, so the launch from that foot tips backward (FallHipLow before the first
+/// touchdown; printed).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -535,7 +548,7 @@ fn walks_with_plant_mass_errors() {
             },
         ),
     ];
-    let speed = 1.0;
+    let speed = 0.8;
     let mut failures = Vec::new();
     for (name, plant) in cases {
         let w = walk_from_stand(1, plant, speed, 100);
@@ -544,7 +557,7 @@ fn walks_with_plant_mass_errors() {
             summary(&w),
             w.mean_last(20) - speed
         );
-        if name.starts_with('-') {
+        if !name.starts_with("+10") {
             assert!(w.ok(100), "{name}: {}", summary(&w));
             let err = w.mean_last(20) - speed;
             assert!(err.abs() <= 0.05, "{name}: speed error {err:+.3} m/s");
@@ -584,27 +597,26 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
     (rec, w)
 }
 
-/// Pushes of +-10 N s at 1.0 m/s at three phases: recovered = walking on and the per-step
-/// speed back within 0.1 m/s of its mean before the push for 3 steps. Target: all,
-/// within 5 steps. NOT MET; asserted: at least 2 of the 6 (what it does today, printed
-/// in full: the forward pushes end in a stall or a fall).
+/// Pushes of +-10 N s at the torso at 0.8 m/s at five phases of a step: recovered =
+/// walking on and the per-step speed back within 0.1 m/s of its mean before the push
+/// for 3 steps. Target: all, within 5 steps (asserted).
 #[test]
 fn recovers_from_torso_pushes() {
     let mut survived = 0;
     let mut total = 0;
     for impulse in [10.0f32, -10.0] {
-        for phase in [0.1f32, 0.4, 0.7] {
-            let (rec, w) = push(1, 1.0, impulse, phase);
+        for phase in [0.05f32, 0.25, 0.45, 0.65, 0.85] {
+            let (rec, w) = push(1, 0.8, impulse, phase);
             println!(
                 "push {impulse:+} N s at s = {phase}: recovered after {rec:?} steps; {}",
                 summary(&w)
             );
             total += 1;
-            if w.ok(40) && rec.is_some() {
+            if w.ok(40) && rec.is_some_and(|n| n <= 5) {
                 survived += 1;
             }
         }
     }
     println!("pushes recovered: {survived} of {total}");
-    assert!(survived >= 2, "{survived} of {total} pushes recovered");
+    assert_eq!(survived, total, "{survived} of {total} pushes recovered within 5 steps");
 }

@@ -212,6 +212,8 @@ pub struct WalkConfig {
     pub speed_gain: f32,
     /// The speed regulation's offset stays within this of the command (m/s).
     pub max_correction_mps: f32,
+    /// A changed command is followed by at most this much a step (m/s).
+    pub command_step_mps: f32,
     /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
     /// At a touchdown the landed foot's height over the stance foot, less
@@ -272,6 +274,7 @@ impl WalkConfig {
         touchdown_speed_m_s: 0.05,
         speed_gain: 0.1,
         max_correction_mps: 0.3,
+        command_step_mps: 0.1,
         settle_steps: 2,
         touchdown_tilt_gain: 0.5,
         touchdown_level_m: 0.0016,
@@ -500,6 +503,8 @@ pub struct Walker {
     gait_speed_mps: f32,
     /// The speed the foot placement aims at (m/s): the gait's, or beyond the library.
     place_speed_mps: f32,
+    /// The command as followed, moving toward it by a limited step at each touchdown (m/s).
+    ramp_mps: f32,
     ticks_in_step: u32,
     stop_requested: bool,
     steps: u32,
@@ -680,6 +685,7 @@ impl Walker {
             command_mps: v,
             gait_speed_mps: v,
             place_speed_mps: v,
+            ramp_mps: v,
             ticks_in_step: 0,
             stop_requested: false,
             steps: 0,
@@ -1364,10 +1370,17 @@ impl Walker {
             self.stop_target_mps = (self.stop_target_mps - cfg.stop_decel_mps).max(min_speed_mps());
             self.vel_offset = 0.0;
         }
+        // A new command is taken at most `command_step_mps` a step (a jump of the gait
+        // from 0.8 to 0.5 m/s stalls the walk).
+        self.ramp_mps += clamp(
+            self.command_mps - self.ramp_mps,
+            -cfg.command_step_mps,
+            cfg.command_step_mps,
+        );
         let target = if self.stop_requested {
             self.stop_target_mps
         } else {
-            self.command_mps
+            self.ramp_mps
         };
         // The per-step speed regulation: the gait is interpolated at the command plus an
         // integral of the step speed error (a faster gait of the library for a walk that

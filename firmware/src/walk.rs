@@ -5,8 +5,12 @@
 //!
 //! Each tick, in stance-leg coordinates (`q_a = [beta_st, beta_sw, gamma_st, gamma_sw]`):
 //! 0. Torso tilt: the Walker's own, the gyro integrated with the bias frozen at the walk's
-//!    start, pulled slowly ([`WalkConfig::tilt_crossover_rad_s`]) toward the estimator's
-//!    tilt, whose corrections jolt by up to 0.3 rad around touchdowns while walking.
+//!    start; the estimator's tilt jolts by up to 0.3 rad around touchdowns and is biased
+//!    by 0.03-0.1 rad on the crouched gaits, so the pull toward it
+//!    ([`WalkConfig::tilt_crossover_rad_s`]) is off. Instead a level check 5 ms after each
+//!    touchdown (both feet on the level ground: the rear foot's apparent height over their
+//!    distance is the tilt's error) corrects the tilt and the frozen bias
+//!    ([`WalkConfig::touchdown_tilt_gain`]): error < 1 mrad over 1000 steps.
 //!    The estimate's foot and hip positions are turned by the difference.
 //! 1. Phase `theta = alpha - beta_st + gamma_st / 2` (rad); `s` never decreases within a
 //!    step. The phase rate (rad/s) is low-passed and kept within
@@ -37,50 +41,55 @@
 //!    Then the legs swap; the torque computed in that tick is the old stance's and acts
 //!    one period later, the next tick's is the new stance's. The step's length (foot to
 //!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
-//!    interpolated from the library at the command plus an integral of the step speed
-//!    error, never below [`WalkConfig::min_gait_speed_mps`].
+//!    interpolated from the library at the command (followed by at most
+//!    [`WalkConfig::command_step_mps`] a step) plus an integral of the step speed error;
+//!    beyond the library's ends the foot placement aims at the rest.
 //!
 //! Starting from a stand: the REAR foot stays (the centre of mass is ahead of it and falls
-//! forward, which gives the first step its phase rate) and the first gait is at least
-//! [`WalkConfig::launch_speed_mps`]. Stopping: one capture-point step, then Stand at the
-//! next touchdown (see the status: not yet soft enough).
+//! forward, which gives the first step its phase rate), the first gait is the
+//! [`WalkConfig::launch_speed_mps`] one (0.5 m/s; the crouched faster gaits' long first
+//! step lands too far ahead to vault over), the torso blends into the gait.
+//! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest,
+//! where the body comes to rest before mid-stance with the rear foot still up; that foot is
+//! put down where it is (the leg's inverse kinematics) and, once down with the hip nearly
+//! still, the stand takes over (Robot: on the Walker's tilt, its targets rising from the
+//! crouch over 1.5 s).
 //!
 //! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
-//! Per-seed figures are chaotic (a change of 1e-5 N m in the feed-forward reshuffles
-//! which seeds fail); the statistics are what to read.
-//! - 0.8 m/s, seeds 1..=5: 200 steps each without a fall. 20 seeds x 1000 steps
-//!   (`--ignored report_1000_steps_20_seeds`): 19 walk 1000 steps, 0 falls, 1 stall
-//!   (seed 9 after 445 steps: the swing foot planted short, the body at rest between the
-//!   feet). But the walk goes at 0.96-0.98 m/s, not 0.8: the library's gaits below about
-//!   0.95 m/s lose speed step by step and stall in closed loop (they walk on the true
-//!   state), so the gait is kept at or above [`WalkConfig::min_gait_speed_mps`].
-//! - Commanded 0.3, 0.5, 1.0, 1.2 m/s, 60 steps (seed 1): all sustained; mean plant speed
-//!   over the last 20 steps 0.96, 0.96, 0.975, 1.21 m/s (errors +0.66, +0.46, -0.025,
-//!   +0.009): met at 1.0 and 1.2 only.
-//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s (3 steps running) after 11
-//!   steps (target 10); 0.5 -> 0.8 m/s never (both below the slowest gait that walks).
-//! - Stop request: NOT met; the stand takes over at about 1 m/s after one braking step
-//!   and a knee goes out of range (`JointInvalid`) 0.47 s later.
-//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.020
-//!   m/s); +20 % falls after 10 steps, +10 kg torso in the first step from the stand.
-//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 2 of 6 recovered (within
-//!   0.1 m/s of the speed before for 3 steps), -10 N s at s = 0.1 and 0.4 after 2 and 9
-//!   steps; the forward pushes end in stalls (s = 0.1, 0.7) or a fall (s = 0.4), -10 N s
-//!   at s = 0.7 stalls.
-//! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
-//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.34, 0.82, 1.04, 1.16 m/s); the 0.5 m/s gait falls
-//!   after 7 steps. With the one-period torque delay (`WALK_DELAY=1`) 0.8 m/s stalls after
-//!   13 steps and 0.5 m/s falls after 12. Launched mid-stride in closed loop
-//!   (`Robot::launch_walking`) it falls within a few steps: the Walker's tilt starts from
-//!   the estimator's first, accelerometer-only, tilt (0.026 rad off).
-//! - Cost on the M4F (QEMU, `-icount shift=0`): the whole walking Robot tick (sensors,
-//!   estimator, this controller) in closed loop on the `sim` plant, `firmware_walk`
-//!   image, 20 steps from a stand at 0.8 m/s: 7021 instructions median, 8381 max: over
-//!   the 5000 / 8000 budget. The Walker's tick alone (measured with the former
-//!   `walk_tick` image on the true state): 3822 median, 4862 max (5102 / 5822 before the
-//!   inverse dynamics reused the feed-forward's `A`, `b` and trig terms).
+//! Gait library: the regenerated one (crouched gaits, knees 0.8-1.3 rad, mechanical cost
+//! of transport 0.114 at 0.8 m/s, design stride eigenvalue 0.50). Per-seed figures are
+//! chaotic (a change of 1e-5 N m in the feed-forward reshuffles which seeds fail); the
+//! statistics are what to read.
+//! - 0.8 m/s, seeds 1..=5: 200 steps each, 0.80 m/s. 20 seeds x 1000 steps
+//!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
+//!   plant speed 0.800 m/s for every seed.
+//! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
+//!   errors within +-0.01 m/s from 0.4 to 1.2 m/s (mean |error| over all ten 0.015 m/s);
+//!   NOT at 0.3 m/s: +0.125 m/s (the slowest gait walks at about 0.42 m/s in closed loop,
+//!   its steps 0.47 s instead of the design's 0.78 s; the placement, up to gain 1.0, and
+//!   aiming below the library do not slow it).
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 10 steps (target 10);
+//!   1.0 -> 1.2 after 16, 0.8 -> 0.5 after 15.
+//! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
+//!   request) and 1.2 m/s (6.5 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
+//!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
+//!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 m/s;
+//!   NOT +10 kg torso: the stand before the walk leans the torso back 0.16 rad with both
+//!   feet ahead of the hip, the centre of mass over the rear foot, and the launch from it
+//!   tips backward (FallHipLow before the first touchdown).
+//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 7 of 10
+//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.45 and 0.65 in 3);
+//!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
+//!   knee gives way (FallHipLow).
+//! - On the plant's true state (`tests/walk_true_state.rs`): see that test.
+//! - Cost on the M4F: not re-measured after these changes (the level check adds a
+//!   division once a step, the settle's inverse kinematics runs only while stopping). The
+//!   last figures (old library, `firmware_walk` image): whole walking tick 7021
+//!   instructions median, 8381 max, over the 5000 / 8000 budget; the Walker's tick alone
+//!   3822 / 4862.
 
 pub mod bezier;
 pub mod table;
@@ -150,7 +159,8 @@ pub struct WalkConfig {
     pub mid_speed_ratio: f32,
     /// The placement moves the foot at most this far from the gait's half step (m).
     pub max_placement_m: f32,
-    /// Crossover of the Walker's own tilt toward the estimator's (rad/s).
+    /// Crossover of the Walker's own tilt toward the estimator's (rad/s; 0: off, the
+    /// estimator's tilt is biased by several hundredths on the crouched gaits).
     pub tilt_crossover_rad_s: f32,
     /// Time constant of the phase-rate filter (s).
     pub rate_time_constant_s: f32,
@@ -164,9 +174,9 @@ pub struct WalkConfig {
     pub max_rate_fraction: f32,
     /// The foot placement's weight in a normal step (0..=1; 0: the library's own).
     pub placement_gain: f32,
-    /// The gait is never interpolated below this speed (m/s): in closed loop the
-    /// library's slower gaits lose speed step by step and stall (measured, see the
-    /// module's status).
+    /// The gait is never interpolated below this speed (m/s). (With the old library the
+    /// gaits below 0.95 m/s stalled in closed loop; with the regenerated one every gait
+    /// walks, so it is the slowest gait's speed.)
     pub min_gait_speed_mps: f32,
     /// The foot placement's gain while stopping (0..=1).
     pub stop_placement_gain: f32,
@@ -186,7 +196,7 @@ pub struct WalkConfig {
     pub stop_handover_speed_mps: f32,
     /// The rear foot is put down aiming this far below the stance foot's level (m).
     pub settle_depth_m: f32,
-    /// A start from a stand walks a gait at least this fast at first (m/s).
+    /// A start from a stand walks this gait's speed in its first step (m/s).
     pub launch_speed_mps: f32,
     /// The foot placement's weight in the first step from a stand (0..=1).
     pub launch_placement_gain: f32,
@@ -730,9 +740,9 @@ impl Walker {
         } else {
             Leg::Right
         };
-        // A start takes a gait at least `launch_speed_mps` fast: the slower gaits of the
-        // library do not build up the phase rate from a stand and stall in the third
-        // step. The speed regulation's offset then brings the walk to the command.
+        // A start takes the `launch_speed_mps` gait (0.5 m/s): the faster crouched gaits'
+        // long first step lands too far ahead for the slow body to vault over. The speed
+        // regulation's offset then brings the walk to the command.
         let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
         let launch = clamp(cfg.launch_speed_mps, min_speed_mps(), max_speed_mps());
         let mut w = Walker::new(cfg, stance, launch);
@@ -1219,7 +1229,11 @@ impl Walker {
             let thigh = crate::math::atan2(dx, dy) - crate::math::atan2(l2 * sk, l1 + l2 * ck);
             let [_, r1, _, r3] = &mut reference;
             *r1 = self.tilt - thigh;
-            *r3 = clamp(knee, ctrl.knee_range_rad.0 + 0.05, ctrl.knee_range_rad.1 - 0.05);
+            *r3 = clamp(
+                knee,
+                ctrl.knee_range_rad.0 + 0.05,
+                ctrl.knee_range_rad.1 - 0.05,
+            );
             let [_, rd1, _, rd3] = &mut reference_rate;
             *rd1 = 0.0;
             *rd3 = 0.0;

@@ -305,11 +305,18 @@ fn probe() {
     let seeds: u64 = env("WALK_SEEDS").and_then(|v| v.parse().ok()).unwrap_or(3);
     let steps: usize = env("WALK_STEPS").and_then(|v| v.parse().ok()).unwrap_or(30);
     let list: Vec<u64> = env("WALK_SEED_LIST")
-        .map(|v| v.split_whitespace().filter_map(|x| x.parse().ok()).collect())
+        .map(|v| {
+            v.split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect()
+        })
         .unwrap_or_else(|| (1..=seeds).collect());
     let r = Params::RABBIT;
     let plant = match env("WALK_PLANT").as_deref() {
-        Some("torso10") => Params { m0: r.m0 + 10.0, ..r },
+        Some("torso10") => Params {
+            m0: r.m0 + 10.0,
+            ..r
+        },
         Some("plus20") => Params {
             m0: r.m0 * 1.2,
             m1: r.m1 * 1.2,
@@ -501,7 +508,9 @@ fn a_stop_request_ends_in_a_stand_that_holds() {
     cases.push((1, 1.2));
     for (seed, speed) in cases {
         match stop_after(seed, speed) {
-            Ok(t) => println!("stop at {speed} m/s seed {seed}: Stand {t} ms after the request, held 3 s"),
+            Ok(t) => println!(
+                "stop at {speed} m/s seed {seed}: Stand {t} ms after the request, held 3 s"
+            ),
             Err(e) => {
                 println!("stop at {speed} m/s seed {seed}: FAILED: {e}");
                 failed.push((seed, speed));

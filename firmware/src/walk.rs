@@ -84,7 +84,10 @@
 //!   recovered within 5 steps (all forward ones in 2-4, backward at 0.45 and 0.65 in 3);
 //!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
 //!   knee gives way (FallHipLow).
-//! - On the plant's true state (`tests/walk_true_state.rs`): see that test.
+//! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
+//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.41, 0.52, 0.83, 1.00, 1.18 m/s; with the
+//!   one-period torque delay 0.41, 0.52, 0.82, 1.00, 1.14): the 0.3 m/s gait's 0.41 m/s
+//!   is the control law's, not the estimator's.
 //! - Cost on the M4F: not re-measured after these changes (the level check adds a
 //!   division once a step, the settle's inverse kinematics runs only while stopping). The
 //!   last figures (old library, `firmware_walk` image): whole walking tick 7021

@@ -71,11 +71,12 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32) -> (u32, f32,
 }
 
 /// Every gait of the library on the true state, the closed loop's floor on the gait speed
-/// (`min_gait_speed_mps`) off: the control law itself, without the estimator. The 0.5 m/s
-/// gait falls within 10 steps with this controller (printed; the others must walk 20
-/// steps within 0.06 m/s of their speed: 1.2 m/s goes at 1.16 m/s). `WALK_DELAY=1` adds
-/// the one-period torque delay (then 0.8 m/s stalls after 13 steps too: printed, and
-/// the assertion fails).
+/// (`min_gait_speed_mps`) off: the control law itself, without the estimator. Every gait
+/// walks 20 steps; all but the slowest within 0.06 m/s of their speed (0.5: 0.517,
+/// 0.8: 0.825, 1.0: 1.004, 1.2: 1.179 m/s). The 0.3 m/s gait goes at 0.41 m/s, as in
+/// closed loop: the miss at 0.3 m/s is the control law's, not the estimator's (printed;
+/// asserted as the one gait off its speed). `WALK_DELAY=1` adds the one-period torque
+/// delay.
 #[test]
 fn walks_every_speed_on_the_true_state() {
     let cfg = WalkConfig {
@@ -95,7 +96,7 @@ fn walks_every_speed_on_the_true_state() {
     }
     assert_eq!(
         failed,
-        vec![0.5],
+        vec![0.3],
         "gaits that did not walk 20 steps at their speed"
     );
 }

@@ -52,6 +52,9 @@ impl core::fmt::Display for RobotError {
 
 impl core::error::Error for RobotError {}
 
+/// A walking speed this close outside the gait library's range is taken as its end (m/s).
+pub const SPEED_TOLERANCE_MPS: f32 = 1e-3;
+
 /// After a walk the stand's targets move from where the walk left them to the configured
 /// ones over this time (s).
 const RISE_S: f32 = 1.5;
@@ -165,11 +168,14 @@ impl<const N: usize> Robot<N> {
     /// Asks to walk at `speed_mps` (m/s, within the gait library's range): Stand goes to
     /// Walk once standing has settled; while walking, the new speed applies from the
     /// next step. Implies a stand request. A NaN, infinite or out-of-range speed is
-    /// refused and changes nothing.
+    /// refused and changes nothing; within [`SPEED_TOLERANCE_MPS`] of the range's ends it
+    /// is taken as that end (0.3 m/s sent as the bus's fixed point decodes to 0.29999998).
     pub fn request_walk(&mut self, speed_mps: f32) -> Result<(), WalkCommandError> {
-        if !(speed_mps >= walk::min_speed_mps() && speed_mps <= walk::max_speed_mps()) {
+        let (lo, hi) = (walk::min_speed_mps(), walk::max_speed_mps());
+        if !(speed_mps >= lo - SPEED_TOLERANCE_MPS && speed_mps <= hi + SPEED_TOLERANCE_MPS) {
             return Err(WalkCommandError::SpeedOutOfRange(speed_mps));
         }
+        let speed_mps = crate::math::clamp(speed_mps, lo, hi);
         self.stand_requested = true;
         self.walk_requested = Some(speed_mps);
         if let Some(w) = self.walker.as_mut() {

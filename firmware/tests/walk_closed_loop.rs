@@ -89,7 +89,6 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
         .unwrap_or(20);
     let mut w = Walk::default();
     let mut last_steps = 0u32;
-    let mut step_x = sim.truth().q[idx::X0];
     let mut step_t = None;
     let mut walked = false;
     let mut vx_sum = 0.0f64;
@@ -106,7 +105,6 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
             Mode::Walk if !walked => {
                 walked = true;
                 step_t = Some(tick);
-                step_x = sim.truth().q[idx::X0];
             }
             Mode::Walk => {}
             Mode::Safe => {
@@ -119,15 +117,12 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
         if let (Some(wk), Some(t0)) = (robot.walker(), step_t) {
             if wk.steps() != last_steps {
                 last_steps = wk.steps();
-                let x = sim.truth().q[idx::X0];
-                let dt = (tick - t0) as f32 * 1e-3;
                 if let Some(r) = wk.last_step() {
                     w.steps.push(r);
                     w.step_ticks.push(tick);
                     // The mean of the plant's torso velocity over the step (f64 sum): the
                     // plant's f32 x loses resolution past ~100 m (at 160 m x differences
                     // read 8 % slow over a step).
-                    let _ = (x - step_x, dt);
                     w.true_speeds.push(if vx_n > 0 {
                         (vx_sum / f64::from(vx_n)) as f32
                     } else {
@@ -146,7 +141,6 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
                         );
                     }
                 }
-                step_x = x;
                 step_t = Some(tick);
             } else if tick - t0 > STALL_TICKS {
                 w.stalled = true;

@@ -244,6 +244,9 @@ pub struct WalkConfig {
     /// The speed regulation may ask the foot placement for up to this much beyond the
     /// library's slowest and fastest gaits (m/s).
     pub max_beyond_mps: f32,
+    /// ... by the foot placement, and below the slowest gait a torso lean back of this
+    /// much per m/s (rad s/m).
+    pub torso_lean_rad_per_mps: f32,
 }
 
 impl WalkConfig {
@@ -294,6 +297,7 @@ impl WalkConfig {
         level_check_ticks: 5,
         touchdown_bias_gain: 0.1,
         max_beyond_mps: 0.1,
+        torso_lean_rad_per_mps: 1.0,
     };
 }
 
@@ -744,13 +748,15 @@ impl Walker {
             Leg::Right
         };
         // A start takes the `launch_speed_mps` gait (0.5 m/s): the faster crouched gaits'
-        // long first step lands too far ahead for the slow body to vault over. The speed
-        // regulation's offset then brings the walk to the command.
+        // long first step lands too far ahead for the slow body to vault over.
         let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
         let launch = clamp(cfg.launch_speed_mps, min_speed_mps(), max_speed_mps());
         let mut w = Walker::new(cfg, stance, launch);
         w.command_mps = v;
+        // The start's offset is the regulation's (it decays by the step speed error); the
+        // command ramp starts at the command.
         w.vel_offset = launch - v;
+        w.ramp_mps = v;
         w.launching = true;
         w.rate = 0.0;
         w.hip_vel = 0.0;
@@ -1102,6 +1108,14 @@ impl Walker {
             0.0
         };
         let mut reference = nominal;
+        // Below the library's slowest gait the torso leans back by
+        // `torso_lean_rad_per_mps` times the speed still asked for: that gait walks at
+        // 0.42 m/s in closed loop (and on the true state), the lean slows it to 0.30.
+        // (At the fast end the same lean forward makes the speed oscillate, 1.1-1.3 m/s.)
+        if let Some(r0) = reference.first_mut() {
+            let below = (self.place_speed_mps - self.gait_speed_mps).min(0.0);
+            *r0 += cfg.torso_lean_rad_per_mps * below;
+        }
         let mut reference_rate = nominal_rate;
         for (((r, rd), o), i) in reference
             .iter_mut()

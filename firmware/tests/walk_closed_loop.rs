@@ -393,6 +393,16 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 fn speed_changes() {
     for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 20), (0.8, 0.5, 20)] {
         let (w, within, at) = speed_change(1, from, to);
+        let tail: Vec<String> = w
+            .true_speeds
+            .iter()
+            .skip(at)
+            .map(|v| format!("{v:.2}"))
+            .collect();
+        println!(
+            "  per-step plant speeds after the change: {}",
+            tail.join(" ")
+        );
         println!(
             "{from} -> {to} m/s at step {at}: within 0.05 m/s after {within:?} steps; {}",
             summary(&w)

@@ -66,12 +66,12 @@
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.800 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   errors within +-0.01 m/s from 0.4 to 1.2 m/s (mean |error| over all ten 0.015 m/s);
-//!   NOT at 0.3 m/s: +0.125 m/s (the slowest gait walks at about 0.42 m/s in closed loop,
-//!   its steps 0.47 s instead of the design's 0.78 s; the placement, up to gain 1.0, and
-//!   aiming below the library do not slow it).
+//!   every error within +-0.01 m/s but 1.2 m/s (+0.024); mean |error| 0.005 m/s. The
+//!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
+//!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
+//!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
 //! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 10 steps (target 10);
-//!   1.0 -> 1.2 after 16, 0.8 -> 0.5 after 15.
+//!   1.0 -> 1.2 after 14, 0.8 -> 0.5 after 14.
 //! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
 //!   request) and 1.2 m/s (6.5 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
 //!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
@@ -85,9 +85,8 @@
 //!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
 //!   knee gives way (FallHipLow).
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
-//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.41, 0.52, 0.83, 1.00, 1.18 m/s; with the
-//!   one-period torque delay 0.41, 0.52, 0.82, 1.00, 1.14): the 0.3 m/s gait's 0.41 m/s
-//!   is the control law's, not the estimator's.
+//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
+//!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - Cost on the M4F: not re-measured after these changes (the level check adds a
 //!   division once a step, the settle's inverse kinematics runs only while stopping). The
 //!   last figures (old library, `firmware_walk` image): whole walking tick 7021

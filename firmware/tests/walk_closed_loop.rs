@@ -332,12 +332,11 @@ fn probe() {
     }
 }
 
-/// Acceptance 2: commanded 0.3 to 1.2 m/s, each sustained >= 50 steps (seed 1); mean
-/// plant speed over the last 20 steps within 0.05 m/s of the command. Met from 0.4 to
-/// 1.2 m/s (printed). NOT met at 0.3 m/s: the slowest gait walks at about 0.42 m/s in
-/// closed loop (its steps take 0.47 s, not the design's 0.78 s), and neither the
-/// placement (up to gain 1.0) nor aiming below the library's end slows it; asserted
-/// there: within 0.15 m/s. Asserted everywhere: 50 steps without a fall or a stall.
+/// Acceptance 2: commanded 0.3 to 1.2 m/s by 0.1, each sustained >= 50 steps (seed 1);
+/// mean plant speed over the last 20 steps within 0.05 m/s of the command (asserted for
+/// every command; measured: within 0.01 but 1.2 m/s, +0.024; mean |error| 0.005). The
+/// 0.3 m/s gait alone walks at 0.42 m/s; the regulation's torso lean below the slowest
+/// gait brings it to 0.30.
 #[test]
 fn sustains_each_commanded_speed_for_50_steps() {
     let mut errors = Vec::new();
@@ -346,8 +345,7 @@ fn sustains_each_commanded_speed_for_50_steps() {
         let err = w.mean_last(20) - speed;
         println!("{speed:.1} m/s: {}, error {err:+.3} m/s", summary(&w));
         assert!(w.ok(50), "{speed} m/s: {}", summary(&w));
-        let bound = if speed < 0.35 { 0.15 } else { 0.05 };
-        assert!(err.abs() <= bound, "{speed} m/s: error {err:+.3} m/s");
+        assert!(err.abs() <= 0.05, "{speed} m/s: error {err:+.3} m/s");
         errors.push(err.abs());
     }
     let mean = errors.iter().sum::<f32>() / errors.len() as f32;
@@ -385,8 +383,8 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 
 /// Acceptance 3: speed changes after 30 steps: steps until the plant's per-step speed
 /// is within 0.05 m/s of the new command (and stays so for 3 steps). Target for
-/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 10). 1.0 -> 1.2 m/s (16 steps)
-/// and 0.8 -> 0.5 m/s (15) printed and asserted within 20: the regulation's integral
+/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 10). 1.0 -> 1.2 m/s (14 steps)
+/// and 0.8 -> 0.5 m/s (14) printed and asserted within 20: the regulation's integral
 /// gain (0.1 m/s per m/s a step) is what the stop's rest relies on; at 0.2 the 1.0 -> 1.2
 /// change takes 5 steps but the stop no longer comes to rest.
 #[test]

@@ -72,11 +72,10 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32) -> (u32, f32,
 
 /// Every gait of the library on the true state, the closed loop's floor on the gait speed
 /// (`min_gait_speed_mps`) off: the control law itself, without the estimator. Every gait
-/// walks 20 steps; all but the slowest within 0.06 m/s of their speed (0.5: 0.517,
-/// 0.8: 0.825, 1.0: 1.004, 1.2: 1.179 m/s). The 0.3 m/s gait goes at 0.41 m/s, as in
-/// closed loop: the miss at 0.3 m/s is the control law's, not the estimator's (printed;
-/// asserted as the one gait off its speed). `WALK_DELAY=1` adds the one-period torque
-/// delay.
+/// walks 20 steps within 0.06 m/s of its speed (0.3: 0.311, 0.5: 0.517, 0.8: 0.825,
+/// 1.0: 1.004, 1.2: 1.179 m/s; the 0.3 m/s gait alone goes at 0.41 m/s, the speed
+/// regulation's torso lean below the slowest gait slows it). `WALK_DELAY=1` adds the
+/// one-period torque delay (0.310, 0.516, 0.824, 1.001, 1.144 m/s).
 #[test]
 fn walks_every_speed_on_the_true_state() {
     let cfg = WalkConfig {
@@ -96,7 +95,7 @@ fn walks_every_speed_on_the_true_state() {
     }
     assert_eq!(
         failed,
-        vec![0.3],
+        Vec::<f32>::new(),
         "gaits that did not walk 20 steps at their speed"
     );
 }

@@ -87,7 +87,14 @@
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
-//! - Cost on the M4F: not re-measured after these changes (the level check adds a
+//! - End to end (`biped-sim run --scenario walk --speed-mps 0.8 --duration 60`, firmware
+//!   on the simulated CAN bus): 93 steps, 0 falls, speed error 0.019 m/s, cost of
+//!   transport 0.115 (target 0.10), mid-swing clearance >= 5.6 cm, peak torque 80 N m (the
+//!   clamp; per-step peaks 74 N m mean), friction ratio reaching mu = 0.8 on some steps,
+//!   stride-map |lambda| 0.87 poorly determined. `walk-speeds`: 0.5 -> 0.8 in 4 steps, but
+//!   1.2 m/s goes at 1.08 there (right hip at its 80 N m clamp) and the 1.2 -> 0.3 m/s
+//!   change falls (FallHipLow at 32.7 s) after the regulation's offset wound up at 1.2.
+: not re-measured after these changes (the level check adds a
 //!   division once a step, the settle's inverse kinematics runs only while stopping). The
 //!   last figures (old library, `firmware_walk` image): whole walking tick 7021
 //!   instructions median, 8381 max, over the 5000 / 8000 budget; the Walker's tick alone

@@ -94,7 +94,7 @@
 //!   stride-map |lambda| 0.87 poorly determined. `walk-speeds`: 0.5 -> 0.8 in 4 steps, but
 //!   1.2 m/s goes at 1.08 there (right hip at its 80 N m clamp) and the 1.2 -> 0.3 m/s
 //!   change falls (FallHipLow at 32.7 s) after the regulation's offset wound up at 1.2.
-: not re-measured after these changes (the level check adds a
+//! - Cost on the M4F: not re-measured after these changes (the level check adds a
 //!   division once a step, the settle's inverse kinematics runs only while stopping). The
 //!   last figures (old library, `firmware_walk` image): whole walking tick 7021
 //!   instructions median, 8381 max, over the 5000 / 8000 budget; the Walker's tick alone

@@ -58,6 +58,10 @@ impl core::error::Error for RobotError {}
 pub const WALK_SPEED_TOLERANCE_MPS: f32 =
     0.5 * crate::protocol::motion_command::field::SPEED.factor;
 
+/// After a walk the stand's targets move from where the walk left them to the configured
+/// ones over this time (s).
+const RISE_S: f32 = 1.5;
+
 /// Why [`Robot::request_walk`] refused a speed command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -96,6 +100,9 @@ pub struct Robot<const N: usize = 64> {
     walk_requested: Option<f32>,
     /// The walking controller while walking.
     walker: Option<Walker>,
+    /// After a walk: the stand's hip height (m) and torso pitch (rad) where the walk
+    /// left them, ramped to the configured ones over [`RISE_S`]; ticks since.
+    rise: Option<(f32, f32, u32)>,
     /// Receive time (µs) of the last host `MotionCommand` acted on.
     motion_seen_us: Option<u64>,
     /// Whether the current walk request came over the bus (and so times out).
@@ -134,6 +141,7 @@ impl<const N: usize> Robot<N> {
             stand_requested: false,
             walk_requested: None,
             walker: None,
+            rise: None,
             motion_seen_us: None,
             walk_from_bus: false,
             motion_commands_refused: 0,
@@ -163,7 +171,8 @@ impl<const N: usize> Robot<N> {
     /// Asks to walk at `speed_mps` (m/s, within the gait library's range): Stand goes to
     /// Walk once standing has settled; while walking, the new speed applies from the
     /// next step. Implies a stand request. A NaN, infinite or out-of-range speed is
-    /// refused and changes nothing.
+    /// refused and changes nothing; within [`WALK_SPEED_TOLERANCE_MPS`] of the range's ends it
+    /// is taken as that end (0.3 m/s sent as the bus's fixed point decodes to 0.29999998).
     pub fn request_walk(&mut self, speed_mps: f32) -> Result<(), WalkCommandError> {
         let (lo, hi) = (walk::min_speed_mps(), walk::max_speed_mps());
         if !(speed_mps >= lo - WALK_SPEED_TOLERANCE_MPS
@@ -347,6 +356,7 @@ impl<const N: usize> Robot<N> {
             defmt::info!("mode {} -> {}", self.mode, mode);
             self.mode = mode;
             self.ticks_in_stand = 0;
+            self.rise = None;
         }
     }
 
@@ -505,8 +515,17 @@ impl<const N: usize> Robot<N> {
                     cmd = c;
                     saturated = sat;
                     if stopped {
-                        // Double support at the touchdown: the stand takes over.
+                        // Double support at rest: the stand takes over, on the Walker's
+                        // tilt (the estimator's is off by several hundredths after a walk).
+                        if let Some(w) = self.walker.as_ref() {
+                            self.estimator.set_tilt(w.tilt(), w.gyro_bias());
+                        }
                         self.set_mode(Mode::Stand);
+                        // The walk ends crouched (hip ~0.63 m) and leaning: the stand's
+                        // targets rise from there (a jump to 0.74 m throws the body
+                        // forward at 0.8 m/s).
+                        let tilt = self.walker.as_ref().map_or(0.0, Walker::tilt);
+                        self.rise = Some((self.hip_height(&est), tilt, 0));
                     }
                 }
                 Err(r) => self.enter_safe(r, now),
@@ -593,15 +612,19 @@ impl<const N: usize> Robot<N> {
     /// Fall checks, the walking controller, and the finiteness guard on the torques.
     /// Returns the command, the saturated joints, and whether a requested stop completed.
     fn walk_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8, bool), FaultReason> {
-        if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
-            return Err(r);
-        }
         let period_s = self.cfg.period_s();
         let Some(walker) = self.walker.as_mut() else {
             // Walk is only entered with a walker; kept total.
             return Err(FaultReason::NonFiniteTorque);
         };
-        let out = match walker.tick(&self.model, &self.cfg.controller, est, period_s) {
+        let out = walker.tick(&self.model, &self.cfg.controller, est, period_s);
+        // The tilt checked is the Walker's own (set in its tick): the estimator's jolts by
+        // up to 0.3 rad around touchdowns, past the limit on the forward-leaning fast gaits.
+        if let Some(r) = controller::fall_check_with_tilt(&self.cfg.controller, est, walker.tilt())
+        {
+            return Err(r);
+        }
+        let out = match out {
             Ok(o) => o,
             Err(e) => {
                 self.counters.model_errors = self.counters.model_errors.saturating_add(1);
@@ -693,7 +716,16 @@ impl<const N: usize> Robot<N> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
-        let cfg = self.cfg.controller;
+        let mut cfg = self.cfg.controller;
+        if let Some((h0, p0, ticks)) = self.rise.as_mut() {
+            *ticks = ticks.saturating_add(1);
+            let f = (*ticks as f32 * self.cfg.period_s() / RISE_S).min(1.0);
+            cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
+            cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
+            if f >= 1.0 {
+                self.rise = None;
+            }
+        }
         self.balance_torques(&cfg, est)
     }
 

@@ -5,8 +5,12 @@
 //!
 //! Each tick, in stance-leg coordinates (`q_a = [beta_st, beta_sw, gamma_st, gamma_sw]`):
 //! 0. Torso tilt: the Walker's own, the gyro integrated with the bias frozen at the walk's
-//!    start, pulled slowly ([`WalkConfig::tilt_crossover_rad_s`]) toward the estimator's
-//!    tilt, whose corrections jolt by up to 0.3 rad around touchdowns while walking.
+//!    start; the estimator's tilt jolts by up to 0.3 rad around touchdowns and is biased
+//!    by 0.03-0.1 rad on the crouched gaits, so the pull toward it
+//!    ([`WalkConfig::tilt_crossover_rad_s`]) is off. Instead a level check 5 ms after each
+//!    touchdown (both feet on the level ground: the rear foot's apparent height over their
+//!    distance is the tilt's error) corrects the tilt and the frozen bias
+//!    ([`WalkConfig::touchdown_tilt_gain`]): error < 1 mrad over 1000 steps.
 //!    The estimate's foot and hip positions are turned by the difference.
 //! 1. Phase `theta = alpha - beta_st + gamma_st / 2` (rad); `s` never decreases within a
 //!    step. The phase rate (rad/s) is low-passed and kept within
@@ -37,50 +41,64 @@
 //!    Then the legs swap; the torque computed in that tick is the old stance's and acts
 //!    one period later, the next tick's is the new stance's. The step's length (foot to
 //!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
-//!    interpolated from the library at the command plus an integral of the step speed
-//!    error, never below [`WalkConfig::min_gait_speed_mps`].
+//!    interpolated from the library at the command (followed by at most
+//!    [`WalkConfig::command_step_mps`] a step) plus an integral of the step speed error;
+//!    beyond the library's ends the foot placement aims at the rest.
 //!
 //! Starting from a stand: the REAR foot stays (the centre of mass is ahead of it and falls
-//! forward, which gives the first step its phase rate) and the first gait is at least
-//! [`WalkConfig::launch_speed_mps`]. Stopping: one capture-point step, then Stand at the
-//! next touchdown (see the status: not yet soft enough).
+//! forward, which gives the first step its phase rate), the first gait is the
+//! [`WalkConfig::launch_speed_mps`] one (0.5 m/s; the crouched faster gaits' long first
+//! step lands too far ahead to vault over), the torso blends into the gait.
+//! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest,
+//! where the body comes to rest before mid-stance with the rear foot still up; that foot is
+//! put down where it is (the leg's inverse kinematics) and, once down with the hip nearly
+//! still, the stand takes over (Robot: on the Walker's tilt, its targets rising from the
+//! crouch over 1.5 s).
 //!
 //! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
-//! Per-seed figures are chaotic (a change of 1e-5 N m in the feed-forward reshuffles
-//! which seeds fail); the statistics are what to read.
-//! - 0.8 m/s, seeds 1..=5: 200 steps each without a fall. 20 seeds x 1000 steps
-//!   (`--ignored report_1000_steps_20_seeds`): 19 walk 1000 steps, 0 falls, 1 stall
-//!   (seed 9 after 445 steps: the swing foot planted short, the body at rest between the
-//!   feet). But the walk goes at 0.96-0.98 m/s, not 0.8: the library's gaits below about
-//!   0.95 m/s lose speed step by step and stall in closed loop (they walk on the true
-//!   state), so the gait is kept at or above [`WalkConfig::min_gait_speed_mps`].
-//! - Commanded 0.3, 0.5, 1.0, 1.2 m/s, 60 steps (seed 1): all sustained; mean plant speed
-//!   over the last 20 steps 0.96, 0.96, 0.975, 1.21 m/s (errors +0.66, +0.46, -0.025,
-//!   +0.009): met at 1.0 and 1.2 only.
-//! - Speed changes (seed 1): 1.0 -> 1.2 m/s within 0.05 m/s (3 steps running) after 11
-//!   steps (target 10); 0.5 -> 0.8 m/s never (both below the slowest gait that walks).
-//! - Stop request: NOT met; the stand takes over at about 1 m/s after one braking step
-//!   and a knee goes out of range (`JointInvalid`) 0.47 s later.
-//! - Plant mass errors at 1.0 m/s: -20 % segments walks 100 steps (speed error -0.020
-//!   m/s); +20 % falls after 10 steps, +10 kg torso in the first step from the stand.
-//! - Torso pushes of +-10 N s at 1.0 m/s at s = 0.1, 0.4, 0.7: 2 of 6 recovered (within
-//!   0.1 m/s of the speed before for 3 steps), -10 N s at s = 0.1 and 0.4 after 2 and 9
-//!   steps; the forward pushes end in stalls (s = 0.1, 0.7) or a fall (s = 0.4), -10 N s
-//!   at s = 0.7 stalls.
+//! Gait library: the regenerated one (crouched gaits, knees 0.8-1.3 rad, mechanical cost
+//! of transport 0.114 at 0.8 m/s, design stride eigenvalue 0.50). Per-seed figures are
+//! chaotic (a change of 1e-5 N m in the feed-forward reshuffles which seeds fail); the
+//! statistics are what to read.
+//! - 0.8 m/s, seeds 1..=5: 200 steps each, 0.80 m/s. 20 seeds x 1000 steps
+//!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
+//!   plant speed 0.800 m/s for every seed.
+//! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
+//!   every error within +-0.01 m/s but 1.2 m/s (+0.024); mean |error| 0.005 m/s. The
+//!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
+//!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
+//!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 10 steps (target 10);
+//!   1.0 -> 1.2 after 14, 0.8 -> 0.5 after 14.
+//! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
+//!   request) and 1.2 m/s (6.5 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
+//!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
+//!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 m/s;
+//!   NOT +10 kg torso: the stand before the walk leans the torso back 0.16 rad with both
+//!   feet ahead of the hip, the centre of mass over the rear foot, and the launch from it
+//!   tips backward (FallHipLow before the first touchdown).
+//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 7 of 10
+//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.45 and 0.65 in 3);
+//!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
+//!   knee gives way (FallHipLow).
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
-//!   steps at 0.3, 0.8, 1.0, 1.2 m/s (0.34, 0.82, 1.04, 1.16 m/s); the 0.5 m/s gait falls
-//!   after 7 steps. With the one-period torque delay (`WALK_DELAY=1`) 0.8 m/s stalls after
-//!   13 steps and 0.5 m/s falls after 12. Launched mid-stride in closed loop
-//!   (`Robot::launch_walking`) it falls within a few steps: the Walker's tilt starts from
-//!   the estimator's first, accelerometer-only, tilt (0.026 rad off).
-//! - Cost on the M4F (QEMU, `-icount shift=0`): the whole walking Robot tick (sensors,
-//!   estimator, this controller) in closed loop on the `sim` plant, `firmware_walk`
-//!   image, 20 steps from a stand at 0.8 m/s: 7021 instructions median, 8381 max: over
-//!   the 5000 / 8000 budget. The Walker's tick alone (measured with the former
-//!   `walk_tick` image on the true state): 3822 median, 4862 max (5102 / 5822 before the
-//!   inverse dynamics reused the feed-forward's `A`, `b` and trig terms).
+//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
+//!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
+//! - End to end (`biped-sim run --scenario walk --speed-mps 0.8 --duration 60`, firmware
+//!   on the simulated CAN bus): 93 steps, 0 falls, speed error 0.019 m/s, cost of
+//!   transport 0.115 (target 0.10), mid-swing clearance >= 5.6 cm, peak torque 80 N m (the
+//!   clamp; per-step peaks 74 N m mean), friction ratio reaching mu = 0.8 on some steps,
+//!   stride-map |lambda| 0.87 poorly determined. `walk-speeds`: 0.5 -> 0.8 in 4 steps, but
+//!   1.2 m/s goes at 1.08 there (right hip at its 80 N m clamp) and the 1.2 -> 0.3 m/s
+//!   change falls (FallHipLow at 32.7 s) after the regulation's offset wound up at 1.2.
+//! - Cost on the M4F: not re-measured after these changes (the level check adds a
+//!   division once a step, the settle's inverse kinematics runs only while stopping). The
+//!   last figures (old library, `firmware_walk` image): whole walking tick 7021
+//!   instructions median, 8381 max, over the 5000 / 8000 budget; the Walker's tick alone
+//!   3822 / 4862.
 
 pub mod bezier;
 pub mod table;
@@ -150,7 +168,8 @@ pub struct WalkConfig {
     pub mid_speed_ratio: f32,
     /// The placement moves the foot at most this far from the gait's half step (m).
     pub max_placement_m: f32,
-    /// Crossover of the Walker's own tilt toward the estimator's (rad/s).
+    /// Crossover of the Walker's own tilt toward the estimator's (rad/s; 0: off, the
+    /// estimator's tilt is biased by several hundredths on the crouched gaits).
     pub tilt_crossover_rad_s: f32,
     /// Time constant of the phase-rate filter (s).
     pub rate_time_constant_s: f32,
@@ -164,18 +183,36 @@ pub struct WalkConfig {
     pub max_rate_fraction: f32,
     /// The foot placement's weight in a normal step (0..=1; 0: the library's own).
     pub placement_gain: f32,
-    /// The gait is never interpolated below this speed (m/s): in closed loop the
-    /// library's slower gaits lose speed step by step and stall (measured, see the
-    /// module's status).
+    /// The gait is never interpolated below this speed (m/s). (With the old library the
+    /// gaits below 0.95 m/s stalled in closed loop; with the regenerated one every gait
+    /// walks, so it is the slowest gait's speed.)
     pub min_gait_speed_mps: f32,
     /// The foot placement's gain while stopping (0..=1).
     pub stop_placement_gain: f32,
     /// A stop is completed at the latest this many steps after it was asked for.
     pub stop_steps: u32,
-    /// A start from a stand walks a gait at least this fast at first (m/s).
+    /// While stopping, the gait's speed drops by this much a step (m/s).
+    pub stop_decel_mps: f32,
+    /// ... and on the slowest gait the stop's placement gain grows by this a step.
+    pub stop_gain_step: f32,
+    /// Stopping on the slowest gait: once the hip moves at most this fast over the
+    /// stance foot (m/s), the rear foot behind it, that foot is put down ...
+    pub stop_rest_speed_mps: f32,
+    /// ... and the swing foot at most this high over the stance foot (m).
+    pub stop_rest_height_m: f32,
+    /// Once that rear foot is down the stand takes over with the hip at most this fast
+    /// (m/s).
+    pub stop_handover_speed_mps: f32,
+    /// The rear foot is put down aiming this far below the stance foot's level (m).
+    pub settle_depth_m: f32,
+    /// A start from a stand walks this gait's speed in its first step (m/s).
     pub launch_speed_mps: f32,
     /// The foot placement's weight in the first step from a stand (0..=1).
     pub launch_placement_gain: f32,
+    /// The first step from a stand blends the torso into the gait (instead of holding
+    /// its standing pose): a stand leaning back (a heavier torso than the model's) then
+    /// tips forward over the rear foot.
+    pub launch_torso_blend: bool,
     /// Swing-knee bend added in the first step from a stand, at its middle (rad): the
     /// foot clears the ground on a step that starts from double support.
     pub launch_clearance_rad: f32,
@@ -194,11 +231,28 @@ pub struct WalkConfig {
     pub speed_gain: f32,
     /// The speed regulation's offset stays within this of the command (m/s).
     pub max_correction_mps: f32,
+    /// A changed command is followed by at most this much a step (m/s).
+    pub command_step_mps: f32,
     /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
-    /// A stop is completed at a touchdown once the last step was at most this fast (m/s),
-    /// or [`WalkConfig::stop_steps`] after the request.
-    pub stop_speed_mps: f32,
+    /// At a touchdown the landed foot's height over the stance foot, less
+    /// [`WalkConfig::touchdown_level_m`], over the step's length is the tilt's error (both
+    /// feet are on level ground); this fraction of it is taken out of the Walker's tilt.
+    pub touchdown_tilt_gain: f32,
+    /// The landed foot's apparent height at a touchdown with the tilt right (m): where
+    /// the detection fires.
+    pub touchdown_level_m: f32,
+    /// The level check is made this many ticks after a touchdown.
+    pub level_check_ticks: u32,
+    /// The level check's error over the step's time corrects the frozen gyro bias by
+    /// this fraction (rad/s per rad/s).
+    pub touchdown_bias_gain: f32,
+    /// The speed regulation may ask the foot placement for up to this much beyond the
+    /// library's slowest and fastest gaits (m/s).
+    pub max_beyond_mps: f32,
+    /// ... by the foot placement, and below the slowest gait a torso lean back of this
+    /// much per m/s (rad s/m).
+    pub torso_lean_rad_per_mps: f32,
 }
 
 impl WalkConfig {
@@ -208,25 +262,32 @@ impl WalkConfig {
         swing_hip_kd: 15.0,
         swing_knee_kp: 300.0,
         swing_knee_kd: 2.0,
-        stance_knee_kp: 150.0,
-        stance_knee_kd: 2.0,
+        stance_knee_kp: 400.0,
+        stance_knee_kd: 8.0,
         torso_kp: 200.0,
         torso_kd: 15.0,
         energy_phase_lo: 0.2,
         energy_phase_hi: 0.5,
         mid_speed_ratio: 0.9,
         max_placement_m: 0.15,
-        tilt_crossover_rad_s: 0.02,
+        tilt_crossover_rad_s: 0.0,
         rate_time_constant_s: 0.02,
         velocity_time_constant_s: 0.05,
         min_rate_fraction: 0.3,
         max_rate_fraction: 1.3,
         placement_gain: 0.3,
-        stop_placement_gain: 1.0,
-        stop_steps: 1,
-        launch_speed_mps: 1.0,
-        min_gait_speed_mps: 0.95,
+        stop_placement_gain: 0.3,
+        stop_steps: 12,
+        stop_decel_mps: 0.1,
+        stop_gain_step: 0.2,
+        stop_rest_speed_mps: 0.08,
+        stop_rest_height_m: 0.01,
+        stop_handover_speed_mps: 0.2,
+        settle_depth_m: 0.01,
+        launch_speed_mps: 0.5,
+        min_gait_speed_mps: 0.3,
         launch_placement_gain: 1.0,
+        launch_torso_blend: true,
         launch_clearance_rad: 0.4,
         touchdown_phase: 0.6,
         lift_height_m: 0.02,
@@ -235,8 +296,14 @@ impl WalkConfig {
         touchdown_speed_m_s: 0.05,
         speed_gain: 0.1,
         max_correction_mps: 0.3,
+        command_step_mps: 0.1,
         settle_steps: 2,
-        stop_speed_mps: 0.45,
+        touchdown_tilt_gain: 0.5,
+        touchdown_level_m: 0.0016,
+        level_check_ticks: 5,
+        touchdown_bias_gain: 0.1,
+        max_beyond_mps: 0.1,
+        torso_lean_rad_per_mps: 1.0,
     };
 }
 
@@ -457,6 +524,10 @@ pub struct Walker {
     gait: Gait,
     command_mps: f32,
     gait_speed_mps: f32,
+    /// The speed the foot placement aims at (m/s): the gait's, or beyond the library.
+    place_speed_mps: f32,
+    /// The command as followed, moving toward it by a limited step at each touchdown (m/s).
+    ramp_mps: f32,
     ticks_in_step: u32,
     stop_requested: bool,
     steps: u32,
@@ -499,6 +570,14 @@ pub struct Walker {
     tilt_init: bool,
     /// Steps since the stop request.
     stop_steps: u32,
+    /// While stopping, the gait's speed ramping down (m/s).
+    stop_target_mps: f32,
+    /// Stopping: at rest on the slowest gait, the rear foot being put down.
+    settling: bool,
+    /// Stopping: steps walked on the slowest gait.
+    brake_steps: u32,
+    /// The last level check's tilt error (rad).
+    level_error: f32,
 }
 
 /// Gauss-Jordan elimination with partial pivoting on an augmented 5x6 system, by
@@ -628,6 +707,8 @@ impl Walker {
             gait,
             command_mps: v,
             gait_speed_mps: v,
+            place_speed_mps: v,
+            ramp_mps: v,
             ticks_in_step: 0,
             stop_requested: false,
             steps: 0,
@@ -652,6 +733,10 @@ impl Walker {
             bias: 0.0,
             tilt_init: false,
             stop_steps: 0,
+            stop_target_mps: v,
+            settling: false,
+            brake_steps: 0,
+            level_error: 0.0,
         }
     }
 
@@ -668,14 +753,16 @@ impl Walker {
         } else {
             Leg::Right
         };
-        // A start takes a gait at least `launch_speed_mps` fast: the slower gaits of the
-        // library do not build up the phase rate from a stand and stall in the third
-        // step. The speed regulation's offset then brings the walk to the command.
+        // A start takes the `launch_speed_mps` gait (0.5 m/s): the faster crouched gaits'
+        // long first step lands too far ahead for the slow body to vault over.
         let v = clamp(command_mps, min_speed_mps(), max_speed_mps());
-        let launch = v.max(cfg.launch_speed_mps).min(max_speed_mps());
+        let launch = clamp(cfg.launch_speed_mps, min_speed_mps(), max_speed_mps());
         let mut w = Walker::new(cfg, stance, launch);
         w.command_mps = v;
+        // The start's offset is the regulation's (it decays by the step speed error); the
+        // command ramp starts at the command.
         w.vel_offset = launch - v;
+        w.ramp_mps = v;
         w.launching = true;
         w.rate = 0.0;
         w.hip_vel = 0.0;
@@ -690,10 +777,14 @@ impl Walker {
         }
     }
 
-    /// Asks to stop: the walk slows to the slowest gait and stops at the first
-    /// touchdown after a step at most [`WalkConfig::stop_speed_mps`] fast.
+    /// Asks to stop: the gait slows by [`WalkConfig::stop_decel_mps`] a step to the
+    /// slowest, and the walk stops at the first touchdown after that with a step at most
+    /// ... (see [`WalkConfig::stop_rest_speed_mps`]), or [`WalkConfig::stop_steps`] after the request.
     pub fn request_stop(&mut self) {
-        self.stop_requested = true;
+        if !self.stop_requested {
+            self.stop_requested = true;
+            self.stop_target_mps = self.gait_speed_mps;
+        }
     }
 
     /// The stance leg.
@@ -724,6 +815,16 @@ impl Walker {
     /// The speed regulation's offset on the foot placement's velocity reference (m/s).
     pub fn velocity_offset_mps(&self) -> f32 {
         self.vel_offset
+    }
+
+    /// The tilt error the last level check found after a touchdown (rad).
+    pub fn level_error(&self) -> f32 {
+        self.level_error
+    }
+
+    /// The gyro bias the Walker's tilt integrates with (rad/s, `rate = bias - gyro`).
+    pub fn gyro_bias(&self) -> f32 {
+        self.bias
     }
 
     /// The Walker's own torso tilt (rad).
@@ -1013,6 +1114,14 @@ impl Walker {
             0.0
         };
         let mut reference = nominal;
+        // Below the library's slowest gait the torso leans back by
+        // `torso_lean_rad_per_mps` times the speed still asked for: that gait walks at
+        // 0.42 m/s in closed loop (and on the true state), the lean slows it to 0.30.
+        // (At the fast end the same lean forward makes the speed oscillate, 1.1-1.3 m/s.)
+        if let Some(r0) = reference.first_mut() {
+            let below = (self.place_speed_mps - self.gait_speed_mps).min(0.0);
+            *r0 += cfg.torso_lean_rad_per_mps * below;
+        }
         let mut reference_rate = nominal_rate;
         for (((r, rd), o), i) in reference
             .iter_mut()
@@ -1023,7 +1132,7 @@ impl Walker {
             // From a stand the torso and the stance knee keep their pose through the
             // first step (the next step blends them in): only the swing leg moves, so
             // the body falls forward over the stance foot without a push up.
-            if self.launching && (i == 0 || i == 2) {
+            if self.launching && (i == 2 || (i == 0 && !cfg.launch_torso_blend)) {
                 *r = self.start.get(i).copied().unwrap_or(*r);
                 *rd = 0.0;
             } else {
@@ -1054,17 +1163,23 @@ impl Walker {
             self.energy_sum += self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip;
             self.energy_n = self.energy_n.saturating_add(1);
         }
-        let target = self.gait_speed_mps;
+        // The placement aims at the regulated speed, which may lie beyond the library's
+        // ends (the end gaits walk slower or faster than their speed in closed loop).
+        let target = self.place_speed_mps;
         let half = 0.5 * gait.step_length;
         let from = if self.launching {
             self.s0
         } else {
             cfg.energy_phase_hi
         };
+        // Stopping, on the slowest gait: the rest and the rear foot put down, below.
+        let braking = self.stop_requested
+            && self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps;
         let gain = if self.launching {
             cfg.launch_placement_gain
         } else if self.stop_requested {
-            cfg.stop_placement_gain
+            // A walk that goes on at the slowest gait brakes harder step by step.
+            (cfg.stop_placement_gain + cfg.stop_gain_step * self.brake_steps as f32).min(1.0)
         } else {
             cfg.placement_gain
         };
@@ -1111,6 +1226,41 @@ impl Walker {
             *r1 += w * dbeta;
         }
         self.x_fp = x_fp;
+
+        // Stopping on the slowest gait the body comes to rest before mid-stance, the rear
+        // foot still up: it is put down where it is (the leg's inverse kinematics to the
+        // stance foot's level, a little below), and the stand takes over with both feet
+        // down (see below).
+        if braking
+            && self.steps > 0
+            && self.ticks_in_step > cfg.level_check_ticks
+            && self.hip_vel.abs() <= cfg.stop_rest_speed_mps
+            && sw_rel.x < -0.05
+        {
+            // (Only with the swing foot behind: one still swinging forward past the
+            // stance foot lands ahead, with the body moving on.)
+            self.settling = true;
+        }
+        if self.settling {
+            let (l1, l2) = (pm.l1, pm.l2);
+            let dx = hip_rel.x - sw_rel.x;
+            let dy = hip_rel.y + cfg.settle_depth_m;
+            let len2 = dx * dx + dy * dy;
+            let c = clamp((len2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1.0, 1.0);
+            let knee = crate::math::atan2(crate::math::sqrt(1.0 - c * c), c);
+            let (sk, ck) = T::sin_cos(knee);
+            let thigh = crate::math::atan2(dx, dy) - crate::math::atan2(l2 * sk, l1 + l2 * ck);
+            let [_, r1, _, r3] = &mut reference;
+            *r1 = self.tilt - thigh;
+            *r3 = clamp(
+                knee,
+                ctrl.knee_range_rad.0 + 0.05,
+                ctrl.knee_range_rad.1 - 0.05,
+            );
+            let [_, rd1, _, rd3] = &mut reference_rate;
+            *rd1 = 0.0;
+            *rd3 = 0.0;
+        }
 
         // 4. Feed-forward plus PD.
         let ff = self.feed_forward(model, &trig, s, &d, rate)?;
@@ -1197,6 +1347,18 @@ impl Walker {
             stopped: false,
         };
         let height = sw_rel.y;
+        // Shortly after a touchdown both feet are still on the level ground: the rear
+        // foot's apparent height over the stance foot, over their horizontal distance, is
+        // the tilt's error (the whole chain turned about the stance foot).
+        if self.steps > 1 && self.ticks_in_step == cfg.level_check_ticks && sw_rel.x < -0.1 {
+            let e = (height - cfg.touchdown_level_m) / sw_rel.x;
+            self.level_error = e;
+            let e = clamp_abs(e, 0.05);
+            self.tilt += cfg.touchdown_tilt_gain * e;
+            // A steady error is the frozen gyro bias's: its rate over a step.
+            let step_s = self.gait.step_time.max(0.2);
+            self.bias += cfg.touchdown_bias_gain * e / step_s;
+        }
         if height >= cfg.lift_height_m {
             self.lifted = true;
         }
@@ -1206,7 +1368,18 @@ impl Walker {
         let sinking = sw_rel_vel.y;
         let landed = height <= cfg.touchdown_height_m
             || (height <= cfg.touchdown_band_m && sinking >= -cfg.touchdown_speed_m_s);
-        if self.lifted && d.s > cfg.touchdown_phase && landed {
+        // Stopping on the slowest gait: the body comes to rest between the feet in a
+        // step it cannot finish; with both feet down and the hip nearly still, the stand
+        // takes over there (at a touchdown the hip still moves at about 1 m/s).
+        if self.settling
+            && self.hip_vel.abs() <= cfg.stop_handover_speed_mps
+            && height <= cfg.stop_rest_height_m
+        {
+            out.stopped = true;
+        }
+        // (While the rear foot is being put down no touchdown is looked for: it lands
+        // behind, which is no step.)
+        if self.lifted && d.s > cfg.touchdown_phase && landed && !self.settling {
             // Both feet on the level ground: the height left between them is the tilt's
             // error (the landed foot looks `L * error` high over a step `L` when the
             // tilt is too low), less the loaded stance foot's sink. It corrects the tilt
@@ -1228,15 +1401,28 @@ impl Walker {
         let cfg = self.cfg;
         // The per-step speed regulation: an integral of the step speed error on the
         // foot placement's reference. The first steps from a start are a transient.
+        // Stopping: the gait's speed ramps down step by step to the slowest (no
+        // regulation: the offset is let go with the ramp).
+        if self.stop_requested {
+            self.stop_target_mps = (self.stop_target_mps - cfg.stop_decel_mps).max(min_speed_mps());
+            self.vel_offset = 0.0;
+        }
+        // A new command is taken at most `command_step_mps` a step (a jump of the gait
+        // from 0.8 to 0.5 m/s stalls the walk).
+        self.ramp_mps += clamp(
+            self.command_mps - self.ramp_mps,
+            -cfg.command_step_mps,
+            cfg.command_step_mps,
+        );
         let target = if self.stop_requested {
-            min_speed_mps()
+            self.stop_target_mps
         } else {
-            self.command_mps
+            self.ramp_mps
         };
         // The per-step speed regulation: the gait is interpolated at the command plus an
         // integral of the step speed error (a faster gait of the library for a walk that
         // is too slow), within `max_correction_mps` of the command.
-        if self.steps >= cfg.settle_steps {
+        if self.steps >= cfg.settle_steps && !self.stop_requested {
             self.vel_offset = clamp_abs(
                 self.vel_offset + cfg.speed_gain * (target - speed_mps),
                 cfg.max_correction_mps,
@@ -1244,8 +1430,13 @@ impl Walker {
         }
         // No wind-up beyond the gaits there are.
         let slowest = cfg.min_gait_speed_mps.max(min_speed_mps());
-        self.vel_offset = clamp(self.vel_offset, slowest - target, max_speed_mps() - target);
-        self.gait_speed_mps = clamp(target + self.vel_offset, slowest, max_speed_mps());
+        // Beyond the library's ends only the foot placement acts on the offset, by at most
+        // `max_beyond_mps`: no wind-up past what it can do.
+        let lo = slowest - cfg.max_beyond_mps;
+        let hi = max_speed_mps() + cfg.max_beyond_mps;
+        self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
+        self.place_speed_mps = target + self.vel_offset;
+        self.gait_speed_mps = clamp(self.place_speed_mps, slowest, max_speed_mps());
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
@@ -1261,9 +1452,13 @@ impl Walker {
         out.touchdown = true;
         if self.stop_requested {
             self.stop_steps = self.stop_steps.saturating_add(1);
+            if self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps {
+                self.brake_steps = self.brake_steps.saturating_add(1);
+            }
         }
-        out.stopped = self.stop_requested
-            && (speed_mps <= cfg.stop_speed_mps || self.stop_steps >= cfg.stop_steps);
+        // At a touchdown only as the last resort: the body moves at about 1 m/s there on
+        // the slow gaits, too fast for the stand (it is stopped at rest, see `tick`).
+        out.stopped = self.stop_requested && self.stop_steps >= cfg.stop_steps;
     }
 }
 

@@ -5,7 +5,7 @@
 //!
 //! Run with `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`;
 //! `-- --ignored --nocapture` adds the 20-seed report (1000 steps each) and a tuning probe
-//! (`WALK_SPEED`, `WALK_SEEDS`, `WALK_STEPS`). `WALK_DEBUG=1` prints every step and, every
+//! (`WALK_SPEED`, `WALK_SEEDS` or `WALK_SEED_LIST`, `WALK_STEPS`). `WALK_DEBUG=1` prints every step and, every
 //! `WALK_EVERY` ticks (default 20), the estimate against the truth.
 //!
 //! The per-step speeds asserted on are the plant's (torso x over the step's time), not
@@ -49,7 +49,7 @@ fn start(seed: u64) -> (Robot<64>, SimHal) {
 struct Walk {
     /// The Walker's per-step reports, in order.
     steps: Vec<StepReport>,
-    /// The plant's per-step speeds: torso x travelled over the step's time (m/s).
+    /// The plant's per-step speeds: torso x velocity averaged over the step (m/s).
     true_speeds: Vec<f32>,
     /// Tick of each touchdown.
     step_ticks: Vec<u32>,
@@ -89,18 +89,22 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
         .unwrap_or(20);
     let mut w = Walk::default();
     let mut last_steps = 0u32;
-    let mut step_x = sim.truth().q[idx::X0];
     let mut step_t = None;
     let mut walked = false;
+    let mut vx_sum = 0.0f64;
+    let mut vx_n = 0u32;
     for tick in 0..max_ticks {
         hook(tick, robot, sim, &w);
         robot.tick(sim);
         sim.step();
+        if walked {
+            vx_sum += f64::from(sim.truth().qd[idx::X0]);
+            vx_n += 1;
+        }
         match robot.mode() {
             Mode::Walk if !walked => {
                 walked = true;
                 step_t = Some(tick);
-                step_x = sim.truth().q[idx::X0];
             }
             Mode::Walk => {}
             Mode::Safe => {
@@ -113,24 +117,30 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
         if let (Some(wk), Some(t0)) = (robot.walker(), step_t) {
             if wk.steps() != last_steps {
                 last_steps = wk.steps();
-                let x = sim.truth().q[idx::X0];
-                let dt = (tick - t0) as f32 * 1e-3;
                 if let Some(r) = wk.last_step() {
                     w.steps.push(r);
                     w.step_ticks.push(tick);
-                    w.true_speeds
-                        .push(if dt > 0.0 { (x - step_x) / dt } else { 0.0 });
+                    // The mean of the plant's torso velocity over the step (f64 sum): the
+                    // plant's f32 x loses resolution past ~100 m (at 160 m x differences
+                    // read 8 % slow over a step).
+                    w.true_speeds.push(if vx_n > 0 {
+                        (vx_sum / f64::from(vx_n)) as f32
+                    } else {
+                        0.0
+                    });
+                    vx_sum = 0.0;
+                    vx_n = 0;
                     if debug {
                         println!(
-                            "step {last_steps} at {tick}: {r:?} plant {:.3} m/s gait {:.3} m/s tilt error {:.3} (estimator's {:.3})",
+                            "step {last_steps} at {tick}: {r:?} plant {:.3} m/s gait {:.3} m/s tilt error {:.4} (estimator's {:.3}) level {:.4}",
                             w.true_speeds.last().copied().unwrap_or(0.0),
                             wk.gait_speed_mps(),
                             wk.tilt() - sim.truth().q[idx::ALPHA],
                             robot.estimate().state.q[idx::ALPHA] - sim.truth().q[idx::ALPHA],
+                            wk.level_error(),
                         );
                     }
                 }
-                step_x = x;
                 step_t = Some(tick);
             } else if tick - t0 > STALL_TICKS {
                 w.stalled = true;
@@ -231,8 +241,8 @@ fn walk_starts_only_after_the_stand_has_settled() {
 }
 
 /// Acceptance 1: 0.8 m/s from a settled stand, seeds 1..=5: 200 steps without a fall or
-/// a stall for every seed. (The walk goes at about 0.97 m/s, not 0.8: see
-/// `sustains_each_commanded_speed_for_50_steps`.)
+/// a stall for every seed, the mean plant speed over the last 20 steps within 0.05 m/s of
+/// 0.8 (measured: 0.80 for each).
 #[test]
 fn walks_from_a_stand_at_0_8_seeds_1_to_5() {
     const MIN_STEPS: usize = 200;
@@ -243,6 +253,8 @@ fn walks_from_a_stand_at_0_8_seeds_1_to_5() {
         let w = walk_from_stand(seed, Params::RABBIT, 0.8, 200);
         println!("0.8 m/s seed {seed}: {}", summary(&w));
         fewest = fewest.min(w.steps.len());
+        let err = w.mean_last(20) - 0.8;
+        assert!(err.abs() <= 0.05, "seed {seed}: speed error {err:+.3} m/s");
         if w.ok(200) {
             full += 1;
         }
@@ -274,7 +286,9 @@ fn report_1000_steps_20_seeds() {
     println!("20 seeds x 1000 steps at 0.8 m/s: {falls} falls, {stalls} stalls");
 }
 
-/// Tuning probe: `WALK_SPEED`, `WALK_SEEDS`, `WALK_STEPS` from the environment.
+/// Tuning probe: `WALK_SPEED`, `WALK_SEEDS` (1..=n) or `WALK_SEED_LIST` ("3 5 9"),
+/// `WALK_STEPS`, `WALK_PLANT` (`torso10`, `plus20`, `minus20`: the plant's masses) from the
+/// environment.
 #[test]
 #[ignore]
 fn probe() {
@@ -284,37 +298,58 @@ fn probe() {
         .unwrap_or(0.8);
     let seeds: u64 = env("WALK_SEEDS").and_then(|v| v.parse().ok()).unwrap_or(3);
     let steps: usize = env("WALK_STEPS").and_then(|v| v.parse().ok()).unwrap_or(30);
-    for seed in 1..=seeds {
-        let w = walk_from_stand(seed, Params::RABBIT, speed, steps);
+    let list: Vec<u64> = env("WALK_SEED_LIST")
+        .map(|v| {
+            v.split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect()
+        })
+        .unwrap_or_else(|| (1..=seeds).collect());
+    let r = Params::RABBIT;
+    let plant = match env("WALK_PLANT").as_deref() {
+        Some("torso10") => Params {
+            m0: r.m0 + 10.0,
+            ..r
+        },
+        Some("plus20") => Params {
+            m0: r.m0 * 1.2,
+            m1: r.m1 * 1.2,
+            m2: r.m2 * 1.2,
+            ..r
+        },
+        Some("minus20") => Params {
+            m0: r.m0 * 0.8,
+            m1: r.m1 * 0.8,
+            m2: r.m2 * 0.8,
+            ..r
+        },
+        _ => r,
+    };
+    for seed in list {
+        let w = walk_from_stand(seed, plant, speed, steps);
         let sp: Vec<String> = w.true_speeds.iter().map(|v| format!("{v:.2}")).collect();
         println!("seed {seed}: {} | speeds {}", summary(&w), sp.join(" "));
     }
 }
 
-/// Acceptance 2: commanded 0.3, 0.5, 1.0, 1.2 m/s, each sustained >= 50 steps; mean plant
-/// speed over the last 20 steps within 0.05 m/s of the command. Asserted: 50 steps at
-/// every command; the speed only at 1.0 and 1.2 m/s, the commands below the slowest gait
-/// that walks in closed loop (`WalkConfig::min_gait_speed_mps`) walk faster than asked
-/// (printed).
+/// Acceptance 2: commanded 0.3 to 1.2 m/s by 0.1, each sustained >= 50 steps (seed 1);
+/// mean plant speed over the last 20 steps within 0.05 m/s of the command (asserted for
+/// every command; measured: within 0.01 but 1.2 m/s, +0.024; mean |error| 0.005). The
+/// 0.3 m/s gait alone walks at 0.42 m/s; the regulation's torso lean below the slowest
+/// gait brings it to 0.30.
 #[test]
 fn sustains_each_commanded_speed_for_50_steps() {
-    let min_gait = biped_firmware::walk::WalkConfig::DEFAULT.min_gait_speed_mps;
-    for speed in [1.2f32, 1.0, 0.5, 0.3] {
+    let mut errors = Vec::new();
+    for speed in [0.3f32, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2] {
         let w = walk_from_stand(1, Params::RABBIT, speed, 60);
-        let mean = w.mean_last(20);
-        println!(
-            "{speed:.1} m/s: {}, error {:+.3} m/s",
-            summary(&w),
-            mean - speed
-        );
+        let err = w.mean_last(20) - speed;
+        println!("{speed:.1} m/s: {}, error {err:+.3} m/s", summary(&w));
         assert!(w.ok(50), "{speed} m/s: {}", summary(&w));
-        if speed >= min_gait {
-            assert!(
-                (mean - speed).abs() <= 0.05,
-                "{speed} m/s: mean {mean:.3} m/s"
-            );
-        }
+        assert!(err.abs() <= 0.05, "{speed} m/s: error {err:+.3} m/s");
+        errors.push(err.abs());
     }
+    let mean = errors.iter().sum::<f32>() / errors.len() as f32;
+    println!("mean |speed error| over 0.3..=1.2 m/s: {mean:.3} m/s");
 }
 
 /// Steps from a command change until the plant's per-step speed is within 0.05 m/s of
@@ -346,90 +381,156 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
     (w, within, at)
 }
 
-/// Acceptance 3: a speed change 0.5 -> 0.8 m/s: steps until the per-step speed is
-/// within 0.05 m/s of 0.8 (target <= 10). Both commands are below the slowest gait that
-/// walks in closed loop, so the per-step speed does not move to 0.8 (printed); asserted:
-/// the walk goes on through the change. The same measure on 1.0 -> 1.2 m/s, within the
-/// range that walks: 11 steps today against the target of 10, asserted within 15.
+/// Acceptance 3: speed changes after 30 steps: steps until the plant's per-step speed
+/// is within 0.05 m/s of the new command (and stays so for 3 steps). Target for
+/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 10). 1.0 -> 1.2 m/s (14 steps)
+/// and 0.8 -> 0.5 m/s (14) printed and asserted within 20: the regulation's integral
+/// gain (0.1 m/s per m/s a step) is what the stop's rest relies on; at 0.2 the 1.0 -> 1.2
+/// change takes 5 steps but the stop no longer comes to rest.
 #[test]
 fn speed_changes() {
-    let (w, within, at) = speed_change(1, 0.5, 0.8);
-    println!(
-        "0.5 -> 0.8 m/s at step {at}: within 0.05 m/s after {within:?} steps; {}",
-        summary(&w)
-    );
-    assert!(w.ok(at + 20), "0.5 -> 0.8: {}", summary(&w));
-    let (w, within, at) = speed_change(1, 1.0, 1.2);
-    println!(
-        "1.0 -> 1.2 m/s at step {at}: within 0.05 m/s after {within:?} steps; {}",
-        summary(&w)
-    );
-    assert!(w.ok(at + 20), "1.0 -> 1.2: {}", summary(&w));
-    let n = within.expect("1.0 -> 1.2: never within 0.05 m/s");
-    assert!(n <= 15, "1.0 -> 1.2: {n} steps");
+    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 20), (0.8, 0.5, 20)] {
+        let (w, within, at) = speed_change(1, from, to);
+        let tail: Vec<String> = w
+            .true_speeds
+            .iter()
+            .skip(at)
+            .map(|v| format!("{v:.2}"))
+            .collect();
+        println!(
+            "  per-step plant speeds after the change: {}",
+            tail.join(" ")
+        );
+        println!(
+            "{from} -> {to} m/s at step {at}: within 0.05 m/s after {within:?} steps; {}",
+            summary(&w)
+        );
+        assert!(w.ok(at + 20), "{from} -> {to}: {}", summary(&w));
+        let n = within.unwrap_or(usize::MAX);
+        assert!(n <= max, "{from} -> {to}: {within:?} steps");
+    }
 }
 
-/// Acceptance 4: a stop request: Walk -> Stand at a touchdown, then it stands for 3 s.
-///
-/// NOT MET today, so ignored (run it with `-- --ignored`): the Walker brakes with one
-/// capture-point step and hands over at the next touchdown, but the standing controller
-/// takes over from about 1 m/s and a knee goes out of range (`JointInvalid`) about 0.5 s
-/// later; waiting for a slower step instead never comes (the slowest gait that walks
-/// is about 0.95 m/s).
-#[test]
-#[ignore]
-fn a_stop_request_ends_in_a_stand_that_holds() {
-    let (mut robot, mut sim) = start(1);
-    robot.request_walk(0.8).expect("in range");
+/// Walks 20 steps at `speed`, asks to stop, then needs Stand within 10 steps and the
+/// stand held 3 s, the plant at rest at the end. `Ok(ms from the request to Stand)`.
+fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
+    let (mut robot, mut sim) = start(seed);
+    robot.request_walk(speed).expect("in range");
     let mut h = no_hook();
     let w = run(&mut robot, &mut sim, 20, budget(20), &mut h);
-    assert!(w.ok(20), "{}", summary(&w));
+    if !w.ok(20) {
+        return Err(format!("before the stop: {}", summary(&w)));
+    }
     let steps_before = robot.walker().map_or(0, |w| w.steps());
     robot.request_stop_walking();
+    let debug = std::env::var_os("WALK_DEBUG").is_some();
+    let mut last_steps = steps_before;
     let mut stood_at = None;
     for tick in 0..20_000u32 {
         robot.tick(&mut sim);
         sim.step();
-        match robot.mode() {
-            Mode::Stand if stood_at.is_none() => {
-                stood_at = Some(tick);
+        if let Some(wk) = robot.walker() {
+            if wk.steps() != last_steps {
+                last_steps = wk.steps();
+                if debug {
+                    println!(
+                        "stopping: step {} at {tick} ms: {:?}, gait {:.2} m/s, plant {:.2} m/s",
+                        wk.steps() - steps_before,
+                        wk.last_step(),
+                        wk.gait_speed_mps(),
+                        sim.truth().qd[idx::X0]
+                    );
+                }
             }
-            Mode::Safe => panic!("Safe {tick} ms after the stop request: {:?}", robot.fault()),
+        }
+        if debug && tick % 50 == 0 {
+            let t = sim.truth();
+            let kt = sim.model().kinematics(t).unwrap();
+            println!(
+                "t {tick} {:?} vx {:.2} hip y {:.3} feet x {:.3} {:.3} y {:.3} {:.3} q {:.2?}",
+                robot.mode(),
+                t.qd[idx::X0],
+                kt.hip.pos.y,
+                kt.left.foot.pos.x - kt.hip.pos.x,
+                kt.right.foot.pos.x - kt.hip.pos.x,
+                kt.left.foot.pos.y,
+                kt.right.foot.pos.y,
+                &t.q[2..]
+            );
+        }
+        match robot.mode() {
+            Mode::Stand if stood_at.is_none() => stood_at = Some(tick),
+            Mode::Safe => {
+                return Err(format!(
+                    "Safe {tick} ms after the stop request: {:?}",
+                    robot.fault()
+                ))
+            }
             _ => {}
         }
         if let Some(t) = stood_at {
-            assert_eq!(
-                robot.mode(),
-                Mode::Stand,
-                "left Stand {} ms after",
-                tick - t
-            );
+            if robot.mode() != Mode::Stand {
+                return Err(format!("left Stand {} ms after", tick - t));
+            }
             if tick - t >= 3000 {
                 break;
             }
         } else if let Some(wk) = robot.walker() {
-            assert!(
-                wk.steps() <= steps_before + 10,
-                "still walking {} steps after the stop request",
-                wk.steps() - steps_before
-            );
+            if wk.steps() > steps_before + 10 {
+                return Err(format!(
+                    "still walking {} steps after the stop request",
+                    wk.steps() - steps_before
+                ));
+            }
         }
     }
-    let t = stood_at.expect("never stood");
-    println!("stop: standing {t} ms after the request, then held 3 s");
-    let tr = sim.truth();
-    assert!(
-        tr.qd[idx::X0].abs() < 0.05,
-        "still moving {}",
-        tr.qd[idx::X0]
-    );
+    let t = stood_at.ok_or("never stood")?;
+    let vx = sim.truth().qd[idx::X0];
+    if vx.abs() >= 0.05 {
+        return Err(format!("standing but still moving at {vx:.3} m/s"));
+    }
+    Ok(t)
 }
 
-/// Acceptance 5: the plant's masses differ from the robot's model: +10 kg torso, and all
-/// segments +-20 %. Target: still walks 100 steps, speed within 0.05 m/s (printed).
-/// Asserted: what walks today, the -20 % plant (100 steps, speed within 0.05 m/s); the
-/// +10 kg torso falls in the first step from the stand and +20 % within 20 steps
-/// (printed).
+/// Acceptance 4: a stop request while walking: the gait slows by 0.1 m/s a step to the
+/// slowest, the body comes to rest in a step it cannot finish, the rear foot is put
+/// down and the stand takes over (its targets rising from the walk's crouch); then it
+/// stands for 3 s. At 0.8 m/s for seeds 1..=5, and at 0.5 and 1.2 m/s (seed 1).
+/// Target: every case. Met at 0.8 (5 of 5, Stand about 3.3 s after the request) and 1.2
+/// m/s (6.5 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
+/// gait walks on steadily at about 0.41 m/s (its hip never slower than about 0.07 m/s
+/// with the rear foot behind), so no rest comes within 10 steps. Asserted: every case
+/// but that one stands (printed in full).
+#[test]
+fn a_stop_request_ends_in_a_stand_that_holds() {
+    const NOT_MET: [(u64, f32); 1] = [(1, 0.5)];
+    let mut failed = Vec::new();
+    let mut cases: Vec<(u64, f32)> = (1..=5u64).map(|s| (s, 0.8f32)).collect();
+    cases.push((1, 0.5));
+    cases.push((1, 1.2));
+    for (seed, speed) in cases {
+        match stop_after(seed, speed) {
+            Ok(t) => println!(
+                "stop at {speed} m/s seed {seed}: Stand {t} ms after the request, held 3 s"
+            ),
+            Err(e) => {
+                println!("stop at {speed} m/s seed {seed}: FAILED: {e}");
+                failed.push((seed, speed));
+            }
+        }
+    }
+    println!("stops failed: {failed:?} (not met before: {NOT_MET:?})");
+    let unexpected: Vec<_> = failed.iter().filter(|c| !NOT_MET.contains(c)).collect();
+    assert!(unexpected.is_empty(), "stops failed: {unexpected:?}");
+}
+
+/// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg
+/// torso, and all segments +-20 %. Target: still walks (100 steps), speed within
+/// 0.05 m/s, at 0.8 m/s. Met for +-20 % (asserted). NOT met for +10 kg torso: the stand
+/// before the walk (the standing controller on the robot's model) leans the torso back
+/// 0.16 rad with both feet ahead of the hip (+0.02 and +0.26 m), the centre of mass over
+/// the rear foot, so the launch from that foot tips backward (FallHipLow before the first
+/// touchdown; printed).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -460,7 +561,7 @@ fn walks_with_plant_mass_errors() {
             },
         ),
     ];
-    let speed = 1.0;
+    let speed = 0.8;
     let mut failures = Vec::new();
     for (name, plant) in cases {
         let w = walk_from_stand(1, plant, speed, 100);
@@ -469,7 +570,7 @@ fn walks_with_plant_mass_errors() {
             summary(&w),
             w.mean_last(20) - speed
         );
-        if name.starts_with('-') {
+        if !name.starts_with("+10") {
             assert!(w.ok(100), "{name}: {}", summary(&w));
             let err = w.mean_last(20) - speed;
             assert!(err.abs() <= 0.05, "{name}: speed error {err:+.3} m/s");
@@ -509,27 +610,35 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
     (rec, w)
 }
 
-/// Pushes of +-10 N s at 1.0 m/s at three phases: recovered = walking on and the per-step
-/// speed back within 0.1 m/s of its mean before the push for 3 steps. Target: all,
-/// within 5 steps. NOT MET; asserted: at least 2 of the 6 (what it does today, printed
-/// in full: the forward pushes end in a stall or a fall).
+/// Pushes of +-10 N s at the torso at 0.8 m/s at five phases of a step: recovered =
+/// walking on and the per-step speed back within 0.1 m/s of its mean before the push
+/// for 3 steps. Target: all, within 5 steps. Met by all five forward pushes (2-4 steps)
+/// and the backward ones at s = 0.45 and 0.65 (3 steps); NOT by the backward pushes at
+/// s = 0.05, 0.25 and 0.85: the walk loses about 0.3 m/s, the body stalls before
+/// mid-stance of that step or the next, and the crouched stance knee gives way
+/// (FallHipLow; the foot placement acts only on the next step and cannot step back).
+/// Asserted: those seven within 5 steps.
 #[test]
 fn recovers_from_torso_pushes() {
+    const NOT_MET: [(f32, f32); 3] = [(-10.0, 0.05), (-10.0, 0.25), (-10.0, 0.85)];
     let mut survived = 0;
     let mut total = 0;
+    let mut unexpected = Vec::new();
     for impulse in [10.0f32, -10.0] {
-        for phase in [0.1f32, 0.4, 0.7] {
-            let (rec, w) = push(1, 1.0, impulse, phase);
+        for phase in [0.05f32, 0.25, 0.45, 0.65, 0.85] {
+            let (rec, w) = push(1, 0.8, impulse, phase);
             println!(
                 "push {impulse:+} N s at s = {phase}: recovered after {rec:?} steps; {}",
                 summary(&w)
             );
             total += 1;
-            if w.ok(40) && rec.is_some() {
+            if w.ok(40) && rec.is_some_and(|n| n <= 5) {
                 survived += 1;
+            } else if !NOT_MET.contains(&(impulse, phase)) {
+                unexpected.push((impulse, phase));
             }
         }
     }
-    println!("pushes recovered: {survived} of {total}");
-    assert!(survived >= 2, "{survived} of {total} pushes recovered");
+    println!("pushes recovered within 5 steps: {survived} of {total}");
+    assert!(unexpected.is_empty(), "not recovered: {unexpected:?}");
 }

@@ -71,11 +71,11 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32) -> (u32, f32,
 }
 
 /// Every gait of the library on the true state, the closed loop's floor on the gait speed
-/// (`min_gait_speed_mps`) off: the control law itself, without the estimator. The 0.5 m/s
-/// gait falls within 10 steps with this controller (printed; the others must walk 20
-/// steps within 0.06 m/s of their speed: 1.2 m/s goes at 1.16 m/s). `WALK_DELAY=1` adds
-/// the one-period torque delay (then 0.8 m/s stalls after 13 steps too: printed, and
-/// the assertion fails).
+/// (`min_gait_speed_mps`) off: the control law itself, without the estimator. Every gait
+/// walks 20 steps within 0.06 m/s of its speed (0.3: 0.311, 0.5: 0.517, 0.8: 0.825,
+/// 1.0: 1.004, 1.2: 1.179 m/s; the 0.3 m/s gait alone goes at 0.41 m/s, the speed
+/// regulation's torso lean below the slowest gait slows it). `WALK_DELAY=1` adds the
+/// one-period torque delay (0.310, 0.516, 0.824, 1.001, 1.144 m/s).
 #[test]
 fn walks_every_speed_on_the_true_state() {
     let cfg = WalkConfig {
@@ -95,7 +95,7 @@ fn walks_every_speed_on_the_true_state() {
     }
     assert_eq!(
         failed,
-        vec![0.5],
+        Vec::<f32>::new(),
         "gaits that did not walk 20 steps at their speed"
     );
 }

@@ -127,9 +127,10 @@ struct WorldArgs {
     #[arg(long, default_value_t = 5.0, allow_negative_numbers = true,
           value_parser = real(Min::Closed(-MAX_PUSH_NS), MAX_PUSH_NS, "N s"))]
     push_ns: f64,
-    /// Push time (s).
-    #[arg(long, default_value_t = 2.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
-    push_time: f64,
+    /// Push time (s): scenario `push` 2 s by default; `walk-push`'s first push, by default
+    /// 3 s after walking starts (the walk has settled by then).
+    #[arg(long, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
+    push_time: Option<f64>,
     /// When the fault scenarios' faults start (s).
     #[arg(long, default_value_t = 2.0, value_parser = real(Min::Closed(0.0), MAX_DURATION_S, "s"))]
     fault_time: f64,
@@ -232,7 +233,10 @@ impl WorldArgs {
         };
         let params = ScenarioParams {
             push_ns: self.push_ns as f32,
-            push_time: self.push_time,
+            push_time: self.push_time.unwrap_or(match scenario {
+                Scenario::WalkPush => biped_host_sim::scenario::WALK_START_S + 3.0,
+                _ => ScenarioParams::default().push_time,
+            }),
             fault_time: self.fault_time,
             burst_length: self.burst_length_ms * 1e-3,
             burst_period: self.burst_period_ms * 1e-3,

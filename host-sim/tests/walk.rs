@@ -120,13 +120,18 @@ fn a_fall_while_walking_is_counted_and_ends_in_safe() {
     let out = scratch("fall");
     let params = ScenarioParams {
         push_ns: 50.0,
-        push_time: 1.6,
+        push_time: biped_host_sim::scenario::WALK_START_S + 0.6,
         push_count: 1,
         push_every: 1.0,
         stride_map: false,
         ..ScenarioParams::default()
     };
-    let s = run_walk(&out, Scenario::WalkPush, 4.0, params);
+    let s = run_walk(
+        &out,
+        Scenario::WalkPush,
+        biped_host_sim::scenario::WALK_START_S + 3.0,
+        params,
+    );
     let g = s.gait.as_ref().expect("gait metrics");
     assert!(s.fell_at.is_some(), "{}", s.text());
     assert_eq!(g.falls, 1, "{}", s.text());
@@ -205,13 +210,14 @@ fn a_walking_run_writes_its_steps_figures_and_animation() {
     let s = run_walk(
         &out,
         Scenario::Walk,
-        3.0,
+        WALK_START_S + 5.0,
         ScenarioParams {
             stride_map: false,
             ..ScenarioParams::default()
         },
     );
     let g = s.gait.as_ref().expect("gait metrics");
+    assert!(g.steps >= 4 && g.falls == 0, "{}", s.text());
     for name in [
         "trace.csv",
         "steps.csv",
@@ -267,7 +273,8 @@ fn a_walking_run_writes_its_steps_figures_and_animation() {
     assert_eq!(json["gait"]["steps"].as_u64(), Some(u64::from(g.steps)));
     assert_eq!(json["gait"]["torque_limit"].as_f64(), Some(80.0));
     assert!(
-        s.text().contains("  walking: commanded at 1.000 s"),
+        s.text()
+            .contains(&format!("  walking: commanded at {WALK_START_S:.3} s")),
         "{}",
         s.text()
     );

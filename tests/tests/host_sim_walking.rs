@@ -1,0 +1,266 @@
+//! Acceptance: the issue's walking targets (issue 9) through `biped-sim`'s walking
+//! scenarios: the firmware in closed loop on the simulated bus, commanded by the host
+//! tool's `MotionCommand`s, with today's sensor noise, bus and servos; every figure from
+//! the plant's truth (`Summary::gait`, `steps.csv`).
+//!
+//! EXPECTED TO FAIL until the closed-loop walking controller lands: at the time of
+//! writing the firmware falls within its first step (`JointInvalid(KneeLeft)` 0.22 s
+//! after Mode::Walk). Each target is its own test, so that the ones met and the ones
+//! missed show separately, each with its measured figure.
+//!
+//! The default tests are bounded (a few seconds of CPU each); the full-length targets
+//! (20 seeds x 1000 steps) are `#[ignore]`d: `cargo test --release -p biped-tests --test
+//! host_sim_walking -- --include-ignored --nocapture`.
+
+use std::path::PathBuf;
+
+use biped_firmware::Mode;
+use biped_host_sim::firmware::FirmwareController;
+use biped_host_sim::gait::GaitSummary;
+use biped_host_sim::run::{run, RunOptions, Summary};
+use biped_host_sim::scenario::{Scenario, ScenarioParams, SPEED_PROFILE, WALK_START_S};
+use biped_host_sim::world::WorldConfig;
+
+/// The issue's speed-tracking tolerance (m/s).
+const SPEED_TOLERANCE: f64 = 0.05;
+
+fn out_dir(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("biped-walking-{}-{name}", std::process::id()))
+}
+
+/// One walking run, its summary and its `steps.csv` rows (step, time, speed, command).
+fn walk(
+    name: &str,
+    scenario: Scenario,
+    duration: f64,
+    seed: u64,
+    params: ScenarioParams,
+) -> (Summary, Vec<[f64; 4]>) {
+    let mut cfg = WorldConfig {
+        seed,
+        ..WorldConfig::default()
+    };
+    scenario.apply(&params, &mut cfg);
+    let fw = FirmwareController::new(&cfg).expect("firmware");
+    let out = out_dir(&format!("{name}-{seed}"));
+    let s = run(
+        cfg,
+        &RunOptions {
+            duration,
+            out: out.clone(),
+            trace_every: 100,
+            progress: false,
+            stop_after_fall: Some(0.5),
+            scenario,
+            params,
+        },
+        Box::new(fw),
+    )
+    .expect("run");
+    let csv = std::fs::read_to_string(out.join("steps.csv")).expect("steps.csv");
+    let rows = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().unwrap_or(f64::NAN);
+            [num(0), num(1), num(5), num(6)]
+        })
+        .collect();
+    let _ = std::fs::remove_dir_all(out);
+    (s, rows)
+}
+
+fn gait(s: &Summary) -> &GaitSummary {
+    s.gait.as_ref().expect("a walking run has gait metrics")
+}
+
+fn no_stride_map() -> ScenarioParams {
+    ScenarioParams {
+        stride_map: false,
+        ..ScenarioParams::default()
+    }
+}
+
+/// `steps` steps at 0.8 m/s without a fall for each seed.
+fn steady(seeds: std::ops::Range<u64>, steps: u32) {
+    // 0.8 m/s takes about 0.57 s a step; half as much again for margin.
+    let duration = WALK_START_S + f64::from(steps) * 0.57 * 1.5;
+    let mut failures = Vec::new();
+    for seed in seeds {
+        let (s, _) = walk("steady", Scenario::Walk, duration, seed, no_stride_map());
+        let g = gait(&s);
+        println!(
+            "seed {seed}: {} steps, {} falls, mean speed {:?} m/s, mode {:?}",
+            g.steps, g.falls, g.mean_speed, s.controller.mode
+        );
+        if g.falls > 0 || g.steps < steps || s.controller.mode != Mode::Walk {
+            failures.push(format!(
+                "seed {seed}: {} steps (target {steps}), {} falls, ended in {:?}{}",
+                g.steps,
+                g.falls,
+                s.controller.mode,
+                s.controller
+                    .fault
+                    .map(|f| format!(", {:?} at {:.3} s", f.reason, f.time))
+                    .unwrap_or_default()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn walks_100_steps_at_0_8_mps_for_3_seeds() {
+    steady(1..4, 100);
+}
+
+#[test]
+#[ignore = "20 seeds x 1000 steps: about 11,000 s of simulated walking"]
+fn walks_1000_steps_at_0_8_mps_for_20_seeds() {
+    steady(1..21, 1000);
+}
+
+#[test]
+fn tracks_every_speed_from_0_3_to_1_2_mps_within_0_05() {
+    let mut failures = Vec::new();
+    for v in [0.3f32, 0.5, 0.8, 1.0, 1.2] {
+        let params = ScenarioParams {
+            speed_mps: v,
+            ..no_stride_map()
+        };
+        let (s, _) = walk(&format!("speed-{v}"), Scenario::Walk, 30.0, 1, params);
+        let g = gait(&s);
+        println!(
+            "{v:.1} m/s: {} steps, {} falls, mean speed {:?}, speed error {:?} over {} steps",
+            g.steps, g.falls, g.mean_speed, g.speed_error_mean, g.speed_error_steps
+        );
+        let ok = g.falls == 0
+            && g.speed_error_steps >= 20
+            && g.speed_error_mean.is_some_and(|e| e <= SPEED_TOLERANCE);
+        if !ok {
+            failures.push(format!(
+                "{v:.1} m/s: speed error {:?} m/s over {} steps (target <= {SPEED_TOLERANCE} over >= 20), {} falls",
+                g.speed_error_mean, g.speed_error_steps, g.falls
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn goes_from_0_5_to_0_8_mps_within_10_steps() {
+    let hold = 10.0;
+    let params = ScenarioParams {
+        speed_hold: hold,
+        ..no_stride_map()
+    };
+    let duration = WALK_START_S + hold * SPEED_PROFILE.len() as f64;
+    let (s, _) = walk("profile", Scenario::WalkSpeeds, duration, 1, params);
+    let g = gait(&s);
+    print!("{}", s.text());
+    assert_eq!(g.falls, 0, "fell: {}", s.text());
+    let change = g
+        .speed_changes
+        .iter()
+        .find(|c| (c.from_mps - 0.5).abs() < 1e-3 && (c.to_mps - 0.8).abs() < 1e-3)
+        .unwrap_or_else(|| panic!("no 0.5 -> 0.8 change walked: {:?}", g.speed_changes));
+    let n = change
+        .steps_to_converge
+        .unwrap_or_else(|| panic!("0.5 -> 0.8 m/s never converged: {change:?}"));
+    assert!(n <= 10, "0.5 -> 0.8 m/s took {n} steps (target 10)");
+    // Every change of the profile is sustained.
+    for c in &g.speed_changes {
+        assert!(c.steps_to_converge.is_some(), "{c:?} never converged");
+    }
+}
+
+#[test]
+fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
+    let mut failures = Vec::new();
+    for seed in 1..4u64 {
+        let params = ScenarioParams {
+            push_ns: 10.0,
+            push_time: 4.0,
+            push_every: 4.0,
+            push_count: 5,
+            ..no_stride_map()
+        };
+        let duration = 4.0 + 5.0 * 4.0 + 4.0;
+        let (s, rows) = walk("push", Scenario::WalkPush, duration, seed, params);
+        let g = gait(&s);
+        println!(
+            "seed {seed}: {} steps, {} falls, {:?}",
+            g.steps, g.falls, g.pushes
+        );
+        if g.falls > 0 {
+            failures.push(format!("seed {seed}: fell at {:?} s", s.fell_at));
+            continue;
+        }
+        assert_eq!(g.pushes.len(), 5, "{:?}", g.pushes);
+        // Recovered: one of the 5 steps finished after the push is back within the
+        // tolerance of the command.
+        for p in &g.pushes {
+            if p.steps_to_recover.is_none_or(|n| n > 5) {
+                let after: Vec<_> = rows
+                    .iter()
+                    .filter(|r| r[1] > p.time)
+                    .take(5)
+                    .map(|r| r[2])
+                    .collect();
+                failures.push(format!(
+                    "seed {seed}: push {:+.0} N s at {:.3} s recovered in {:?} steps (target 5); speeds after it {after:?}",
+                    p.impulse, p.time, p.steps_to_recover
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn the_stride_map_eigenvalue_is_at_most_0_6() {
+    let (s, _) = walk("eigen", Scenario::Walk, 20.0, 1, ScenarioParams::default());
+    let g = gait(&s);
+    let m = g
+        .stride_map
+        .as_ref()
+        .unwrap_or_else(|| panic!("stride map not measured: {:?}", g.stride_map_note));
+    println!(
+        "stride map at crossing {} ({:.3} s): |lambda| max {:.3} (at 0.5 / 1 / 2 x the perturbation {:?}, spread {:.2})",
+        m.section_step, m.section_time, m.max_abs_eigenvalue, m.max_abs_by_scale, m.spread
+    );
+    assert!(
+        m.max_abs_eigenvalue <= 0.6,
+        "dominant |eigenvalue| {:.3} (target 0.6)",
+        m.max_abs_eigenvalue
+    );
+}
+
+#[test]
+fn swings_clear_of_the_ground_within_torque_and_friction_limits() {
+    let (s, _) = walk("limits", Scenario::Walk, 30.0, 1, no_stride_map());
+    let g = gait(&s);
+    print!("{}", s.text());
+    assert_eq!(g.falls, 0, "fell");
+    assert!(g.steps >= 20, "{} steps", g.steps);
+    let c = g.min_midswing_clearance.expect("clearance");
+    assert!(c >= 0.05, "mid-swing clearance {c:.3} m (target 0.05)");
+    let peak = g.peak_torque.iter().fold(0.0f64, |a, &b| a.max(b));
+    assert!(peak <= g.torque_limit, "peak torque {peak:.1} N m");
+    assert!(
+        g.peak_friction_ratio <= g.friction_coefficient,
+        "friction ratio {:.3} > mu {:.2}",
+        g.peak_friction_ratio,
+        g.friction_coefficient
+    );
+}
+
+#[test]
+fn cost_of_transport_at_0_8_mps_is_at_most_0_10() {
+    let (s, _) = walk("cot", Scenario::Walk, 30.0, 1, no_stride_map());
+    let g = gait(&s);
+    assert_eq!(g.falls, 0, "fell: {}", s.text());
+    let cot = g.cost_of_transport.expect("cost of transport");
+    assert!(cot <= 0.10, "cost of transport {cot:.3} (target 0.10)");
+}

@@ -44,10 +44,15 @@ pub const COORDINATES: [(bool, usize, &str); 12] = [
     (false, idx::GAMMA_R, "gamma_r_rate"),
 ];
 
-/// Perturbation of an angle (rad).
-pub const EPS_POSITION: f64 = 2e-3;
-/// Perturbation of a rate (rad/s, m/s).
-pub const EPS_VELOCITY: f64 = 2e-2;
+/// Perturbation of an angle (rad). Not smaller: a perturbation that moves the touchdown
+/// by less than the 1 ms control period makes the map rough (on the 0.8 m/s walk at 1 and
+/// 2 mrad the dominant |eigenvalue| read 2.56 and 0.87; from 4 mrad on it reads 0.38-0.43
+/// at every size up to 16 mrad), and it is still small against the gait (joints swing
+/// about 1 rad).
+pub const EPS_POSITION: f64 = 8e-3;
+/// Perturbation of a rate (rad/s, m/s), in the same proportion to the gait's rates
+/// (several rad/s) as [`EPS_POSITION`] to its angles.
+pub const EPS_VELOCITY: f64 = 8e-2;
 /// The perturbations are these multiples of [`EPS_POSITION`] and [`EPS_VELOCITY`]: a
 /// map that is smooth at the perturbations' scale gives the same eigenvalue at each; a
 /// rough one (impacts timed to the 1 ms period, saturated torques, slipping feet) does

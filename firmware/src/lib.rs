@@ -75,5 +75,5 @@ pub use hal::{
     extend_u32, ActuatorError, Actuators, Clock, Counter32, Hal, ImuReading, Joint, JointCommand,
     JointFlags, JointReading, MotionRequest, Sensors, WrappingClock32,
 };
-pub use robot::{FirmwareModel, Robot, RobotError, WalkCommandError};
+pub use robot::{FirmwareModel, Probe, Robot, RobotError, Stage, WalkCommandError};
 pub use telemetry::{Telemetry, TickRecord};

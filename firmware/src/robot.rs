@@ -78,6 +78,71 @@ impl core::fmt::Display for WalkCommandError {
 
 impl core::error::Error for WalkCommandError {}
 
+/// The stages of one [`Robot::tick`], in the order they first run, for a [`Probe`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// The HAL's poll, the host's motion command, the clock and bus checks.
+    Poll,
+    /// [`sensors::read`]: the IMU and joint samples read and validated.
+    Sensors,
+    /// [`Estimator::update`].
+    Estimator,
+    /// The mode machine, the fall checks and the finiteness guards on the torques.
+    Modes,
+    /// The controller proper: [`Walker::tick`], the standing controller (also in the
+    /// descent).
+    Controller,
+    /// The torque command and the health report handed to the HAL.
+    Actuators,
+    /// The scheduler's bookkeeping and the telemetry record.
+    Telemetry,
+}
+
+impl Stage {
+    /// Every stage, in [`Stage::index`] order.
+    pub const ALL: [Stage; 7] = [
+        Stage::Poll,
+        Stage::Sensors,
+        Stage::Estimator,
+        Stage::Modes,
+        Stage::Controller,
+        Stage::Actuators,
+        Stage::Telemetry,
+    ];
+
+    /// Position in [`Stage::ALL`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// A short name for reports.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Poll => "poll",
+            Stage::Sensors => "sensors",
+            Stage::Estimator => "estimator",
+            Stage::Modes => "modes",
+            Stage::Controller => "controller",
+            Stage::Actuators => "actuators",
+            Stage::Telemetry => "telemetry",
+        }
+    }
+}
+
+/// Told as each stage of a tick begins ([`Robot::tick_probed`]): a profiler's hook that
+/// charges the time up to the next call (or the tick's end) to `stage`. A stage may be
+/// entered more than once per tick. `()` is the probe that does nothing, which
+/// [`Robot::tick`] uses: it compiles away.
+pub trait Probe {
+    /// `stage` starts now.
+    fn enter(&mut self, stage: Stage);
+}
+
+impl Probe for () {
+    #[inline(always)]
+    fn enter(&mut self, _: Stage) {}
+}
+
 /// The biped firmware, with a telemetry ring of the last `N` ticks.
 pub struct Robot<const N: usize = 64> {
     cfg: Config,
@@ -320,15 +385,21 @@ impl<const N: usize> Robot<N> {
     pub fn poll<H: Hal>(&mut self, hal: &mut H) -> Option<TickRecord> {
         let now = hal.now_us();
         let start = self.scheduler.poll(now)?;
-        Some(self.run(hal, start))
+        Some(self.run(hal, start, &mut ()))
     }
 
     /// For a periodic timer interrupt: runs one tick now. The scheduler still measures
     /// it and counts missed periods and clock faults.
     pub fn tick<H: Hal>(&mut self, hal: &mut H) -> TickRecord {
+        self.tick_probed(hal, &mut ())
+    }
+
+    /// [`Robot::tick`] telling `probe` as each [`Stage`] begins: where a tick's time goes.
+    pub fn tick_probed<H: Hal, P: Probe>(&mut self, hal: &mut H, probe: &mut P) -> TickRecord {
+        probe.enter(Stage::Poll);
         let now = hal.now_us();
         let start = self.scheduler.start(now);
-        self.run(hal, start)
+        self.run(hal, start, probe)
     }
 
     fn set_mode(&mut self, mode: Mode) {
@@ -377,7 +448,12 @@ impl<const N: usize> Robot<N> {
         k.hip.pos.y - 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y)
     }
 
-    fn run<H: Hal>(&mut self, hal: &mut H, start: TickStart) -> TickRecord {
+    fn run<H: Hal, P: Probe>(
+        &mut self,
+        hal: &mut H,
+        start: TickStart,
+        probe: &mut P,
+    ) -> TickRecord {
         let now = start.start_us;
         let period_us = self.scheduler.period_us();
         hal.poll(now);
@@ -420,6 +496,7 @@ impl<const N: usize> Robot<N> {
         } else {
             Expect::Either
         };
+        probe.enter(Stage::Sensors);
         let reading = sensors::read(
             hal,
             now,
@@ -432,6 +509,7 @@ impl<const N: usize> Robot<N> {
         // Estimator: always, on the readings it can use and predictions for the rest.
         let period_s = self.cfg.period_s();
         let dt = start.dt_us as f32 * 1e-6;
+        probe.enter(Stage::Estimator);
         let est = *self.estimator.update(
             &self.model,
             &reading.measurements,
@@ -439,6 +517,7 @@ impl<const N: usize> Robot<N> {
             dt,
             2.0 * period_s,
         );
+        probe.enter(Stage::Modes);
         let sensor_fault = clock_fault.or(bus_fault).or(reading.fault);
         // Any of these anywhere in the tick makes torque unsafe, whichever fault is named.
         let limp = reading.from_future
@@ -490,7 +569,7 @@ impl<const N: usize> Robot<N> {
             }
         }
         if self.mode == Mode::Walk {
-            match self.walk_torques(&est) {
+            match self.walk_torques(&est, probe) {
                 Ok((c, sat, stopped)) => {
                     cmd = c;
                     saturated = sat;
@@ -507,7 +586,7 @@ impl<const N: usize> Robot<N> {
             self.walker = None;
         }
         if self.mode == Mode::Stand && !cmd.enable {
-            match self.stand_torques(&est) {
+            match self.stand_torques(&est, probe) {
                 Ok((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -519,7 +598,7 @@ impl<const N: usize> Robot<N> {
             self.ticks_in_stand = self.ticks_in_stand.saturating_add(1);
         }
         if self.mode == Mode::Safe && self.safe_action == SafeAction::Descend {
-            match self.descent_torques(&est, now) {
+            match self.descent_torques(&est, now, probe) {
                 Some((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -528,6 +607,7 @@ impl<const N: usize> Robot<N> {
             }
         }
 
+        probe.enter(Stage::Actuators);
         // Actuators: always send, so that the servos' command timeouts stay fed.
         if hal.command(&cmd).is_err() {
             self.counters.command_errors = self.counters.command_errors.saturating_add(1);
@@ -551,6 +631,7 @@ impl<const N: usize> Robot<N> {
             self.ticks_since_report = 0;
         }
 
+        probe.enter(Stage::Telemetry);
         let end = hal.now_us();
         let duration_us = self.scheduler.finish(now, end);
         let est = self.estimator.estimate();
@@ -575,7 +656,11 @@ impl<const N: usize> Robot<N> {
 
     /// Fall checks, the walking controller, and the finiteness guard on the torques.
     /// Returns the command, the saturated joints, and whether a requested stop completed.
-    fn walk_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8, bool), FaultReason> {
+    fn walk_torques<P: Probe>(
+        &mut self,
+        est: &Estimate,
+        probe: &mut P,
+    ) -> Result<(JointCommand, u8, bool), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
@@ -584,7 +669,10 @@ impl<const N: usize> Robot<N> {
             // Walk is only entered with a walker; kept total.
             return Err(FaultReason::NonFiniteTorque);
         };
-        let out = match walker.tick(&self.model, &self.cfg.controller, est, period_s) {
+        probe.enter(Stage::Controller);
+        let out = walker.tick(&self.model, &self.cfg.controller, est, period_s);
+        probe.enter(Stage::Modes);
+        let out = match out {
             Ok(o) => o,
             Err(e) => {
                 self.counters.model_errors = self.counters.model_errors.saturating_add(1);
@@ -612,7 +700,12 @@ impl<const N: usize> Robot<N> {
     /// pushing against the floor. The released joints get zero torque, every torque is
     /// within the descent's limit. `None` when it is over: down and every joint slower
     /// than the rest speed, the timeout passed, or the controller failed (then limp).
-    fn descent_torques(&mut self, est: &Estimate, now_us: u64) -> Option<(JointCommand, u8)> {
+    fn descent_torques<P: Probe>(
+        &mut self,
+        est: &Estimate,
+        now_us: u64,
+        probe: &mut P,
+    ) -> Option<(JointCommand, u8)> {
         let d = self.cfg.descent;
         let (start_us, start_height) = self.descent_start;
         let elapsed_us = now_us.saturating_sub(start_us);
@@ -635,7 +728,7 @@ impl<const N: usize> Robot<N> {
         ccfg.torso_pitch_rad = d.torso_pitch_rad;
         ccfg.hip_kp_nm_rad = d.hip_kp_nm_rad;
         ccfg.hip_kd_nm_s_rad = d.hip_kd_nm_s_rad;
-        let (c, mut saturated) = self.balance_torques(&ccfg, est).ok()?;
+        let (c, mut saturated) = self.balance_torques(&ccfg, est, probe).ok()?;
         let mut torques = c.torques.to_array();
         if down {
             if at_rest {
@@ -672,21 +765,29 @@ impl<const N: usize> Robot<N> {
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
-    fn stand_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8), FaultReason> {
+    fn stand_torques<P: Probe>(
+        &mut self,
+        est: &Estimate,
+        probe: &mut P,
+    ) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
         let cfg = self.cfg.controller;
-        self.balance_torques(&cfg, est)
+        self.balance_torques(&cfg, est, probe)
     }
 
     /// The standing controller with `cfg`, and the finiteness guard.
-    fn balance_torques(
+    fn balance_torques<P: Probe>(
         &mut self,
         cfg: &crate::config::ControllerConfig,
         est: &Estimate,
+        probe: &mut P,
     ) -> Result<(JointCommand, u8), FaultReason> {
-        let out = match controller::stand(&self.model, cfg, est) {
+        probe.enter(Stage::Controller);
+        let out = controller::stand(&self.model, cfg, est);
+        probe.enter(Stage::Modes);
+        let out = match out {
             Ok(o) => o,
             Err(e) => {
                 self.counters.model_errors = self.counters.model_errors.saturating_add(1);

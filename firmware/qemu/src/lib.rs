@@ -202,6 +202,137 @@ pub fn sample<const N: usize>(mut f: impl FnMut(usize)) -> Stats {
     Stats::of(&mut s)
 }
 
+// ---- tick breakdown -----------------------------------------------------------------
+
+use biped_firmware::{Probe, Stage};
+
+/// Stages of the firmware's tick ([`Stage::ALL`]).
+pub const STAGES: usize = Stage::ALL.len();
+
+/// A [`Probe`] that charges SysTick time to the stages of one firmware tick, in
+/// instructions ([`INSTR_PER_TICK`] resolution per stage entry). Each entry reads SysTick
+/// once (a few tens of instructions with the bookkeeping, charged to the stages around
+/// it), so a probed tick costs more than a plain one: compare with an unprobed run.
+pub struct StageTimer {
+    last: u64,
+    current: usize,
+    acc: [u64; STAGES],
+}
+
+impl StageTimer {
+    /// Runs `f` with a fresh timer (the time before the first [`Probe::enter`] and after
+    /// `f`'s last one are charged to the first and last stage entered) and returns the
+    /// instructions per stage, [`Stage::index`] order.
+    #[inline(always)]
+    pub fn run(f: impl FnOnce(&mut StageTimer)) -> [u64; STAGES] {
+        let mut t = StageTimer {
+            last: ticks(),
+            current: 0,
+            acc: [0; STAGES],
+        };
+        f(&mut t);
+        t.charge(ticks());
+        t.acc.map(|a| a * INSTR_PER_TICK)
+    }
+
+    #[inline(always)]
+    fn charge(&mut self, now: u64) {
+        if let Some(a) = self.acc.get_mut(self.current) {
+            *a += now - self.last;
+        }
+        self.last = now;
+    }
+}
+
+impl Probe for StageTimer {
+    #[inline(always)]
+    fn enter(&mut self, stage: Stage) {
+        self.charge(ticks());
+        self.current = stage.index();
+    }
+}
+
+/// Per-stage samples of up to `N` ticks ([`StageTimer::run`]'s arrays) and their
+/// summary.
+pub struct Breakdown<const N: usize> {
+    samples: [[u16; N]; STAGES],
+    totals: [u16; N],
+    n: usize,
+}
+
+impl<const N: usize> Breakdown<N> {
+    /// No samples.
+    pub const fn new() -> Self {
+        Breakdown {
+            samples: [[0; N]; STAGES],
+            totals: [0; N],
+            n: 0,
+        }
+    }
+
+    /// Adds one tick's stages (ignored once `N` are held).
+    pub fn add(&mut self, stages: &[u64; STAGES]) {
+        let Some(t) = self.totals.get_mut(self.n) else {
+            return;
+        };
+        *t = u16::try_from(stages.iter().sum::<u64>()).unwrap_or(u16::MAX);
+        for (s, &v) in self.samples.iter_mut().zip(stages) {
+            if let Some(x) = s.get_mut(self.n) {
+                *x = u16::try_from(v).unwrap_or(u16::MAX);
+            }
+        }
+        self.n += 1;
+    }
+
+    /// Prints one line per stage that ran (mean, median, max instructions per tick and
+    /// its share of the mean), then the probed tick's total. Sorts the samples.
+    pub fn print(&mut self) {
+        let n = self.n.max(1);
+        let mean_total: u64 = self
+            .totals
+            .get(..self.n)
+            .unwrap_or(&[])
+            .iter()
+            .map(|&v| u64::from(v))
+            .sum::<u64>()
+            / n as u64;
+        for (stage, s) in Stage::ALL.iter().zip(self.samples.iter_mut()) {
+            let s = s.get_mut(..self.n).unwrap_or(&mut []);
+            let sum: u64 = s.iter().map(|&v| u64::from(v)).sum();
+            if sum == 0 {
+                continue;
+            }
+            s.sort_unstable();
+            let mean = sum / n as u64;
+            hprintln!(
+                "  {:<10} mean {:>5} median {:>5} max {:>5}  ({}% of the mean)",
+                stage.name(),
+                mean,
+                s.get(s.len() / 2).copied().unwrap_or(0),
+                s.last().copied().unwrap_or(0),
+                (mean * 100 + mean_total / 2) / mean_total.max(1)
+            );
+        }
+        let t = self.totals.get_mut(..self.n).unwrap_or(&mut []);
+        t.sort_unstable();
+        let med = t.get(t.len() / 2).copied().unwrap_or(0);
+        hprintln!(
+            "  {:<10} mean {:>5} median {:>5} max {:>5}  ({} ticks; the plain tick is a few hundred less)",
+            "total",
+            mean_total,
+            med,
+            t.last().copied().unwrap_or(0),
+            self.n
+        );
+    }
+}
+
+impl<const N: usize> Default for Breakdown<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 // ---- stack ----------------------------------------------------------------------------
 
 extern "C" {

@@ -438,14 +438,8 @@ impl<const N: usize> Robot<N> {
         } else {
             SafeAction::Limp
         };
-        self.descent_start = (time_us, self.hip_height(self.estimator.estimate()));
+        self.descent_start = (time_us, hip_height(self.estimator.estimate()));
         self.set_mode(Mode::Safe);
-    }
-
-    /// The hip's height above the feet's mean height (m).
-    fn hip_height(&self, est: &Estimate) -> f32 {
-        let k = &est.kinematics;
-        k.hip.pos.y - 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y)
     }
 
     fn run<H: Hal, P: Probe>(
@@ -510,7 +504,7 @@ impl<const N: usize> Robot<N> {
         let period_s = self.cfg.period_s();
         let dt = start.dt_us as f32 * 1e-6;
         probe.enter(Stage::Estimator);
-        let est = *self.estimator.update(
+        self.estimator.update(
             &self.model,
             &reading.measurements,
             reading.predict,
@@ -544,7 +538,11 @@ impl<const N: usize> Robot<N> {
                     // Walk starts from a settled stand: the rear foot stays, the front
                     // leg takes the first step (see `Walker::from_stand`).
                     if self.ticks_in_stand > self.cfg.walk_settle_ticks {
-                        self.walker = Some(Walker::from_stand(WalkConfig::DEFAULT, &est, v));
+                        self.walker = Some(Walker::from_stand(
+                            WalkConfig::DEFAULT,
+                            self.estimator.estimate(),
+                            v,
+                        ));
                         self.set_mode(Mode::Walk);
                     }
                 }
@@ -569,7 +567,12 @@ impl<const N: usize> Robot<N> {
             }
         }
         if self.mode == Mode::Walk {
-            match self.walk_torques(&est, probe) {
+            let mut parts = Parts {
+                cfg: &self.cfg,
+                model: &self.model,
+                counters: &mut self.counters,
+            };
+            match parts.walk_torques(&mut self.walker, self.estimator.estimate(), probe) {
                 Ok((c, sat, stopped)) => {
                     cmd = c;
                     saturated = sat;
@@ -586,7 +589,12 @@ impl<const N: usize> Robot<N> {
             self.walker = None;
         }
         if self.mode == Mode::Stand && !cmd.enable {
-            match self.stand_torques(&est, probe) {
+            let mut parts = Parts {
+                cfg: &self.cfg,
+                model: &self.model,
+                counters: &mut self.counters,
+            };
+            match parts.stand_torques(self.estimator.estimate(), probe) {
                 Ok((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -598,7 +606,13 @@ impl<const N: usize> Robot<N> {
             self.ticks_in_stand = self.ticks_in_stand.saturating_add(1);
         }
         if self.mode == Mode::Safe && self.safe_action == SafeAction::Descend {
-            match self.descent_torques(&est, now, probe) {
+            let mut parts = Parts {
+                cfg: &self.cfg,
+                model: &self.model,
+                counters: &mut self.counters,
+            };
+            let est = self.estimator.estimate();
+            match parts.descent_torques(self.descent_start, self.released, est, now, probe) {
                 Some((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -653,11 +667,29 @@ impl<const N: usize> Robot<N> {
         self.telemetry.push(record);
         record
     }
+}
 
+/// What the controllers need of a [`Robot`] besides the estimate, borrowed apart from its
+/// estimator: the estimate is then used where it lies instead of copied (about 250
+/// bytes, some 350 instructions of `memcpy` on the M4F every tick).
+struct Parts<'a> {
+    cfg: &'a Config,
+    model: &'a FirmwareModel,
+    counters: &'a mut ErrorCounters,
+}
+
+/// The hip's height above the feet's mean height (m).
+fn hip_height(est: &Estimate) -> f32 {
+    let k = &est.kinematics;
+    k.hip.pos.y - 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y)
+}
+
+impl Parts<'_> {
     /// Fall checks, the walking controller, and the finiteness guard on the torques.
     /// Returns the command, the saturated joints, and whether a requested stop completed.
     fn walk_torques<P: Probe>(
         &mut self,
+        walker: &mut Option<Walker>,
         est: &Estimate,
         probe: &mut P,
     ) -> Result<(JointCommand, u8, bool), FaultReason> {
@@ -665,12 +697,12 @@ impl<const N: usize> Robot<N> {
             return Err(r);
         }
         let period_s = self.cfg.period_s();
-        let Some(walker) = self.walker.as_mut() else {
+        let Some(walker) = walker.as_mut() else {
             // Walk is only entered with a walker; kept total.
             return Err(FaultReason::NonFiniteTorque);
         };
         probe.enter(Stage::Controller);
-        let out = walker.tick(&self.model, &self.cfg.controller, est, period_s);
+        let out = walker.tick(self.model, &self.cfg.controller, est, period_s);
         probe.enter(Stage::Modes);
         let out = match out {
             Ok(o) => o,
@@ -702,12 +734,13 @@ impl<const N: usize> Robot<N> {
     /// than the rest speed, the timeout passed, or the controller failed (then limp).
     fn descent_torques<P: Probe>(
         &mut self,
+        (start_us, start_height): (u64, f32),
+        released: u8,
         est: &Estimate,
         now_us: u64,
         probe: &mut P,
     ) -> Option<(JointCommand, u8)> {
         let d = self.cfg.descent;
-        let (start_us, start_height) = self.descent_start;
         let elapsed_us = now_us.saturating_sub(start_us);
         if elapsed_us >= u64::from(d.timeout_us) {
             return None;
@@ -717,7 +750,7 @@ impl<const N: usize> Robot<N> {
             .map(|k| qd.get(k).copied().unwrap_or(f32::NAN));
         // NaN counts as fast: never at rest on a NaN.
         let at_rest = joint_qd.iter().all(|v| v.abs() <= d.rest_joint_speed_rad_s);
-        let height = self.hip_height(est);
+        let height = hip_height(est);
         let down =
             !(height > d.rest_hip_height_m) || !(est.state.q[idx::ALPHA].abs() <= d.rest_tilt_rad);
         let sunk = d.sink_rate_m_s * (elapsed_us as f32 * 1e-6);
@@ -728,7 +761,10 @@ impl<const N: usize> Robot<N> {
         ccfg.torso_pitch_rad = d.torso_pitch_rad;
         ccfg.hip_kp_nm_rad = d.hip_kp_nm_rad;
         ccfg.hip_kd_nm_s_rad = d.hip_kd_nm_s_rad;
-        let (c, mut saturated) = self.balance_torques(&ccfg, est, probe).ok()?;
+        probe.enter(Stage::Controller);
+        let out = controller::stand(self.model, &ccfg, est);
+        probe.enter(Stage::Modes);
+        let (c, mut saturated) = self.guard(out).ok()?;
         let mut torques = c.torques.to_array();
         if down {
             if at_rest {
@@ -750,7 +786,7 @@ impl<const N: usize> Robot<N> {
             }
         }
         for (t, j) in torques.iter_mut().zip(crate::hal::Joint::ALL) {
-            if self.released & (1 << j.index()) != 0 {
+            if released & (1 << j.index()) != 0 {
                 *t = 0.0;
             }
         }
@@ -759,7 +795,7 @@ impl<const N: usize> Robot<N> {
                 torques: biped_model::JointTorques::from_array(torques),
                 enable: true,
             },
-            saturated & !self.released,
+            saturated & !released,
         ))
     }
 
@@ -773,20 +809,18 @@ impl<const N: usize> Robot<N> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
-        let cfg = self.cfg.controller;
-        self.balance_torques(&cfg, est, probe)
+        let cfg = &self.cfg.controller;
+        probe.enter(Stage::Controller);
+        let out = controller::stand(self.model, cfg, est);
+        probe.enter(Stage::Modes);
+        self.guard(out)
     }
 
-    /// The standing controller with `cfg`, and the finiteness guard.
-    fn balance_torques<P: Probe>(
+    /// The standing controller's result through the finiteness guard, counted.
+    fn guard(
         &mut self,
-        cfg: &crate::config::ControllerConfig,
-        est: &Estimate,
-        probe: &mut P,
+        out: Result<controller::StandOutput, ModelError>,
     ) -> Result<(JointCommand, u8), FaultReason> {
-        probe.enter(Stage::Controller);
-        let out = controller::stand(&self.model, cfg, est);
-        probe.enter(Stage::Modes);
         let out = match out {
             Ok(o) => o,
             Err(e) => {

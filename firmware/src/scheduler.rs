@@ -74,6 +74,18 @@ pub struct Scheduler {
     stats: SchedulerStats,
 }
 
+/// `span / period` (0 for a zero period). A tick on time is less than a period late: the
+/// common case needs no 64-bit division, which the M4 does in software (`__aeabi_uldivmod`,
+/// about a hundred instructions each, twice a tick).
+#[inline]
+fn whole_periods(span: u64, period: u64) -> u64 {
+    if span < period {
+        0
+    } else {
+        span.checked_div(period).unwrap_or(0)
+    }
+}
+
 impl Scheduler {
     /// A scheduler with the given period (µs); a period of 0 is taken as 1 µs.
     pub const fn new(period_us: u32) -> Self {
@@ -134,8 +146,7 @@ impl Scheduler {
             Some(_) if backward => (ClockEvent::Backward, period),
             Some(due) if now_us < due => return None,
             Some(due) => {
-                let late = now_us.saturating_sub(due);
-                let missed = late.checked_div(period).unwrap_or(0);
+                let missed = whole_periods(now_us.saturating_sub(due), period);
                 let event = if missed == 0 {
                     ClockEvent::Normal
                 } else {
@@ -150,7 +161,7 @@ impl Scheduler {
         // jump or the first tick).
         let next = match self.next_due_us {
             Some(due) if !backward && now_us >= due => {
-                let skipped = now_us.saturating_sub(due).checked_div(period).unwrap_or(0);
+                let skipped = whole_periods(now_us.saturating_sub(due), period);
                 due.saturating_add(skipped.saturating_add(1).saturating_mul(period))
             }
             _ => now_us.saturating_add(period),

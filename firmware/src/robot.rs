@@ -83,7 +83,7 @@ impl core::error::Error for WalkCommandError {}
 pub enum Stage {
     /// The HAL's poll, the host's motion command, the clock and bus checks.
     Poll,
-    /// [`sensors::read`]: the IMU and joint samples read and validated.
+    /// [`sensors::read_into`]: the IMU and joint samples read and validated.
     Sensors,
     /// [`Estimator::update`].
     Estimator,
@@ -174,6 +174,9 @@ pub struct Robot<const N: usize = 64> {
     /// Ticks since the last health report.
     ticks_since_report: u32,
     counters: ErrorCounters,
+    /// This tick's sensor readings: kept here so that `sensors::read_into` fills them
+    /// in place (a local is zeroed and copied, some 200 instructions on the M4F).
+    reading: sensors::Reading,
     /// The HAL's count of foreign torque commands at the previous tick.
     foreign_commands_seen: u32,
     telemetry: Telemetry<N>,
@@ -203,6 +206,7 @@ impl<const N: usize> Robot<N> {
             ticks_in_stand: 0,
             ticks_since_report: 0,
             counters: ErrorCounters::default(),
+            reading: sensors::Reading::default(),
             foreign_commands_seen: 0,
             telemetry: Telemetry::new(),
         })
@@ -491,14 +495,18 @@ impl<const N: usize> Robot<N> {
             Expect::Either
         };
         probe.enter(Stage::Sensors);
-        let reading = sensors::read(
+        sensors::read_into(
             hal,
             now,
             stale_us,
             &self.cfg.sensors,
             expect,
             &mut self.counters,
+            &mut self.reading,
         );
+        let reading = &self.reading;
+        let (release, reading_fault, from_future) =
+            (reading.release, reading.fault, reading.from_future);
 
         // Estimator: always, on the readings it can use and predictions for the rest.
         let period_s = self.cfg.period_s();
@@ -512,11 +520,10 @@ impl<const N: usize> Robot<N> {
             2.0 * period_s,
         );
         probe.enter(Stage::Modes);
-        let sensor_fault = clock_fault.or(bus_fault).or(reading.fault);
+        let sensor_fault = clock_fault.or(bus_fault).or(reading_fault);
         // Any of these anywhere in the tick makes torque unsafe, whichever fault is named.
-        let limp = reading.from_future
-            || bus_fault.is_some()
-            || clock_fault.is_some_and(|r| r.torque_is_unsafe());
+        let limp =
+            from_future || bus_fault.is_some() || clock_fault.is_some_and(|r| r.torque_is_unsafe());
 
         // Mode machine and controller.
         let mut cmd = JointCommand::DISABLED;
@@ -532,7 +539,7 @@ impl<const N: usize> Robot<N> {
                 if !self.stand_requested {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
-                    self.released = reading.release;
+                    self.released = release;
                     self.enter_safe_with(r, now, limp);
                 } else if let Some(v) = self.walk_requested {
                     // Walk starts from a settled stand: the rear foot stays, the front
@@ -551,7 +558,7 @@ impl<const N: usize> Robot<N> {
                 if !self.stand_requested {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
-                    self.released = reading.release;
+                    self.released = release;
                     self.enter_safe_with(r, now, limp);
                 } else if self.walk_requested.is_none() {
                     if let Some(w) = self.walker.as_mut() {
@@ -563,7 +570,7 @@ impl<const N: usize> Robot<N> {
                 if let Some(r) = sensor_fault {
                     self.enter_safe_with(r, now, limp);
                 }
-                self.released |= reading.release;
+                self.released |= release;
             }
         }
         if self.mode == Mode::Walk {

@@ -145,93 +145,170 @@ pub fn read<S: Sensors>(
     expect: Expect,
     counters: &mut ErrorCounters,
 ) -> Reading {
-    let mut first: Option<FaultReason> = None;
-    let mut from_future = false;
-    let mut note = |r: FaultReason, c: &mut u32| {
-        bump(c);
-        from_future |= matches!(
-            r,
-            FaultReason::ImuFromFuture | FaultReason::JointFromFuture(_)
-        );
-        if first.is_none() {
-            first = Some(r);
-        }
-    };
-    let mut m = Measurements::default();
-    let mut predict = 0u8;
-    let mut release = 0u8;
+    let mut out = Reading::default();
+    read_into(
+        sensors, now_us, stale_us, limits, expect, counters, &mut out,
+    );
+    out
+}
+
+/// [`read`] into `out`, every field of which it sets: the caller's slot, so that no
+/// reading is copied (on the M4F each copy of a [`Reading`] is a 128-byte `memcpy`, some
+/// 170 instructions).
+pub fn read_into<S: Sensors>(
+    sensors: &mut S,
+    now_us: u64,
+    stale_us: u64,
+    limits: &SensorLimits,
+    expect: Expect,
+    counters: &mut ErrorCounters,
+    out: &mut Reading,
+) {
+    // Every check of a sample is first made in one go; only a sample that fails one
+    // (rare) takes the out-of-line path that names, counts and classifies the problem.
+    out.predict = 0;
+    out.release = 0;
+    out.fault = None;
+    out.from_future = false;
     let window_us = u64::from(limits.ride_through_us).max(stale_us);
 
     match sensors.imu() {
         Err(e) => {
-            predict |= IMU_BIT;
+            out.measurements.imu = ImuReading::default();
+            out.predict |= IMU_BIT;
             note(
+                out,
                 FaultReason::ImuUnavailable(e),
                 &mut counters.imu_unavailable,
             );
         }
         Ok(imu) => {
-            let age = now_us.saturating_sub(imu.timestamp_us);
-            // A stamp after `now` has no age: `saturating_sub` would call it fresh forever.
-            if imu.timestamp_us > now_us {
-                predict |= IMU_BIT;
-                note(FaultReason::ImuFromFuture, &mut counters.imu_future);
-            } else if age > window_us {
-                predict |= IMU_BIT;
-                note(FaultReason::ImuStale, &mut counters.imu_stale);
-            } else if !(within(imu.gyro_z, limits.gyro_rad_s)
+            // `age <= stale_us` also means within the window (`window_us >= stale_us`).
+            let fresh = imu.timestamp_us <= now_us
+                && now_us - imu.timestamp_us <= stale_us
+                && within(imu.gyro_z, limits.gyro_rad_s)
                 && imu.accel.x.is_finite()
-                && imu.accel.y.is_finite())
-            {
-                // A clipped accelerometer is not a fault (an impact can do it): the
-                // estimator's gate ignores readings far from 1 g.
-                predict |= IMU_BIT;
-                note(FaultReason::ImuInvalid, &mut counters.imu_invalid);
-            } else if imu.fault {
-                predict |= IMU_BIT;
-                note(FaultReason::ImuFault, &mut counters.imu_fault);
-            } else if age > stale_us {
-                predict |= IMU_BIT;
-                bump(&mut counters.imu_predicted);
+                && imu.accel.y.is_finite()
+                && !imu.fault;
+            if !fresh {
+                check_imu(&imu, now_us, stale_us, window_us, limits, counters, out);
             }
-            m.imu = imu;
+            out.measurements.imu = imu;
         }
     }
 
-    for (slot, j) in m.joints.iter_mut().zip(Joint::ALL) {
+    for (slot, j) in out.measurements.joints.iter_mut().zip(Joint::ALL) {
         let bit = 1u8 << j.index();
         match sensors.joint(j) {
             Err(e) => {
-                predict |= bit;
-                release |= bit;
-                note(
+                *slot = JointReading::default();
+                out.predict |= bit;
+                out.release |= bit;
+                note_joint(
+                    &mut out.fault,
+                    &mut out.from_future,
                     FaultReason::JointUnavailable(j, e),
                     &mut counters.joint_unavailable,
                 );
             }
             Ok(s) => {
-                let verdict = check_joint(
-                    &s, j, now_us, stale_us, window_us, limits, expect, counters, &mut note,
-                );
-                match verdict {
-                    JointVerdict::Fresh => {}
-                    JointVerdict::Predicted => predict |= bit,
-                    JointVerdict::Unusable => {
-                        predict |= bit;
-                        release |= bit;
+                let fresh = s.timestamp_us <= now_us
+                    && now_us - s.timestamp_us <= stale_us
+                    && within(s.angle, limits.joint_angle_rad)
+                    && within(s.velocity, limits.joint_velocity_rad_s)
+                    && !s.status.fault
+                    && !s.status.cmd_timeout
+                    && !(s.status.disabled && expect == Expect::Enabled);
+                if !fresh {
+                    let verdict = check_joint(
+                        &s,
+                        j,
+                        now_us,
+                        stale_us,
+                        window_us,
+                        limits,
+                        expect,
+                        counters,
+                        &mut out.fault,
+                        &mut out.from_future,
+                    );
+                    match verdict {
+                        JointVerdict::Fresh => {}
+                        JointVerdict::Predicted => out.predict |= bit,
+                        JointVerdict::Unusable => {
+                            out.predict |= bit;
+                            out.release |= bit;
+                        }
+                        JointVerdict::Released => out.release |= bit,
                     }
-                    JointVerdict::Released => release |= bit,
+                }
+                if s.status.torque_limited {
+                    bump(&mut counters.servo_torque_limited);
                 }
                 *slot = s;
             }
         }
     }
-    Reading {
-        measurements: m,
-        predict,
-        release,
-        fault: first,
-        from_future,
+}
+
+/// Counts a problem with counter `c` and keeps the first fault of the tick.
+fn note(out: &mut Reading, r: FaultReason, c: &mut u32) {
+    note_joint(&mut out.fault, &mut out.from_future, r, c);
+}
+
+/// [`note`] on the fields of a [`Reading`] whose measurements are borrowed elsewhere.
+#[cold]
+fn note_joint(
+    first: &mut Option<FaultReason>,
+    from_future: &mut bool,
+    r: FaultReason,
+    c: &mut u32,
+) {
+    bump(c);
+    *from_future |= matches!(
+        r,
+        FaultReason::ImuFromFuture | FaultReason::JointFromFuture(_)
+    );
+    if first.is_none() {
+        *first = Some(r);
+    }
+}
+
+/// The IMU sample that failed the fresh check: what is wrong, counted, and whether it is
+/// to be predicted.
+#[cold]
+#[inline(never)]
+fn check_imu(
+    imu: &ImuReading,
+    now_us: u64,
+    stale_us: u64,
+    window_us: u64,
+    limits: &SensorLimits,
+    counters: &mut ErrorCounters,
+    out: &mut Reading,
+) {
+    let age = now_us.saturating_sub(imu.timestamp_us);
+    // A stamp after `now` has no age: `saturating_sub` would call it fresh forever.
+    if imu.timestamp_us > now_us {
+        out.predict |= IMU_BIT;
+        note(out, FaultReason::ImuFromFuture, &mut counters.imu_future);
+    } else if age > window_us {
+        out.predict |= IMU_BIT;
+        note(out, FaultReason::ImuStale, &mut counters.imu_stale);
+    } else if !(within(imu.gyro_z, limits.gyro_rad_s)
+        && imu.accel.x.is_finite()
+        && imu.accel.y.is_finite())
+    {
+        // A clipped accelerometer is not a fault (an impact can do it): the
+        // estimator's gate ignores readings far from 1 g.
+        out.predict |= IMU_BIT;
+        note(out, FaultReason::ImuInvalid, &mut counters.imu_invalid);
+    } else if imu.fault {
+        out.predict |= IMU_BIT;
+        note(out, FaultReason::ImuFault, &mut counters.imu_fault);
+    } else if age > stale_us {
+        out.predict |= IMU_BIT;
+        bump(&mut counters.imu_predicted);
     }
 }
 
@@ -247,7 +324,12 @@ enum JointVerdict {
     Released,
 }
 
+/// The joint sample that failed the fresh check: what is wrong (the first problem in
+/// this order), counted, and what to do with it. The torque-limited flag is not a
+/// problem and is counted by the caller.
 #[allow(clippy::too_many_arguments)]
+#[cold]
+#[inline(never)]
 fn check_joint(
     s: &JointReading,
     j: Joint,
@@ -257,10 +339,12 @@ fn check_joint(
     limits: &SensorLimits,
     expect: Expect,
     counters: &mut ErrorCounters,
-    note: &mut impl FnMut(FaultReason, &mut u32),
+    first: &mut Option<FaultReason>,
+    from_future: &mut bool,
 ) -> JointVerdict {
+    let mut note = |r: FaultReason, c: &mut u32| note_joint(first, from_future, r, c);
     let age = now_us.saturating_sub(s.timestamp_us);
-    let verdict = if s.timestamp_us > now_us {
+    if s.timestamp_us > now_us {
         note(FaultReason::JointFromFuture(j), &mut counters.joint_future);
         JointVerdict::Unusable
     } else if age > window_us {
@@ -290,9 +374,5 @@ fn check_joint(
         JointVerdict::Predicted
     } else {
         JointVerdict::Fresh
-    };
-    if s.status.torque_limited {
-        bump(&mut counters.servo_torque_limited);
     }
-    verdict
 }

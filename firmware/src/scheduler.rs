@@ -161,8 +161,11 @@ impl Scheduler {
         // jump or the first tick).
         let next = match self.next_due_us {
             Some(due) if !backward && now_us >= due => {
-                let skipped = whole_periods(now_us.saturating_sub(due), period);
-                due.saturating_add(skipped.saturating_add(1).saturating_mul(period))
+                match whole_periods(now_us.saturating_sub(due), period) {
+                    // On time: no saturating 64-bit multiply.
+                    0 => due.saturating_add(period),
+                    skipped => due.saturating_add(skipped.saturating_add(1).saturating_mul(period)),
+                }
             }
             _ => now_us.saturating_add(period),
         };

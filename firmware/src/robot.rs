@@ -88,6 +88,71 @@ impl core::fmt::Display for WalkCommandError {
 
 impl core::error::Error for WalkCommandError {}
 
+/// The stages of one [`Robot::tick`], in the order they first run, for a [`Probe`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// The HAL's poll, the host's motion command, the clock and bus checks.
+    Poll,
+    /// [`sensors::read_into`]: the IMU and joint samples read and validated.
+    Sensors,
+    /// [`Estimator::update`].
+    Estimator,
+    /// The mode machine, the fall checks and the finiteness guards on the torques.
+    Modes,
+    /// The controller proper: [`Walker::tick`], the standing controller (also in the
+    /// descent).
+    Controller,
+    /// The torque command and the health report handed to the HAL.
+    Actuators,
+    /// The scheduler's bookkeeping and the telemetry record.
+    Telemetry,
+}
+
+impl Stage {
+    /// Every stage, in [`Stage::index`] order.
+    pub const ALL: [Stage; 7] = [
+        Stage::Poll,
+        Stage::Sensors,
+        Stage::Estimator,
+        Stage::Modes,
+        Stage::Controller,
+        Stage::Actuators,
+        Stage::Telemetry,
+    ];
+
+    /// Position in [`Stage::ALL`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// A short name for reports.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Poll => "poll",
+            Stage::Sensors => "sensors",
+            Stage::Estimator => "estimator",
+            Stage::Modes => "modes",
+            Stage::Controller => "controller",
+            Stage::Actuators => "actuators",
+            Stage::Telemetry => "telemetry",
+        }
+    }
+}
+
+/// Told as each stage of a tick begins ([`Robot::tick_probed`]): a profiler's hook that
+/// charges the time up to the next call (or the tick's end) to `stage`. A stage may be
+/// entered more than once per tick. `()` is the probe that does nothing, which
+/// [`Robot::tick`] uses: it compiles away.
+pub trait Probe {
+    /// `stage` starts now.
+    fn enter(&mut self, stage: Stage);
+}
+
+impl Probe for () {
+    #[inline(always)]
+    fn enter(&mut self, _: Stage) {}
+}
+
 /// The biped firmware, with a telemetry ring of the last `N` ticks.
 pub struct Robot<const N: usize = 64> {
     cfg: Config,
@@ -122,6 +187,9 @@ pub struct Robot<const N: usize = 64> {
     /// Ticks since the last health report.
     ticks_since_report: u32,
     counters: ErrorCounters,
+    /// This tick's sensor readings: kept here so that `sensors::read_into` fills them
+    /// in place (a local is zeroed and copied, some 200 instructions on the M4F).
+    reading: sensors::Reading,
     /// The HAL's count of foreign torque commands at the previous tick.
     foreign_commands_seen: u32,
     telemetry: Telemetry<N>,
@@ -152,6 +220,7 @@ impl<const N: usize> Robot<N> {
             ticks_in_stand: 0,
             ticks_since_report: 0,
             counters: ErrorCounters::default(),
+            reading: sensors::Reading::default(),
             foreign_commands_seen: 0,
             telemetry: Telemetry::new(),
         })
@@ -339,15 +408,21 @@ impl<const N: usize> Robot<N> {
     pub fn poll<H: Hal>(&mut self, hal: &mut H) -> Option<TickRecord> {
         let now = hal.now_us();
         let start = self.scheduler.poll(now)?;
-        Some(self.run(hal, start))
+        Some(self.run(hal, start, &mut ()))
     }
 
     /// For a periodic timer interrupt: runs one tick now. The scheduler still measures
     /// it and counts missed periods and clock faults.
     pub fn tick<H: Hal>(&mut self, hal: &mut H) -> TickRecord {
+        self.tick_probed(hal, &mut ())
+    }
+
+    /// [`Robot::tick`] telling `probe` as each [`Stage`] begins: where a tick's time goes.
+    pub fn tick_probed<H: Hal, P: Probe>(&mut self, hal: &mut H, probe: &mut P) -> TickRecord {
+        probe.enter(Stage::Poll);
         let now = hal.now_us();
         let start = self.scheduler.start(now);
-        self.run(hal, start)
+        self.run(hal, start, probe)
     }
 
     fn set_mode(&mut self, mode: Mode) {
@@ -387,17 +462,16 @@ impl<const N: usize> Robot<N> {
         } else {
             SafeAction::Limp
         };
-        self.descent_start = (time_us, self.hip_height(self.estimator.estimate()));
+        self.descent_start = (time_us, hip_height(self.estimator.estimate()));
         self.set_mode(Mode::Safe);
     }
 
-    /// The hip's height above the feet's mean height (m).
-    fn hip_height(&self, est: &Estimate) -> f32 {
-        let k = &est.kinematics;
-        k.hip.pos.y - 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y)
-    }
-
-    fn run<H: Hal>(&mut self, hal: &mut H, start: TickStart) -> TickRecord {
+    fn run<H: Hal, P: Probe>(
+        &mut self,
+        hal: &mut H,
+        start: TickStart,
+        probe: &mut P,
+    ) -> TickRecord {
         let now = start.start_us;
         let period_us = self.scheduler.period_us();
         hal.poll(now);
@@ -440,30 +514,36 @@ impl<const N: usize> Robot<N> {
         } else {
             Expect::Either
         };
-        let reading = sensors::read(
+        probe.enter(Stage::Sensors);
+        sensors::read_into(
             hal,
             now,
             stale_us,
             &self.cfg.sensors,
             expect,
             &mut self.counters,
+            &mut self.reading,
         );
+        let reading = &self.reading;
+        let (release, reading_fault, from_future) =
+            (reading.release, reading.fault, reading.from_future);
 
         // Estimator: always, on the readings it can use and predictions for the rest.
         let period_s = self.cfg.period_s();
         let dt = start.dt_us as f32 * 1e-6;
-        let est = *self.estimator.update(
+        probe.enter(Stage::Estimator);
+        self.estimator.update(
             &self.model,
             &reading.measurements,
             reading.predict,
             dt,
             2.0 * period_s,
         );
-        let sensor_fault = clock_fault.or(bus_fault).or(reading.fault);
+        probe.enter(Stage::Modes);
+        let sensor_fault = clock_fault.or(bus_fault).or(reading_fault);
         // Any of these anywhere in the tick makes torque unsafe, whichever fault is named.
-        let limp = reading.from_future
-            || bus_fault.is_some()
-            || clock_fault.is_some_and(|r| r.torque_is_unsafe());
+        let limp =
+            from_future || bus_fault.is_some() || clock_fault.is_some_and(|r| r.torque_is_unsafe());
 
         // Mode machine and controller.
         let mut cmd = JointCommand::DISABLED;
@@ -479,13 +559,17 @@ impl<const N: usize> Robot<N> {
                 if !self.stand_requested {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
-                    self.released = reading.release;
+                    self.released = release;
                     self.enter_safe_with(r, now, limp);
                 } else if let Some(v) = self.walk_requested {
                     // Walk starts from a settled stand: the rear foot stays, the front
                     // leg takes the first step (see `Walker::from_stand`).
                     if self.ticks_in_stand > self.cfg.walk_settle_ticks {
-                        self.walker = Some(Walker::from_stand(WalkConfig::DEFAULT, &est, v));
+                        self.walker = Some(Walker::from_stand(
+                            WalkConfig::DEFAULT,
+                            self.estimator.estimate(),
+                            v,
+                        ));
                         self.set_mode(Mode::Walk);
                     }
                 }
@@ -494,7 +578,7 @@ impl<const N: usize> Robot<N> {
                 if !self.stand_requested {
                     self.set_mode(Mode::Idle);
                 } else if let Some(r) = sensor_fault {
-                    self.released = reading.release;
+                    self.released = release;
                     self.enter_safe_with(r, now, limp);
                 } else if self.walk_requested.is_none() {
                     if let Some(w) = self.walker.as_mut() {
@@ -506,11 +590,16 @@ impl<const N: usize> Robot<N> {
                 if let Some(r) = sensor_fault {
                     self.enter_safe_with(r, now, limp);
                 }
-                self.released |= reading.release;
+                self.released |= release;
             }
         }
         if self.mode == Mode::Walk {
-            match self.walk_torques(&est) {
+            let mut parts = Parts {
+                cfg: &self.cfg,
+                model: &self.model,
+                counters: &mut self.counters,
+            };
+            match parts.walk_torques(&mut self.walker, self.estimator.estimate(), probe) {
                 Ok((c, sat, stopped)) => {
                     cmd = c;
                     saturated = sat;
@@ -525,7 +614,7 @@ impl<const N: usize> Robot<N> {
                         // targets rise from there (a jump to 0.74 m throws the body
                         // forward at 0.8 m/s).
                         let tilt = self.walker.as_ref().map_or(0.0, Walker::tilt);
-                        self.rise = Some((self.hip_height(&est), tilt, 0));
+                        self.rise = Some((hip_height(self.estimator.estimate()), tilt, 0));
                     }
                 }
                 Err(r) => self.enter_safe(r, now),
@@ -536,7 +625,12 @@ impl<const N: usize> Robot<N> {
             self.walker = None;
         }
         if self.mode == Mode::Stand && !cmd.enable {
-            match self.stand_torques(&est) {
+            let mut parts = Parts {
+                cfg: &self.cfg,
+                model: &self.model,
+                counters: &mut self.counters,
+            };
+            match parts.stand_torques(&mut self.rise, self.estimator.estimate(), probe) {
                 Ok((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -548,7 +642,13 @@ impl<const N: usize> Robot<N> {
             self.ticks_in_stand = self.ticks_in_stand.saturating_add(1);
         }
         if self.mode == Mode::Safe && self.safe_action == SafeAction::Descend {
-            match self.descent_torques(&est, now) {
+            let mut parts = Parts {
+                cfg: &self.cfg,
+                model: &self.model,
+                counters: &mut self.counters,
+            };
+            let est = self.estimator.estimate();
+            match parts.descent_torques(self.descent_start, self.released, est, now, probe) {
                 Some((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -557,6 +657,7 @@ impl<const N: usize> Robot<N> {
             }
         }
 
+        probe.enter(Stage::Actuators);
         // Actuators: always send, so that the servos' command timeouts stay fed.
         if hal.command(&cmd).is_err() {
             self.counters.command_errors = self.counters.command_errors.saturating_add(1);
@@ -587,6 +688,7 @@ impl<const N: usize> Robot<N> {
             self.ticks_since_report = 0;
         }
 
+        probe.enter(Stage::Telemetry);
         let end = hal.now_us();
         let duration_us = self.scheduler.finish(now, end);
         let est = self.estimator.estimate();
@@ -608,16 +710,40 @@ impl<const N: usize> Robot<N> {
         self.telemetry.push(record);
         record
     }
+}
 
+/// What the controllers need of a [`Robot`] besides the estimate, borrowed apart from its
+/// estimator: the estimate is then used where it lies instead of copied (about 250
+/// bytes, some 350 instructions of `memcpy` on the M4F every tick).
+struct Parts<'a> {
+    cfg: &'a Config,
+    model: &'a FirmwareModel,
+    counters: &'a mut ErrorCounters,
+}
+
+/// The hip's height above the feet's mean height (m).
+fn hip_height(est: &Estimate) -> f32 {
+    let k = &est.kinematics;
+    k.hip.pos.y - 0.5 * (k.left.foot.pos.y + k.right.foot.pos.y)
+}
+
+impl Parts<'_> {
     /// Fall checks, the walking controller, and the finiteness guard on the torques.
     /// Returns the command, the saturated joints, and whether a requested stop completed.
-    fn walk_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8, bool), FaultReason> {
+    fn walk_torques<P: Probe>(
+        &mut self,
+        walker: &mut Option<Walker>,
+        est: &Estimate,
+        probe: &mut P,
+    ) -> Result<(JointCommand, u8, bool), FaultReason> {
         let period_s = self.cfg.period_s();
-        let Some(walker) = self.walker.as_mut() else {
+        let Some(walker) = walker.as_mut() else {
             // Walk is only entered with a walker; kept total.
             return Err(FaultReason::NonFiniteTorque);
         };
-        let out = walker.tick(&self.model, &self.cfg.controller, est, period_s);
+        probe.enter(Stage::Controller);
+        let out = walker.tick(self.model, &self.cfg.controller, est, period_s);
+        probe.enter(Stage::Modes);
         // The tilt checked is the Walker's own (set in its tick): the estimator's jolts by
         // up to 0.3 rad around touchdowns, past the limit on the forward-leaning fast gaits.
         if let Some(r) = controller::fall_check_with_tilt(&self.cfg.controller, est, walker.tilt())
@@ -652,9 +778,15 @@ impl<const N: usize> Robot<N> {
     /// pushing against the floor. The released joints get zero torque, every torque is
     /// within the descent's limit. `None` when it is over: down and every joint slower
     /// than the rest speed, the timeout passed, or the controller failed (then limp).
-    fn descent_torques(&mut self, est: &Estimate, now_us: u64) -> Option<(JointCommand, u8)> {
+    fn descent_torques<P: Probe>(
+        &mut self,
+        (start_us, start_height): (u64, f32),
+        released: u8,
+        est: &Estimate,
+        now_us: u64,
+        probe: &mut P,
+    ) -> Option<(JointCommand, u8)> {
         let d = self.cfg.descent;
-        let (start_us, start_height) = self.descent_start;
         let elapsed_us = now_us.saturating_sub(start_us);
         if elapsed_us >= u64::from(d.timeout_us) {
             return None;
@@ -664,7 +796,7 @@ impl<const N: usize> Robot<N> {
             .map(|k| qd.get(k).copied().unwrap_or(f32::NAN));
         // NaN counts as fast: never at rest on a NaN.
         let at_rest = joint_qd.iter().all(|v| v.abs() <= d.rest_joint_speed_rad_s);
-        let height = self.hip_height(est);
+        let height = hip_height(est);
         let down =
             !(height > d.rest_hip_height_m) || !(est.state.q[idx::ALPHA].abs() <= d.rest_tilt_rad);
         let sunk = d.sink_rate_m_s * (elapsed_us as f32 * 1e-6);
@@ -675,7 +807,10 @@ impl<const N: usize> Robot<N> {
         ccfg.torso_pitch_rad = d.torso_pitch_rad;
         ccfg.hip_kp_nm_rad = d.hip_kp_nm_rad;
         ccfg.hip_kd_nm_s_rad = d.hip_kd_nm_s_rad;
-        let (c, mut saturated) = self.balance_torques(&ccfg, est).ok()?;
+        probe.enter(Stage::Controller);
+        let out = controller::stand(self.model, &ccfg, est);
+        probe.enter(Stage::Modes);
+        let (c, mut saturated) = self.guard(out).ok()?;
         let mut torques = c.torques.to_array();
         if down {
             if at_rest {
@@ -697,7 +832,7 @@ impl<const N: usize> Robot<N> {
             }
         }
         for (t, j) in torques.iter_mut().zip(crate::hal::Joint::ALL) {
-            if self.released & (1 << j.index()) != 0 {
+            if released & (1 << j.index()) != 0 {
                 *t = 0.0;
             }
         }
@@ -706,36 +841,43 @@ impl<const N: usize> Robot<N> {
                 torques: biped_model::JointTorques::from_array(torques),
                 enable: true,
             },
-            saturated & !self.released,
+            saturated & !released,
         ))
     }
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
-    fn stand_torques(&mut self, est: &Estimate) -> Result<(JointCommand, u8), FaultReason> {
+    fn stand_torques<P: Probe>(
+        &mut self,
+        rise: &mut Option<(f32, f32, u32)>,
+        est: &Estimate,
+        probe: &mut P,
+    ) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
         let mut cfg = self.cfg.controller;
-        if let Some((h0, p0, ticks)) = self.rise.as_mut() {
+        if let Some((h0, p0, ticks)) = rise.as_mut() {
             *ticks = ticks.saturating_add(1);
             let f = (*ticks as f32 * self.cfg.period_s() / RISE_S).min(1.0);
             cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
             cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
             if f >= 1.0 {
-                self.rise = None;
+                *rise = None;
             }
         }
-        self.balance_torques(&cfg, est)
+        probe.enter(Stage::Controller);
+        let out = controller::stand(self.model, &cfg, est);
+        probe.enter(Stage::Modes);
+        self.guard(out)
     }
 
-    /// The standing controller with `cfg`, and the finiteness guard.
-    fn balance_torques(
+    /// The standing controller's result through the finiteness guard, counted.
+    fn guard(
         &mut self,
-        cfg: &crate::config::ControllerConfig,
-        est: &Estimate,
+        out: Result<controller::StandOutput, ModelError>,
     ) -> Result<(JointCommand, u8), FaultReason> {
-        let out = match controller::stand(&self.model, cfg, est) {
+        let out = match out {
             Ok(o) => o,
             Err(e) => {
                 self.counters.model_errors = self.counters.model_errors.saturating_add(1);

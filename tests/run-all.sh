@@ -74,6 +74,10 @@ cargo test -p biped-firmware --test campaign -- --ignored --nocapture --test-thr
 step "fault tolerance in closed loop, 20 seeds x 60 s (10 % and 20 % frame loss, bursts; about 30 s)"
 cargo test -p biped-tests --test host_sim_fault_tolerance -- --ignored --nocapture
 
+step "walking, 20 seeds x 1000 steps at 0.8 m/s with noise: the firmware on its SimHal (about 1 minute), then through biped-sim's bus (about 2 minutes)"
+cargo test --release -p biped-firmware --features sim --test walk_closed_loop report_1000_steps_20_seeds -- --ignored --nocapture
+cargo test --release -p biped-tests --test host_sim_walking walks_1000_steps_at_0_8_mps_for_20_seeds -- --ignored --nocapture
+
 step "SocketCAN backend on vcan0 (where the kernel has vcan)"
 cargo build -p biped-tests --features socketcan --tests
 if [ ! -e /sys/class/net/vcan0 ] && [ "$(id -u)" -eq 0 ]; then

@@ -264,9 +264,10 @@ fn walks_from_a_stand_at_0_8_seeds_1_to_5() {
     assert!(full >= MIN_FULL, "{full} of 5 seeds walked 200 steps");
 }
 
-/// Report: 1000 steps at 0.8 m/s for seeds 1..=20 (steps, falls, mean speed per seed).
+/// 1000 steps at 0.8 m/s for seeds 1..=20 without a fall or a stall (steps, falls, mean
+/// speed per seed printed). In `tests/run-all.sh`.
 #[test]
-#[ignore]
+#[ignore = "20 seeds x 1000 steps: run by tests/run-all.sh"]
 fn report_1000_steps_20_seeds() {
     let mut falls = 0;
     let mut stalls = 0;
@@ -284,6 +285,7 @@ fn report_1000_steps_20_seeds() {
         stalls += usize::from(w.stalled);
     }
     println!("20 seeds x 1000 steps at 0.8 m/s: {falls} falls, {stalls} stalls");
+    assert_eq!((falls, stalls), (0, 0), "the issue's target: 0 falls in 20 x 1000 steps");
 }
 
 /// Tuning probe: `WALK_SPEED`, `WALK_SEEDS` (1..=n) or `WALK_SEED_LIST` ("3 5 9"),

@@ -48,8 +48,13 @@
 //! Starting from a stand: the REAR foot stays (the centre of mass is ahead of it and falls
 //! forward, which gives the first step its phase rate), the first gait is the
 //! [`WalkConfig::launch_speed_mps`] one (0.5 m/s; the crouched faster gaits' long first
-//! step lands too far ahead to vault over), the torso blends into the gait.
-//! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest,
+//! step lands too far ahead to vault over), the torso blends into the gait. The command
+//! ramp then starts at that gait ([`WalkConfig::command_step_mps`] a step; down from it
+//! only after [`WalkConfig::settle_steps`]): the start's difference from the command is no
+//! offset of the speed regulation's integral (which took 20-30 steps to wind it out
+//! through biped-sim: 0.8 m/s walked at 0.73 on the mean).
+//! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest
+//! (on a grid that ends with a whole decrement from 0.41 m/s),
 //! where the body comes to rest before mid-stance with the rear foot still up; that foot is
 //! put down where it is (the leg's inverse kinematics) and, once down with the hip nearly
 //! still, the stand takes over (Robot: on the Walker's tilt, its targets rising from the
@@ -87,7 +92,13 @@
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
-//! - End to end (`biped-sim run --scenario walk --speed-mps 0.8 --duration 60`, firmware
+//! - End to end through biped-sim (`cargo test --release -p biped-tests --test
+//!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
+//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.974, 1.033 m/s on the mean, errors 0.009,
+//!   0.005, 0.017, 0.010, 0.123 m/s (1.2: hip and knee at the 80 N m clamp every step,
+//!   the 1.2 gait walks at 1.08); 0.5 -> 0.8 m/s in 10 steps but the 1.2 -> 0.3 change
+//!   falls (38.7 s); 10 N s pushes: 3 of 3 seeds fall.
+//! - Earlier (`biped-sim run --scenario walk --speed-mps 0.8 --duration 60`, firmware
 //!   on the simulated CAN bus): 93 steps, 0 falls, speed error 0.019 m/s, cost of
 //!   transport 0.115 (target 0.10), mid-swing clearance >= 5.6 cm, peak torque 80 N m (the
 //!   clamp; per-step peaks 74 N m mean), friction ratio reaching mu = 0.8 on some steps,
@@ -99,6 +110,9 @@
 //!   last figures (old library, `firmware_walk` image): whole walking tick 7021
 //!   instructions median, 8381 max, over the 5000 / 8000 budget; the Walker's tick alone
 //!   3822 / 4862.
+
+/// The stop ramp's grid lies this far above the slowest gait (m/s).
+const STOP_GRID_OFFSET_MPS: f32 = 0.01;
 
 pub mod bezier;
 pub mod table;
@@ -759,10 +773,12 @@ impl Walker {
         let launch = clamp(cfg.launch_speed_mps, min_speed_mps(), max_speed_mps());
         let mut w = Walker::new(cfg, stance, launch);
         w.command_mps = v;
-        // The start's offset is the regulation's (it decays by the step speed error); the
-        // command ramp starts at the command.
-        w.vel_offset = launch - v;
-        w.ramp_mps = v;
+        // The command ramp starts at the launch gait and moves to the command by
+        // `command_step_mps` a step (down only after `settle_steps`, see `touchdown`).
+        // Holding the launch as an offset of the speed regulation instead left it to the
+        // integral, at `speed_gain` of the step speed error a step: 20-30 steps to reach
+        // 0.8-1.0 m/s through biped-sim (0.8 m/s walked at 0.73 on the mean, 0.3 at 0.37).
+        w.ramp_mps = launch;
         w.launching = true;
         w.rate = 0.0;
         w.hip_vel = 0.0;
@@ -783,7 +799,19 @@ impl Walker {
     pub fn request_stop(&mut self) {
         if !self.stop_requested {
             self.stop_requested = true;
-            self.stop_target_mps = self.gait_speed_mps;
+            // The ramp runs on the grid `slowest + 0.01 + k * stop_decel_mps` below the
+            // gait's speed: it ends on a whole `stop_decel_mps` from the 0.41 m/s gait's
+            // longer step, which the slowest gait's first step brakes from. (Ending on a
+            // small decrement, 0.36 -> 0.30 m/s, the slowest gait walks on at 0.4 m/s,
+            // its hip never below 0.28 m/s over mid-stance, and never comes to rest.)
+            let lo = min_speed_mps() + STOP_GRID_OFFSET_MPS;
+            let decel = self.cfg.stop_decel_mps;
+            let k = if decel > 0.0 {
+                ((self.gait_speed_mps - lo) / decel).max(0.0) as u32
+            } else {
+                0
+            };
+            self.stop_target_mps = (lo + decel * k as f32).min(self.gait_speed_mps);
         }
     }
 
@@ -1409,9 +1437,16 @@ impl Walker {
         }
         // A new command is taken at most `command_step_mps` a step (a jump of the gait
         // from 0.8 to 0.5 m/s stalls the walk).
+        // (Slower than the launch gait, the ramp down waits for the start's transient:
+        // from 0.5 to 0.3 m/s in the first two steps the slow body tips back.)
+        let down = if self.steps >= cfg.settle_steps {
+            cfg.command_step_mps
+        } else {
+            0.0
+        };
         self.ramp_mps += clamp(
             self.command_mps - self.ramp_mps,
-            -cfg.command_step_mps,
+            -down,
             cfg.command_step_mps,
         );
         let target = if self.stop_requested {

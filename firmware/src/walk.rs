@@ -94,10 +94,12 @@
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - End to end through biped-sim (`cargo test --release -p biped-tests --test
 //!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
-//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.974, 1.033 m/s on the mean, errors 0.009,
-//!   0.005, 0.017, 0.010, 0.123 m/s (1.2: hip and knee at the 80 N m clamp every step,
-//!   the 1.2 gait walks at 1.08); 0.5 -> 0.8 m/s in 10 steps but the 1.2 -> 0.3 change
-//!   falls (38.7 s); 10 N s pushes: 3 of 3 seeds fall.
+//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.970, 1.030 m/s on the mean, errors 0.009,
+//!   0.005, 0.017, 0.007, 0.125 m/s (1.2: hip and knee at the 80 N m clamp every step,
+//!   the 1.2 gait walks at 1.08); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
+//!   steps, 0.8 -> 1.2 never within 0.05, 1.2 -> 0.3 not within the 10 s (22 steps with
+//!   15 s), no fall (it fell at the ramp's end before the regulation paused while the
+//!   ramp moves); 10 N s pushes: 3 of 3 seeds fall.
 //! - Earlier (`biped-sim run --scenario walk --speed-mps 0.8 --duration 60`, firmware
 //!   on the simulated CAN bus): 93 steps, 0 falls, speed error 0.019 m/s, cost of
 //!   transport 0.115 (target 0.10), mid-swing clearance >= 5.6 cm, peak torque 80 N m (the
@@ -1457,7 +1459,11 @@ impl Walker {
         // The per-step speed regulation: the gait is interpolated at the command plus an
         // integral of the step speed error (a faster gait of the library for a walk that
         // is too slow), within `max_correction_mps` of the command.
-        if self.steps >= cfg.settle_steps && !self.stop_requested {
+        // Not while the ramp is more than a step from the command: the plant lags the
+        // ramp, and the integral wound up over a 1.2 -> 0.3 m/s ramp leans the slowing
+        // body back past what it recovers from (biped-sim: a fall backward at 38.7 s).
+        let ramping = (self.command_mps - self.ramp_mps).abs() > cfg.command_step_mps + 1e-4;
+        if self.steps >= cfg.settle_steps && !self.stop_requested && !ramping {
             self.vel_offset = clamp_abs(
                 self.vel_offset + cfg.speed_gain * (target - speed_mps),
                 cfg.max_correction_mps,

@@ -285,7 +285,11 @@ fn report_1000_steps_20_seeds() {
         stalls += usize::from(w.stalled);
     }
     println!("20 seeds x 1000 steps at 0.8 m/s: {falls} falls, {stalls} stalls");
-    assert_eq!((falls, stalls), (0, 0), "the issue's target: 0 falls in 20 x 1000 steps");
+    assert_eq!(
+        (falls, stalls),
+        (0, 0),
+        "the issue's target: 0 falls in 20 x 1000 steps"
+    );
 }
 
 /// Tuning probe: `WALK_SPEED`, `WALK_SEEDS` (1..=n) or `WALK_SEED_LIST` ("3 5 9"),

@@ -100,18 +100,15 @@
 //!   steps, 0.8 -> 1.2 never within 0.05, 1.2 -> 0.3 not within the 10 s (22 steps with
 //!   15 s), no fall (it fell at the ramp's end before the regulation paused while the
 //!   ramp moves); 10 N s pushes: 3 of 3 seeds fall.
-//! - Earlier (`biped-sim run --scenario walk --speed-mps 0.8 --duration 60`, firmware
-//!   on the simulated CAN bus): 93 steps, 0 falls, speed error 0.019 m/s, cost of
-//!   transport 0.115 (target 0.10), mid-swing clearance >= 5.6 cm, peak torque 80 N m (the
-//!   clamp; per-step peaks 74 N m mean), friction ratio reaching mu = 0.8 on some steps,
-//!   stride-map |lambda| 0.87 poorly determined. `walk-speeds`: 0.5 -> 0.8 in 4 steps, but
-//!   1.2 m/s goes at 1.08 there (right hip at its 80 N m clamp) and the 1.2 -> 0.3 m/s
-//!   change falls (FallHipLow at 32.7 s) after the regulation's offset wound up at 1.2.
-//! - Cost on the M4F: not re-measured after these changes (the level check adds a
-//!   division once a step, the settle's inverse kinematics runs only while stopping). The
-//!   last figures (old library, `firmware_walk` image): whole walking tick 7021
-//!   instructions median, 8381 max, over the 5000 / 8000 budget; the Walker's tick alone
-//!   3822 / 4862.
+//!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1421
+//!   steps each, 0 falls, 0.800 m/s. Cost of transport 0.115 (target 0.10), mid-swing
+//!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
+//!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.48 / 0.32 / 0.40 at the
+//!   three perturbation sizes).
+//! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
+//!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7421 instructions,
+//!   against 5000 / 8000: the median is missed by 1141. `tick_stages`: the Walker 4040
+//!   median (5320 max, the foot-placement ticks), the estimator 1160, sensors 400.
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;

@@ -19,8 +19,8 @@
 //! the way it is at a foot.
 
 use crate::contact::GroundContact;
-use crate::dynamics::{check_inputs, check_solve_inputs, check_state};
-use crate::error::{all_finite, InputKind, ModelError};
+use crate::dynamics::{check_inputs, check_solve_inputs, check_state, trig_values};
+use crate::error::{all_finite, sum_of, InputKind, ModelError};
 use crate::integrate::{rk4, Step};
 use crate::kinematics::Point;
 use crate::params::Model;
@@ -216,6 +216,44 @@ impl<T: Trig> Model<T> {
         }
     }
 
+    /// [`Model::held_friction_forces`] inside [`step_with_body_contact`](Self::step_with_body_contact),
+    /// whose `ground` is validated and whose `tangential` came finite from
+    /// [`Model::implicit_friction`]: one finiteness test of the state, the trig terms and
+    /// the forces together instead of one per input, and on a failure the checked
+    /// function for its exact error (the same `Result` bit for bit).
+    #[inline]
+    fn step_held_friction_forces(
+        &self,
+        ground: &GroundContact,
+        t: &TrigTerms,
+        st: &State,
+        tangential: [f32; 2],
+    ) -> Result<FootForces, ModelError> {
+        let f = self.held_friction_forces_unchecked(ground, t, st, tangential);
+        let sum = sum_of(&st.q)
+            + sum_of(&st.qd)
+            + sum_of(&trig_values(t))
+            + sum_of(&[f.left.x, f.left.y, f.right.x, f.right.y]);
+        if sum * 0.0 == 0.0 {
+            Ok(f)
+        } else {
+            self.held_friction_forces_cold(ground, t, st, tangential)
+        }
+    }
+
+    /// The checked [`Model::held_friction_forces`] off the hot path.
+    #[cold]
+    #[inline(never)]
+    fn held_friction_forces_cold(
+        &self,
+        ground: &GroundContact,
+        t: &TrigTerms,
+        st: &State,
+        tangential: [f32; 2],
+    ) -> Result<FootForces, ModelError> {
+        self.held_friction_forces(ground, t, st, tangential)
+    }
+
     /// `q''` at a stage of [`step_with_body_contact`](Self::step_with_body_contact): the
     /// feet with their held friction, the body points with the contact law.
     fn stage_accelerations(
@@ -226,7 +264,7 @@ impl<T: Trig> Model<T> {
         tangential: [f32; 2],
     ) -> Result<Coords, ModelError> {
         let t = self.trig_terms(&st.q);
-        let forces = self.held_friction_forces(ground, &t, st, tangential)?;
+        let forces = self.step_held_friction_forces(ground, &t, st, tangential)?;
         let body = self.body_contact(ground, &t, st);
         if body.touching {
             self.forward_dynamics_generalized(&t, &st.qd, m, &forces, &body.generalized)
@@ -270,7 +308,7 @@ impl<T: Trig> Model<T> {
         let next = rk4(s, dt, &a1, |st| {
             self.stage_accelerations(ground, st, m, tangential)
         })?;
-        let foot_forces = self.held_friction_forces(ground, &t, s, tangential)?;
+        let foot_forces = self.step_held_friction_forces(ground, &t, s, tangential)?;
         if all_finite(&next.q) && all_finite(&next.qd) {
             Ok(Step {
                 state: next,

@@ -40,7 +40,7 @@ pub(crate) fn check_trig(t: &TrigTerms) -> Result<(), ModelError> {
 
 /// The 22 values of trig terms.
 #[inline(always)]
-fn trig_values(t: &TrigTerms) -> [f32; 22] {
+pub(crate) fn trig_values(t: &TrigTerms) -> [f32; 22] {
     let v = [
         t.alpha,
         t.beta_l,

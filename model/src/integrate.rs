@@ -166,7 +166,7 @@ impl<T: Trig> Model<T> {
     /// [`Model::held_friction_forces`] without the tests: never panics, and a non-finite
     /// normal force stays non-finite (the stages of a step test their `q''`).
     #[inline]
-    fn held_friction_forces_unchecked(
+    pub(crate) fn held_friction_forces_unchecked(
         &self,
         ground: &GroundContact,
         t: &TrigTerms,

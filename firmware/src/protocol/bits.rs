@@ -6,22 +6,59 @@
 //! are never written, and widths are capped at 64.
 
 /// The first 8 bytes as a little-endian word; missing bytes read as zero.
+#[inline]
 fn load_word(data: &[u8]) -> u64 {
+    // One fixed-size copy per payload length (a classical payload has 0..=8 bytes), so
+    // that no length is a variable-length `memcpy` call.
+    match data.len() {
+        0 => 0,
+        1 => load_prefix::<1>(data),
+        2 => load_prefix::<2>(data),
+        3 => load_prefix::<3>(data),
+        4 => load_prefix::<4>(data),
+        5 => load_prefix::<5>(data),
+        6 => load_prefix::<6>(data),
+        7 => load_prefix::<7>(data),
+        _ => load_prefix::<8>(data),
+    }
+}
+
+/// The first `N` (at most 8) bytes of `data` as the low bytes of a little-endian word,
+/// the rest zero; 0 if `data` is shorter than `N`.
+#[inline(always)]
+fn load_prefix<const N: usize>(data: &[u8]) -> u64 {
     let mut bytes = [0u8; 8];
-    for (dst, src) in bytes.iter_mut().zip(data) {
+    if let (Some(dst), Some(src)) = (bytes.first_chunk_mut::<N>(), data.first_chunk::<N>()) {
         *dst = *src;
     }
     u64::from_le_bytes(bytes)
 }
 
-/// Writes `word` back over the first (up to) 8 bytes of `data`.
+#[inline]
 fn store_word(data: &mut [u8], word: u64) {
-    for (dst, src) in data.iter_mut().zip(word.to_le_bytes()) {
-        *dst = src;
+    match data.len() {
+        0 => {}
+        1 => store_prefix::<1>(data, word),
+        2 => store_prefix::<2>(data, word),
+        3 => store_prefix::<3>(data, word),
+        4 => store_prefix::<4>(data, word),
+        5 => store_prefix::<5>(data, word),
+        6 => store_prefix::<6>(data, word),
+        7 => store_prefix::<7>(data, word),
+        _ => store_prefix::<8>(data, word),
     }
 }
 
-/// `len` low bits set (`len` capped at 64).
+/// Writes the low `N` (at most 8) bytes of `word`, little-endian, over the first `N`
+/// bytes of `data`; nothing if `data` is shorter than `N`.
+#[inline(always)]
+fn store_prefix<const N: usize>(data: &mut [u8], word: u64) {
+    let bytes = word.to_le_bytes();
+    if let (Some(dst), Some(src)) = (data.first_chunk_mut::<N>(), bytes.first_chunk::<N>()) {
+        *dst = *src;
+    }
+}
+
 const fn low_mask(len: u32) -> u64 {
     if len >= 64 {
         u64::MAX

@@ -51,20 +51,12 @@ impl BitStream {
             .collect()
     }
 
-    /// CRC-15 of the stream so far: the leading `len % 8` bits one by one, then a byte
-    /// at a time from a table.
+    /// CRC-15 of the stream so far, a byte at a time from a table.
     fn crc(&self) -> u16 {
+        // From a zero register, leading zero bits leave the CRC at zero: pad the stream in
+        // front to whole bytes (the word holds zeros above `len`) and go a byte at a time.
         let mut crc: u16 = 0;
-        let lead = self.len % 8;
-        for i in (self.len - lead..self.len).rev() {
-            let b = (self.word >> i) & 1 == 1;
-            let next = b ^ ((crc >> 14) & 1 == 1);
-            crc = (crc << 1) & 0x7FFF;
-            if next {
-                crc ^= 0x4599;
-            }
-        }
-        let mut i = self.len - lead;
+        let mut i = self.len.div_ceil(8) * 8;
         while i >= 8 {
             i -= 8;
             let byte = ((self.word >> i) & 0xFF) as u16;
@@ -75,16 +67,14 @@ impl BitStream {
     }
 
     /// Number of stuff bits the transmitter inserts into this stream: the leading
-    /// `len % 8` bits one by one, then a byte at a time through a state table.
+    /// `len % 8` bits in one table lookup, then a byte at a time through a state table.
     pub fn stuff_bits(&self) -> u32 {
-        let mut state = 0u8;
-        let mut stuffed = 0u32;
+        // The stream starts from no run at all: its first `len % 8` bits in one lookup.
         let lead = self.len % 8;
-        for i in (self.len - lead..self.len).rev() {
-            let (s, n) = stuff_step(state, ((self.word >> i) & 1) as u8);
-            state = s;
-            stuffed += u32::from(n);
-        }
+        let head = ((self.word >> (self.len - lead)) & 0x7F) as usize;
+        let e = LEAD_TABLE[lead as usize][head];
+        let mut state = e >> 4;
+        let mut stuffed = u32::from(e & 0x0F);
         let mut i = self.len - lead;
         while i >= 8 {
             i -= 8;
@@ -140,6 +130,31 @@ const STUFF_TABLE: [[u8; 256]; 10] = {
 };
 
 /// CRC-15/CAN, a byte at a time: the register after shifting `i << 7` through 8 steps.
+/// [`STUFF_TABLE`] for the first `lead` (0..=7) bits of a stream, from the state of no
+/// run (0): `LEAD_TABLE[lead][bits]`, the bits right-aligned.
+const LEAD_TABLE: [[u8; 128]; 8] = {
+    let mut t = [[0u8; 128]; 8];
+    let mut lead = 0;
+    while lead < 8 {
+        let mut bits = 0;
+        while bits < 128 {
+            let mut state = 0u8;
+            let mut n = 0u8;
+            let mut k = lead;
+            while k > 0 {
+                k -= 1;
+                let (ns, stuff) = stuff_step(state, ((bits >> k) & 1) as u8);
+                state = ns;
+                n += stuff;
+            }
+            t[lead][bits] = (state << 4) | n;
+            bits += 1;
+        }
+        lead += 1;
+    }
+    t
+};
+
 const CRC15_TABLE: [u16; 256] = {
     let mut t = [0u16; 256];
     let mut i = 0;

@@ -351,7 +351,8 @@ pub struct Summary {
     pub frames_lost: u64,
     /// World counters.
     pub world: WorldStats,
-    /// Longest host time of one controller tick (µs).
+    /// Longest host time of one controller tick (µs); 0 from [`simulate`], which does
+    /// not time the ticks.
     pub max_controller_tick_us: f64,
     /// Output files.
     pub files: Vec<String>,
@@ -493,10 +494,14 @@ struct LoopOutcome {
 
 /// Runs the periods of a closed loop, handing every period's row to `trace` and to
 /// `plot` when there is one (a sweep's run has neither: it needs only the verdict).
+/// `time_ticks`: read the host clock around every controller tick for
+/// `max_controller_tick_us` (two clock reads a period, about 1 % of a sweep's run, which
+/// does not report it).
 fn closed_loop(
     world: &mut World,
     controller: &mut dyn Controller,
     opts: &RunOptions,
+    time_ticks: bool,
     mut trace: impl FnMut(u64, &TraceRow) -> Result<(), RunError>,
     mut plot_rows: Option<&mut PlotBuffer>,
     mut gait: Option<GaitSink<'_>>,
@@ -540,11 +545,15 @@ fn closed_loop(
             }
         }
         world.begin_period().map_err(plant_error(world.time()))?;
-        let t0 = Instant::now();
-        controller.tick(world.controller_time_us());
-        let dt = t0.elapsed().as_secs_f64() * 1e6;
-        if dt > max_tick_us {
-            max_tick_us = dt;
+        if time_ticks {
+            let t0 = Instant::now();
+            controller.tick(world.controller_time_us());
+            let dt = t0.elapsed().as_secs_f64() * 1e6;
+            if dt > max_tick_us {
+                max_tick_us = dt;
+            }
+        } else {
+            controller.tick(world.controller_time_us());
         }
         let estimate = controller.estimate();
         let mode = controller.mode();
@@ -689,7 +698,8 @@ fn summarize(
 }
 
 /// Runs a closed loop like [`run`] and returns its summary alone: no trace, no plot, no
-/// files (`trace_rows` 0, `files` empty). What a sweep's runs use.
+/// files (`trace_rows` 0, `files` empty), and the controller's ticks are not timed
+/// (`max_controller_tick_us` 0). What a sweep's runs use.
 pub fn simulate(
     world_cfg: WorldConfig,
     opts: &RunOptions,
@@ -702,6 +712,7 @@ pub fn simulate(
         &mut world,
         controller.as_mut(),
         opts,
+        false,
         |_, _| Ok(()),
         None,
         None,
@@ -870,6 +881,7 @@ pub fn run(
         &mut world,
         controller.as_mut(),
         opts,
+        true,
         |k, row| {
             if k % opts.trace_every == 0 {
                 csv.write_row(row).map_err(|e| trace_err("writing", e))?;

@@ -19,7 +19,7 @@
 //! the way it is at a foot.
 
 use crate::contact::GroundContact;
-use crate::dynamics::{check_inputs, check_solve_inputs, check_state, trig_values};
+use crate::dynamics::{check_inputs, check_solve_inputs, check_state, check_trig, trig_values};
 use crate::error::{all_finite, sum_of, InputKind, ModelError};
 use crate::integrate::{rk4, Step};
 use crate::kinematics::Point;
@@ -294,7 +294,10 @@ impl<T: Trig> Model<T> {
         }
         ground.validate()?;
         let t = self.trig_terms(&s.q);
-        let held = self.implicit_friction(ground, &t, s, m, dt)?;
+        // The state, moments, step and ground are tested above: only the trig terms are
+        // left of `implicit_friction`'s input tests.
+        check_trig(&t)?;
+        let held = self.implicit_friction_checked_inputs(ground, &t, s, m, dt)?;
         let tangential = held.tangential;
         let mut a1 = held.qdd;
         let body = self.body_contact(ground, &t, s);

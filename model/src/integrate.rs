@@ -201,12 +201,27 @@ impl<T: Trig> Model<T> {
         m: &JointTorques,
         h: f32,
     ) -> Result<ImplicitFriction, ModelError> {
-        let g = ground;
-        g.validate()?;
+        ground.validate()?;
         check_state(s)?;
         check_trig(t)?;
         check_inputs(m, &FootForces::ZERO)?;
         check_step(h)?;
+        self.implicit_friction_checked_inputs(ground, t, s, m, h)
+    }
+
+    /// [`Model::implicit_friction`] for a caller that has already made its input tests
+    /// (`ground` valid, `s`, `t` and `m` finite, `h` finite and positive): the same
+    /// computation and the same result tests, without testing the inputs twice.
+    #[inline]
+    pub(crate) fn implicit_friction_checked_inputs(
+        &self,
+        ground: &GroundContact,
+        t: &TrigTerms,
+        s: &State,
+        m: &JointTorques,
+        h: f32,
+    ) -> Result<ImplicitFriction, ModelError> {
+        let g = ground;
         let feet = self.feet(t, s);
         let normal = [g.force(&feet[0]).y, g.force(&feet[1]).y];
         // An overflowing spring (a foot far below the ground) makes the Coulomb limit

@@ -113,11 +113,20 @@ pub struct MockServo {
     stats: ServoStats,
     /// `(h, exp(-h / tau), mean factor)` of the last sub-step length.
     lag: (f64, f64, f64),
+    /// The velocity filter's gain per feedback period, `1 - exp(-period / filter)` (1
+    /// without a filter): constant for a servo, computed once.
+    velocity_gain: f64,
 }
 
 impl MockServo {
     /// The servo of `joint`.
     pub fn new(joint: Joint, cfg: ServoConfig, faults: ServoFaults) -> Self {
+        let period = secs_from_ns(cfg.period_ns);
+        let velocity_gain = if cfg.velocity_filter > 0.0 {
+            1.0 - (-period / cfg.velocity_filter).exp()
+        } else {
+            1.0
+        };
         MockServo {
             joint,
             cfg,
@@ -135,6 +144,7 @@ impl MockServo {
             housekeeping: Housekeeping::new(joint.node()),
             stats: ServoStats::default(),
             lag: (f64::NAN, 0.0, 0.0),
+            velocity_gain,
         }
     }
 
@@ -300,12 +310,7 @@ impl MockServo {
         let angle = counts as f64 * lsb;
         if let Some(prev) = self.prev_counts {
             let raw = (counts - prev) as f64 * lsb / period;
-            let k = if self.cfg.velocity_filter > 0.0 {
-                1.0 - (-period / self.cfg.velocity_filter).exp()
-            } else {
-                1.0
-            };
-            self.velocity += k * (raw - self.velocity);
+            self.velocity += self.velocity_gain * (raw - self.velocity);
         }
         self.prev_counts = Some(counts);
 

@@ -203,7 +203,7 @@ fn the_library_ends_sent_over_the_wire_are_taken() {
         requests[55]
     );
     assert_eq!(robot.motion_commands_refused(), 2);
-    assert!(biped_firmware::WALK_SPEED_TOLERANCE_MPS < 0.01);
+    const { assert!(biped_firmware::WALK_SPEED_TOLERANCE_MPS < 0.01) };
 }
 
 /// The MCU answers with `MotionStatus` (0x201) beside its `Status`: the controller's mode,

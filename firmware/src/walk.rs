@@ -100,13 +100,13 @@
 //!   steps, 0.8 -> 1.2 never within 0.05, 1.2 -> 0.3 not within the 10 s (22 steps with
 //!   15 s), no fall (it fell at the ramp's end before the regulation paused while the
 //!   ramp moves); 10 N s pushes: 3 of 3 seeds fall.
-//!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1421
-//!   steps each, 0 falls, 0.800 m/s. Cost of transport 0.115 (target 0.10), mid-swing
+//!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
+//!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
 //!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.48 / 0.32 / 0.40 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7421 instructions,
+//!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7461 instructions,
 //!   against 5000 / 8000: the median is missed by 1141. `tick_stages`: the Walker 4040
 //!   median (5320 max, the foot-placement ticks), the estimator 1160, sensors 400.
 

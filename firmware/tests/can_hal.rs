@@ -1,49 +1,18 @@
 //! The CAN HAL end to end over a mock `embedded_can::nb::Can` bus: frames in, a tick,
 //! a torque command frame out.
 
-use std::collections::VecDeque;
-
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::protocol::frame::{CAN_ERR_FLAG, CAN_RTR_FLAG};
 use biped_firmware::protocol::{
     self, CanFrame, CanLink, ControllerMode, FaultCode, ImuFlags, ImuSample, Joint, JointFeedback,
     JointFlags, Message, Node, NodeState,
 };
-use biped_firmware::{Clock, Config, FaultReason, Mode, Robot};
+use biped_firmware::{Config, FaultReason, Mode, Robot};
 use biped_model::Params;
 
-#[derive(Debug)]
-struct BusError;
-impl embedded_can::Error for BusError {
-    fn kind(&self) -> embedded_can::ErrorKind {
-        embedded_can::ErrorKind::Other
-    }
-}
-
-#[derive(Default)]
-struct MockBus {
-    rx: VecDeque<CanFrame>,
-    tx: Vec<CanFrame>,
-}
-
-impl embedded_can::nb::Can for MockBus {
-    type Frame = CanFrame;
-    type Error = BusError;
-    fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, BusError> {
-        self.tx.push(*frame);
-        Ok(None)
-    }
-    fn receive(&mut self) -> nb::Result<CanFrame, BusError> {
-        self.rx.pop_front().ok_or(nb::Error::WouldBlock)
-    }
-}
-
-struct FakeClock(std::rc::Rc<std::cell::Cell<u64>>);
-impl Clock for FakeClock {
-    fn now_us(&mut self) -> u64 {
-        self.0.get()
-    }
-}
+#[path = "common/mock_can.rs"]
+mod mock_can;
+use mock_can::{BusError, FakeClock, MockBus};
 
 const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
 

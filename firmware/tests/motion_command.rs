@@ -1,49 +1,18 @@
 //! The host's `MotionCommand` (0x200): its wire format, and the Robot driven by it over
 //! the CAN HAL (mode requests, the speed range, the stale-command stop).
 
-use std::collections::VecDeque;
-
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::protocol::{
     CanFrame, ControllerMode, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
     MotionCommand, MotionCommandPacket, MotionMode, MotionStatus, MotionStatusPacket,
     ProtocolError,
 };
-use biped_firmware::{Clock, Config, Mode, Robot};
+use biped_firmware::{Config, Mode, Robot};
 use biped_model::Params;
 
-#[derive(Debug)]
-struct BusError;
-impl embedded_can::Error for BusError {
-    fn kind(&self) -> embedded_can::ErrorKind {
-        embedded_can::ErrorKind::Other
-    }
-}
-
-#[derive(Default)]
-struct MockBus {
-    rx: VecDeque<CanFrame>,
-    tx: Vec<CanFrame>,
-}
-
-impl embedded_can::nb::Can for MockBus {
-    type Frame = CanFrame;
-    type Error = BusError;
-    fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, BusError> {
-        self.tx.push(*frame);
-        Ok(None)
-    }
-    fn receive(&mut self) -> nb::Result<CanFrame, BusError> {
-        self.rx.pop_front().ok_or(nb::Error::WouldBlock)
-    }
-}
-
-struct FakeClock(std::rc::Rc<std::cell::Cell<u64>>);
-impl Clock for FakeClock {
-    fn now_us(&mut self) -> u64 {
-        self.0.get()
-    }
-}
+#[path = "common/mock_can.rs"]
+mod mock_can;
+use mock_can::{FakeClock, MockBus};
 
 type Hal = CanHal<MockBus, FakeClock>;
 

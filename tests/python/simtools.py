@@ -8,7 +8,6 @@ import contextlib
 import logging
 import os
 import re
-import select
 import socket
 import subprocess
 import threading
@@ -41,6 +40,60 @@ def load_dbc() -> cantools.database.Database:
     return cantools.database.load_file(str(DBC_PATH))
 
 
+class OutputReader:
+    """Drains a child's stdout and stderr into lists from the moment it starts.
+
+    Reading the child's stdout with `select` and `readline` loses lines: `readline` pulls
+    every line the pipe holds into the file's buffer, where `select` no longer sees them,
+    so a second line printed in the same burst as the first is waited for in vain. Two
+    threads own the pipes instead, and the caller waits on a condition."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+        self.stdout: list[str] = []
+        self.stderr: list[str] = []
+        self._cv = threading.Condition()
+        self._open = 2
+        for stream, sink in [(proc.stdout, self.stdout), (proc.stderr, self.stderr)]:
+            threading.Thread(target=self._drain, args=(stream, sink), daemon=True).start()
+
+    def _drain(self, stream, sink):
+        for line in stream:
+            with self._cv:
+                sink.append(line)
+                self._cv.notify_all()
+        with self._cv:
+            self._open -= 1
+            self._cv.notify_all()
+
+    def wait_for(self, pattern: str, timeout: float) -> re.Match | None:
+        """The first stdout line matching `pattern` (re.match), waiting up to `timeout` s;
+        None when the time runs out or the child closes its stdout first."""
+        deadline = time.monotonic() + timeout
+        seen = 0
+        with self._cv:
+            while True:
+                for line in self.stdout[seen:]:
+                    if m := re.match(pattern, line):
+                        return m
+                seen = len(self.stdout)
+                left = deadline - time.monotonic()
+                if left <= 0 or self._open == 0:
+                    return None
+                self._cv.wait(min(left, 0.1))
+
+    def wait_closed(self, timeout: float):
+        """Waits (up to `timeout` s) until both pipes are drained to their end."""
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            while self._open and time.monotonic() < deadline:
+                self._cv.wait(0.1)
+
+    def stderr_text(self) -> str:
+        with self._cv:
+            return "".join(self.stderr)
+
+
 class SimServer:
     """`biped-sim serve --port 0 ARGS...`, its port read from stdout."""
 
@@ -53,32 +106,19 @@ class SimServer:
             text=True,
             bufsize=1,
         )
-        self.lines: list[str] = []
-        self.stderr: list[str] = []
-        deadline = time.monotonic() + startup_timeout
-        line = ""
-        while time.monotonic() < deadline:
-            r, _, _ = select.select([self.proc.stdout], [], [], 0.1)
-            if r:
-                line = self.proc.stdout.readline()
-                break
-            if self.proc.poll() is not None:
-                break
-        m = re.match(r"listening on ([0-9.]+):(\d+)", line)
+        self.output = OutputReader(self.proc)
+        # Every line of stdout and stderr, as the child printed them.
+        self.lines = self.output.stdout
+        self.stderr = self.output.stderr
+        m = self.output.wait_for(r"listening on ([0-9.]+):(\d+)", startup_timeout)
         if not m:
-            err = self.proc.stderr.read() if self.proc.poll() is not None else ""
             self.stop()
-            raise RuntimeError(f"biped-sim did not start: {line!r} {err}")
+            self.output.wait_closed(5)
+            raise RuntimeError(
+                f"biped-sim did not start within {startup_timeout} s: "
+                f"stdout {self.output.stdout!r}, stderr {self.output.stderr_text()!r}"
+            )
         self.host, self.port = m.group(1), int(m.group(2))
-        self._out = threading.Thread(target=self._drain, args=(self.proc.stdout, self.lines), daemon=True)
-        self._err = threading.Thread(target=self._drain, args=(self.proc.stderr, self.stderr), daemon=True)
-        self._out.start()
-        self._err.start()
-
-    @staticmethod
-    def _drain(stream, sink):
-        for line in stream:
-            sink.append(line)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

@@ -7,15 +7,13 @@ client sniffs the same bus meanwhile."""
 from __future__ import annotations
 
 import re
-import select
 import subprocess
-import threading
 import time
 
 import can
 import pytest
 
-from simtools import RawClient, sim_binary
+from simtools import OutputReader, RawClient, sim_binary
 
 PERIOD_MARK = 0x1F1D0000
 SENSOR_MESSAGES = {
@@ -38,28 +36,19 @@ class SlcanServer:
             text=True,
             bufsize=1,
         )
-        self.lines: list[str] = []
-        self.slcan_port = self.socketcand_port = None
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and self.socketcand_port is None:
-            r, _, _ = select.select([self.proc.stdout], [], [], 0.1)
-            if not r:
-                if self.proc.poll() is not None:
-                    break
-                continue
-            line = self.proc.stdout.readline()
-            if m := re.match(r"slcan listening on 127\.0\.0\.1:(\d+)", line):
-                self.slcan_port = int(m.group(1))
-            elif m := re.match(r"listening on [0-9.]+:(\d+)", line):
-                self.socketcand_port = int(m.group(1))
-        if self.slcan_port is None or self.socketcand_port is None:
+        self.output = OutputReader(self.proc)
+        self.lines = self.output.stdout
+        # The slcan endpoint is bound (and printed) before the socketcand server.
+        slcan = self.output.wait_for(r"slcan listening on 127\.0\.0\.1:(\d+)", timeout)
+        socketcand = slcan and self.output.wait_for(r"listening on [0-9.]+:(\d+)", timeout)
+        if not socketcand:
             self.stop()
-            raise RuntimeError(f"biped-sim did not start: {self.proc.stderr.read()}")
-        threading.Thread(target=self._drain, daemon=True).start()
-
-    def _drain(self):
-        for line in self.proc.stdout:
-            self.lines.append(line)
+            self.output.wait_closed(5)
+            raise RuntimeError(
+                f"biped-sim did not start within {timeout} s: "
+                f"stdout {self.output.stdout!r}, stderr {self.output.stderr_text()!r}"
+            )
+        self.slcan_port, self.socketcand_port = int(slcan.group(1)), int(socketcand.group(1))
 
     def stop(self):
         if self.proc.poll() is None:

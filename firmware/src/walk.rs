@@ -593,44 +593,6 @@ pub struct Walker {
     level_error: f32,
 }
 
-/// Gauss-Jordan elimination with partial pivoting on an augmented 5x6 system, by
-/// iterators and `get` only. `None` if singular or not finite.
-fn solve5(mut m: [[f32; 6]; 5]) -> Option<[f32; 5]> {
-    let mut pivot_row = [0usize; 5];
-    let mut used = [false; 5];
-    for (col, pr) in pivot_row.iter_mut().enumerate() {
-        let mut best: Option<(usize, f32)> = None;
-        for (i, (row, u)) in m.iter().zip(&used).enumerate() {
-            let v = row.get(col).copied().unwrap_or(0.0).abs();
-            if !*u && best.is_none_or(|(_, b)| v > b) {
-                best = Some((i, v));
-            }
-        }
-        let (p, mag) = best?;
-        if !(mag > 1e-9) {
-            return None;
-        }
-        *used.get_mut(p)? = true;
-        *pr = p;
-        let piv = *m.get(p)?;
-        let pv = *piv.get(col)?;
-        for (i, row) in m.iter_mut().enumerate() {
-            if i != p {
-                let f = row.get(col).copied().unwrap_or(0.0) / pv;
-                for (x, y) in row.iter_mut().zip(&piv) {
-                    *x -= f * y;
-                }
-            }
-        }
-    }
-    let mut x = [0.0f32; 5];
-    for (col, (xi, &p)) in x.iter_mut().zip(&pivot_row).enumerate() {
-        let row = m.get(p)?;
-        *xi = row.get(5)? / row.get(col)?;
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
-}
-
 /// The stance foot's Jacobian rows `(dx/dq, dy/dq)` and `J' q'` (m/s^2).
 fn foot_jacobian<T: Trig>(
     model: &Model<T>,
@@ -695,8 +657,140 @@ fn joint_moments(
     out
 }
 
-fn dot(a: &[f32; DOF], b: &[f32; DOF]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+
+/// The pinned-foot inverse dynamics along the gait: the joint moments, the accelerations
+/// `q''` and the stance foot's force.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pinned {
+    /// `[beta_l, beta_r, gamma_l, gamma_r]` (N m).
+    torques: [f32; 4],
+    /// `q''` (m/s^2, rad/s^2).
+    qdd: [f32; DOF],
+    /// The stance foot's force (N).
+    force: Vec2,
+    /// The nominal velocities the dynamics were evaluated at (`state` with the outputs'
+    /// and the torso's rates along the gait).
+    nominal: State,
+}
+
+/// The feed-forward at the positions of `state` (trig terms `t`), the outputs moving along
+/// the gait at phase rate `rate`: `q'' = p + E u` with `u = [x0'', y0'', theta'']` (the
+/// outputs' accelerations `p` at `theta'' = 0` and their slopes `E`), and the stance foot's
+/// force `F`, from the base rows of `A q'' - J^T F = b` and the pinned foot `J q'' =
+/// -J' q'`; then the joint rows give the moments.
+///
+/// That 5x5 system is solved in closed form from its structure: `J` has unit `x0` and `y0`
+/// entries and `A[x][x] = A[y][y]` is the total mass `m` with `A[x][y] = 0`, so the two
+/// foot rows give `x0''` and `y0''` in `theta''`, the `x0` and `y0` base rows then give
+/// `F` in `theta''`, and the torso row leaves one scalar equation for `theta''` (its
+/// coefficient is the angular inertia of the chain about the pinned foot along the gait).
+/// The products with `A` use only its entries that the non-zero components meet
+/// (`p` and `E`'s torso column vanish on `x0` and `y0`). `None` if that coefficient is
+/// within 1e-9 of zero or a result is not finite.
+fn pinned_feed_forward<T: Trig>(
+    model: &Model<T>,
+    t: &TrigTerms,
+    state: &State,
+    d: &Desired,
+    rate: f32,
+    stance: Leg,
+) -> Option<Pinned> {
+    let joints = stance.joints();
+    let [j_bst, _, j_gst, _] = joints;
+    let [dh0, _, dh2, _] = d.dh;
+    // Nominal velocities of the outputs and the torso (the base's do not enter `b` or
+    // `J' q'`).
+    let mut s = *state;
+    for (&j, dh) in joints.iter().zip(&d.dh) {
+        if let Some(v) = s.qd.get_mut(j) {
+            *v = dh * rate;
+        }
+    }
+    // alpha = theta + beta_st - gamma_st / 2, so
+    // alpha'' = (c0 - c2 / 2) + (1 + dh0 - dh2 / 2) theta''.
+    let ea = 1.0 + dh0 - 0.5 * dh2;
+    if let Some(v) = s.qd.get_mut(idx::ALPHA) {
+        *v = ea * rate;
+    }
+    let rate2 = rate * rate;
+    let [c0, _, c2, _] = d.ddh.map(|x| x * rate2);
+    // `p` and `E`'s torso column, on `[alpha, beta_l, beta_r, gamma_l, gamma_r]`.
+    let mut p = [0.0f32; DOF];
+    let mut e = [0.0f32; DOF];
+    if let (Some(pa), Some(ee)) = (p.get_mut(idx::ALPHA), e.get_mut(idx::ALPHA)) {
+        *pa = c0 - 0.5 * c2;
+        *ee = ea;
+    }
+    for ((&j, ddh), dh) in joints.iter().zip(&d.ddh).zip(&d.dh) {
+        if let Some(v) = p.get_mut(j) {
+            *v = ddh * rate2;
+        }
+        if let Some(v) = e.get_mut(j) {
+            *v = *dh;
+        }
+    }
+    let a = model.mass_matrix(t);
+    let b0 = model.rhs(t, &s.qd, &JointTorques::ZERO, &FootForces::default());
+    let (jx, jy, jdqd) = foot_jacobian(model, t, &s, stance);
+    let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
+    // The base rows of `A w` for `w` zero on `x0`, `y0`.
+    let base_rows = |w: &[f32; DOF]| {
+        let [_, _, wa, wbl, wbr, wgl, wgr] = *w;
+        [
+            a.x_a * wa + a.x_bl * wbl + a.x_br * wbr + a.x_gl * wgl + a.x_gr * wgr,
+            a.y_a * wa + a.y_bl * wbl + a.y_br * wbr + a.y_gl * wgl + a.y_gr * wgr,
+            a.a_a * wa + a.a_bl * wbl + a.a_br * wbr + a.a_gl * wgl + a.a_gr * wgr,
+        ]
+    };
+    // The foot rows' products with `w`: `J` is non-zero on `alpha`, `beta_st`, `gamma_st`
+    // beyond its unit base entries.
+    let foot_rows = |w: &[f32; DOF]| {
+        let (wa, wb, wg) = (get(w, idx::ALPHA), get(w, j_bst), get(w, j_gst));
+        (
+            get(&jx, idx::ALPHA) * wa + get(&jx, j_bst) * wb + get(&jx, j_gst) * wg,
+            get(&jy, idx::ALPHA) * wa + get(&jy, j_bst) * wb + get(&jy, j_gst) * wg,
+        )
+    };
+    let [ap_x, ap_y, ap_a] = base_rows(&p);
+    let [ae_x, ae_y, ae_a] = base_rows(&e);
+    let (jp_x, jp_y) = foot_rows(&p);
+    let (kx, ky) = foot_rows(&e);
+    let m = a.xx;
+    let (jxa, jya) = (get(&jx, idx::ALPHA), get(&jy, idx::ALPHA));
+    // Right-hand sides: base rows `b0 - A p`, foot rows `-J' q' - J p`.
+    let r0 = get(&b0, idx::X0) - ap_x;
+    let r1 = get(&b0, idx::Y0) - ap_y;
+    let r2 = get(&b0, idx::ALPHA) - ap_a;
+    let r3 = -jdqd.x - jp_x;
+    let r4 = -jdqd.y - jp_y;
+    // Foot rows: x0'' = r3 - kx theta'', y0'' = r4 - ky theta''. Base x0, y0 rows:
+    // F = F0 + F1 theta''.
+    let (fx0, fx1) = (m * r3 - r0, ae_x - m * kx);
+    let (fy0, fy1) = (m * r4 - r1, ae_y - m * ky);
+    // Torso row.
+    let inertia = ae_a - a.x_a * kx - a.y_a * ky - jxa * fx1 - jya * fy1;
+    if !(inertia.abs() > 1e-9) {
+        return None;
+    }
+    let rhs = r2 - a.x_a * r3 - a.y_a * r4 + jxa * fx0 + jya * fy0;
+    let ua = rhs / inertia;
+    let force = Vec2::new(fx0 + fx1 * ua, fy0 + fy1 * ua);
+    let mut qdd = p;
+    for (q, ei) in qdd.iter_mut().zip(&e) {
+        *q += ua * ei;
+    }
+    // (`idx::X0`, `idx::Y0` lead `q`.)
+    let [x, y, ..] = &mut qdd;
+    *x = r3 - kx * ua;
+    *y = r4 - ky * ua;
+    let torques = joint_moments(&a.mul_vec(&qdd), &b0, &jx, &jy, force);
+    (torques.iter().all(|v| v.is_finite()) && force.x.is_finite() && force.y.is_finite())
+        .then_some(Pinned {
+            torques,
+            qdd,
+            force,
+            nominal: s,
+        })
 }
 
 /// The nominal torso angle at a phase: `alpha = theta + h_0 - h_2 / 2` (rad), and its
@@ -878,7 +972,7 @@ impl Walker {
     /// The feed-forward: the model's inverse dynamics along the gait at the estimated
     /// positions, with the outputs' nominal velocities and accelerations at phase rate
     /// `rate` (no feedback, so no noisy velocity enters the solve), the stance foot
-    /// pinned: a 5x5 solve for the base accelerations, `theta''` and the foot force.
+    /// pinned ([`pinned_feed_forward`]).
     fn feed_forward<T: Trig>(
         &self,
         model: &Model<T>,
@@ -887,97 +981,9 @@ impl Walker {
         d: &Desired,
         rate: f32,
     ) -> Result<[f32; 4], ModelError> {
-        let joints = self.stance.joints();
-        let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
-        let mut s = *state;
-        let [_, _, dh2, _] = d.dh;
-        let [dh0, ..] = d.dh;
-        // Nominal velocities of the outputs and the torso.
-        for (&j, dh) in joints.iter().zip(&d.dh) {
-            if let Some(v) = s.qd.get_mut(j) {
-                *v = dh * rate;
-            }
-        }
-        if let Some(v) = s.qd.get_mut(idx::ALPHA) {
-            *v = (1.0 + dh0 - 0.5 * dh2) * rate;
-        }
-        let mut c = [0.0f32; 4];
-        for (cj, ddh) in c.iter_mut().zip(&d.ddh) {
-            *cj = ddh * rate * rate;
-        }
-        let [c0, _, c2, _] = c;
-        // alpha = theta + beta_st - gamma_st / 2, so
-        // alpha'' = (c0 - c2 / 2) + (1 + dh0 - dh2 / 2) theta''.
-        let mut p = [0.0f32; DOF];
-        let mut e_alpha = [0.0f32; DOF];
-        if let (Some(pa), Some(ea)) = (p.get_mut(idx::ALPHA), e_alpha.get_mut(idx::ALPHA)) {
-            *pa = c0 - 0.5 * c2;
-            *ea = 1.0 + dh0 - 0.5 * dh2;
-        }
-        for ((&j, cj), dh) in joints.iter().zip(&c).zip(&d.dh) {
-            if let Some(v) = p.get_mut(j) {
-                *v = *cj;
-            }
-            if let Some(v) = e_alpha.get_mut(j) {
-                *v = *dh;
-            }
-        }
-        let mut e_x = [0.0f32; DOF];
-        let mut e_y = [0.0f32; DOF];
-        if let (Some(x), Some(y)) = (e_x.get_mut(idx::X0), e_y.get_mut(idx::Y0)) {
-            *x = 1.0;
-            *y = 1.0;
-        }
-        // Base rows of A q'' - J^T F = b0 and J q'' = -J'q'.
-        let a = model.mass_matrix(t);
-        let b0 = model.rhs(t, &s.qd, &JointTorques::ZERO, &FootForces::default());
-        let (jx, jy, jdqd) = foot_jacobian(model, t, &s, self.stance);
-        let ap = a.mul_vec(&p);
-        let ae = [a.mul_vec(&e_x), a.mul_vec(&e_y), a.mul_vec(&e_alpha)];
-        let cols = [&e_x, &e_y, &e_alpha];
-        let mut m = [[0.0f32; 6]; 5];
-        for (r, row) in m.iter_mut().take(3).enumerate() {
-            let [m0, m1, m2, m3, m4, m5] = row;
-            let [ax, ay, aa] = &ae;
-            *m0 = get(ax, r);
-            *m1 = get(ay, r);
-            *m2 = get(aa, r);
-            *m3 = -get(&jx, r);
-            *m4 = -get(&jy, r);
-            *m5 = get(&b0, r) - get(&ap, r);
-        }
-        let [_, _, _, r3, r4] = &mut m;
-        let [ex, ey, ea] = cols;
-        *r3 = [
-            dot(&jx, ex),
-            dot(&jx, ey),
-            dot(&jx, ea),
-            0.0,
-            0.0,
-            -jdqd.x - dot(&jx, &p),
-        ];
-        *r4 = [
-            dot(&jy, ex),
-            dot(&jy, ey),
-            dot(&jy, ea),
-            0.0,
-            0.0,
-            -jdqd.y - dot(&jy, &p),
-        ];
-        let [ux, uy, ua, fx, fy] = solve5(m).ok_or(ModelError::NonFiniteResult)?;
-        // `A q''` from the products already made (q'' = p + E u), then the joint rows of
-        // the inverse dynamics without recomputing the trig terms, `A` and `b`.
-        let [ax, ay, aa] = &ae;
-        let mut aqdd = ap;
-        for (((v, x), y), al) in aqdd.iter_mut().zip(ax).zip(ay).zip(aa) {
-            *v += ux * x + uy * y + ua * al;
-        }
-        let out = joint_moments(&aqdd, &b0, &jx, &jy, Vec2::new(fx, fy));
-        if out.iter().all(|v| v.is_finite()) {
-            Ok(out)
-        } else {
-            Err(ModelError::NonFiniteResult)
-        }
+        pinned_feed_forward(model, t, state, d, rate, self.stance)
+            .map(|p| p.torques)
+            .ok_or(ModelError::NonFiniteResult)
     }
 
     /// One tick: moments for the estimate, then touchdown detection and the leg swap.
@@ -1555,19 +1561,56 @@ mod tests {
     }
 
     #[test]
-    fn solve5_solves_and_refuses_singular() {
-        let m = [
-            [2.0, 1.0, 0.0, 0.0, 0.0, 3.0],
-            [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
-            [0.0, 3.0, 0.0, 0.0, 1.0, 4.0],
-            [1.0, 0.0, 0.0, 1.0, 0.0, 2.0],
-            [0.0, 0.0, 0.0, 0.0, 2.0, 2.0],
-        ];
-        let x = solve5(m).unwrap();
-        for row in &m {
-            let lhs: f32 = row[..5].iter().zip(&x).map(|(a, b)| a * b).sum();
-            assert!((lhs - row[5]).abs() < 1e-5, "{x:?}");
+    fn pinned_feed_forward_is_the_models_inverse_dynamics_with_the_foot_pinned() {
+        let model =
+            Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
+        for (speed, phase, rate) in [(0.8, 0.1, 2.0), (0.3, 0.5, 0.7), (1.2, 0.9, 3.1)] {
+            let gait = gait_for_speed(speed);
+            let s = post_impact_state(&model, &gait, 0.003).unwrap();
+            let d = gait.desired_at(phase);
+            for stance in [Leg::Left, Leg::Right] {
+                let t = model.trig_terms(&s.q);
+                let p = pinned_feed_forward(&model, &t, &s, &d, rate, stance).unwrap();
+                let f = match stance {
+                    Leg::Left => FootForces {
+                        left: p.force,
+                        right: Vec2::ZERO,
+                    },
+                    Leg::Right => FootForces {
+                        left: Vec2::ZERO,
+                        right: p.force,
+                    },
+                };
+                // The base rows balance and the joint rows give the moments.
+                let id = model.inverse_dynamics(&p.nominal, &p.qdd, &f).unwrap();
+                for r in id.base_residual {
+                    assert!(r.abs() < 1e-3 * (1.0 + p.force.y.abs()), "{id:?}");
+                }
+                for (g, w) in p.torques.iter().zip(id.torques.to_array()) {
+                    assert!((g - w).abs() < 1e-3 * (1.0 + w.abs()), "{p:?} vs {id:?}");
+                }
+                // The foot stays pinned: J q'' + J' q' = 0.
+                let (jx, jy, jdqd) = foot_jacobian(&model, &t, &p.nominal, stance);
+                let dot = |j: &[f32; DOF]| j.iter().zip(&p.qdd).map(|(a, b)| a * b).sum::<f32>();
+                assert!((dot(&jx) + jdqd.x).abs() < 1e-3, "{p:?}");
+                assert!((dot(&jy) + jdqd.y).abs() < 1e-3, "{p:?}");
+                // The outputs follow the gait: q''_j = ddh_j rate^2 + dh_j theta''.
+                let ua = (get_alpha(&p.qdd) - d.ddh[0] * rate * rate + 0.5 * d.ddh[2] * rate * rate)
+                    / (1.0 + d.dh[0] - 0.5 * d.dh[2]);
+                for ((&j, ddh), dh) in stance.joints().iter().zip(&d.ddh).zip(&d.dh) {
+                    let want = ddh * rate * rate + dh * ua;
+                    assert!((p.qdd[j] - want).abs() < 1e-3 * (1.0 + want.abs()));
+                }
+                // The nominal rates are the gait's.
+                for (&j, dh) in stance.joints().iter().zip(&d.dh) {
+                    assert_eq!(p.nominal.qd[j], dh * rate);
+                }
+            }
         }
-        assert!(solve5([[0.0; 6]; 5]).is_none());
     }
+
+    fn get_alpha(q: &[f32; DOF]) -> f32 {
+        q[idx::ALPHA]
+    }
+
 }

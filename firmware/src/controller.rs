@@ -16,7 +16,7 @@
 //! 4. Feedback: joint PD (torque gains) to the reference; then soft joint limits and
 //!    saturation.
 
-use biped_model::{idx, FootForces, JointTorques, Model, ModelError, State, Trig, Vec2};
+use biped_model::{idx, FootForces, JointTorques, Model, ModelError, State, Trig, TrigTerms, Vec2};
 
 use crate::config::ControllerConfig;
 use crate::estimator::Estimate;
@@ -95,6 +95,18 @@ pub fn stand<T: Trig>(
     cfg: &ControllerConfig,
     est: &Estimate,
 ) -> Result<StandOutput, ModelError> {
+    stand_with(model, cfg, est, &model.trig_terms(&est.state.q))
+}
+
+/// [`stand`] with the trigonometric terms `t` of `est.state.q` at hand (the estimator's,
+/// [`crate::estimator::Estimator::trig_terms`]): the same result, without evaluating them
+/// again.
+pub fn stand_with<T: Trig>(
+    model: &Model<T>,
+    cfg: &ControllerConfig,
+    est: &Estimate,
+    t: &TrigTerms,
+) -> Result<StandOutput, ModelError> {
     let p = model.params();
     let s = &est.state;
     let k = &est.kinematics;
@@ -144,7 +156,7 @@ pub fn stand<T: Trig>(
         q: s.q,
         qd: [0.0; biped_model::DOF],
     };
-    let id = model.inverse_dynamics(&still, &[0.0; biped_model::DOF], &forces)?;
+    let id = model.inverse_dynamics_with(t, &still, &[0.0; biped_model::DOF], &forces)?;
 
     // 4. Joint PD to the reference.
     let joint_q = [
@@ -190,4 +202,38 @@ pub fn stand<T: Trig>(
         non_finite,
         hip_target,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::estimator::Estimator;
+    use crate::sensors::Measurements;
+    use biped_model::Params;
+
+    #[test]
+    fn stand_with_the_estimators_terms_is_stand() {
+        let model = Model::new(Params::RABBIT).expect("valid");
+        let cfg = Config::DEFAULT;
+        let mut e = Estimator::new(cfg.estimator);
+        for i in 0..20 {
+            let mut m = Measurements::default();
+            m.imu.accel = Vec2::new(-0.5, 9.8);
+            m.imu.gyro_z = 0.01 * i as f32;
+            for (j, a) in m.joints.iter_mut().zip([0.3, -0.2, 0.5, 0.4]) {
+                j.angle = a + 0.01 * i as f32;
+                j.velocity = 0.1;
+            }
+            let est = *e.update(&model, &m, 0, 1e-3, 2e-3);
+            let t = *e.trig_terms().expect("updated");
+            let a = stand(&model, &cfg.controller, &est).expect("stands");
+            let b = stand_with(&model, &cfg.controller, &est, &t).expect("stands");
+            assert_eq!(
+                a.torques.to_array().map(f32::to_bits),
+                b.torques.to_array().map(f32::to_bits)
+            );
+            assert_eq!(a, b);
+        }
+    }
 }

@@ -6,7 +6,7 @@
 //! mass; a stance foot is anchored to the ground where it landed, so the torso is at the
 //! anchor minus that offset and moves at minus the foot's relative velocity.
 
-use biped_model::{idx, Kinematics, Model, Point, State, Trig, Vec2};
+use biped_model::{idx, Kinematics, Model, Point, State, Trig, TrigTerms, Vec2};
 
 use crate::config::EstimatorConfig;
 use crate::math::{atan2, clamp};
@@ -43,6 +43,10 @@ pub struct Estimator {
     /// Low-passed derivative of the base velocity (m/s^2).
     base_accel: Vec2,
     initialised: bool,
+    /// The trigonometric terms of `est.state.q` (the last update's, with its model's
+    /// backend), while `est.state.q` has not changed since: the controllers and the next
+    /// update's torso rotation use them instead of evaluating them again.
+    trig: Option<TrigTerms>,
 }
 
 /// `a` wrapped into `[-pi, pi]` (for differences of angles already in that range).
@@ -66,12 +70,20 @@ impl Estimator {
             anchors: [Vec2::ZERO; 2],
             base_accel: Vec2::ZERO,
             initialised: false,
+            trig: None,
         }
     }
 
     /// The latest estimate.
     pub fn estimate(&self) -> &Estimate {
         &self.est
+    }
+
+    /// The trigonometric terms of [`Estimate::state`]'s positions as the last update
+    /// evaluated them with its model's backend; `None` before the first update and after
+    /// [`Estimator::set_tilt`] (the torso angle changed).
+    pub fn trig_terms(&self) -> Option<&TrigTerms> {
+        self.trig.as_ref()
     }
 
     /// Whether at least one update has run.
@@ -87,6 +99,7 @@ impl Estimator {
         if tilt_rad.is_finite() && gyro_bias_rad_s.is_finite() {
             self.est.state.q[idx::ALPHA] = tilt_rad;
             self.est.gyro_bias = gyro_bias_rad_s;
+            self.trig = None;
         }
     }
 
@@ -145,7 +158,11 @@ impl Estimator {
         // accelerometer measures `R(alpha) (a + g)`: the torso's own acceleration `a`
         // (from the odometry, previous tick) is removed first, or a robot that accelerates
         // would read it as tilt and lean into it.
-        let (sa, ca) = biped_model::trig::Minimax::sin_cos(self.est.state.q[idx::ALPHA]);
+        // (The last update evaluated these for its trigonometric terms.)
+        let (sa, ca) = match &self.trig {
+            Some(t) if !first => (t.alpha.sin, t.alpha.cos),
+            _ => T::sin_cos(self.est.state.q[idx::ALPHA]),
+        };
         let a = if first { Vec2::ZERO } else { self.base_accel };
         let a_body = Vec2::new(a.x * ca - a.y * sa, a.x * sa + a.y * ca);
         let f = m.imu.accel - a_body;
@@ -217,8 +234,10 @@ impl Estimator {
         s.qd[idx::BETA_R] = hr.velocity;
         s.qd[idx::GAMMA_L] = kl.velocity;
         s.qd[idx::GAMMA_R] = kr.velocity;
-        let trig = model.trig_terms(&s.q);
-        let rel = model.kinematics_with(&trig, &s);
+        // Kept for the controllers (written in place: the kinematics read them from
+        // memory anyway).
+        let trig = self.trig.insert(model.trig_terms(&s.q));
+        let rel = model.kinematics_with(trig, &s);
         let feet = [rel.left.foot, rel.right.foot];
 
         // Contact: the lower foot, and the other if it is nearly as low.
@@ -342,6 +361,37 @@ mod tests {
         assert!((est.state.q[idx::ALPHA] - 0.1).abs() < 1e-4);
         assert!((est.gyro_bias - 0.02).abs() < 1e-4);
         assert!(est.state.qd[idx::ALPHA].abs() < 1e-4);
+    }
+
+    #[test]
+    fn the_terms_kept_are_those_of_the_estimate() {
+        let model = Model::new(Params::RABBIT).expect("valid");
+        let mut e = Estimator::new(Config::DEFAULT.estimator);
+        assert!(e.trig_terms().is_none());
+        let bits = |t: &TrigTerms| {
+            [
+                t.alpha,
+                t.beta_l,
+                t.gamma_r,
+                t.thigh_l,
+                t.shank_r,
+                t.beta_gamma_l,
+            ]
+            .map(|sc| (sc.sin.to_bits(), sc.cos.to_bits()))
+        };
+        for i in 0..50 {
+            let m = level_measurements(0.1 + 0.01 * i as f32, 0.3);
+            let est = *e.update(&model, &m, 0, 1e-3, 2e-3);
+            let want = model.trig_terms(&est.state.q);
+            assert_eq!(e.trig_terms().map(bits), Some(bits(&want)));
+        }
+        e.set_tilt(0.2, 0.0);
+        assert!(e.trig_terms().is_none());
+        let est = *e.update(&model, &level_measurements(0.2, 0.0), 0, 1e-3, 2e-3);
+        assert_eq!(
+            e.trig_terms().map(bits),
+            Some(bits(&model.trig_terms(&est.state.q)))
+        );
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! sensors -> estimator -> controller -> actuators.
 
 use biped_model::trig::Minimax;
-use biped_model::{idx, Model, ModelError, Params, Vec2};
+use biped_model::{idx, Model, ModelError, Params, TrigTerms, Vec2};
 
 use crate::config::{Config, ConfigError};
 use crate::controller;
@@ -599,7 +599,8 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
-            match parts.walk_torques(&mut self.walker, self.estimator.estimate(), probe) {
+            let (est, trig) = (self.estimator.estimate(), self.estimator.trig_terms());
+            match parts.walk_torques(&mut self.walker, est, trig, probe) {
                 Ok((c, sat, stopped)) => {
                     cmd = c;
                     saturated = sat;
@@ -630,7 +631,8 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
-            match parts.stand_torques(&mut self.rise, self.estimator.estimate(), probe) {
+            let (est, trig) = (self.estimator.estimate(), self.estimator.trig_terms());
+            match parts.stand_torques(&mut self.rise, est, trig, probe) {
                 Ok((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -734,6 +736,7 @@ impl Parts<'_> {
         &mut self,
         walker: &mut Option<Walker>,
         est: &Estimate,
+        trig: Option<&TrigTerms>,
         probe: &mut P,
     ) -> Result<(JointCommand, u8, bool), FaultReason> {
         let period_s = self.cfg.period_s();
@@ -742,7 +745,10 @@ impl Parts<'_> {
             return Err(FaultReason::NonFiniteTorque);
         };
         probe.enter(Stage::Controller);
-        let out = walker.tick(self.model, &self.cfg.controller, est, period_s);
+        let out = match trig {
+            Some(t) => walker.tick_with(self.model, &self.cfg.controller, est, t, period_s),
+            None => walker.tick(self.model, &self.cfg.controller, est, period_s),
+        };
         probe.enter(Stage::Modes);
         // The tilt checked is the Walker's own (set in its tick): the estimator's jolts by
         // up to 0.3 rad around touchdowns, past the limit on the forward-leaning fast gaits.
@@ -851,6 +857,7 @@ impl Parts<'_> {
         &mut self,
         rise: &mut Option<(f32, f32, u32)>,
         est: &Estimate,
+        trig: Option<&TrigTerms>,
         probe: &mut P,
     ) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
@@ -867,7 +874,10 @@ impl Parts<'_> {
             }
         }
         probe.enter(Stage::Controller);
-        let out = controller::stand(self.model, &cfg, est);
+        let out = match trig {
+            Some(t) => controller::stand_with(self.model, &cfg, est, t),
+            None => controller::stand(self.model, &cfg, est),
+        };
         probe.enter(Stage::Modes);
         self.guard(out)
     }

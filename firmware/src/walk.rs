@@ -117,7 +117,7 @@ pub mod bezier;
 pub mod table;
 
 use biped_model::{
-    idx, FootForces, JointTorques, Model, ModelError, State, Trig, TrigTerms, Vec2, DOF,
+    idx, FootForces, JointTorques, Model, ModelError, SinCos, State, Trig, TrigTerms, Vec2, DOF,
 };
 
 use crate::config::ControllerConfig;
@@ -657,7 +657,6 @@ fn joint_moments(
     out
 }
 
-
 /// The pinned-foot inverse dynamics along the gait: the joint moments, the accelerations
 /// `q''` and the stance foot's force.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -784,13 +783,14 @@ fn pinned_feed_forward<T: Trig>(
     *x = r3 - kx * ua;
     *y = r4 - ky * ua;
     let torques = joint_moments(&a.mul_vec(&qdd), &b0, &jx, &jy, force);
-    (torques.iter().all(|v| v.is_finite()) && force.x.is_finite() && force.y.is_finite())
-        .then_some(Pinned {
+    (torques.iter().all(|v| v.is_finite()) && force.x.is_finite() && force.y.is_finite()).then_some(
+        Pinned {
             torques,
             qdd,
             force,
             nominal: s,
-        })
+        },
+    )
 }
 
 /// The nominal torso angle at a phase: `alpha = theta + h_0 - h_2 / 2` (rad), and its
@@ -998,6 +998,21 @@ impl Walker {
         est: &Estimate,
         period_s: f32,
     ) -> Result<WalkOutput, ModelError> {
+        self.tick_with(model, ctrl, est, &model.trig_terms(&est.state.q), period_s)
+    }
+
+    /// [`Walker::tick`] with the trigonometric terms `est_trig` of `est.state.q` at hand
+    /// (the estimator's, [`crate::estimator::Estimator::trig_terms`], from the same
+    /// model's backend): the same result, with the joints' terms taken from them instead
+    /// of evaluated again (the Walker's own torso tilt is evaluated).
+    pub fn tick_with<T: Trig>(
+        &mut self,
+        model: &Model<T>,
+        ctrl: &ControllerConfig,
+        est: &Estimate,
+        est_trig: &TrigTerms,
+        period_s: f32,
+    ) -> Result<WalkOutput, ModelError> {
         let cfg = self.cfg;
         let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
 
@@ -1088,8 +1103,12 @@ impl Walker {
         // `x_hip - x_foot = l1 sin(thigh) + l2 sin(shank)`, thigh `= alpha - beta_st`,
         // shank `= thigh + gamma_st`.
         let pm = model.params();
-        // One set of trig terms for the tick (the feed-forward's too).
-        let trig = model.trig_terms(&s.q);
+        // One set of trig terms for the tick (the feed-forward's too): the estimate's
+        // joints, the Walker's tilt.
+        let trig = est_trig.with_alpha({
+            let (sin, cos) = T::sin_cos(self.tilt);
+            SinCos { sin, cos }
+        });
         let (c_th, c_sh) = match self.stance {
             Leg::Left => (trig.thigh_l.cos, trig.shank_l.cos),
             Leg::Right => (trig.thigh_r.cos, trig.shank_r.cos),
@@ -1595,7 +1614,8 @@ mod tests {
                 assert!((dot(&jx) + jdqd.x).abs() < 1e-3, "{p:?}");
                 assert!((dot(&jy) + jdqd.y).abs() < 1e-3, "{p:?}");
                 // The outputs follow the gait: q''_j = ddh_j rate^2 + dh_j theta''.
-                let ua = (get_alpha(&p.qdd) - d.ddh[0] * rate * rate + 0.5 * d.ddh[2] * rate * rate)
+                let ua = (get_alpha(&p.qdd) - d.ddh[0] * rate * rate
+                    + 0.5 * d.ddh[2] * rate * rate)
                     / (1.0 + d.dh[0] - 0.5 * d.dh[2]);
                 for ((&j, ddh), dh) in stance.joints().iter().zip(&d.ddh).zip(&d.dh) {
                     let want = ddh * rate * rate + dh * ua;
@@ -1609,8 +1629,42 @@ mod tests {
         }
     }
 
+    #[test]
+    fn tick_with_the_estimators_terms_is_tick() {
+        let model =
+            Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
+        let ctrl = crate::Config::DEFAULT.controller;
+        let gait = gait_for_speed(0.8);
+        let mut s = post_impact_state(&model, &gait, 0.003).unwrap();
+        let mut a = Walker::new(WalkConfig::DEFAULT, Leg::Left, 0.8);
+        let mut b = a;
+        for i in 0..300 {
+            // Move the joints and the torso along, as a walk would.
+            for (q, qd) in s.q.iter_mut().zip(&s.qd) {
+                *q += qd * 1e-3;
+            }
+            s.qd[idx::ALPHA] += 0.01 * (i as f32 * 0.1).sin();
+            let est = Estimate {
+                state: s,
+                kinematics: model.kinematics(&s).unwrap(),
+                contact: [true, false],
+                gyro_bias: 0.01,
+                ..Estimate::default()
+            };
+            let t = model.trig_terms(&est.state.q);
+            let oa = a.tick(&model, &ctrl, &est, 1e-3);
+            let ob = b.tick_with(&model, &ctrl, &est, &t, 1e-3);
+            assert_eq!(oa, ob);
+            assert_eq!(a, b);
+            let bits = |o: &Result<WalkOutput, ModelError>| {
+                o.map(|o| o.torques.to_array().map(f32::to_bits))
+            };
+            assert_eq!(bits(&oa), bits(&ob));
+        }
+        assert!(a.tilt() != 0.0);
+    }
+
     fn get_alpha(q: &[f32; DOF]) -> f32 {
         q[idx::ALPHA]
     }
-
 }

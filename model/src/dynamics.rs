@@ -251,14 +251,28 @@ impl<T: Trig> Model<T> {
         qdd: &Coords,
         f: &FootForces,
     ) -> Result<InverseDynamics, ModelError> {
+        let t = self.trig_terms(&s.q);
+        self.inverse_dynamics_with(&t, s, qdd, f)
+    }
+
+    /// [`Model::inverse_dynamics`] with the trigonometric terms `t` of `s.q` already at
+    /// hand (a caller that has them saves the five backend evaluations). `t` is not
+    /// checked against `s.q`: terms of another configuration give that configuration's
+    /// mass matrix; non-finite terms give [`ModelError::NonFiniteResult`].
+    pub fn inverse_dynamics_with(
+        &self,
+        t: &TrigTerms,
+        s: &State,
+        qdd: &Coords,
+        f: &FootForces,
+    ) -> Result<InverseDynamics, ModelError> {
         check_state(s)?;
         check_inputs(&JointTorques::ZERO, f)?;
         if !all_finite(qdd) {
             return Err(ModelError::NonFiniteInput(InputKind::Acceleration));
         }
-        let t = self.trig_terms(&s.q);
-        let aq = self.mass_matrix(&t).mul_vec(qdd);
-        let b0 = self.rhs(&t, &s.qd, &JointTorques::ZERO, f);
+        let aq = self.mass_matrix(t).mul_vec(qdd);
+        let b0 = self.rhs(t, &s.qd, &JointTorques::ZERO, f);
         let torques = JointTorques {
             hip_left: aq[idx::BETA_L] - b0[idx::BETA_L],
             hip_right: aq[idx::BETA_R] - b0[idx::BETA_R],

@@ -315,3 +315,48 @@ fn inverse_dynamics_inverts_forward() {
         }
     }
 }
+
+/// The entry points that take trigonometric terms at hand give, bit for bit, what those
+/// that evaluate them give: [`biped_model::TrigTerms::with_alpha`] against a fresh
+/// evaluation at the other torso angle, `inverse_dynamics_with` against
+/// `inverse_dynamics`.
+#[test]
+fn terms_at_hand_give_the_same_bits() {
+    let mut rng = rng(15);
+    for _ in 0..1000 {
+        let model = Model::new(random_params(&mut rng)).unwrap();
+        let s: State = random_state(&mut rng, 5.0);
+        let f = random_forces(&mut rng);
+        let qdd = model
+            .forward_dynamics(&s, &random_torques(&mut rng), &f)
+            .unwrap();
+        let t = model.trig_terms(&s.q);
+        assert_eq!(
+            model.inverse_dynamics_with(&t, &s, &qdd, &f),
+            model.inverse_dynamics(&s, &qdd, &f)
+        );
+        let mut turned = s.q;
+        turned[idx::ALPHA] += 0.3 * (s.q[idx::BETA_L] - 0.1);
+        let (sin, cos) = Minimax::sin_cos(turned[idx::ALPHA]);
+        let want = model.trig_terms(&turned);
+        let got = t.with_alpha(biped_model::SinCos { sin, cos });
+        // Bit for bit (PartialEq on f32 would let -0 == +0 through).
+        let bits = |t: &biped_model::TrigTerms| {
+            [
+                t.alpha,
+                t.beta_l,
+                t.beta_r,
+                t.gamma_l,
+                t.gamma_r,
+                t.thigh_l,
+                t.thigh_r,
+                t.shank_l,
+                t.shank_r,
+                t.beta_gamma_l,
+                t.beta_gamma_r,
+            ]
+            .map(|sc| (sc.sin.to_bits(), sc.cos.to_bits()))
+        };
+        assert_eq!(bits(&got), bits(&want));
+    }
+}

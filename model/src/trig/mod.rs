@@ -167,6 +167,15 @@ impl TrigTerms {
         )
     }
 
+    /// The terms of the same joint angles with the torso at the angle whose sine and
+    /// cosine are `alpha`: the joints' own terms are kept and the sums made again, so the
+    /// result is bit for bit [`TrigTerms::new`] of `q` with that torso angle when `alpha`
+    /// comes from the same backend (one backend evaluation instead of five).
+    #[inline]
+    pub fn with_alpha(&self, alpha: SinCos) -> TrigTerms {
+        Self::from_joint_angles(alpha, self.beta_l, self.beta_r, self.gamma_l, self.gamma_r)
+    }
+
     /// The terms from the sines and cosines of the five angles of `q` (alpha, betaL,
     /// betaR, gammaL, gammaR): the six angle sums. Shared with the batch dynamics, which
     /// evaluate the five lane by lane.

@@ -1030,7 +1030,11 @@ impl Walker {
         let pull = clamp(cfg.tilt_crossover_rad_s * period_s, 0.0, 1.0);
         self.tilt += tilt_rate * period_s;
         self.tilt += pull * (get(&est.state.q, idx::ALPHA) - self.tilt);
-        let delta = self.tilt - get(&est.state.q, idx::ALPHA);
+        // (Evaluated once: the tick's trig terms and the turn below.)
+        let tilt_sc = {
+            let (sin, cos) = T::sin_cos(self.tilt);
+            SinCos { sin, cos }
+        };
         let mut own = est.state;
         if let (Some(a), Some(ad)) = (own.q.get_mut(idx::ALPHA), own.qd.get_mut(idx::ALPHA)) {
             *a = self.tilt;
@@ -1046,8 +1050,9 @@ impl Walker {
         };
         // The estimate's points relative to the stance foot, turned with the body by the
         // tilt difference `delta` (a body turned by `+delta` turns its vectors by
-        // `-delta`); the rates' own change with `delta'` is left out.
-        let (sd, cd) = T::sin_cos(delta);
+        // `-delta`); the rates' own change with `delta'` is left out. `delta = tilt -
+        // alpha_est` by the angle-difference identity from the two angles' terms.
+        let SinCos { sin: sd, cos: cd } = tilt_sc.minus(est_trig.alpha);
         let turn = |v: Vec2| Vec2::new(v.x * cd + v.y * sd, v.y * cd - v.x * sd);
         let sw_rel = turn(sw.pos - st.pos);
         let sw_rel_vel = turn(sw.vel - st.vel);
@@ -1105,10 +1110,7 @@ impl Walker {
         let pm = model.params();
         // One set of trig terms for the tick (the feed-forward's too): the estimate's
         // joints, the Walker's tilt.
-        let trig = est_trig.with_alpha({
-            let (sin, cos) = T::sin_cos(self.tilt);
-            SinCos { sin, cos }
-        });
+        let trig = est_trig.with_alpha(tilt_sc);
         let (c_th, c_sh) = match self.stance {
             Leg::Left => (trig.thigh_l.cos, trig.shank_l.cos),
             Leg::Right => (trig.thigh_r.cos, trig.shank_r.cos),

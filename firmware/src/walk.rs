@@ -31,8 +31,10 @@
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
 //!    estimated positions with the outputs' nominal velocities and accelerations at the
-//!    (clamped) phase rate, stance foot pinned: the 5x5 solve for the base accelerations,
-//!    `theta''` and the foot force, then [`Model::inverse_dynamics`]. Feedback: joint PD,
+//!    (clamped) phase rate, stance foot pinned: the 5x5 system for the base
+//!    accelerations, `theta''` and the foot force, solved in closed form from its
+//!    structure, then the joint rows of [`Model::inverse_dynamics`] (on the trig terms
+//!    the estimator evaluated, with the Walker's tilt). Feedback: joint PD,
 //!    the torso's through the stance hip less the swing hip's feedback; the swing hip's
 //!    feedback is cut so the stance hip stays within its limit (the torso comes first).
 //! 5. Touchdown from the estimate (never the plant): past [`WalkConfig::touchdown_phase`],
@@ -69,33 +71,35 @@
 //! statistics are what to read.
 //! - 0.8 m/s, seeds 1..=5: 200 steps each, 0.80 m/s. 20 seeds x 1000 steps
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
-//!   plant speed 0.800 m/s for every seed.
+//!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 1.2 m/s (+0.024); mean |error| 0.005 m/s. The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.027) and 1.2 m/s (+0.017); mean
+//!   |error| 0.007 m/s. The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 10 steps (target 10);
-//!   1.0 -> 1.2 after 14, 0.8 -> 0.5 after 14.
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 5 steps (target 10);
+//!   1.0 -> 1.2 after 13, 0.8 -> 0.5 after 13.
 //! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
-//!   request) and 1.2 m/s (6.5 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
+//!   request) and 1.2 m/s (5.8 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
 //!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
 //!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
-//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 m/s;
-//!   NOT +10 kg torso: the stand before the walk leans the torso back 0.16 rad with both
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.802 and
+//!   0.801 m/s; NOT +10 kg torso: the stand before the walk leans the torso back 0.16 rad with both
 //!   feet ahead of the hip, the centre of mass over the rear foot, and the launch from it
 //!   tips backward (FallHipLow before the first touchdown).
-//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 7 of 10
-//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.45 and 0.65 in 3);
-//!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
-//!   knee gives way (FallHipLow).
+//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 8 of 10
+//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.25, 0.45 and 0.65
+//!   in 3); the backward ones at 0.05 and 0.85 stall before mid-stance and the crouched
+//!   stance knee gives way (FallHipLow). (7 of 10 before the feed-forward's closed-form
+//!   solve, which changed its rounding: 0.25 fell then; read it as chaos, not progress.)
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - End to end through biped-sim (`cargo test --release -p biped-tests --test
 //!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
-//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.970, 1.030 m/s on the mean, errors 0.009,
-//!   0.005, 0.017, 0.007, 0.125 m/s (1.2: hip and knee at the 80 N m clamp every step,
+//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.970, 1.029 m/s on the mean, errors 0.007,
+//!   0.005, 0.017, 0.006, 0.126 m/s (1.2: hip and knee at the 80 N m clamp every step,
 //!   the 1.2 gait walks at 1.08); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
 //!   steps, 0.8 -> 1.2 never within 0.05, 1.2 -> 0.3 not within the 10 s (22 steps with
 //!   15 s), no fall (it fell at the ramp's end before the regulation paused while the
@@ -103,12 +107,14 @@
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
-//!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.48 / 0.32 / 0.40 at the
+//!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.40 / 0.36 / 0.43 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7461 instructions,
-//!   against 5000 / 8000: the median is missed by 1141. `tick_stages`: the Walker 4040
-//!   median (5320 max, the foot-placement ticks), the estimator 1160, sensors 400.
+//!   a stand on the MCU): whole tick min 4061 / median 4181 / max 5461 instructions,
+//!   against 5000 / 8000: met (6141 / 7461 with the 5x5 Gauss-Jordan solve and the trig
+//!   terms evaluated again). `tick_stages`: the Walker 2160 median (3440 max, the
+//!   touchdown ticks; the foot placement adds about 450 in the second half of a step),
+//!   the estimator 1120, sensors 400.
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;

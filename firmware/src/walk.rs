@@ -1641,7 +1641,7 @@ mod tests {
     fn tick_with_the_estimators_terms_is_tick() {
         let model =
             Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
-        let ctrl = crate::Config::DEFAULT.controller;
+        let ctrl = crate::config::Config::DEFAULT.controller;
         let gait = gait_for_speed(0.8);
         let mut s = post_impact_state(&model, &gait, 0.003).unwrap();
         let mut a = Walker::new(WalkConfig::DEFAULT, Leg::Left, 0.8);

@@ -130,28 +130,36 @@ impl Estimator {
             return &self.est;
         }
         let imu_predicted = predict & crate::sensors::IMU_BIT != 0;
-        let mut m = *m;
-        if imu_predicted {
-            // The gyro reading that gives the estimated rate back: `rate = bias - gyro`.
-            m.imu.gyro_z = self.est.gyro_bias - self.est.state.qd[idx::ALPHA];
-        }
-        let joint_idx = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R];
-        for ((sample, j), &k) in m
-            .joints
-            .iter_mut()
-            .zip(crate::hal::Joint::ALL)
-            .zip(&joint_idx)
-        {
-            if predict & (1 << j.index()) != 0 {
-                let (q, qd) = (
-                    self.est.state.q.get(k).copied().unwrap_or(0.0),
-                    self.est.state.qd.get(k).copied().unwrap_or(0.0),
-                );
-                sample.angle = q + qd * dt;
-                sample.velocity = qd;
+        // The reading is copied only to fill in predicted samples (the common tick reads
+        // it where it lies).
+        let predicted;
+        let m = if predict == 0 {
+            m
+        } else {
+            let mut p = *m;
+            if imu_predicted {
+                // The gyro reading that gives the estimated rate back: `rate = bias - gyro`.
+                p.imu.gyro_z = self.est.gyro_bias - self.est.state.qd[idx::ALPHA];
             }
-        }
-        let m = &m;
+            let joint_idx = [idx::BETA_L, idx::BETA_R, idx::GAMMA_L, idx::GAMMA_R];
+            for ((sample, j), &k) in p
+                .joints
+                .iter_mut()
+                .zip(crate::hal::Joint::ALL)
+                .zip(&joint_idx)
+            {
+                if predict & (1 << j.index()) != 0 {
+                    let (q, qd) = (
+                        self.est.state.q.get(k).copied().unwrap_or(0.0),
+                        self.est.state.qd.get(k).copied().unwrap_or(0.0),
+                    );
+                    sample.angle = q + qd * dt;
+                    sample.velocity = qd;
+                }
+            }
+            predicted = p;
+            &predicted
+        };
         let cfg = &self.cfg;
 
         // Torso: gyro integration corrected toward the accelerometer's tilt. The

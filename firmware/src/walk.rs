@@ -110,7 +110,7 @@
 //!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.40 / 0.36 / 0.43 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4061 / median 4181 / max 5461 instructions,
+//!   a stand on the MCU): whole tick min 4021 / median 4141 / max 5461 instructions,
 //!   against 5000 / 8000: met (6141 / 7461 with the 5x5 Gauss-Jordan solve and the trig
 //!   terms evaluated again). `tick_stages`: the Walker 2160 median (3440 max, the
 //!   touchdown ticks; the foot placement adds about 450 in the second half of a step),

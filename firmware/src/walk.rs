@@ -331,8 +331,20 @@ pub fn min_speed_mps() -> f32 {
     GAITS.first().map_or(0.0, |g| g.speed)
 }
 
-/// The fastest gait's commanded speed (m/s).
+/// The fastest speed a walk may be commanded (m/s): the range ends at 1.2 m/s.
+/// The library goes on beyond it ([`fastest_gait_mps`]) for the speed regulation: through
+/// servos with a lag and a frame of latency (biped-sim) a gait walks slower than its
+/// speed, by 0.12 m/s at 1.2, and a walk commanded at the top needs a faster gait.
+pub const MAX_COMMAND_MPS: f32 = 1.2;
+
+/// The fastest commandable speed (m/s): [`MAX_COMMAND_MPS`], or the fastest gait's
+/// speed if the library ends below it.
 pub fn max_speed_mps() -> f32 {
+    MAX_COMMAND_MPS.min(fastest_gait_mps())
+}
+
+/// The fastest gait's commanded speed (m/s): the end of the speed regulation's range.
+pub fn fastest_gait_mps() -> f32 {
     GAITS.last().map_or(0.0, |g| g.speed)
 }
 
@@ -358,7 +370,7 @@ pub fn gait_for_speed(speed_mps: f32) -> Gait {
             coeffs: [[0.0; 6]; 4],
         };
     };
-    let v = clamp(speed_mps, min_speed_mps(), max_speed_mps());
+    let v = clamp(speed_mps, min_speed_mps(), fastest_gait_mps());
     let mut out = slowest;
     for pair in GAITS.windows(2) {
         if let [a, b] = pair {
@@ -1471,10 +1483,10 @@ impl Walker {
         // Beyond the library's ends only the foot placement acts on the offset, by at most
         // `max_beyond_mps`: no wind-up past what it can do.
         let lo = slowest - cfg.max_beyond_mps;
-        let hi = max_speed_mps() + cfg.max_beyond_mps;
+        let hi = fastest_gait_mps() + cfg.max_beyond_mps;
         self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
         self.place_speed_mps = target + self.vel_offset;
-        self.gait_speed_mps = clamp(self.place_speed_mps, slowest, max_speed_mps());
+        self.gait_speed_mps = clamp(self.place_speed_mps, slowest, fastest_gait_mps());
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
@@ -1515,7 +1527,7 @@ mod tests {
         let mid = gait_for_speed(0.5 * (a.speed + b.speed));
         assert!((mid.step_length - 0.5 * (a.step_length + b.step_length)).abs() < 1e-5);
         // Out of range and NaN clamp to the ends.
-        assert_eq!(gait_for_speed(5.0), GAITS[9]);
+        assert_eq!(gait_for_speed(5.0), GAITS[GAITS.len() - 1]);
         assert_eq!(gait_for_speed(f32::NAN), GAITS[0]);
     }
 

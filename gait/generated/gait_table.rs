@@ -31,7 +31,7 @@ pub struct Gait {
     pub coeffs: [[f32; 6]; 4],
 }
 
-/// The gait library by rising speed, 0.3..=1.2 m/s.
+/// The gait library by rising speed, 0.3..=1.4 m/s.
 ///
 /// Each gait's design speed was corrected until its walk on the compliant plant
 /// (Rk4ImplicitFriction, GroundContact::DEFAULT, the IO-linearising controller, 1 kHz)
@@ -44,7 +44,7 @@ pub struct Gait {
 /// Minimises the mechanical cost of transport (smoothed; and a little integral of |u|^2),
 /// subject to |u| <= 80 N m, |Fx/Fy| <= 0.6, Fy > 0, knees >= 0.05 rad, swing foot >= 5 cm
 /// at mid-swing, |lambda| <= 0.5 for the stride map's eigenvalue, the speed within 0.01 m/s.
-pub const GAITS: [Gait; 10] = [
+pub const GAITS: [Gait; 12] = [
     // 0.29 m/s on the plant (0.251 m/s designed): eigenvalue 0.500, cost of transport 0.498, peak torque 70.6 N m.
     Gait {
         speed: 0.3,
@@ -203,6 +203,38 @@ pub const GAITS: [Gait; 10] = [
             [0.33464068, 0.23272677, 0.59127694, 1.0460595, 1.4845624, 1.169556],
             [0.72330374, 1.4550964, 0.49620417, 0.8091344, 0.8591621, 0.6895182],
             [0.6895182, 0.8643622, 1.2322448, 1.3421824, 1.1318469, 0.72330374],
+        ],
+    },
+    // 1.30 m/s on the plant (1.270 m/s designed): eigenvalue 0.500, cost of transport 0.148, peak torque 70.0 N m.
+    Gait {
+        speed: 1.3,
+        design_speed: 1.269668,
+        step_length: 0.6338402,
+        step_time: 0.49945995,
+        theta_plus: -0.42260876,
+        theta_minus: 0.45037356,
+        rate_plus: 1.7418126,
+        coeffs: [
+            [1.2254574, 1.4917624, 0.7335222, 0.38225162, 0.7068997, 0.31770325],
+            [0.31770325, 0.12660971, 0.57412416, 1.060066, 1.5658907, 1.2254574],
+            [0.7478916, 1.4998124, 0.6033487, 0.8990214, 0.91260546, 0.6783479],
+            [0.6783479, 0.76345384, 1.2276127, 1.4973885, 1.2262208, 0.7478916],
+        ],
+    },
+    // 1.40 m/s on the plant (1.342 m/s designed): eigenvalue 0.500, cost of transport 0.158, peak torque 70.0 N m.
+    Gait {
+        speed: 1.4,
+        design_speed: 1.3417351,
+        step_length: 0.6628211,
+        step_time: 0.4941864,
+        theta_plus: -0.44327542,
+        theta_minus: 0.47882628,
+        rate_plus: 1.8596463,
+        coeffs: [
+            [1.2702438, 1.5190817, 0.81510955, 0.42927927, 0.70676243, 0.30301088],
+            [0.30301088, 0.036540247, 0.53689164, 1.0516651, 1.5929377, 1.2702438],
+            [0.7910685, 1.5579097, 0.7067399, 1.1020974, 0.9781622, 0.70080614],
+            [0.70080614, 0.6769035, 1.2733248, 1.6805066, 1.3338584, 0.7910685],
         ],
     },
 ];

@@ -12,7 +12,7 @@ use crate::optimize::{design, design_with, initial_guess, Design};
 use crate::plant::{walk, WalkReport};
 
 /// The library's design speeds (m/s): 0.3 to 1.2 in steps of 0.1.
-pub const SPEEDS: [f64; 10] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2];
+pub const SPEEDS: [f64; 12] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4];
 
 /// Where the continuation starts (m/s): a speed the first guess reaches directly.
 const SEED_SPEED: f64 = 0.8;

@@ -244,11 +244,10 @@ pub struct WalkConfig {
     pub speed_gain: f32,
     /// The speed regulation's offset stays within this of the command (m/s).
     pub max_correction_mps: f32,
-    /// A changed command is followed by at most this much a step (m/s).
+    /// A changed command is followed by at most this much a step (m/s) ...
     pub command_step_mps: f32,
-    /// ... and down by at most this fraction of the ramp's speed a step, if that is more
-    /// than [`WalkConfig::command_step_mps`].
-    pub command_decel_ratio: f32,
+    /// ... or by this fraction of the ramp's speed, if that is more.
+    pub command_ramp_ratio: f32,
     /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
     /// At a touchdown the landed foot's height over the stance foot, less
@@ -313,7 +312,7 @@ impl WalkConfig {
         speed_gain: 0.1,
         max_correction_mps: 0.3,
         command_step_mps: 0.1,
-        command_decel_ratio: 0.2,
+        command_ramp_ratio: 0.2,
         settle_steps: 2,
         touchdown_tilt_gain: 0.5,
         touchdown_level_m: 0.0016,
@@ -1454,20 +1453,17 @@ impl Walker {
         // from 0.8 to 0.5 m/s stalls the walk).
         // (Slower than the launch gait, the ramp down waits for the start's transient:
         // from 0.5 to 0.3 m/s in the first two steps the slow body tips back.)
-        // Down, the step grows with the speed (`command_decel_ratio` of it): a fast walk
-        // slows by as large a fraction a step as a slow one, and 1.2 -> 0.3 m/s takes 7
-        // steps instead of 9 (biped-sim: within 0.05 m/s of 0.3 after 13 steps, not 22).
-        let decel = cfg.command_step_mps.max(cfg.command_decel_ratio * self.ramp_mps);
+        // The step grows with the speed (`command_ramp_ratio` of it): a fast walk changes
+        // by as large a fraction a step as a slow one. 1.2 -> 0.3 m/s takes 7 steps
+        // instead of 9, 0.8 -> 1.2 three instead of four (biped-sim: within 0.05 m/s
+        // after 12 and 10 steps, where neither was within the 10 s hold).
+        let ramp_step = cfg.command_step_mps.max(cfg.command_ramp_ratio * self.ramp_mps);
         let down = if self.steps >= cfg.settle_steps {
-            decel
+            ramp_step
         } else {
             0.0
         };
-        self.ramp_mps += clamp(
-            self.command_mps - self.ramp_mps,
-            -down,
-            cfg.command_step_mps,
-        );
+        self.ramp_mps += clamp(self.command_mps - self.ramp_mps, -down, ramp_step);
         let target = if self.stop_requested {
             self.stop_target_mps
         } else {
@@ -1479,8 +1475,7 @@ impl Walker {
         // Not while the ramp is more than a step from the command: the plant lags the
         // ramp, and the integral wound up over a 1.2 -> 0.3 m/s ramp leans the slowing
         // body back past what it recovers from (biped-sim: a fall backward at 38.7 s).
-        let ramping = self.command_mps - self.ramp_mps > cfg.command_step_mps + 1e-4
-            || self.ramp_mps - self.command_mps > decel + 1e-4;
+        let ramping = (self.command_mps - self.ramp_mps).abs() > ramp_step + 1e-4;
         if self.steps >= cfg.settle_steps && !self.stop_requested && !ramping {
             self.vel_offset = clamp_abs(
                 self.vel_offset + cfg.speed_gain * (target - speed_mps),

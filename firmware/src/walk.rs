@@ -42,7 +42,9 @@
 //!    one period later, the next tick's is the new stance's. The step's length (foot to
 //!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
 //!    interpolated from the library at the command (followed by at most
-//!    [`WalkConfig::command_step_mps`] a step) plus an integral of the step speed error;
+//!    [`WalkConfig::command_step_mps`] or [`WalkConfig::command_ramp_ratio`] of the speed
+//!    a step, whichever is more) plus an integral of the step speed error; the library
+//!    goes on past the fastest command ([`MAX_COMMAND_MPS`], 1.2 m/s) to 1.4 m/s for it;
 //!    beyond the library's ends the foot placement aims at the rest.
 //!
 //! Starting from a stand: the REAR foot stays (the centre of mass is ahead of it and falls
@@ -64,19 +66,21 @@
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
 //! Gait library: the regenerated one (crouched gaits, knees 0.8-1.3 rad, mechanical cost
-//! of transport 0.114 at 0.8 m/s, design stride eigenvalue 0.50). Per-seed figures are
+//! of transport 0.114 at 0.8 m/s, design stride eigenvalue 0.50), 0.3 to 1.4 m/s: the
+//! gaits at 1.3 and 1.4 m/s are never commanded, only the speed regulation reaches them. Per-seed figures are
 //! chaotic (a change of 1e-5 N m in the feed-forward reshuffles which seeds fail); the
 //! statistics are what to read.
 //! - 0.8 m/s, seeds 1..=5: 200 steps each, 0.80 m/s. 20 seeds x 1000 steps
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.800 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 1.2 m/s (+0.024); mean |error| 0.005 m/s. The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s +0.000 (+0.018 with the
+//!   library ending at 1.2); mean |error| 0.005 m/s. The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 10 steps (target 10);
-//!   1.0 -> 1.2 after 14, 0.8 -> 0.5 after 14.
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 9 steps (target 10);
+//!   1.0 -> 1.2 after 4, 0.8 -> 0.5 after 12 (12 and 14 with a ramp of 0.1 m/s a step).
 //! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
 //!   request) and 1.2 m/s (6.5 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
 //!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
@@ -90,20 +94,25 @@
 //!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
 //!   knee gives way (FallHipLow).
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
-//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
+//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.19 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - End to end through biped-sim (`cargo test --release -p biped-tests --test
 //!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
-//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.970, 1.030 m/s on the mean, errors 0.009,
-//!   0.005, 0.017, 0.007, 0.125 m/s (1.2: hip and knee at the 80 N m clamp every step,
-//!   the 1.2 gait walks at 1.08); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
-//!   steps, 0.8 -> 1.2 never within 0.05, 1.2 -> 0.3 not within the 10 s (22 steps with
-//!   15 s), no fall (it fell at the ramp's end before the regulation paused while the
-//!   ramp moves); 10 N s pushes: 3 of 3 seeds fall.
+//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.978, 1.145 m/s on the mean, errors 0.009,
+//!   0.005, 0.017, 0.010, 0.038 m/s (1.2: the 1.2 gait alone walks at 1.08 there, its
+//!   steps 0.554 s instead of 0.508: the servos' 1 ms torque lag and one frame of latency
+//!   (either alone off: 1.19-1.21; hip and knee reach the 80 N m clamp with or without
+//!   them); the regulation walks it on the 1.3-1.4 gaits, 1.14-1.29 m/s in a slow
+//!   swing, 1.20 over steps 20-50); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
+//!   steps, 0.8 -> 1.2 in 10, 1.2 -> 0.3 in 12 (target 10: the ramp is done in 7 steps,
+//!   then the slowest gait holds its 0.42 m/s orbit for 4-5 steps until the integral
+//!   leans the torso back; a faster lean or a lead on the ramp tip the body back), no
+//!   fall (it fell at the ramp's end before the regulation paused while the ramp moves);
+//!   10 N s pushes: 3 of 3 seeds fall.
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
-//!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.48 / 0.32 / 0.40 at the
+//!   0.8 on some steps; stride-map |lambda| 0.44 at 0.8 m/s (0.44 / 0.28 / 0.45 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
 //!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7461 instructions,
@@ -1457,7 +1466,9 @@ impl Walker {
         // by as large a fraction a step as a slow one. 1.2 -> 0.3 m/s takes 7 steps
         // instead of 9, 0.8 -> 1.2 three instead of four (biped-sim: within 0.05 m/s
         // after 12 and 10 steps, where neither was within the 10 s hold).
-        let ramp_step = cfg.command_step_mps.max(cfg.command_ramp_ratio * self.ramp_mps);
+        let ramp_step = cfg
+            .command_step_mps
+            .max(cfg.command_ramp_ratio * self.ramp_mps);
         let down = if self.steps >= cfg.settle_steps {
             ramp_step
         } else {

@@ -340,7 +340,7 @@ fn probe() {
 
 /// Acceptance 2: commanded 0.3 to 1.2 m/s by 0.1, each sustained >= 50 steps (seed 1);
 /// mean plant speed over the last 20 steps within 0.05 m/s of the command (asserted for
-/// every command; measured: within 0.01 but 1.2 m/s, +0.024; mean |error| 0.005). The
+/// every command; measured: within 0.01 but 0.4 m/s, +0.026; mean |error| 0.005). The
 /// 0.3 m/s gait alone walks at 0.42 m/s; the regulation's torso lean below the slowest
 /// gait brings it to 0.30.
 #[test]
@@ -388,14 +388,14 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 }
 
 /// Acceptance 3: speed changes after 30 steps: steps until the plant's per-step speed
-/// is within 0.05 m/s of the new command (and stays so for 3 steps). Target for
-/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 10). 1.0 -> 1.2 m/s (14 steps)
-/// and 0.8 -> 0.5 m/s (14) printed and asserted within 20: the regulation's integral
-/// gain (0.1 m/s per m/s a step) is what the stop's rest relies on; at 0.2 the 1.0 -> 1.2
-/// change takes 5 steps but the stop no longer comes to rest.
+/// is within 0.05 m/s of the new command (and stays so for 3 steps). Target: within 10
+/// steps. Measured: 0.5 -> 0.8 m/s 9, 1.0 -> 1.2 m/s 4 (the ramp's step grows with the
+/// speed, and the gaits beyond 1.2 m/s), asserted within 10; 0.8 -> 0.5 m/s 12, asserted
+/// within 12 (the regulation's integral gain, 0.1 m/s per m/s a step, is what the stop's
+/// rest relies on; at 0.2 the stop no longer comes to rest).
 #[test]
 fn speed_changes() {
-    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 20), (0.8, 0.5, 20)] {
+    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 10), (0.8, 0.5, 12)] {
         let (w, within, at) = speed_change(1, from, to);
         let tail: Vec<String> = w
             .true_speeds

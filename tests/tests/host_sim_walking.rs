@@ -6,9 +6,9 @@
 //! Each target is its own test. Where a target is met the test asserts it; where it is
 //! missed the test asserts the level achieved today (so that it cannot get worse
 //! unnoticed), names the target and prints `TARGET MISSED` with the measured figure.
-//! Missed today: 1.2 m/s walks at 1.03 (error 0.125 m/s: the stance knee at its 80 N m
-//! clamp); the 0.8 -> 1.2 and 1.2 -> 0.3 changes of the profile do not converge within a
-//! hold; backward pushes of 10 N s near a touchdown fall (3 of 3 seeds); cost of
+//! Missed today: the 1.2 -> 0.3 change of the profile converges in 12 steps (target 10:
+//! the slowest gait's orbit is at 0.42 m/s and the torso lean that slows it is an
+//! integral's); backward pushes of 10 N s near a touchdown fall (3 of 3 seeds); cost of
 //! transport 0.115 (target 0.10).
 //!
 //! The default tests are bounded (a few seconds of CPU each); the full-length targets
@@ -26,8 +26,8 @@ use biped_host_sim::world::WorldConfig;
 
 /// The speed-tracking tolerance (m/s).
 const SPEED_TOLERANCE: f64 = 0.05;
-/// The speed error achieved at 1.2 m/s, asserted (m/s; measured 0.125).
-const ACHIEVED_1_2_ERROR: f64 = 0.15;
+/// The steps the profile's 1.2 -> 0.3 m/s change takes to converge, asserted (target 10).
+const ACHIEVED_1_2_TO_0_3_STEPS: u32 = 12;
 /// The cost of transport achieved at 0.8 m/s, asserted (measured 0.115; target 0.10).
 const ACHIEVED_COT: f64 = 0.12;
 
@@ -142,24 +142,14 @@ fn tracks_every_speed_from_0_3_to_1_2_mps_within_0_05() {
             "{v:.1} m/s: {} steps, {} falls, mean speed {:?}, speed error {:?} over {} steps",
             g.steps, g.falls, g.mean_speed, g.speed_error_mean, g.speed_error_steps
         );
-        // Achieved at 1.2 m/s: 0.125 m/s (the target's 0.05 is missed, see the module docs).
-        let bound = if v > 1.1 {
-            ACHIEVED_1_2_ERROR
-        } else {
-            SPEED_TOLERANCE
-        };
-        if v > 1.1 && g.speed_error_mean.is_some_and(|e| e > SPEED_TOLERANCE) {
-            println!(
-                "TARGET MISSED: {v:.1} m/s speed error {:?} m/s (target {SPEED_TOLERANCE})",
-                g.speed_error_mean
-            );
-        }
+        // Measured: 0.009, 0.005, 0.017, 0.010, 0.038 m/s (1.2 m/s through the gaits beyond
+        // it: the 1.2 gait walks at 1.08-1.11 behind the servos' lag and latency).
         let ok = g.falls == 0
             && g.speed_error_steps >= 20
-            && g.speed_error_mean.is_some_and(|e| e <= bound);
+            && g.speed_error_mean.is_some_and(|e| e <= SPEED_TOLERANCE);
         if !ok {
             failures.push(format!(
-                "{v:.1} m/s: speed error {:?} m/s over {} steps (asserted <= {bound} over >= 20), {} falls",
+                "{v:.1} m/s: speed error {:?} m/s over {} steps (asserted <= {SPEED_TOLERANCE} over >= 20), {} falls",
                 g.speed_error_mean, g.speed_error_steps, g.falls
             ));
         }
@@ -188,8 +178,9 @@ fn goes_from_0_5_to_0_8_mps_within_10_steps() {
         .steps_to_converge
         .unwrap_or_else(|| panic!("0.5 -> 0.8 m/s never converged: {change:?}"));
     assert!(n <= 10, "0.5 -> 0.8 m/s took {n} steps (target 10)");
-    // The other changes of the profile: walked without a fall (asserted above); their
-    // convergence is printed. 0.8 -> 1.2 and 1.2 -> 0.3 miss today.
+    // The other changes of the profile, walked without a fall (asserted above): 0.8 -> 1.2
+    // within the target (measured 10 steps), 1.2 -> 0.3 within what is achieved (12).
+    let mut failures = Vec::new();
     for c in &g.speed_changes {
         if c.steps_to_converge.is_none_or(|n| n > 10) {
             println!(
@@ -197,7 +188,25 @@ fn goes_from_0_5_to_0_8_mps_within_10_steps() {
                 c.from_mps, c.to_mps, c.steps_to_converge
             );
         }
+        let bound = if c.to_mps < c.from_mps && c.from_mps - c.to_mps > 0.5 {
+            ACHIEVED_1_2_TO_0_3_STEPS
+        } else {
+            10
+        };
+        if c.steps_to_converge.is_none_or(|n| n > bound) {
+            failures.push(format!(
+                "{:.1} -> {:.1} m/s converged in {:?} steps (asserted <= {bound})",
+                c.from_mps, c.to_mps, c.steps_to_converge
+            ));
+        }
     }
+    assert_eq!(
+        g.speed_changes.len(),
+        SPEED_PROFILE.len() - 1,
+        "{:?}",
+        g.speed_changes
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 /// Target: +-10 N s at any phase recovered within 5 steps. Achieved: every forward push

@@ -44,7 +44,9 @@
 //!    one period later, the next tick's is the new stance's. The step's length (foot to
 //!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
 //!    interpolated from the library at the command (followed by at most
-//!    [`WalkConfig::command_step_mps`] a step) plus an integral of the step speed error;
+//!    [`WalkConfig::command_step_mps`] or [`WalkConfig::command_ramp_ratio`] of the speed
+//!    a step, whichever is more) plus an integral of the step speed error; the library
+//!    goes on past the fastest command ([`MAX_COMMAND_MPS`], 1.2 m/s) to 1.4 m/s for it;
 //!    beyond the library's ends the foot placement aims at the rest.
 //!
 //! Starting from a stand: the REAR foot stays (the centre of mass is ahead of it and falls
@@ -66,20 +68,21 @@
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
 //!
 //! Gait library: the regenerated one (crouched gaits, knees 0.8-1.3 rad, mechanical cost
-//! of transport 0.114 at 0.8 m/s, design stride eigenvalue 0.50). Per-seed figures are
+//! of transport 0.114 at 0.8 m/s, design stride eigenvalue 0.50), 0.3 to 1.4 m/s: the
+//! gaits at 1.3 and 1.4 m/s are never commanded, only the speed regulation reaches them. Per-seed figures are
 //! chaotic (a change of 1e-5 N m in the feed-forward reshuffles which seeds fail); the
 //! statistics are what to read.
 //! - 0.8 m/s, seeds 1..=5: 200 steps each, 0.80 m/s. 20 seeds x 1000 steps
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 0.4 m/s (+0.027) and 1.2 m/s (+0.017); mean
-//!   |error| 0.007 m/s. The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s +0.000 (+0.018 with the
+//!   library ending at 1.2); mean |error| 0.005 m/s. The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 5 steps (target 10);
-//!   1.0 -> 1.2 after 13, 0.8 -> 0.5 after 13.
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 9 steps (target 10);
+//!   1.0 -> 1.2 after 4, 0.8 -> 0.5 after 12 (12 and 14 with a ramp of 0.1 m/s a step).
 //! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
 //!   request) and 1.2 m/s (5.8 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
 //!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
@@ -94,16 +97,21 @@
 //!   stance knee gives way (FallHipLow). (7 of 10 before the feed-forward's closed-form
 //!   solve, which changed its rounding: 0.25 fell then; read it as chaos, not progress.)
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
-//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
+//!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.19 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - End to end through biped-sim (`cargo test --release -p biped-tests --test
 //!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
-//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.970, 1.029 m/s on the mean, errors 0.007,
-//!   0.005, 0.017, 0.006, 0.126 m/s (1.2: hip and knee at the 80 N m clamp every step,
-//!   the 1.2 gait walks at 1.08); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
-//!   steps, 0.8 -> 1.2 never within 0.05, 1.2 -> 0.3 not within the 10 s (22 steps with
-//!   15 s), no fall (it fell at the ramp's end before the regulation paused while the
-//!   ramp moves); 10 N s pushes: 3 of 3 seeds fall.
+//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.978, 1.145 m/s on the mean, errors 0.009,
+//!   0.005, 0.017, 0.010, 0.038 m/s (1.2: the 1.2 gait alone walks at 1.08 there, its
+//!   steps 0.554 s instead of 0.508: the servos' 1 ms torque lag and one frame of latency
+//!   (either alone off: 1.19-1.21; hip and knee reach the 80 N m clamp with or without
+//!   them); the regulation walks it on the 1.3-1.4 gaits, 1.14-1.29 m/s in a slow
+//!   swing, 1.20 over steps 20-50); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
+//!   steps, 0.8 -> 1.2 in 10, 1.2 -> 0.3 in 12 (target 10: the ramp is done in 7 steps,
+//!   then the slowest gait holds its 0.42 m/s orbit for 4-5 steps until the integral
+//!   leans the torso back; a faster lean or a lead on the ramp tip the body back), no
+//!   fall (it fell at the ramp's end before the regulation paused while the ramp moves);
+//!   10 N s pushes: 3 of 3 seeds fall.
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
@@ -250,8 +258,10 @@ pub struct WalkConfig {
     pub speed_gain: f32,
     /// The speed regulation's offset stays within this of the command (m/s).
     pub max_correction_mps: f32,
-    /// A changed command is followed by at most this much a step (m/s).
+    /// A changed command is followed by at most this much a step (m/s) ...
     pub command_step_mps: f32,
+    /// ... or by this fraction of the ramp's speed, if that is more.
+    pub command_ramp_ratio: f32,
     /// Steps after a start before the speed regulation begins.
     pub settle_steps: u32,
     /// At a touchdown the landed foot's height over the stance foot, less
@@ -316,6 +326,7 @@ impl WalkConfig {
         speed_gain: 0.1,
         max_correction_mps: 0.3,
         command_step_mps: 0.1,
+        command_ramp_ratio: 0.2,
         settle_steps: 2,
         touchdown_tilt_gain: 0.5,
         touchdown_level_m: 0.0016,
@@ -337,8 +348,20 @@ pub fn min_speed_mps() -> f32 {
     GAITS.first().map_or(0.0, |g| g.speed)
 }
 
-/// The fastest gait's commanded speed (m/s).
+/// The fastest speed a walk may be commanded (m/s): the range ends at 1.2 m/s.
+/// The library goes on beyond it ([`fastest_gait_mps`]) for the speed regulation: through
+/// servos with a lag and a frame of latency (biped-sim) a gait walks slower than its
+/// speed, by 0.12 m/s at 1.2, and a walk commanded at the top needs a faster gait.
+pub const MAX_COMMAND_MPS: f32 = 1.2;
+
+/// The fastest commandable speed (m/s): [`MAX_COMMAND_MPS`], or the fastest gait's
+/// speed if the library ends below it.
 pub fn max_speed_mps() -> f32 {
+    MAX_COMMAND_MPS.min(fastest_gait_mps())
+}
+
+/// The fastest gait's commanded speed (m/s): the end of the speed regulation's range.
+pub fn fastest_gait_mps() -> f32 {
     GAITS.last().map_or(0.0, |g| g.speed)
 }
 
@@ -364,7 +387,7 @@ pub fn gait_for_speed(speed_mps: f32) -> Gait {
             coeffs: [[0.0; 6]; 4],
         };
     };
-    let v = clamp(speed_mps, min_speed_mps(), max_speed_mps());
+    let v = clamp(speed_mps, min_speed_mps(), fastest_gait_mps());
     let mut out = slowest;
     for pair in GAITS.windows(2) {
         if let [a, b] = pair {
@@ -1471,16 +1494,19 @@ impl Walker {
         // from 0.8 to 0.5 m/s stalls the walk).
         // (Slower than the launch gait, the ramp down waits for the start's transient:
         // from 0.5 to 0.3 m/s in the first two steps the slow body tips back.)
+        // The step grows with the speed (`command_ramp_ratio` of it): a fast walk changes
+        // by as large a fraction a step as a slow one. 1.2 -> 0.3 m/s takes 7 steps
+        // instead of 9, 0.8 -> 1.2 three instead of four (biped-sim: within 0.05 m/s
+        // after 12 and 10 steps, where neither was within the 10 s hold).
+        let ramp_step = cfg
+            .command_step_mps
+            .max(cfg.command_ramp_ratio * self.ramp_mps);
         let down = if self.steps >= cfg.settle_steps {
-            cfg.command_step_mps
+            ramp_step
         } else {
             0.0
         };
-        self.ramp_mps += clamp(
-            self.command_mps - self.ramp_mps,
-            -down,
-            cfg.command_step_mps,
-        );
+        self.ramp_mps += clamp(self.command_mps - self.ramp_mps, -down, ramp_step);
         let target = if self.stop_requested {
             self.stop_target_mps
         } else {
@@ -1492,7 +1518,7 @@ impl Walker {
         // Not while the ramp is more than a step from the command: the plant lags the
         // ramp, and the integral wound up over a 1.2 -> 0.3 m/s ramp leans the slowing
         // body back past what it recovers from (biped-sim: a fall backward at 38.7 s).
-        let ramping = (self.command_mps - self.ramp_mps).abs() > cfg.command_step_mps + 1e-4;
+        let ramping = (self.command_mps - self.ramp_mps).abs() > ramp_step + 1e-4;
         if self.steps >= cfg.settle_steps && !self.stop_requested && !ramping {
             self.vel_offset = clamp_abs(
                 self.vel_offset + cfg.speed_gain * (target - speed_mps),
@@ -1504,10 +1530,10 @@ impl Walker {
         // Beyond the library's ends only the foot placement acts on the offset, by at most
         // `max_beyond_mps`: no wind-up past what it can do.
         let lo = slowest - cfg.max_beyond_mps;
-        let hi = max_speed_mps() + cfg.max_beyond_mps;
+        let hi = fastest_gait_mps() + cfg.max_beyond_mps;
         self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
         self.place_speed_mps = target + self.vel_offset;
-        self.gait_speed_mps = clamp(self.place_speed_mps, slowest, max_speed_mps());
+        self.gait_speed_mps = clamp(self.place_speed_mps, slowest, fastest_gait_mps());
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
@@ -1548,7 +1574,7 @@ mod tests {
         let mid = gait_for_speed(0.5 * (a.speed + b.speed));
         assert!((mid.step_length - 0.5 * (a.step_length + b.step_length)).abs() < 1e-5);
         // Out of range and NaN clamp to the ends.
-        assert_eq!(gait_for_speed(5.0), GAITS[9]);
+        assert_eq!(gait_for_speed(5.0), GAITS[GAITS.len() - 1]);
         assert_eq!(gait_for_speed(f32::NAN), GAITS[0]);
     }
 

@@ -95,6 +95,19 @@ pub fn stand<T: Trig>(
     cfg: &ControllerConfig,
     est: &Estimate,
 ) -> Result<StandOutput, ModelError> {
+    stand_shifted(model, cfg, est, 0.0)
+}
+
+/// [`stand`] with the hip target moved forward by `hip_offset_m` (m) beyond where the
+/// centre-of-mass terms put it: the integral that a stand before a walk adds so that the
+/// model's centre of mass reaches the feet midpoint under a load the model does not know
+/// (see `Robot`'s launch trim). `stand` is this with 0.
+pub fn stand_shifted<T: Trig>(
+    model: &Model<T>,
+    cfg: &ControllerConfig,
+    est: &Estimate,
+    hip_offset_m: f32,
+) -> Result<StandOutput, ModelError> {
     let p = model.params();
     let s = &est.state;
     let k = &est.kinematics;
@@ -107,7 +120,10 @@ pub fn stand<T: Trig>(
     let ground = 0.5 * (left.pos.y + right.pos.y);
     let com = k.com;
     let shift = cfg.com_gain * (mid_x - com.pos.x) - cfg.com_velocity_gain_s * com.vel.x;
-    let hip_target = Vec2::new(k.hip.pos.x + shift, ground + cfg.hip_height_m);
+    let hip_target = Vec2::new(
+        k.hip.pos.x + shift + hip_offset_m,
+        ground + cfg.hip_height_m,
+    );
 
     // 2. Posture reference to the measured feet, torso upright.
     // The nearest pose if a foot is out of reach: aim as far as the leg goes.

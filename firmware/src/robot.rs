@@ -10,6 +10,7 @@ use crate::controller;
 use crate::estimator::{Estimate, Estimator};
 use crate::fault::{Fault, FaultReason, HealthReport, Mode, SafeAction};
 use crate::hal::{Hal, JointCommand};
+use crate::math::clamp_abs;
 use crate::protocol::MotionMode;
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
@@ -61,6 +62,52 @@ pub const WALK_SPEED_TOLERANCE_MPS: f32 =
 /// After a walk the stand's targets move from where the walk left them to the configured
 /// ones over this time (s).
 const RISE_S: f32 = 1.5;
+
+/// The launch trim's integral rates (1/s): each trim moves by this times its error a
+/// second, a time constant of 0.5 s, slower than the stand's own response (about 0.1 s)
+/// so that the two do not fight.
+const TRIM_RATE_PER_S: f32 = 2.0;
+
+/// The launch trim's bounds: torso pitch (rad), hip target forward (m) and up (m). A
+/// payload beyond what these take out is not walked with (the launch then waits).
+const TRIM_MAX: (f32, f32, f32) = (0.3, 0.1, 0.05);
+
+/// The walk launches once the trimmed stand is this close (low-passed): torso pitch
+/// within this of its target (rad) ...
+const TRIM_PITCH_TOLERANCE_RAD: f32 = 0.02;
+
+/// ... and the model's centre of mass within this of the feet midpoint (m).
+const TRIM_COM_TOLERANCE_M: f32 = 0.01;
+
+/// The low-pass on the trim's errors for the launch's check (s).
+const TRIM_FILTER_S: f32 = 0.1;
+
+/// The stand before a walk (Stand with a walk asked for) trims out what the model does not
+/// know, a payload on the torso: without it the stand holds its targets only through
+/// the joint PD's errors (+10 kg on the torso: leaning back 0.16 rad, the hip behind both
+/// feet, the centre of mass over the rear foot, from where the launch tips backward).
+/// Integrals on the torso pitch, on the model centre of mass's offset from the feet
+/// midpoint and on the hip height are added to the standing controller's targets. Only
+/// after a walk request: the stand on its own stays as it is.
+#[derive(Debug, Clone, Copy, Default)]
+struct LaunchTrim {
+    /// Added to the torso pitch target (rad).
+    pitch_rad: f32,
+    /// Added to the hip target, forward and up (m).
+    hip_x_m: f32,
+    hip_y_m: f32,
+    /// The torso pitch error (rad) and the centre of mass's (m), low-passed.
+    pitch_error: f32,
+    com_error: f32,
+}
+
+impl LaunchTrim {
+    /// Close enough to its targets to launch from.
+    fn settled(&self) -> bool {
+        self.pitch_error.abs() <= TRIM_PITCH_TOLERANCE_RAD
+            && self.com_error.abs() <= TRIM_COM_TOLERANCE_M
+    }
+}
 
 /// Why [`Robot::request_walk`] refused a speed command.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -168,6 +215,8 @@ pub struct Robot<const N: usize = 64> {
     /// After a walk: the stand's hip height (m) and torso pitch (rad) where the walk
     /// left them, ramped to the configured ones over [`RISE_S`]; ticks since.
     rise: Option<(f32, f32, u32)>,
+    /// The stand's trim while a walk is asked for, reset on every mode change.
+    trim: LaunchTrim,
     /// Receive time (µs) of the last host `MotionCommand` acted on.
     motion_seen_us: Option<u64>,
     /// Whether the current walk request came over the bus (and so times out).
@@ -210,6 +259,7 @@ impl<const N: usize> Robot<N> {
             walk_requested: None,
             walker: None,
             rise: None,
+            trim: LaunchTrim::default(),
             motion_seen_us: None,
             walk_from_bus: false,
             motion_commands_refused: 0,
@@ -432,6 +482,7 @@ impl<const N: usize> Robot<N> {
             self.mode = mode;
             self.ticks_in_stand = 0;
             self.rise = None;
+            self.trim = LaunchTrim::default();
         }
     }
 
@@ -562,9 +613,10 @@ impl<const N: usize> Robot<N> {
                     self.released = release;
                     self.enter_safe_with(r, now, limp);
                 } else if let Some(v) = self.walk_requested {
-                    // Walk starts from a settled stand: the rear foot stays, the front
-                    // leg takes the first step (see `Walker::from_stand`).
-                    if self.ticks_in_stand > self.cfg.walk_settle_ticks {
+                    // Walk starts from a settled stand, trimmed (see `LaunchTrim`): the
+                    // rear foot stays, the front leg takes the first step (see
+                    // `Walker::from_stand`).
+                    if self.ticks_in_stand > self.cfg.walk_settle_ticks && self.trim.settled() {
                         self.walker = Some(Walker::from_stand(
                             WalkConfig::DEFAULT,
                             self.estimator.estimate(),
@@ -630,7 +682,11 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
-            match parts.stand_torques(&mut self.rise, self.estimator.estimate(), probe) {
+            if self.walk_requested.is_none() {
+                self.trim = LaunchTrim::default();
+            }
+            let trim = self.walk_requested.is_some().then_some(&mut self.trim);
+            match parts.stand_torques(&mut self.rise, trim, self.estimator.estimate(), probe) {
                 Ok((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -847,9 +903,12 @@ impl Parts<'_> {
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
+    /// With `trim` (a walk asked for) its offsets are added to the targets and its
+    /// integrals advanced.
     fn stand_torques<P: Probe>(
         &mut self,
         rise: &mut Option<(f32, f32, u32)>,
+        trim: Option<&mut LaunchTrim>,
         est: &Estimate,
         probe: &mut P,
     ) -> Result<(JointCommand, u8), FaultReason> {
@@ -866,9 +925,39 @@ impl Parts<'_> {
                 *rise = None;
             }
         }
+        let Some(trim) = trim else {
+            probe.enter(Stage::Controller);
+            let out = controller::stand(self.model, &cfg, est);
+            probe.enter(Stage::Modes);
+            return self.guard(out);
+        };
+        let pitch_target = cfg.torso_pitch_rad;
+        let height_target = cfg.hip_height_m;
+        cfg.torso_pitch_rad += trim.pitch_rad;
+        cfg.hip_height_m += trim.hip_y_m;
         probe.enter(Stage::Controller);
-        let out = controller::stand(self.model, &cfg, est);
+        let out = controller::stand_shifted(self.model, &cfg, est, trim.hip_x_m);
         probe.enter(Stage::Modes);
+        if let Ok(o) = &out {
+            let k = &est.kinematics;
+            let dt = self.cfg.period_s();
+            // The centre-of-mass terms' part of the hip target: zero with the model's
+            // centre of mass over the feet midpoint and still.
+            let com_error = o.hip_target.x - k.hip.pos.x - trim.hip_x_m;
+            let pitch_error = pitch_target - est.state.q[idx::ALPHA];
+            let height_error = height_target - hip_height(est);
+            let step = TRIM_RATE_PER_S * dt;
+            let (max_pitch, max_x, max_y) = TRIM_MAX;
+            // A NaN error leaves the trim as it was (`clamp` keeps NaN: skip it).
+            if com_error.is_finite() && pitch_error.is_finite() && height_error.is_finite() {
+                trim.pitch_rad = clamp_abs(trim.pitch_rad + step * pitch_error, max_pitch);
+                trim.hip_x_m = clamp_abs(trim.hip_x_m + step * com_error, max_x);
+                trim.hip_y_m = clamp_abs(trim.hip_y_m + step * height_error, max_y);
+                let a = (dt / TRIM_FILTER_S).min(1.0);
+                trim.pitch_error += a * (pitch_error - trim.pitch_error);
+                trim.com_error += a * (com_error - trim.com_error);
+            }
+        }
         self.guard(out)
     }
 

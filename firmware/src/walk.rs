@@ -229,6 +229,11 @@ pub struct WalkConfig {
     /// Swing-knee bend added in the first step from a stand, at its middle (rad): the
     /// foot clears the ground on a step that starts from double support.
     pub launch_clearance_rad: f32,
+    /// In the first step from a stand touchdown is looked for only past this phase `s`:
+    /// a body heavier than the model's sinks on its held stance knee, and the swing foot
+    /// hovering a few mm up near `s = 0.9` passed for landed (the step then took a foot
+    /// still in the air for the stance and lost the walk: +10 kg on the torso).
+    pub launch_touchdown_phase: f32,
     /// Touchdown is looked for only past this phase `s` ...
     pub touchdown_phase: f32,
     /// ... and once the swing foot has been this high above the stance foot (m).
@@ -302,6 +307,7 @@ impl WalkConfig {
         launch_placement_gain: 1.0,
         launch_torso_blend: true,
         launch_clearance_rad: 0.4,
+        launch_touchdown_phase: 0.95,
         touchdown_phase: 0.6,
         lift_height_m: 0.02,
         touchdown_height_m: 0.004,
@@ -1406,7 +1412,12 @@ impl Walker {
         }
         // (While the rear foot is being put down no touchdown is looked for: it lands
         // behind, which is no step.)
-        if self.lifted && d.s > cfg.touchdown_phase && landed && !self.settling {
+        let touchdown_phase = if self.launching {
+            cfg.launch_touchdown_phase
+        } else {
+            cfg.touchdown_phase
+        };
+        if self.lifted && d.s > touchdown_phase && landed && !self.settling {
             // Both feet on the level ground: the height left between them is the tilt's
             // error (the landed foot looks `L * error` high over a step `L` when the
             // tilt is too low), less the loaded stance foot's sink. It corrects the tilt

@@ -96,15 +96,20 @@ struct LaunchTrim {
     /// Added to the hip target, forward and up (m).
     hip_x_m: f32,
     hip_y_m: f32,
-    /// The torso pitch error (rad) and the centre of mass's (m), low-passed.
+    /// The torso pitch error (rad) and the centre of mass's (m), low-passed from the
+    /// first tick's (so that a walk asked for long after the stand began launches at
+    /// once if the stand is where it should be, and waits if it is not).
     pitch_error: f32,
     com_error: f32,
+    /// Ticks trimmed, saturating.
+    ticks: u32,
 }
 
 impl LaunchTrim {
-    /// Close enough to its targets to launch from.
+    /// Close enough to its targets to launch from (and measured at least once).
     fn settled(&self) -> bool {
-        self.pitch_error.abs() <= TRIM_PITCH_TOLERANCE_RAD
+        self.ticks > 0
+            && self.pitch_error.abs() <= TRIM_PITCH_TOLERANCE_RAD
             && self.com_error.abs() <= TRIM_COM_TOLERANCE_M
     }
 }
@@ -953,9 +958,14 @@ impl Parts<'_> {
                 trim.pitch_rad = clamp_abs(trim.pitch_rad + step * pitch_error, max_pitch);
                 trim.hip_x_m = clamp_abs(trim.hip_x_m + step * com_error, max_x);
                 trim.hip_y_m = clamp_abs(trim.hip_y_m + step * height_error, max_y);
-                let a = (dt / TRIM_FILTER_S).min(1.0);
+                let a = if trim.ticks == 0 {
+                    1.0
+                } else {
+                    (dt / TRIM_FILTER_S).min(1.0)
+                };
                 trim.pitch_error += a * (pitch_error - trim.pitch_error);
                 trim.com_error += a * (com_error - trim.com_error);
+                trim.ticks = trim.ticks.saturating_add(1);
             }
         }
         self.guard(out)

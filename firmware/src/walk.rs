@@ -52,7 +52,10 @@
 //! ramp then starts at that gait ([`WalkConfig::command_step_mps`] a step; down from it
 //! only after [`WalkConfig::settle_steps`]): the start's difference from the command is no
 //! offset of the speed regulation's integral (which took 20-30 steps to wind it out
-//! through biped-sim: 0.8 m/s walked at 0.73 on the mean).
+//! through biped-sim: 0.8 m/s walked at 0.73 on the mean). The Robot launches once its
+//! stand, trimmed after the walk request against a load its model does not know, has
+//! settled (`Robot`'s launch trim), and the first step's touchdown is looked for only
+//! late in its phase ([`WalkConfig::launch_touchdown_phase`]).
 //! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest
 //! (on a grid that ends with a whole decrement from 0.41 m/s),
 //! where the body comes to rest before mid-stance with the rear foot still up; that foot is
@@ -69,26 +72,36 @@
 //! statistics are what to read.
 //! - 0.8 m/s, seeds 1..=5: 200 steps each, 0.80 m/s. 20 seeds x 1000 steps
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
-//!   plant speed 0.800 m/s for every seed.
+//!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 1.2 m/s (+0.024); mean |error| 0.005 m/s. The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.027); mean |error| 0.005 m/s. The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 10 steps (target 10);
-//!   1.0 -> 1.2 after 14, 0.8 -> 0.5 after 14.
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 5 steps (target 10);
+//!   1.0 -> 1.2 after 10, 0.8 -> 0.5 after 13.
 //! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
-//!   request) and 1.2 m/s (6.5 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
+//!   request) and 1.2 m/s (5.8 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
 //!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
 //!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
-//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 m/s;
-//!   NOT +10 kg torso: the stand before the walk leans the torso back 0.16 rad with both
-//!   feet ahead of the hip, the centre of mass over the rear foot, and the launch from it
-//!   tips backward (FallHipLow before the first touchdown).
-//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 7 of 10
-//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.45 and 0.65 in 3);
-//!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
-//!   knee gives way (FallHipLow).
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.803 and
+//!   0.801 m/s; NOT +10 kg torso. Its stand leaned back 0.16 rad over the rear foot and
+//!   the launch tipped backward before the first touchdown; the Robot's launch trim (the
+//!   stand after a walk request: integrals on the torso pitch, the model centre of mass's
+//!   offset from the feet midpoint and the hip height, the launch once they have settled)
+//!   now launches it upright with the centre of mass between the feet, and with
+//!   [`WalkConfig::launch_touchdown_phase`] the first step lands (seeds 1..=8). The second
+//!   step stalls before mid-stance with the stance knee at its 80 N m clamp (FallHipLow):
+//!   the crouched gaits' stance knee (about 1.2 rad at mid-stance) takes about 91 N m to
+//!   hold 42 kg in single support (69 N m at 32 kg). With the true masses in the model
+//!   the walk still falls after 8-31 steps, the knee at the clamp through each stance:
+//!   it needs gaits with straighter stance knees (about 0.9 rad) for that load.
+//!   Through biped-sim (`--torso-payload-kg 10`) the stand itself falls at 1.8 s, before
+//!   the walk command at 2.5 s (the trim acts only after a walk request).
+//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 8 of 10
+//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.25, 0.45 and 0.65
+//!   in 3); the backward ones at 0.05 and 0.85 stall before mid-stance and the crouched
+//!   stance knee gives way (FallHipLow).
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
@@ -103,7 +116,7 @@
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
-//!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.48 / 0.32 / 0.40 at the
+//!   0.8 on some steps; stride-map |lambda| 0.41 at 0.8 m/s (0.43 / 0.31 / 0.41 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
 //!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7461 instructions,

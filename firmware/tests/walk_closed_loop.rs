@@ -340,7 +340,7 @@ fn probe() {
 
 /// Acceptance 2: commanded 0.3 to 1.2 m/s by 0.1, each sustained >= 50 steps (seed 1);
 /// mean plant speed over the last 20 steps within 0.05 m/s of the command (asserted for
-/// every command; measured: within 0.01 but 1.2 m/s, +0.024; mean |error| 0.005). The
+/// every command; measured: within 0.01 but 0.4 m/s, +0.027; mean |error| 0.005). The
 /// 0.3 m/s gait alone walks at 0.42 m/s; the regulation's torso lean below the slowest
 /// gait brings it to 0.30.
 #[test]
@@ -389,13 +389,13 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 
 /// Acceptance 3: speed changes after 30 steps: steps until the plant's per-step speed
 /// is within 0.05 m/s of the new command (and stays so for 3 steps). Target for
-/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 10). 1.0 -> 1.2 m/s (14 steps)
-/// and 0.8 -> 0.5 m/s (14) printed and asserted within 20: the regulation's integral
+/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 5). 1.0 -> 1.2 m/s (10 steps)
+/// and 0.8 -> 0.5 m/s (13) printed and asserted within 15: the regulation's integral
 /// gain (0.1 m/s per m/s a step) is what the stop's rest relies on; at 0.2 the 1.0 -> 1.2
 /// change takes 5 steps but the stop no longer comes to rest.
 #[test]
 fn speed_changes() {
-    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 20), (0.8, 0.5, 20)] {
+    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 15), (0.8, 0.5, 15)] {
         let (w, within, at) = speed_change(1, from, to);
         let tail: Vec<String> = w
             .true_speeds
@@ -503,7 +503,7 @@ fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
 /// down and the stand takes over (its targets rising from the walk's crouch); then it
 /// stands for 3 s. At 0.8 m/s for seeds 1..=5, and at 0.5 and 1.2 m/s (seed 1).
 /// Target: every case. Met at 0.8 (5 of 5, Stand about 3.3 s after the request) and 1.2
-/// m/s (6.5 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
+/// m/s (5.8 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
 /// gait walks on steadily at about 0.41 m/s (its hip never slower than about 0.07 m/s
 /// with the rear foot behind), so no rest comes within 10 steps. Asserted: every case
 /// but that one stands (printed in full).
@@ -532,11 +532,17 @@ fn a_stop_request_ends_in_a_stand_that_holds() {
 
 /// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg
 /// torso, and all segments +-20 %. Target: still walks (100 steps), speed within
-/// 0.05 m/s, at 0.8 m/s. Met for +-20 % (asserted). NOT met for +10 kg torso: the stand
-/// before the walk (the standing controller on the robot's model) leans the torso back
-/// 0.16 rad with both feet ahead of the hip (+0.02 and +0.26 m), the centre of mass over
-/// the rear foot, so the launch from that foot tips backward (FallHipLow before the first
-/// touchdown; printed).
+/// 0.05 m/s, at 0.8 m/s. Met for +-20 % (asserted). NOT met for +10 kg torso. The stand
+/// before the walk is trimmed (`Robot`'s launch trim: integrals on the torso pitch, the
+/// model centre of mass's offset from the feet midpoint and the hip height, only after a
+/// walk request), so it launches upright with the centre of mass between the feet
+/// (untrimmed it leaned back 0.16 rad over the rear foot and tipped backward before the
+/// first touchdown), and the first step lands (asserted: at least that step). The second
+/// step stalls before mid-stance and the stance knee gives way at its 80 N m clamp
+/// (FallHipLow): holding the crouched gaits' stance knee (about 1.2 rad at mid-stance)
+/// in single support takes about 9.81 x 0.4 sin(0.6) x 41 = 91 N m at 42 kg (69 at 32).
+/// Even with the true masses in the firmware's model the walk falls after 8-31 steps,
+/// the stance knee at the clamp through each stance.
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -581,6 +587,12 @@ fn walks_with_plant_mass_errors() {
             let err = w.mean_last(20) - speed;
             assert!(err.abs() <= 0.05, "{name}: speed error {err:+.3} m/s");
         } else if !w.ok(100) {
+            println!(
+                "TARGET MISSED: {name}: {} of 100 steps ({:?}); asserted: the launch's first step lands",
+                w.steps.len(),
+                w.fault.map(|f| f.reason)
+            );
+            assert!(!w.steps.is_empty(), "{name}: {}", summary(&w));
             failures.push(name);
         }
     }
@@ -619,14 +631,14 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
 /// Pushes of +-10 N s at the torso at 0.8 m/s at five phases of a step: recovered =
 /// walking on and the per-step speed back within 0.1 m/s of its mean before the push
 /// for 3 steps. Target: all, within 5 steps. Met by all five forward pushes (2-4 steps)
-/// and the backward ones at s = 0.45 and 0.65 (3 steps); NOT by the backward pushes at
-/// s = 0.05, 0.25 and 0.85: the walk loses about 0.3 m/s, the body stalls before
+/// and the backward ones at s = 0.25, 0.45 and 0.65 (3 steps); NOT by the backward pushes
+/// at s = 0.05 and 0.85: the walk loses about 0.3 m/s, the body stalls before
 /// mid-stance of that step or the next, and the crouched stance knee gives way
 /// (FallHipLow; the foot placement acts only on the next step and cannot step back).
-/// Asserted: those seven within 5 steps.
+/// Asserted: those eight within 5 steps.
 #[test]
 fn recovers_from_torso_pushes() {
-    const NOT_MET: [(f32, f32); 3] = [(-10.0, 0.05), (-10.0, 0.25), (-10.0, 0.85)];
+    const NOT_MET: [(f32, f32); 2] = [(-10.0, 0.05), (-10.0, 0.85)];
     let mut survived = 0;
     let mut total = 0;
     let mut unexpected = Vec::new();
@@ -648,3 +660,4 @@ fn recovers_from_torso_pushes() {
     println!("pushes recovered within 5 steps: {survived} of {total}");
     assert!(unexpected.is_empty(), "not recovered: {unexpected:?}");
 }
+

@@ -331,6 +331,34 @@ struct RunArgs {
     /// its Poincare section once per state coordinate).
     #[arg(long)]
     no_stride_map: bool,
+    /// A payload on the plant's torso (kg, at the torso's centre of mass), 0 ..= 50: the
+    /// firmware's model keeps the nominal masses (issue 9: +10 kg).
+    #[arg(long, default_value_t = 0.0, value_parser = real(Min::Closed(0.0), MAX_PAYLOAD_KG, "kg"))]
+    torso_payload_kg: f64,
+    /// Scale of every segment mass of the plant (torso, thighs, shanks), 0.5 ..= 2; the
+    /// firmware's model keeps the nominal masses (issue 9: 0.8 and 1.2).
+    #[arg(long, default_value_t = 1.0, value_parser = real(Min::Closed(0.5), 2.0, ""))]
+    segment_mass_scale: f64,
+}
+
+/// The largest torso payload `run` takes (kg): beyond the robot's own 32 kg nothing
+/// stands.
+const MAX_PAYLOAD_KG: f64 = 50.0;
+
+impl RunArgs {
+    /// The plant's masses as the mass flags make them (the firmware's stay nominal): the
+    /// segments scaled, then the payload on the torso. Unchanged at the defaults.
+    fn plant_masses(&self, cfg: &mut biped_host_sim::world::WorldConfig) {
+        if self.segment_mass_scale == 1.0 && self.torso_payload_kg == 0.0 {
+            return;
+        }
+        let p = &mut cfg.plant.params;
+        let k = self.segment_mass_scale as f32;
+        p.m0 *= k;
+        p.m1 *= k;
+        p.m2 *= k;
+        p.m0 += self.torso_payload_kg as f32;
+    }
 }
 
 #[derive(Args)]
@@ -521,7 +549,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Run(a) => {
-            let (cfg, params, scenario) = a.world.config(Scenario::Push);
+            let (mut cfg, params, scenario) = a.world.config(Scenario::Push);
             let (controller, pil): (Box<dyn Controller>, _) = match a.slcan.controller(cfg.seed) {
                 Ok(Some((c, report))) => (Box::new(c), Some(report)),
                 Ok(None) => match FirmwareController::new(&cfg) {
@@ -536,6 +564,8 @@ fn main() -> ExitCode {
                     return ExitCode::FAILURE;
                 }
             };
+            // After the firmware is built: its model keeps the nominal masses.
+            a.plant_masses(&mut cfg);
             let opts = RunOptions {
                 duration: a.duration,
                 out: a.out,

@@ -96,6 +96,12 @@ fn every_hostile_flag_value_is_refused_by_name() {
         (&["--after-fall", "nan"], "--after-fall"),
         (&["--after-fall=-1"], "--after-fall"),
         (&["--seed=-1"], "--seed"),
+        (&["--torso-payload-kg", "nan"], "--torso-payload-kg"),
+        (&["--torso-payload-kg=-1"], "--torso-payload-kg"),
+        (&["--torso-payload-kg", "51"], "--torso-payload-kg"),
+        (&["--segment-mass-scale", "inf"], "--segment-mass-scale"),
+        (&["--segment-mass-scale", "0.4"], "--segment-mass-scale"),
+        (&["--segment-mass-scale", "2.5"], "--segment-mass-scale"),
     ];
     for (args, flag) in run_cases {
         let mut a = vec!["run", "--quiet", "--out", out_s];

@@ -9,7 +9,8 @@
 //! Missed today: 1.2 m/s walks at 1.03 (error 0.125 m/s: the stance knee at its 80 N m
 //! clamp); the 0.8 -> 1.2 and 1.2 -> 0.3 changes of the profile do not converge within a
 //! hold; backward pushes of 10 N s near a touchdown fall (3 of 3 seeds); cost of
-//! transport 0.115 (target 0.10).
+//! transport 0.115 (target 0.10); +10 kg on the plant's torso falls in the stand before
+//! the walk command.
 //!
 //! The default tests are bounded (a few seconds of CPU each); the full-length targets
 //! (20 seeds x 1000 steps) are `#[ignore]`d: `cargo test --release -p biped-tests --test
@@ -23,6 +24,7 @@ use biped_host_sim::gait::GaitSummary;
 use biped_host_sim::run::{run, RunOptions, Summary};
 use biped_host_sim::scenario::{Scenario, ScenarioParams, SPEED_PROFILE, WALK_START_S};
 use biped_host_sim::world::WorldConfig;
+use biped_model::Params;
 
 /// The speed-tracking tolerance (m/s).
 const SPEED_TOLERANCE: f64 = 0.05;
@@ -43,12 +45,28 @@ fn walk(
     seed: u64,
     params: ScenarioParams,
 ) -> (Summary, Vec<[f64; 4]>) {
+    walk_on(name, scenario, duration, seed, params, None)
+}
+
+/// [`walk`] on a plant with the masses of `plant` (the firmware's model stays RABBIT's).
+fn walk_on(
+    name: &str,
+    scenario: Scenario,
+    duration: f64,
+    seed: u64,
+    params: ScenarioParams,
+    plant: Option<Params>,
+) -> (Summary, Vec<[f64; 4]>) {
     let mut cfg = WorldConfig {
         seed,
         ..WorldConfig::default()
     };
     scenario.apply(&params, &mut cfg);
     let fw = FirmwareController::new(&cfg).expect("firmware");
+    // After the firmware is built: its model keeps the nominal masses.
+    if let Some(p) = plant {
+        cfg.plant.params = p;
+    }
     let out = out_dir(&format!("{name}-{seed}"));
     let s = run(
         cfg,
@@ -300,4 +318,89 @@ fn cost_of_transport_at_0_8_mps_0_115_achieved_against_0_10() {
         cot <= ACHIEVED_COT,
         "cost of transport {cot:.3} (achieved {ACHIEVED_COT})"
     );
+}
+
+/// Target: +10 kg on the torso and +-20 % on the segment masses in the plant (not in the
+/// firmware): still walks, speed within 0.05 m/s (0.8 m/s, 100 steps; `biped-sim run
+/// --scenario walk --torso-payload-kg 10` / `--segment-mass-scale 1.2`). Met for +-20 %
+/// (asserted). NOT met for +10 kg: the stand before the walk command (at 2.5 s) drifts
+/// back and falls at about 1.8 s, before the walk is asked for, so the launch trim (active
+/// only after a walk request: the stand on its own is unchanged) never acts. Asserted
+/// for it: the fall is caught (the firmware ends in Safe with a fault).
+#[test]
+fn walks_with_plant_mass_errors() {
+    let r = Params::RABBIT;
+    let cases = [
+        (
+            "+10 kg torso",
+            Params {
+                m0: r.m0 + 10.0,
+                ..r
+            },
+        ),
+        (
+            "+20 % segments",
+            Params {
+                m0: r.m0 * 1.2,
+                m1: r.m1 * 1.2,
+                m2: r.m2 * 1.2,
+                ..r
+            },
+        ),
+        (
+            "-20 % segments",
+            Params {
+                m0: r.m0 * 0.8,
+                m1: r.m1 * 0.8,
+                m2: r.m2 * 0.8,
+                ..r
+            },
+        ),
+    ];
+    let steps = 100u32;
+    let duration = WALK_START_S + f64::from(steps) * 0.57 * 1.5;
+    let mut failures = Vec::new();
+    for (name, plant) in cases {
+        let (s, _) = walk_on(
+            "mass",
+            Scenario::Walk,
+            duration,
+            1,
+            no_stride_map(),
+            Some(plant),
+        );
+        let g = gait(&s);
+        println!(
+            "{name}: {} steps, {} falls (at {:?} s), mean speed {:?}, speed error {:?} m/s, mode {:?}, fault {:?}",
+            g.steps,
+            g.falls,
+            s.fell_at,
+            g.mean_speed,
+            g.speed_error_mean,
+            s.controller.mode,
+            s.controller.fault.map(|f| (f.reason, f.time))
+        );
+        if name.starts_with("+10") {
+            if g.falls > 0 || g.steps < steps {
+                println!(
+                    "TARGET MISSED: {name}: {} of {steps} steps, fell at {:?} s (the walk is commanded at {WALK_START_S} s)",
+                    g.steps, s.fell_at
+                );
+                if s.controller.mode != Mode::Safe || s.controller.fault.is_none() {
+                    failures.push(format!("{name}: fell without a latched fault"));
+                }
+            }
+            continue;
+        }
+        let ok = g.falls == 0
+            && g.steps >= steps
+            && g.speed_error_mean.is_some_and(|e| e <= SPEED_TOLERANCE);
+        if !ok {
+            failures.push(format!(
+                "{name}: {} steps, {} falls, speed error {:?} m/s",
+                g.steps, g.falls, g.speed_error_mean
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

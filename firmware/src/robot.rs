@@ -316,8 +316,9 @@ impl<const N: usize> Robot<N> {
     /// Launches walking mid-stride from Idle, `stance` leg on the ground: for a robot
     /// released on its gait's orbit (a test rig, a gantry; see
     /// [`walk::post_impact_state`]), not the normal start, which is Stand -> Walk by
-    /// [`Robot::request_walk`]. Refused (changing nothing) outside Idle, with a fault
-    /// latched, or for a bad speed.
+    /// [`Robot::request_walk`]. The walker takes its first tilt from the line through the
+    /// feet, both down just after a touchdown ([`Walker::level_at_start`]). Refused
+    /// (changing nothing) outside Idle, with a fault latched, or for a bad speed.
     pub fn launch_walking(
         &mut self,
         speed_mps: f32,
@@ -327,7 +328,9 @@ impl<const N: usize> Robot<N> {
             return Err(WalkCommandError::NotIdle);
         }
         self.request_walk(speed_mps)?;
-        self.walker = Some(Walker::new(WalkConfig::DEFAULT, stance, speed_mps));
+        let mut walker = Walker::new(WalkConfig::DEFAULT, stance, speed_mps);
+        walker.level_at_start();
+        self.walker = Some(walker);
         self.set_mode(Mode::Walk);
         Ok(())
     }

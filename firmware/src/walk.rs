@@ -102,6 +102,10 @@
 //!   recovered within 5 steps (all forward ones in 2-4, backward at 0.25, 0.45 and 0.65
 //!   in 3); the backward ones at 0.05 and 0.85 stall before mid-stance and the crouched
 //!   stance knee gives way (FallHipLow).
+//! - Launched mid-stride (`Robot::launch_walking` on the orbit just after a touchdown,
+//!   the Walker's first tilt from the line through the feet, [`Walker::level_at_start`]):
+//!   100 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.300, 0.505, 0.801, 1.001, 1.222 m/s; on
+//!   the estimator's first tilt, upright, all but 0.8 fell within 2 steps).
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
@@ -600,6 +604,9 @@ pub struct Walker {
     tilt: f32,
     bias: f32,
     tilt_init: bool,
+    /// The first tick takes the tilt from the line through the feet (both on the level
+    /// ground just after a touchdown): a walk launched mid-stride.
+    level_at_start: bool,
     /// Steps since the stop request.
     stop_steps: u32,
     /// While stopping, the gait's speed ramping down (m/s).
@@ -764,6 +771,7 @@ impl Walker {
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
+            level_at_start: false,
             stop_steps: 0,
             stop_target_mps: v,
             settling: false,
@@ -801,6 +809,15 @@ impl Walker {
         w.rate = 0.0;
         w.hip_vel = 0.0;
         w
+    }
+
+    /// For a walk launched mid-stride just after a touchdown, both feet on the level
+    /// ground (a gantry's release on the gait's orbit, [`post_impact_state`]): the first
+    /// tick takes the torso tilt from the line through the feet instead of the estimator's
+    /// first tilt, which starts upright (0 rad) when the accelerometer reads the body's
+    /// own acceleration, as much as 0.41 rad off on the 1.2 m/s gait's orbit.
+    pub fn level_at_start(&mut self) {
+        self.level_at_start = true;
     }
 
     /// Sets the speed command (clamped to the library's range; NaN is ignored: the
@@ -1023,6 +1040,19 @@ impl Walker {
             self.tilt_init = true;
             self.tilt = get(&est.state.q, idx::ALPHA);
             self.bias = est.gyro_bias;
+            if self.level_at_start {
+                // The rear foot's height over the stance foot, over their distance, is the
+                // tilt's error (as in the level check after each touchdown).
+                let k = &est.kinematics;
+                let (st, sw) = match self.stance {
+                    Leg::Left => (k.left.foot.pos, k.right.foot.pos),
+                    Leg::Right => (k.right.foot.pos, k.left.foot.pos),
+                };
+                let d = sw - st;
+                if d.x < -0.1 {
+                    self.tilt -= crate::math::atan2(d.y, -d.x);
+                }
+            }
         }
         let tilt_rate = get(&est.state.qd, idx::ALPHA) + self.bias - est.gyro_bias;
         let pull = clamp(cfg.tilt_crossover_rad_s * period_s, 0.0, 1.0);

@@ -13,7 +13,7 @@
 #![cfg(feature = "sim")]
 
 use biped_firmware::sim::{SimConfig, SimHal};
-use biped_firmware::walk::StepReport;
+use biped_firmware::walk::{gait_for_speed, post_impact_state, Leg, StepReport};
 use biped_firmware::{Config, Mode, Robot, WalkCommandError};
 use biped_model::{idx, GroundContact, Model, Params, Stance, Vec2};
 
@@ -661,3 +661,63 @@ fn recovers_from_torso_pushes() {
     assert!(unexpected.is_empty(), "not recovered: {unexpected:?}");
 }
 
+/// A robot released mid-stride on the `speed` gait's orbit (a gantry's release, just after
+/// a touchdown, left foot in stance): [`Robot::launch_walking`] from Idle after one tick
+/// that initialises the estimator on the released state.
+fn launch_mid_stride(seed: u64, speed: f32, steps: usize) -> Walk {
+    let model = Model::new(Params::RABBIT).expect("valid params");
+    let p = model.params();
+    let sink = p.total_mass() * p.g / GroundContact::DEFAULT.stiffness;
+    let initial = post_impact_state(&model, &gait_for_speed(speed), sink).expect("orbit");
+    let sim_cfg = SimConfig {
+        seed,
+        ..SimConfig::DEFAULT
+    };
+    let mut sim = SimHal::new(sim_cfg, Params::RABBIT, initial).expect("valid start");
+    let mut robot: Robot<64> = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
+    // The SimHal samples its sensors as it steps: the first tick reads none, the
+    // estimator starts again on the next (the plant runs 2 ms unpowered).
+    robot.tick(&mut sim);
+    sim.step();
+    robot.reset();
+    robot.tick(&mut sim);
+    sim.step();
+    if std::env::var_os("WALK_DEBUG").is_some() {
+        println!(
+            "released: tilt estimate {:.4} true {:.4}, estimator initialised {}",
+            robot.estimate().state.q[idx::ALPHA],
+            sim.truth().q[idx::ALPHA],
+            robot.estimate().state.q[idx::ALPHA].is_finite()
+        );
+    }
+    robot
+        .launch_walking(speed, Leg::Left)
+        .expect("launch from Idle");
+    let mut h = no_hook();
+    run(&mut robot, &mut sim, steps, 1000 * steps as u32, &mut h)
+}
+
+/// `Robot::launch_walking` mid-stride (a gantry's release on the orbit just after a
+/// touchdown), 0.3 to 1.2 m/s, seed 1: 100 steps without a fall or a stall, the mean plant
+/// speed over the last 20 steps within 0.05 m/s of the command (measured: 0.300, 0.505,
+/// 0.801, 1.001, 1.222). The estimator's first tilt is upright (0 rad: the accelerometer
+/// reads the body's own acceleration and is not believed), as much as 0.41 rad off the
+/// orbit's torso; the Walker takes its first tilt from the line through the feet (both
+/// down just after a touchdown). Before, only 0.8 m/s (torso 0.015 rad from upright)
+/// walked: 0.3, 0.5, 1.0 and 1.2 fell within 2 steps.
+#[test]
+fn launches_mid_stride_at_every_speed() {
+    let mut failures = Vec::new();
+    for speed in [0.3f32, 0.5, 0.8, 1.0, 1.2] {
+        let w = launch_mid_stride(1, speed, 100);
+        let err = w.mean_last(20) - speed;
+        println!(
+            "mid-stride launch at {speed:.1} m/s: {}, error {err:+.3} m/s",
+            summary(&w)
+        );
+        if !w.ok(100) || err.abs() > 0.05 {
+            failures.push(format!("{speed} m/s: {}", summary(&w)));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:?}");
+}

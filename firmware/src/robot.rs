@@ -5,7 +5,7 @@
 use biped_model::trig::Minimax;
 use biped_model::{idx, Model, ModelError, Params, Vec2};
 
-use crate::config::{Config, ConfigError};
+use crate::config::{Config, ConfigError, ControllerConfig};
 use crate::controller;
 use crate::estimator::{Estimate, Estimator};
 use crate::fault::{Fault, FaultReason, HealthReport, Mode, SafeAction};
@@ -220,8 +220,6 @@ pub struct Robot<const N: usize = 64> {
     /// After a walk: the stand's hip height (m) and torso pitch (rad) where the walk
     /// left them, ramped to the configured ones over [`RISE_S`]; ticks since.
     rise: Option<(f32, f32, u32)>,
-    /// The stand's trim while a walk is asked for, reset on every mode change.
-    trim: LaunchTrim,
     /// Receive time (µs) of the last host `MotionCommand` acted on.
     motion_seen_us: Option<u64>,
     /// Whether the current walk request came over the bus (and so times out).
@@ -247,6 +245,9 @@ pub struct Robot<const N: usize = 64> {
     /// The HAL's count of foreign torque commands at the previous tick.
     foreign_commands_seen: u32,
     telemetry: Telemetry<N>,
+    /// The stand's trim while a walk is asked for, reset on every mode change and at a
+    /// new walk request.
+    trim: LaunchTrim,
 }
 
 impl<const N: usize> Robot<N> {
@@ -306,6 +307,10 @@ impl<const N: usize> Robot<N> {
         }
         let speed_mps = crate::math::clamp(speed_mps, lo, hi);
         self.stand_requested = true;
+        if self.walk_requested.is_none() {
+            // A new request trims the stand afresh.
+            self.trim = LaunchTrim::default();
+        }
         self.walk_requested = Some(speed_mps);
         if let Some(w) = self.walker.as_mut() {
             w.set_command(speed_mps);
@@ -690,11 +695,15 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
-            if self.walk_requested.is_none() {
-                self.trim = LaunchTrim::default();
-            }
-            let trim = self.walk_requested.is_some().then_some(&mut self.trim);
-            match parts.stand_torques(&mut self.rise, trim, self.estimator.estimate(), probe) {
+            // The stand on its own takes the path it always took: the trim is only for a
+            // stand with a walk asked for.
+            let est = self.estimator.estimate();
+            let out = if self.walk_requested.is_some() {
+                parts.trimmed_stand_torques(&mut self.rise, &mut self.trim, est, probe)
+            } else {
+                parts.stand_torques(&mut self.rise, est, probe)
+            };
+            match out {
                 Ok((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -783,6 +792,22 @@ struct Parts<'a> {
     cfg: &'a Config,
     model: &'a FirmwareModel,
     counters: &'a mut ErrorCounters,
+}
+
+/// The stand's settings, the hip height and torso pitch targets moved along the rise
+/// after a walk (see [`RISE_S`]); the rise ends when they reach the configured ones.
+fn rise_targets(config: &Config, rise: &mut Option<(f32, f32, u32)>) -> ControllerConfig {
+    let mut cfg = config.controller;
+    if let Some((h0, p0, ticks)) = rise.as_mut() {
+        *ticks = ticks.saturating_add(1);
+        let f = (*ticks as f32 * config.period_s() / RISE_S).min(1.0);
+        cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
+        cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
+        if f >= 1.0 {
+            *rise = None;
+        }
+    }
+    cfg
 }
 
 /// The hip's height above the feet's mean height (m).
@@ -911,12 +936,9 @@ impl Parts<'_> {
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`).
-    /// With `trim` (a walk asked for) its offsets are added to the targets and its
-    /// integrals advanced.
     fn stand_torques<P: Probe>(
         &mut self,
         rise: &mut Option<(f32, f32, u32)>,
-        trim: Option<&mut LaunchTrim>,
         est: &Estimate,
         probe: &mut P,
     ) -> Result<(JointCommand, u8), FaultReason> {
@@ -933,12 +955,25 @@ impl Parts<'_> {
                 *rise = None;
             }
         }
-        let Some(trim) = trim else {
-            probe.enter(Stage::Controller);
-            let out = controller::stand(self.model, &cfg, est);
-            probe.enter(Stage::Modes);
-            return self.guard(out);
-        };
+        probe.enter(Stage::Controller);
+        let out = controller::stand(self.model, &cfg, est);
+        probe.enter(Stage::Modes);
+        self.guard(out)
+    }
+
+    /// [`Self::stand_torques`] with a walk asked for: the launch trim's offsets added to
+    /// the targets and its integrals advanced.
+    fn trimmed_stand_torques<P: Probe>(
+        &mut self,
+        rise: &mut Option<(f32, f32, u32)>,
+        trim: &mut LaunchTrim,
+        est: &Estimate,
+        probe: &mut P,
+    ) -> Result<(JointCommand, u8), FaultReason> {
+        if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
+            return Err(r);
+        }
+        let mut cfg = rise_targets(self.cfg, rise);
         let pitch_target = cfg.torso_pitch_rad;
         let height_target = cfg.hip_height_m;
         cfg.torso_pitch_rad += trim.pitch_rad;

@@ -123,8 +123,8 @@
 //!   0.8 on some steps; stride-map |lambda| 0.41 at 0.8 m/s (0.43 / 0.31 / 0.41 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7461 instructions,
-//!   against 5000 / 8000: the median is missed by 1141. `tick_stages`: the Walker 4040
+//!   a stand on the MCU): whole tick min 6020 / median 6180 / max 7500 instructions,
+//!   against 5000 / 8000: the median is missed by 1180. `tick_stages`: the Walker 4000
 //!   median (5320 max, the foot-placement ticks), the estimator 1160, sensors 400.
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).

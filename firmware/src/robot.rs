@@ -5,11 +5,12 @@
 use biped_model::trig::Minimax;
 use biped_model::{idx, Model, ModelError, Params, TrigTerms, Vec2};
 
-use crate::config::{Config, ConfigError};
+use crate::config::{Config, ConfigError, ControllerConfig};
 use crate::controller;
 use crate::estimator::{Estimate, Estimator};
 use crate::fault::{Fault, FaultReason, HealthReport, Mode, SafeAction};
 use crate::hal::{Hal, JointCommand};
+use crate::math::clamp_abs;
 use crate::protocol::MotionMode;
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
@@ -61,6 +62,57 @@ pub const WALK_SPEED_TOLERANCE_MPS: f32 =
 /// After a walk the stand's targets move from where the walk left them to the configured
 /// ones over this time (s).
 const RISE_S: f32 = 1.5;
+
+/// The launch trim's integral rates (1/s): each trim moves by this times its error a
+/// second, a time constant of 0.5 s, slower than the stand's own response (about 0.1 s)
+/// so that the two do not fight.
+const TRIM_RATE_PER_S: f32 = 2.0;
+
+/// The launch trim's bounds: torso pitch (rad), hip target forward (m) and up (m). A
+/// payload beyond what these take out is not walked with (the launch then waits).
+const TRIM_MAX: (f32, f32, f32) = (0.3, 0.1, 0.05);
+
+/// The walk launches once the trimmed stand is this close (low-passed): torso pitch
+/// within this of its target (rad) ...
+const TRIM_PITCH_TOLERANCE_RAD: f32 = 0.02;
+
+/// ... and the model's centre of mass within this of the feet midpoint (m).
+const TRIM_COM_TOLERANCE_M: f32 = 0.01;
+
+/// The low-pass on the trim's errors for the launch's check (s).
+const TRIM_FILTER_S: f32 = 0.1;
+
+/// The stand before a walk (Stand with a walk asked for) trims out what the model does not
+/// know, a payload on the torso: without it the stand holds its targets only through
+/// the joint PD's errors (+10 kg on the torso: leaning back 0.16 rad, the hip behind both
+/// feet, the centre of mass over the rear foot, from where the launch tips backward).
+/// Integrals on the torso pitch, on the model centre of mass's offset from the feet
+/// midpoint and on the hip height are added to the standing controller's targets. Only
+/// after a walk request: the stand on its own stays as it is.
+#[derive(Debug, Clone, Copy, Default)]
+struct LaunchTrim {
+    /// Added to the torso pitch target (rad).
+    pitch_rad: f32,
+    /// Added to the hip target, forward and up (m).
+    hip_x_m: f32,
+    hip_y_m: f32,
+    /// The torso pitch error (rad) and the centre of mass's (m), low-passed from the
+    /// first tick's (so that a walk asked for long after the stand began launches at
+    /// once if the stand is where it should be, and waits if it is not).
+    pitch_error: f32,
+    com_error: f32,
+    /// Ticks trimmed, saturating.
+    ticks: u32,
+}
+
+impl LaunchTrim {
+    /// Close enough to its targets to launch from (and measured at least once).
+    fn settled(&self) -> bool {
+        self.ticks > 0
+            && self.pitch_error.abs() <= TRIM_PITCH_TOLERANCE_RAD
+            && self.com_error.abs() <= TRIM_COM_TOLERANCE_M
+    }
+}
 
 /// Why [`Robot::request_walk`] refused a speed command.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -193,6 +245,9 @@ pub struct Robot<const N: usize = 64> {
     /// The HAL's count of foreign torque commands at the previous tick.
     foreign_commands_seen: u32,
     telemetry: Telemetry<N>,
+    /// The stand's trim while a walk is asked for, reset on every mode change and at a
+    /// new walk request.
+    trim: LaunchTrim,
 }
 
 impl<const N: usize> Robot<N> {
@@ -210,6 +265,7 @@ impl<const N: usize> Robot<N> {
             walk_requested: None,
             walker: None,
             rise: None,
+            trim: LaunchTrim::default(),
             motion_seen_us: None,
             walk_from_bus: false,
             motion_commands_refused: 0,
@@ -251,6 +307,10 @@ impl<const N: usize> Robot<N> {
         }
         let speed_mps = crate::math::clamp(speed_mps, lo, hi);
         self.stand_requested = true;
+        if self.walk_requested.is_none() {
+            // A new request trims the stand afresh.
+            self.trim = LaunchTrim::default();
+        }
         self.walk_requested = Some(speed_mps);
         if let Some(w) = self.walker.as_mut() {
             w.set_command(speed_mps);
@@ -261,8 +321,9 @@ impl<const N: usize> Robot<N> {
     /// Launches walking mid-stride from Idle, `stance` leg on the ground: for a robot
     /// released on its gait's orbit (a test rig, a gantry; see
     /// [`walk::post_impact_state`]), not the normal start, which is Stand -> Walk by
-    /// [`Robot::request_walk`]. Refused (changing nothing) outside Idle, with a fault
-    /// latched, or for a bad speed.
+    /// [`Robot::request_walk`]. The walker takes its first tilt from the line through the
+    /// feet, both down just after a touchdown ([`Walker::level_at_start`]). Refused
+    /// (changing nothing) outside Idle, with a fault latched, or for a bad speed.
     pub fn launch_walking(
         &mut self,
         speed_mps: f32,
@@ -272,7 +333,9 @@ impl<const N: usize> Robot<N> {
             return Err(WalkCommandError::NotIdle);
         }
         self.request_walk(speed_mps)?;
-        self.walker = Some(Walker::new(WalkConfig::DEFAULT, stance, speed_mps));
+        let mut walker = Walker::new(WalkConfig::DEFAULT, stance, speed_mps);
+        walker.level_at_start();
+        self.walker = Some(walker);
         self.set_mode(Mode::Walk);
         Ok(())
     }
@@ -432,6 +495,7 @@ impl<const N: usize> Robot<N> {
             self.mode = mode;
             self.ticks_in_stand = 0;
             self.rise = None;
+            self.trim = LaunchTrim::default();
         }
     }
 
@@ -562,9 +626,10 @@ impl<const N: usize> Robot<N> {
                     self.released = release;
                     self.enter_safe_with(r, now, limp);
                 } else if let Some(v) = self.walk_requested {
-                    // Walk starts from a settled stand: the rear foot stays, the front
-                    // leg takes the first step (see `Walker::from_stand`).
-                    if self.ticks_in_stand > self.cfg.walk_settle_ticks {
+                    // Walk starts from a settled stand, trimmed (see `LaunchTrim`): the
+                    // rear foot stays, the front leg takes the first step (see
+                    // `Walker::from_stand`).
+                    if self.ticks_in_stand > self.cfg.walk_settle_ticks && self.trim.settled() {
                         self.walker = Some(Walker::from_stand(
                             WalkConfig::DEFAULT,
                             self.estimator.estimate(),
@@ -631,8 +696,15 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
+            // The stand on its own takes the path it always took: the trim is only for a
+            // stand with a walk asked for.
             let (est, trig) = (self.estimator.estimate(), self.estimator.trig_terms());
-            match parts.stand_torques(&mut self.rise, est, trig, probe) {
+            let out = if self.walk_requested.is_some() {
+                parts.trimmed_stand_torques(&mut self.rise, &mut self.trim, est, trig, probe)
+            } else {
+                parts.stand_torques(&mut self.rise, est, trig, probe)
+            };
+            match out {
                 Ok((c, sat)) => {
                     cmd = c;
                     saturated = sat;
@@ -721,6 +793,22 @@ struct Parts<'a> {
     cfg: &'a Config,
     model: &'a FirmwareModel,
     counters: &'a mut ErrorCounters,
+}
+
+/// The stand's settings, the hip height and torso pitch targets moved along the rise
+/// after a walk (see [`RISE_S`]); the rise ends when they reach the configured ones.
+fn rise_targets(config: &Config, rise: &mut Option<(f32, f32, u32)>) -> ControllerConfig {
+    let mut cfg = config.controller;
+    if let Some((h0, p0, ticks)) = rise.as_mut() {
+        *ticks = ticks.saturating_add(1);
+        let f = (*ticks as f32 * config.period_s() / RISE_S).min(1.0);
+        cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
+        cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
+        if f >= 1.0 {
+            *rise = None;
+        }
+    }
+    cfg
 }
 
 /// The hip's height above the feet's mean height (m).
@@ -879,6 +967,61 @@ impl Parts<'_> {
             None => controller::stand(self.model, &cfg, est),
         };
         probe.enter(Stage::Modes);
+        self.guard(out)
+    }
+
+    /// [`Self::stand_torques`] with a walk asked for: the launch trim's offsets added to
+    /// the targets and its integrals advanced.
+    fn trimmed_stand_torques<P: Probe>(
+        &mut self,
+        rise: &mut Option<(f32, f32, u32)>,
+        trim: &mut LaunchTrim,
+        est: &Estimate,
+        trig: Option<&TrigTerms>,
+        probe: &mut P,
+    ) -> Result<(JointCommand, u8), FaultReason> {
+        if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
+            return Err(r);
+        }
+        let mut cfg = rise_targets(self.cfg, rise);
+        let pitch_target = cfg.torso_pitch_rad;
+        let height_target = cfg.hip_height_m;
+        cfg.torso_pitch_rad += trim.pitch_rad;
+        cfg.hip_height_m += trim.hip_y_m;
+        probe.enter(Stage::Controller);
+        let out = match trig {
+            Some(t) => controller::stand_shifted(self.model, &cfg, est, t, trim.hip_x_m),
+            None => {
+                let t = self.model.trig_terms(&est.state.q);
+                controller::stand_shifted(self.model, &cfg, est, &t, trim.hip_x_m)
+            }
+        };
+        probe.enter(Stage::Modes);
+        if let Ok(o) = &out {
+            let k = &est.kinematics;
+            let dt = self.cfg.period_s();
+            // The centre-of-mass terms' part of the hip target: zero with the model's
+            // centre of mass over the feet midpoint and still.
+            let com_error = o.hip_target.x - k.hip.pos.x - trim.hip_x_m;
+            let pitch_error = pitch_target - est.state.q[idx::ALPHA];
+            let height_error = height_target - hip_height(est);
+            let step = TRIM_RATE_PER_S * dt;
+            let (max_pitch, max_x, max_y) = TRIM_MAX;
+            // A NaN error leaves the trim as it was (`clamp` keeps NaN: skip it).
+            if com_error.is_finite() && pitch_error.is_finite() && height_error.is_finite() {
+                trim.pitch_rad = clamp_abs(trim.pitch_rad + step * pitch_error, max_pitch);
+                trim.hip_x_m = clamp_abs(trim.hip_x_m + step * com_error, max_x);
+                trim.hip_y_m = clamp_abs(trim.hip_y_m + step * height_error, max_y);
+                let a = if trim.ticks == 0 {
+                    1.0
+                } else {
+                    (dt / TRIM_FILTER_S).min(1.0)
+                };
+                trim.pitch_error += a * (pitch_error - trim.pitch_error);
+                trim.com_error += a * (com_error - trim.com_error);
+                trim.ticks = trim.ticks.saturating_add(1);
+            }
+        }
         self.guard(out)
     }
 

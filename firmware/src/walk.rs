@@ -56,7 +56,10 @@
 //! ramp then starts at that gait ([`WalkConfig::command_step_mps`] a step; down from it
 //! only after [`WalkConfig::settle_steps`]): the start's difference from the command is no
 //! offset of the speed regulation's integral (which took 20-30 steps to wind it out
-//! through biped-sim: 0.8 m/s walked at 0.73 on the mean).
+//! through biped-sim: 0.8 m/s walked at 0.73 on the mean). The Robot launches once its
+//! stand, trimmed after the walk request against a load its model does not know, has
+//! settled (`Robot`'s launch trim), and the first step's touchdown is looked for only
+//! late in its phase ([`WalkConfig::launch_touchdown_phase`]).
 //! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest
 //! (on a grid that ends with a whole decrement from 0.41 m/s),
 //! where the body comes to rest before mid-stance with the rear foot still up; that foot is
@@ -87,15 +90,28 @@
 //!   request) and 1.2 m/s (5.8 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
 //!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
 //!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
-//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.802 and
-//!   0.801 m/s; NOT +10 kg torso: the stand before the walk leans the torso back 0.16 rad with both
-//!   feet ahead of the hip, the centre of mass over the rear foot, and the launch from it
-//!   tips backward (FallHipLow before the first touchdown).
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.803 and
+//!   0.801 m/s; NOT +10 kg torso. Its stand leaned back 0.16 rad over the rear foot and
+//!   the launch tipped backward before the first touchdown; the Robot's launch trim (the
+//!   stand after a walk request: integrals on the torso pitch, the model centre of mass's
+//!   offset from the feet midpoint and the hip height, the launch once they have settled)
+//!   now launches it upright with the centre of mass between the feet, and with
+//!   [`WalkConfig::launch_touchdown_phase`] the first step lands (seeds 1..=8). The second
+//!   step stalls before mid-stance with the stance knee at its 80 N m clamp (FallHipLow):
+//!   the crouched gaits' stance knee (about 1.2 rad at mid-stance) takes about 91 N m to
+//!   hold 42 kg in single support (69 N m at 32 kg). With the true masses in the model
+//!   the walk still falls after 8-31 steps, the knee at the clamp through each stance:
+//!   it needs gaits with straighter stance knees (about 0.9 rad) for that load.
+//!   Through biped-sim (`--torso-payload-kg 10`) the stand itself falls at 1.8 s, before
+//!   the walk command at 2.5 s (the trim acts only after a walk request).
 //! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 8 of 10
 //!   recovered within 5 steps (all forward ones in 2-4, backward at 0.25, 0.45 and 0.65
 //!   in 3); the backward ones at 0.05 and 0.85 stall before mid-stance and the crouched
-//!   stance knee gives way (FallHipLow). (7 of 10 before the feed-forward's closed-form
-//!   solve, which changed its rounding: 0.25 fell then; read it as chaos, not progress.)
+//!   stance knee gives way (FallHipLow).
+//! - Launched mid-stride (`Robot::launch_walking` on the orbit just after a touchdown,
+//!   the Walker's first tilt from the line through the feet, [`Walker::level_at_start`]):
+//!   100 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.300, 0.505, 0.801, 1.001, 1.222 m/s; on
+//!   the estimator's first tilt, upright, all but 0.8 fell within 2 steps).
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.19 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
@@ -243,6 +259,11 @@ pub struct WalkConfig {
     /// Swing-knee bend added in the first step from a stand, at its middle (rad): the
     /// foot clears the ground on a step that starts from double support.
     pub launch_clearance_rad: f32,
+    /// In the first step from a stand touchdown is looked for only past this phase `s`:
+    /// a body heavier than the model's sinks on its held stance knee, and the swing foot
+    /// hovering a few mm up near `s = 0.9` passed for landed (the step then took a foot
+    /// still in the air for the stance and lost the walk: +10 kg on the torso).
+    pub launch_touchdown_phase: f32,
     /// Touchdown is looked for only past this phase `s` ...
     pub touchdown_phase: f32,
     /// ... and once the swing foot has been this high above the stance foot (m).
@@ -318,6 +339,7 @@ impl WalkConfig {
         launch_placement_gain: 1.0,
         launch_torso_blend: true,
         launch_clearance_rad: 0.4,
+        launch_touchdown_phase: 0.95,
         touchdown_phase: 0.6,
         lift_height_m: 0.02,
         touchdown_height_m: 0.004,
@@ -610,6 +632,9 @@ pub struct Walker {
     tilt: f32,
     bias: f32,
     tilt_init: bool,
+    /// The first tick takes the tilt from the line through the feet (both on the level
+    /// ground just after a touchdown): a walk launched mid-stride.
+    level_at_start: bool,
     /// Steps since the stop request.
     stop_steps: u32,
     /// While stopping, the gait's speed ramping down (m/s).
@@ -868,6 +893,7 @@ impl Walker {
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
+            level_at_start: false,
             stop_steps: 0,
             stop_target_mps: v,
             settling: false,
@@ -905,6 +931,15 @@ impl Walker {
         w.rate = 0.0;
         w.hip_vel = 0.0;
         w
+    }
+
+    /// For a walk launched mid-stride just after a touchdown, both feet on the level
+    /// ground (a gantry's release on the gait's orbit, [`post_impact_state`]): the first
+    /// tick takes the torso tilt from the line through the feet instead of the estimator's
+    /// first tilt, which starts upright (0 rad) when the accelerometer reads the body's
+    /// own acceleration, as much as 0.41 rad off on the 1.2 m/s gait's orbit.
+    pub fn level_at_start(&mut self) {
+        self.level_at_start = true;
     }
 
     /// Sets the speed command (clamped to the library's range; NaN is ignored: the
@@ -1054,6 +1089,19 @@ impl Walker {
             self.tilt_init = true;
             self.tilt = get(&est.state.q, idx::ALPHA);
             self.bias = est.gyro_bias;
+            if self.level_at_start {
+                // The rear foot's height over the stance foot, over their distance, is the
+                // tilt's error (as in the level check after each touchdown).
+                let k = &est.kinematics;
+                let (st, sw) = match self.stance {
+                    Leg::Left => (k.left.foot.pos, k.right.foot.pos),
+                    Leg::Right => (k.right.foot.pos, k.left.foot.pos),
+                };
+                let d = sw - st;
+                if d.x < -0.1 {
+                    self.tilt -= crate::math::atan2(d.y, -d.x);
+                }
+            }
         }
         let tilt_rate = get(&est.state.qd, idx::ALPHA) + self.bias - est.gyro_bias;
         let pull = clamp(cfg.tilt_crossover_rad_s * period_s, 0.0, 1.0);
@@ -1462,7 +1510,12 @@ impl Walker {
         }
         // (While the rear foot is being put down no touchdown is looked for: it lands
         // behind, which is no step.)
-        if self.lifted && d.s > cfg.touchdown_phase && landed && !self.settling {
+        let touchdown_phase = if self.launching {
+            cfg.launch_touchdown_phase
+        } else {
+            cfg.touchdown_phase
+        };
+        if self.lifted && d.s > touchdown_phase && landed && !self.settling {
             // Both feet on the level ground: the height left between them is the tilt's
             // error (the landed foot looks `L * error` high over a step `L` when the
             // tilt is too low), less the loaded stance foot's sink. It corrects the tilt

@@ -13,7 +13,7 @@
 #![cfg(feature = "sim")]
 
 use biped_firmware::sim::{SimConfig, SimHal};
-use biped_firmware::walk::StepReport;
+use biped_firmware::walk::{gait_for_speed, post_impact_state, Leg, StepReport};
 use biped_firmware::{Config, Mode, Robot, WalkCommandError};
 use biped_model::{idx, GroundContact, Model, Params, Stance, Vec2};
 
@@ -503,7 +503,7 @@ fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
 /// down and the stand takes over (its targets rising from the walk's crouch); then it
 /// stands for 3 s. At 0.8 m/s for seeds 1..=5, and at 0.5 and 1.2 m/s (seed 1).
 /// Target: every case. Met at 0.8 (5 of 5, Stand about 3.3 s after the request) and 1.2
-/// m/s (6.5 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
+/// m/s (5.8 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
 /// gait walks on steadily at about 0.41 m/s (its hip never slower than about 0.07 m/s
 /// with the rear foot behind), so no rest comes within 10 steps. Asserted: every case
 /// but that one stands (printed in full).
@@ -532,11 +532,17 @@ fn a_stop_request_ends_in_a_stand_that_holds() {
 
 /// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg
 /// torso, and all segments +-20 %. Target: still walks (100 steps), speed within
-/// 0.05 m/s, at 0.8 m/s. Met for +-20 % (asserted). NOT met for +10 kg torso: the stand
-/// before the walk (the standing controller on the robot's model) leans the torso back
-/// 0.16 rad with both feet ahead of the hip (+0.02 and +0.26 m), the centre of mass over
-/// the rear foot, so the launch from that foot tips backward (FallHipLow before the first
-/// touchdown; printed).
+/// 0.05 m/s, at 0.8 m/s. Met for +-20 % (asserted). NOT met for +10 kg torso. The stand
+/// before the walk is trimmed (`Robot`'s launch trim: integrals on the torso pitch, the
+/// model centre of mass's offset from the feet midpoint and the hip height, only after a
+/// walk request), so it launches upright with the centre of mass between the feet
+/// (untrimmed it leaned back 0.16 rad over the rear foot and tipped backward before the
+/// first touchdown), and the first step lands (asserted: at least that step). The second
+/// step stalls before mid-stance and the stance knee gives way at its 80 N m clamp
+/// (FallHipLow): holding the crouched gaits' stance knee (about 1.2 rad at mid-stance)
+/// in single support takes about 9.81 x 0.4 sin(0.6) x 41 = 91 N m at 42 kg (69 at 32).
+/// Even with the true masses in the firmware's model the walk falls after 8-31 steps,
+/// the stance knee at the clamp through each stance.
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -581,6 +587,12 @@ fn walks_with_plant_mass_errors() {
             let err = w.mean_last(20) - speed;
             assert!(err.abs() <= 0.05, "{name}: speed error {err:+.3} m/s");
         } else if !w.ok(100) {
+            println!(
+                "TARGET MISSED: {name}: {} of 100 steps ({:?}); asserted: the launch's first step lands",
+                w.steps.len(),
+                w.fault.map(|f| f.reason)
+            );
+            assert!(!w.steps.is_empty(), "{name}: {}", summary(&w));
             failures.push(name);
         }
     }
@@ -619,14 +631,14 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
 /// Pushes of +-10 N s at the torso at 0.8 m/s at five phases of a step: recovered =
 /// walking on and the per-step speed back within 0.1 m/s of its mean before the push
 /// for 3 steps. Target: all, within 5 steps. Met by all five forward pushes (2-4 steps)
-/// and the backward ones at s = 0.45 and 0.65 (3 steps); NOT by the backward pushes at
-/// s = 0.05, 0.25 and 0.85: the walk loses about 0.3 m/s, the body stalls before
+/// and the backward ones at s = 0.25, 0.45 and 0.65 (3 steps); NOT by the backward pushes
+/// at s = 0.05 and 0.85: the walk loses about 0.3 m/s, the body stalls before
 /// mid-stance of that step or the next, and the crouched stance knee gives way
 /// (FallHipLow; the foot placement acts only on the next step and cannot step back).
-/// Asserted: those seven within 5 steps.
+/// Asserted: those eight within 5 steps.
 #[test]
 fn recovers_from_torso_pushes() {
-    const NOT_MET: [(f32, f32); 3] = [(-10.0, 0.05), (-10.0, 0.25), (-10.0, 0.85)];
+    const NOT_MET: [(f32, f32); 2] = [(-10.0, 0.05), (-10.0, 0.85)];
     let mut survived = 0;
     let mut total = 0;
     let mut unexpected = Vec::new();
@@ -647,4 +659,65 @@ fn recovers_from_torso_pushes() {
     }
     println!("pushes recovered within 5 steps: {survived} of {total}");
     assert!(unexpected.is_empty(), "not recovered: {unexpected:?}");
+}
+
+/// A robot released mid-stride on the `speed` gait's orbit (a gantry's release, just after
+/// a touchdown, left foot in stance): [`Robot::launch_walking`] from Idle after one tick
+/// that initialises the estimator on the released state.
+fn launch_mid_stride(seed: u64, speed: f32, steps: usize) -> Walk {
+    let model = Model::new(Params::RABBIT).expect("valid params");
+    let p = model.params();
+    let sink = p.total_mass() * p.g / GroundContact::DEFAULT.stiffness;
+    let initial = post_impact_state(&model, &gait_for_speed(speed), sink).expect("orbit");
+    let sim_cfg = SimConfig {
+        seed,
+        ..SimConfig::DEFAULT
+    };
+    let mut sim = SimHal::new(sim_cfg, Params::RABBIT, initial).expect("valid start");
+    let mut robot: Robot<64> = Robot::new(Config::DEFAULT, Params::RABBIT).expect("valid");
+    // The SimHal samples its sensors as it steps: the first tick reads none, the
+    // estimator starts again on the next (the plant runs 2 ms unpowered).
+    robot.tick(&mut sim);
+    sim.step();
+    robot.reset();
+    robot.tick(&mut sim);
+    sim.step();
+    if std::env::var_os("WALK_DEBUG").is_some() {
+        println!(
+            "released: tilt estimate {:.4} true {:.4}, estimator initialised {}",
+            robot.estimate().state.q[idx::ALPHA],
+            sim.truth().q[idx::ALPHA],
+            robot.estimate().state.q[idx::ALPHA].is_finite()
+        );
+    }
+    robot
+        .launch_walking(speed, Leg::Left)
+        .expect("launch from Idle");
+    let mut h = no_hook();
+    run(&mut robot, &mut sim, steps, 1000 * steps as u32, &mut h)
+}
+
+/// `Robot::launch_walking` mid-stride (a gantry's release on the orbit just after a
+/// touchdown), 0.3 to 1.2 m/s, seed 1: 100 steps without a fall or a stall, the mean plant
+/// speed over the last 20 steps within 0.05 m/s of the command (measured: 0.300, 0.505,
+/// 0.801, 1.001, 1.222). The estimator's first tilt is upright (0 rad: the accelerometer
+/// reads the body's own acceleration and is not believed), as much as 0.41 rad off the
+/// orbit's torso; the Walker takes its first tilt from the line through the feet (both
+/// down just after a touchdown). Before, only 0.8 m/s (torso 0.015 rad from upright)
+/// walked: 0.3, 0.5, 1.0 and 1.2 fell within 2 steps.
+#[test]
+fn launches_mid_stride_at_every_speed() {
+    let mut failures = Vec::new();
+    for speed in [0.3f32, 0.5, 0.8, 1.0, 1.2] {
+        let w = launch_mid_stride(1, speed, 100);
+        let err = w.mean_last(20) - speed;
+        println!(
+            "mid-stride launch at {speed:.1} m/s: {}, error {err:+.3} m/s",
+            summary(&w)
+        );
+        if !w.ok(100) || err.abs() > 0.05 {
+            failures.push(format!("{speed} m/s: {}", summary(&w)));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:?}");
 }

@@ -113,6 +113,9 @@
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;
 
+/// Phase bins of the last step's orbital-energy profile.
+const ENERGY_BINS: usize = 16;
+
 pub mod bezier;
 pub mod table;
 
@@ -266,6 +269,38 @@ pub struct WalkConfig {
     /// ... by the foot placement, and below the slowest gait a torso lean back of this
     /// much per m/s (rad s/m).
     pub torso_lean_rad_per_mps: f32,
+    /// Time constant of the filter on the orbital energy's deviation from the last
+    /// step's at the same phase (s).
+    pub energy_dev_time_constant_s: f32,
+    /// Push-off (a backward push near a touchdown, see `Walker::tick` step 3b): only
+    /// before this phase of the step ...
+    pub push_off_phase: f32,
+    /// ... with the orbital energy this far below the last step's at the same phase
+    /// (m^2/s^2; steady walking stays within 0.02, a 0.1 m/s speed step changes it by
+    /// about 0.16, a 10 N s push by 0.4-1.0) ...
+    pub push_off_energy: f32,
+    /// ... and below this fraction of the wanted mid-stance speed squared (the deviation
+    /// alone also follows a faster step before, after a forward push) ...
+    pub push_off_energy_fraction: f32,
+    /// ... with the rear foot at most this high over the stance foot (m; it ends 2 cm
+    /// higher) ...
+    pub push_off_height_m: f32,
+    /// ... and at least this far behind the hip (m).
+    pub push_off_behind_m: f32,
+    /// The swing knee's reference is extended from where it is by this much per m of
+    /// the foot behind the hip beyond 5 cm (rad/m) ...
+    pub push_off_knee_rad_per_m: f32,
+    /// ... but at least this much (rad) ...
+    pub push_off_min_extend_rad: f32,
+    /// ... and at most this much (rad).
+    pub push_off_knee_rad: f32,
+    /// The push-off lasts at most this long (s) ...
+    pub push_off_max_s: f32,
+    /// ... extends the knee no further than this (rad) ...
+    pub push_off_min_knee_rad: f32,
+    /// ... and ends once the hip has risen this much over the stance foot (m): pushed
+    /// on, the body leaves the ground.
+    pub push_off_rise_m: f32,
 }
 
 impl WalkConfig {
@@ -317,6 +352,18 @@ impl WalkConfig {
         touchdown_bias_gain: 0.1,
         max_beyond_mps: 0.1,
         torso_lean_rad_per_mps: 1.0,
+        energy_dev_time_constant_s: 0.01,
+        push_off_phase: 0.3,
+        push_off_energy: 0.25,
+        push_off_energy_fraction: 0.5,
+        push_off_height_m: 0.05,
+        push_off_behind_m: 0.0,
+        push_off_knee_rad_per_m: 1.2,
+        push_off_min_extend_rad: 0.1,
+        push_off_knee_rad: 0.4,
+        push_off_max_s: 0.15,
+        push_off_min_knee_rad: 0.3,
+        push_off_rise_m: 0.025,
     };
 }
 
@@ -577,6 +624,22 @@ pub struct Walker {
     energy_n: u32,
     /// The swing foot's aim ahead of the hip this tick (m).
     x_fp: f32,
+    /// The orbital energy by phase over the last step (`ENERGY_BINS` bins of `s`,
+    /// m^2/s^2; NaN where it had no sample) and this step's sums and counts for it.
+    energy_prev: [f32; ENERGY_BINS],
+    energy_bin_sum: [f32; ENERGY_BINS],
+    energy_bin_n: [u16; ENERGY_BINS],
+    /// Low-passed deviation of the orbital energy from the last step's at the same
+    /// phase (m^2/s^2): a push since then.
+    energy_dev: f32,
+    /// The orbital energy of the last tick (m^2/s^2).
+    energy_now: f32,
+    /// The rear leg is pushing off this step, for this many ticks; it has pushed.
+    push_off: bool,
+    push_off_ticks: u32,
+    push_off_done: bool,
+    /// The hip's height over the stance foot where the push-off began (m).
+    push_off_hip_m: f32,
     /// The torso's own tilt (rad) and the gyro bias frozen at the start (rad/s).
     tilt: f32,
     bias: f32,
@@ -742,6 +805,15 @@ impl Walker {
             energy_sum: 0.0,
             energy_n: 0,
             x_fp: 0.0,
+            energy_prev: [f32::NAN; ENERGY_BINS],
+            energy_bin_sum: [0.0; ENERGY_BINS],
+            energy_bin_n: [0; ENERGY_BINS],
+            energy_dev: 0.0,
+            energy_now: 0.0,
+            push_off: false,
+            push_off_ticks: 0,
+            push_off_done: false,
+            push_off_hip_m: 0.0,
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
@@ -868,6 +940,23 @@ impl Walker {
     /// Where the swing foot was aimed ahead of the hip in the last tick (m).
     pub fn foot_aim_m(&self) -> f32 {
         self.x_fp
+    }
+
+    /// The orbital energy's deviation from the last step's at the same phase, low-passed
+    /// (m^2/s^2; negative: slower than the step before, as after a backward push).
+    pub fn energy_deviation(&self) -> f32 {
+        self.energy_dev
+    }
+
+    /// The orbital energy `v^2 - omega^2 d^2` of the hip over the stance foot in the last
+    /// tick (m^2/s^2).
+    pub fn orbital_energy(&self) -> f32 {
+        self.energy_now
+    }
+
+    /// The rear leg is pushing off (see [`WalkConfig::push_off_energy`]).
+    pub fn pushing_off(&self) -> bool {
+        self.push_off
     }
 
     /// The normalised phase of the current step (never decreasing within it).
@@ -1185,10 +1274,40 @@ impl Walker {
         let pm = model.params();
         let z = hip_rel.y.max(0.3);
         let omega2 = pm.g / z;
-        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching {
+        let e_now = {
             let d_hip = hip_rel.x;
-            self.energy_sum += self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip;
+            self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip
+        };
+        self.energy_now = e_now;
+        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching {
+            self.energy_sum += e_now;
             self.energy_n = self.energy_n.saturating_add(1);
+        }
+        // The energy is not constant over a step on this crouched walker (it falls by
+        // about 0.5 m^2/s^2 from mid-stance to the touchdown at 0.8 m/s): a push is seen
+        // as a deviation from the last step's energy at the same phase (bins of `s`,
+        // interpolated between their centres).
+        if !self.launching {
+            let fb = self.phase * ENERGY_BINS as f32;
+            let bin = (fb as usize).min(ENERGY_BINS - 1);
+            if let (Some(sum), Some(n)) = (
+                self.energy_bin_sum.get_mut(bin),
+                self.energy_bin_n.get_mut(bin),
+            ) {
+                *sum += e_now;
+                *n = n.saturating_add(1);
+            }
+            let x = (fb - 0.5).max(0.0);
+            let i = (x as usize).min(ENERGY_BINS - 1);
+            let lo = self.energy_prev.get(i).copied().unwrap_or(f32::NAN);
+            let hi = self.energy_prev.get(i + 1).copied().unwrap_or(lo);
+            let hi = if hi.is_finite() { hi } else { lo };
+            let prev = lo + (hi - lo) * clamp(x - i as f32, 0.0, 1.0);
+            if prev.is_finite() {
+                let tc = cfg.energy_dev_time_constant_s.max(period_s);
+                self.energy_dev +=
+                    clamp(period_s / tc, 0.0, 1.0) * (e_now - prev - self.energy_dev);
+            }
         }
         // The placement aims at the regulated speed, which may lie beyond the library's
         // ends (the end gaits walk slower or faster than their speed in closed loop).
@@ -1253,6 +1372,74 @@ impl Walker {
             *r1 += w * dbeta;
         }
         self.x_fp = x_fp;
+
+        // 3b. Push-off: a backward push near a touchdown leaves the body too slow to
+        //    vault over the new stance foot: it stalls before mid-stance and the crouched
+        //    stance knee gives way, and no foot placement acts before the next step.
+        //    While the rear foot is still on or near the ground behind the hip, its leg
+        //    can help within the step: its load behind the stance foot turns the body
+        //    forward about that foot, and extending its knee pushes the hip on. So early
+        //    in a step whose orbital energy lies well below the last step's at the same
+        //    phase (and below what the wanted mid-stance speed needs), the swing knee
+        //    extends instead of lifting (the swing hip lets the thigh turn about the
+        //    planted foot), until the energy suffices, the foot lifts or comes under the
+        //    hip, the hip has risen by `push_off_rise_m`, or `push_off_max_s`. Then the
+        //    swing leg's references are blended in again from where it is.
+        let behind = sw_rel.x < hip_rel.x - cfg.push_off_behind_m;
+        let rear_low = sw_rel.y < cfg.push_off_height_m && behind;
+        let [_, _, _, knee_sw] = measured;
+        let v_mid = cfg.mid_speed_ratio * self.place_speed_mps;
+        let short = e_now < cfg.push_off_energy_fraction * v_mid * v_mid;
+        if !self.push_off
+            && short
+            && !self.push_off_done
+            && !self.launching
+            && !self.stop_requested
+            && self.steps > cfg.settle_steps
+            && self.phase < cfg.push_off_phase
+            && self.energy_dev < -cfg.push_off_energy
+            && rear_low
+        {
+            self.push_off = true;
+            self.push_off_ticks = 0;
+            self.push_off_hip_m = hip_rel.y;
+        }
+        if self.push_off {
+            let elapsed = self.push_off_ticks as f32 * period_s;
+            if !short
+                || !behind
+                || sw_rel.y > cfg.push_off_height_m + 0.02
+                || knee_sw < cfg.push_off_min_knee_rad
+                || elapsed > cfg.push_off_max_s
+                || hip_rel.y > self.push_off_hip_m + cfg.push_off_rise_m
+            {
+                self.push_off = false;
+                self.push_off_done = true;
+                // (As from a step's start: the offsets from where the outputs are,
+                // blended out over half a step.)
+                self.step_start_pending = true;
+            } else {
+                self.push_off_ticks = self.push_off_ticks.saturating_add(1);
+                // The swing hip lets the thigh turn about the planted foot (holding it
+                // against the extending knee throws the torso back).
+                let [_, r1, _, r3] = &mut reference;
+                let [_, m1, _, _] = measured;
+                *r1 = m1;
+                // The further behind the hip the foot, the more of the leg's push is
+                // forward: near under the hip a strong push lifts the body off the stance
+                // foot (which then swings back unloaded).
+                let behind_m = hip_rel.x - sw_rel.x;
+                let extend = clamp(
+                    cfg.push_off_knee_rad_per_m * (behind_m - 0.05),
+                    cfg.push_off_min_extend_rad,
+                    cfg.push_off_knee_rad,
+                );
+                *r3 = (knee_sw - extend).max(cfg.push_off_min_knee_rad);
+                let [_, rd1, _, rd3] = &mut reference_rate;
+                *rd1 = 0.0;
+                *rd3 = 0.0;
+            }
+        }
 
         // Stopping on the slowest gait the body comes to rest before mid-stance, the rear
         // foot still up: it is put down where it is (the leg's inverse kinematics to the
@@ -1485,6 +1672,25 @@ impl Walker {
         self.lifted = false;
         self.energy_sum = 0.0;
         self.energy_n = 0;
+        // This step's energy profile is the next one's reference (a bin without a sample
+        // keeps no value).
+        for ((p, sum), n) in self
+            .energy_prev
+            .iter_mut()
+            .zip(self.energy_bin_sum.iter_mut())
+            .zip(self.energy_bin_n.iter_mut())
+        {
+            *p = if *n > 0 {
+                *sum / f32::from(*n)
+            } else {
+                f32::NAN
+            };
+            *sum = 0.0;
+            *n = 0;
+        }
+        self.energy_dev = 0.0;
+        self.push_off = false;
+        self.push_off_done = false;
         // The new stance leg's phase rate: the old swing leg's, at the same torso.
         self.rate = self.rate.max(0.0);
         out.touchdown = true;

@@ -648,3 +648,117 @@ fn recovers_from_torso_pushes() {
     println!("pushes recovered within 5 steps: {survived} of {total}");
     assert!(unexpected.is_empty(), "not recovered: {unexpected:?}");
 }
+
+/// Push probe: `PUSH_NS`, `PUSH_S`, `PUSH_SEED` from the environment; prints every 10
+/// ticks from the push for 2 s the true centre of mass over the stance foot, its orbital
+/// energy `vx^2 - g / y dx^2` and the walker's phase and foot aim.
+#[test]
+#[ignore]
+fn push_probe() {
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f32>().ok());
+    let impulse = env("PUSH_NS").unwrap_or(-10.0);
+    let phase = env("PUSH_S").unwrap_or(0.05);
+    let seed = env("PUSH_SEED").unwrap_or(1.0) as u64;
+    let (mut robot, mut sim) = start(seed);
+    robot.request_walk(0.8).expect("in range");
+    let mut pushed_at: Option<u32> = None;
+    let mut hook = |tick: u32, r: &mut Robot<64>, s: &mut SimHal, w: &Walk| {
+        if pushed_at.is_none() && w.steps.len() >= 20 {
+            if let Some(wk) = r.walker() {
+                if wk.phase() >= phase {
+                    s.push(Vec2::new(impulse, 0.0));
+                    pushed_at = Some(tick);
+                }
+            }
+        }
+        let near = w.steps.len() >= 19 && pushed_at.is_none_or(|p| tick < p + 2500);
+        if near && tick % env("PUSH_EVERY").map_or(10, |v| v as u32) == 0 {
+            if let Some(wk) = r.walker() {
+                let t = s.truth();
+                let k = s.model().kinematics(t).unwrap();
+                let st = match wk.stance() {
+                    biped_firmware::walk::Leg::Left => (k.left.foot, k.right.foot),
+                    biped_firmware::walk::Leg::Right => (k.right.foot, k.left.foot),
+                };
+                let dx = k.com.pos.x - st.0.pos.x;
+                let y = k.com.pos.y - st.0.pos.y;
+                let e = k.com.vel.x * k.com.vel.x - 9.81 / y * dx * dx;
+                println!(
+                    "t {tick} {} step {} s {:.3} dev {:+.3} e {:+.3} {} com dx {:+.3} y {:.3} vx {:+.3} E {:+.3} | sw dx {:+.3} y {:.3} aim {:+.3} | st x {:.3} vx {:+.3} y {:.4} | x0 {:.3} vx0 {:+.3} | err {:+.2?} | alpha {:+.3} q {:.2?} tq {:.0?}",
+                    if pushed_at.is_some() { "P" } else { "-" },
+                    w.steps.len(),
+                    wk.phase(),
+                    wk.energy_deviation(),
+                    wk.orbital_energy(),
+                    if wk.pushing_off() { "PO" } else { "--" },
+                    dx,
+                    y,
+                    k.com.vel.x,
+                    e,
+                    st.1.pos.x - st.0.pos.x,
+                    st.1.pos.y,
+                    wk.foot_aim_m(),
+                    st.0.pos.x,
+                    st.0.vel.x,
+                    st.0.pos.y,
+                    t.q[0],
+                    t.qd[0],
+                    wk.output_errors(),
+                    t.q[idx::ALPHA],
+                    &t.q[3..],
+                    r.telemetry().latest().map(|x| x.torques.to_array()),
+                );
+            }
+        }
+    };
+    let w = run(&mut robot, &mut sim, 30, budget(30), &mut hook);
+    let sp: Vec<String> = w.true_speeds.iter().map(|v| format!("{v:.2}")).collect();
+    println!("{} | speeds {}", summary(&w), sp.join(" "));
+    println!("plant error: {:?}", sim.plant_error());
+}
+
+/// The push table of [`recovers_from_torso_pushes`] over seeds 1..=`PUSH_SEEDS` (default
+/// 5): recovered within 5 steps per seed and case, printed.
+#[test]
+#[ignore]
+fn push_report_seeds() {
+    let seeds: u64 = std::env::var("PUSH_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5);
+    let fine = std::env::var_os("PUSH_FINE").is_some();
+    let phases: Vec<f32> = if fine {
+        (0..20).map(|i| 0.025 + 0.05 * i as f32).collect()
+    } else {
+        vec![0.05, 0.25, 0.45, 0.65, 0.85]
+    };
+    let mut total = 0;
+    let mut ok = 0;
+    let impulses: &[f32] = if std::env::var_os("PUSH_BACK").is_some() {
+        &[-10.0]
+    } else {
+        &[10.0, -10.0]
+    };
+    for &impulse in impulses {
+        for &phase in &phases {
+            let mut row = Vec::new();
+            let first: u64 = std::env::var("PUSH_FIRST_SEED")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(1);
+            for seed in first..first + seeds {
+                let (rec, w) = push(seed, 0.8, impulse, phase);
+                let good = w.ok(40) && rec.is_some_and(|n| n <= 5);
+                total += 1;
+                ok += usize::from(good);
+                row.push(if w.fell {
+                    "fell".to_string()
+                } else {
+                    format!("{rec:?}")
+                });
+            }
+            println!("push {impulse:+} N s at s = {phase}: {}", row.join(" "));
+        }
+    }
+    println!("pushes recovered within 5 steps over {seeds} seeds: {ok} of {total}");
+}

@@ -285,8 +285,12 @@ pub struct WalkConfig {
     /// ... with the rear foot at most this high over the stance foot (m; it ends 2 cm
     /// higher) ...
     pub push_off_height_m: f32,
-    /// ... and at least this far behind the hip (m).
+    /// ... and at least this far behind the hip (m); not in a step whose gait's speed
+    /// differs from the last step's by more than
+    /// [`WalkConfig::push_off_max_gait_change_mps`].
     pub push_off_behind_m: f32,
+    /// See [`WalkConfig::push_off_behind_m`] (m/s).
+    pub push_off_max_gait_change_mps: f32,
     /// The swing knee's reference is extended from where it is by this much per m of
     /// the foot behind the hip beyond 5 cm (rad/m) ...
     pub push_off_knee_rad_per_m: f32,
@@ -358,6 +362,7 @@ impl WalkConfig {
         push_off_energy_fraction: 0.5,
         push_off_height_m: 0.05,
         push_off_behind_m: 0.0,
+        push_off_max_gait_change_mps: 0.05,
         push_off_knee_rad_per_m: 1.2,
         push_off_min_extend_rad: 0.1,
         push_off_knee_rad: 0.4,
@@ -640,6 +645,10 @@ pub struct Walker {
     push_off_done: bool,
     /// The hip's height over the stance foot where the push-off began (m).
     push_off_hip_m: f32,
+    /// Push-offs since the walk began.
+    push_off_count: u32,
+    /// The gait has not changed at the last touchdown (the energy profile is comparable).
+    profile_steady: bool,
     /// The torso's own tilt (rad) and the gyro bias frozen at the start (rad/s).
     tilt: f32,
     bias: f32,
@@ -814,6 +823,8 @@ impl Walker {
             push_off_ticks: 0,
             push_off_done: false,
             push_off_hip_m: 0.0,
+            push_off_count: 0,
+            profile_steady: false,
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
@@ -952,6 +963,11 @@ impl Walker {
     /// tick (m^2/s^2).
     pub fn orbital_energy(&self) -> f32 {
         self.energy_now
+    }
+
+    /// Push-offs since the walk began (see [`WalkConfig::push_off_energy`]).
+    pub fn push_offs(&self) -> u32 {
+        self.push_off_count
     }
 
     /// The rear leg is pushing off (see [`WalkConfig::push_off_energy`]).
@@ -1396,6 +1412,7 @@ impl Walker {
             && !self.launching
             && !self.stop_requested
             && self.steps > cfg.settle_steps
+            && self.profile_steady
             && self.phase < cfg.push_off_phase
             && self.energy_dev < -cfg.push_off_energy
             && rear_low
@@ -1403,6 +1420,7 @@ impl Walker {
             self.push_off = true;
             self.push_off_ticks = 0;
             self.push_off_hip_m = hip_rel.y;
+            self.push_off_count = self.push_off_count.saturating_add(1);
         }
         if self.push_off {
             let elapsed = self.push_off_ticks as f32 * period_s;
@@ -1661,7 +1679,12 @@ impl Walker {
         let hi = max_speed_mps() + cfg.max_beyond_mps;
         self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
         self.place_speed_mps = target + self.vel_offset;
+        let previous_gait_mps = self.gait_speed_mps;
         self.gait_speed_mps = clamp(self.place_speed_mps, slowest, max_speed_mps());
+        // The last step's energy profile is the reference for a push-off only if the
+        // gait stays (a slower gait, as on the command's ramp, has less energy by design).
+        self.profile_steady =
+            (self.gait_speed_mps - previous_gait_mps).abs() <= cfg.push_off_max_gait_change_mps;
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;

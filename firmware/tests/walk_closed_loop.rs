@@ -59,6 +59,8 @@ struct Walk {
     stalled: bool,
     mode: Option<Mode>,
     fault: Option<biped_firmware::Fault>,
+    /// The Walker's push-offs (its reaction to a backward push) over the walk.
+    push_offs: u32,
 }
 
 /// Three seconds without a touchdown while walking is a stall.
@@ -113,6 +115,9 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
             }
             _ if walked => break,
             _ => {}
+        }
+        if let Some(wk) = robot.walker() {
+            w.push_offs = wk.push_offs();
         }
         if let (Some(wk), Some(t0)) = (robot.walker(), step_t) {
             if wk.steps() != last_steps {
@@ -199,12 +204,13 @@ fn walk_from_stand(seed: u64, plant: Params, speed: f32, steps: usize) -> Walk {
 
 fn summary(w: &Walk) -> String {
     format!(
-        "{} steps, fell {} ({:?}), stalled {}, plant speed over the last 20 steps {:.3} m/s",
+        "{} steps, fell {} ({:?}), stalled {}, plant speed over the last 20 steps {:.3} m/s, {} push-offs",
         w.steps.len(),
         w.fell,
         w.fault.map(|f| f.reason),
         w.stalled,
-        w.mean_last(20)
+        w.mean_last(20),
+        w.push_offs
     )
 }
 

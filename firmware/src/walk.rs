@@ -285,9 +285,8 @@ pub struct WalkConfig {
     /// ... with the rear foot at most this high over the stance foot (m; it ends 2 cm
     /// higher) ...
     pub push_off_height_m: f32,
-    /// ... and at least this far behind the hip (m); not in a step whose gait's speed
-    /// differs from the last step's by more than
-    /// [`WalkConfig::push_off_max_gait_change_mps`].
+    /// ... and at least this far behind the hip (m); not in a step whose gait is slower
+    /// than the last step's by more than [`WalkConfig::push_off_max_gait_change_mps`].
     pub push_off_behind_m: f32,
     /// See [`WalkConfig::push_off_behind_m`] (m/s).
     pub push_off_max_gait_change_mps: f32,
@@ -1681,10 +1680,11 @@ impl Walker {
         self.place_speed_mps = target + self.vel_offset;
         let previous_gait_mps = self.gait_speed_mps;
         self.gait_speed_mps = clamp(self.place_speed_mps, slowest, max_speed_mps());
-        // The last step's energy profile is the reference for a push-off only if the
-        // gait stays (a slower gait, as on the command's ramp, has less energy by design).
+        // The last step's energy profile is the reference for a push-off unless the gait
+        // slows (a slower gait, as on the command's ramp down, has less energy by design;
+        // a faster one more, which only makes a push's deficit look larger).
         self.profile_steady =
-            (self.gait_speed_mps - previous_gait_mps).abs() <= cfg.push_off_max_gait_change_mps;
+            self.gait_speed_mps - previous_gait_mps >= -cfg.push_off_max_gait_change_mps;
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;

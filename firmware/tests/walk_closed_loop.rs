@@ -665,11 +665,12 @@ fn push_probe() {
     let impulse = env("PUSH_NS").unwrap_or(-10.0);
     let phase = env("PUSH_S").unwrap_or(0.05);
     let seed = env("PUSH_SEED").unwrap_or(1.0) as u64;
+    let after = env("PUSH_AFTER").unwrap_or(20.0) as usize;
     let (mut robot, mut sim) = start(seed);
     robot.request_walk(0.8).expect("in range");
     let mut pushed_at: Option<u32> = None;
     let mut hook = |tick: u32, r: &mut Robot<64>, s: &mut SimHal, w: &Walk| {
-        if pushed_at.is_none() && w.steps.len() >= 20 {
+        if pushed_at.is_none() && w.steps.len() >= after {
             if let Some(wk) = r.walker() {
                 if wk.phase() >= phase {
                     s.push(Vec2::new(impulse, 0.0));
@@ -677,7 +678,7 @@ fn push_probe() {
                 }
             }
         }
-        let near = w.steps.len() >= 19 && pushed_at.is_none_or(|p| tick < p + 2500);
+        let near = w.steps.len() + 1 >= after && pushed_at.is_none_or(|p| tick < p + 2500);
         if near && tick % env("PUSH_EVERY").map_or(10, |v| v as u32) == 0 {
             if let Some(wk) = r.walker() {
                 let t = s.truth();

@@ -622,37 +622,37 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
     (rec, w)
 }
 
-/// Pushes of +-10 N s at the torso at 0.8 m/s at five phases of a step: recovered =
-/// walking on and the per-step speed back within 0.1 m/s of its mean before the push
-/// for 3 steps. Target: all, within 5 steps. Met by all five forward pushes (2-4 steps)
-/// and the backward ones at s = 0.45 and 0.65 (3 steps); NOT by the backward pushes at
-/// s = 0.05, 0.25 and 0.85: the walk loses about 0.3 m/s, the body stalls before
-/// mid-stance of that step or the next, and the crouched stance knee gives way
-/// (FallHipLow; the foot placement acts only on the next step and cannot step back).
-/// Asserted: those seven within 5 steps.
+/// Pushes of +-10 N s at the torso at 0.8 m/s at 20 phases of a step (s = 0.025 to 0.975
+/// by 0.05, seed 1): recovered = walking on and the per-step speed back within 0.1 m/s of
+/// its mean before the push for 3 steps. Target: all, within 5 steps. Met: forward in 1-4
+/// steps, backward in 2-4 (`push_report_seeds`: 200 of 200 over seeds 1-5, 99 of 100
+/// backward over seeds 6-10). Before the push-off (the swing knee extending while the rear
+/// foot is still down behind the hip, `WalkConfig::push_off_energy`), every backward push
+/// at s <= 0.225 or >= 0.775 fell (150 of 200 over seeds 1-5): the body stalled before
+/// mid-stance and the crouched stance knee gave way (FallHipLow).
 #[test]
 fn recovers_from_torso_pushes() {
-    const NOT_MET: [(f32, f32); 3] = [(-10.0, 0.05), (-10.0, 0.25), (-10.0, 0.85)];
     let mut survived = 0;
     let mut total = 0;
-    let mut unexpected = Vec::new();
+    let mut failed = Vec::new();
     for impulse in [10.0f32, -10.0] {
-        for phase in [0.05f32, 0.25, 0.45, 0.65, 0.85] {
+        for i in 0..20 {
+            let phase = 0.025 + 0.05 * i as f32;
             let (rec, w) = push(1, 0.8, impulse, phase);
             println!(
-                "push {impulse:+} N s at s = {phase}: recovered after {rec:?} steps; {}",
+                "push {impulse:+} N s at s = {phase:.3}: recovered after {rec:?} steps; {}",
                 summary(&w)
             );
             total += 1;
             if w.ok(40) && rec.is_some_and(|n| n <= 5) {
                 survived += 1;
-            } else if !NOT_MET.contains(&(impulse, phase)) {
-                unexpected.push((impulse, phase));
+            } else {
+                failed.push((impulse, phase));
             }
         }
     }
     println!("pushes recovered within 5 steps: {survived} of {total}");
-    assert!(unexpected.is_empty(), "not recovered: {unexpected:?}");
+    assert!(failed.is_empty(), "not recovered: {failed:?}");
 }
 
 /// Push probe: `PUSH_NS`, `PUSH_S`, `PUSH_SEED` from the environment; prints every 10

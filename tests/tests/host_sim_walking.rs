@@ -8,8 +8,8 @@
 //! unnoticed), names the target and prints `TARGET MISSED` with the measured figure.
 //! Missed today: 1.2 m/s walks at 1.03 (error 0.125 m/s: the stance knee at its 80 N m
 //! clamp); the 0.8 -> 1.2 and 1.2 -> 0.3 changes of the profile do not converge within a
-//! hold; backward pushes of 10 N s near a touchdown fall (3 of 3 seeds); cost of
-//! transport 0.115 (target 0.10).
+//! hold; 10 N s pushes: one of 3 seeds falls (a backward push on the launch ramp); cost
+//! of transport 0.115 (target 0.10).
 //!
 //! The default tests are bounded (a few seconds of CPU each); the full-length targets
 //! (20 seeds x 1000 steps) are `#[ignore]`d: `cargo test --release -p biped-tests --test
@@ -200,14 +200,19 @@ fn goes_from_0_5_to_0_8_mps_within_10_steps() {
     }
 }
 
-/// Target: +-10 N s at any phase recovered within 5 steps. Achieved: every forward push
-/// before a fall recovered within 5 steps (3 steps on seeds 1 and 2), but a backward push
-/// landing shortly before a touchdown falls on each seed (the next step starts at its
-/// normal length and the body falls back before mid-stance): asserted is what holds.
+/// Target: +-10 N s at any phase recovered within 5 steps. Achieved: seeds 1 and 2 walk
+/// all five pushes (forward ones recovered in 3 steps, backward in 1-3, the ones near a
+/// touchdown through the rear leg's push-off); seed 3 falls at its first push, a backward
+/// one 2 s into the walk, while the launch ramp walks at about 0.7 m/s (SimHal: 12 of 15
+/// backward pushes on that ramp recovered, those at mid-lift fail). Before the push-off a
+/// backward push near a touchdown fell on each of the 3 seeds. Asserted is what holds: at
+/// most one seed falls, and every push of a seed that does not fall is recovered within 5
+/// steps.
 #[test]
 fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     let mut failures = Vec::new();
-    let mut forward_recovered = 0;
+    let mut recovered = 0;
+    let mut fallen = 0;
     for seed in 1..4u64 {
         let params = ScenarioParams {
             push_ns: 10.0,
@@ -223,28 +228,30 @@ fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
             "seed {seed}: {} steps, {} falls, {:?}",
             g.steps, g.falls, g.pushes
         );
-        let fell_at = s.fell_at.unwrap_or(f64::INFINITY);
         if g.falls > 0 {
-            println!("TARGET MISSED: seed {seed} fell at {fell_at:.3} s");
+            fallen += 1;
+            println!(
+                "TARGET MISSED: seed {seed} fell at {:.3} s",
+                s.fell_at.unwrap_or(f64::NAN)
+            );
+            continue;
         }
-        for p in g.pushes.iter().filter(|p| p.time < fell_at) {
-            match (p.impulse > 0.0, p.steps_to_recover) {
-                (true, Some(n)) if n <= 5 => forward_recovered += 1,
-                (true, r) => failures.push(format!(
-                    "seed {seed}: forward push at {:.3} s recovered in {r:?} steps (5)",
-                    p.time
+        for p in &g.pushes {
+            match p.steps_to_recover {
+                Some(n) if n <= 5 => recovered += 1,
+                r => failures.push(format!(
+                    "seed {seed}: push of {:+} N s at {:.3} s recovered in {r:?} steps (5)",
+                    p.impulse, p.time
                 )),
-                (false, r) => println!(
-                    "seed {seed}: backward push at {:.3} s recovered in {r:?} steps",
-                    p.time
-                ),
             }
         }
     }
+    println!("pushes recovered within 5 steps on the seeds that did not fall: {recovered}");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(fallen <= 1, "{fallen} of 3 seeds fell (achieved: 1)");
     assert!(
-        forward_recovered >= 2,
-        "{forward_recovered} forward pushes recovered"
+        recovered >= 10,
+        "{recovered} pushes recovered (achieved: 10)"
     );
 }
 

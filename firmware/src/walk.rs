@@ -28,6 +28,17 @@
 //!    step. Fully in the first step from a stand and while stopping, at
 //!    [`WalkConfig::placement_gain`] (0.3) in a normal step: without it most walks stall
 //!    within a few hundred steps (20 seeds x 1000 at 0.8 m/s: 3 reached 1000, 12 stalls).
+//!    Push-off (a within-step reaction to a backward push near a touchdown, when the
+//!    foot placement would act too late): the orbital energy is compared, each tick, with
+//!    the last step's at the same phase (16 bins of `s`, interpolated; steady walking
+//!    stays within 0.02 m^2/s^2). Early in a step, with it well below
+//!    ([`WalkConfig::push_off_energy`]) and short of what the wanted mid-stance speed
+//!    needs, while the rear foot is still down behind the hip, the swing knee extends
+//!    instead of lifting (more the further behind the foot) and the swing hip lets the
+//!    thigh turn: the load on the rear foot behind the stance foot turns the body forward
+//!    over it. It ends when the energy suffices, the foot lifts, the hip has risen 2.5 cm
+//!    or after 0.15 s; the swing leg then blends back into the gait. Not while the gait
+//!    slows from the last step (the command's ramp down has less energy by design).
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
 //!    estimated positions with the outputs' nominal velocities and accelerations at the
@@ -71,24 +82,32 @@
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.800 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 1.2 m/s (+0.024); mean |error| 0.005 m/s. The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.020; +0.026 without the push-off's
+//!   2 in the launch transient) and 1.2 m/s (+0.018); mean |error| 0.006 m/s. The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 10 steps (target 10);
-//!   1.0 -> 1.2 after 14, 0.8 -> 0.5 after 14.
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 9 steps (target 10);
+//!   1.0 -> 1.2 after 12, 0.8 -> 0.5 after 14.
 //! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
-//!   request) and 1.2 m/s (6.5 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
+//!   request) and 1.2 m/s (5.8 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
 //!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
 //!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
 //! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 m/s;
 //!   NOT +10 kg torso: the stand before the walk leans the torso back 0.16 rad with both
 //!   feet ahead of the hip, the centre of mass over the rear foot, and the launch from it
 //!   tips backward (FallHipLow before the first touchdown).
-//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 7 of 10
-//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.45 and 0.65 in 3);
-//!   the backward ones at 0.05, 0.25, 0.85 stall before mid-stance and the crouched stance
-//!   knee gives way (FallHipLow).
+//! - Torso pushes of +-10 N s at 0.8 m/s at 20 phases (s = 0.025..0.975 by 0.05), both
+//!   signs: 40 of 40 recovered within 5 steps for seed 1 (forward in 1-4 steps, backward
+//!   in 2-4), 200 of 200 over seeds 1-5, 99 of 100 backward over seeds 6-10 (one fall at
+//!   s = 0.925); `--ignored push_report_seeds`. Without the push-off 150 of 200: every
+//!   backward push at s <= 0.225 or >= 0.775 stalled before mid-stance and the crouched
+//!   stance knee gave way (FallHipLow). On the launch ramp (pushed 3-5 steps after the
+//!   start, 0.6-0.8 m/s): 12 of 15 backward pushes survived (2 without the push-off); the
+//!   ones at s = 0.15, 0.25 three steps in (0.63 m/s) and 0.95 five steps in fall.
+//!   No push-off fires in steady walking (the closed-loop summaries print the count: 0 at
+//!   0.8 m/s over seeds 1..=5 x 200 steps and at every commanded speed but 0.4 m/s, 2 in
+//!   the launch transient; 2 in the 0.8 -> 0.5 m/s change); 20 x 1000 steps: 0 falls.
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
@@ -99,7 +118,10 @@
 //!   the 1.2 gait walks at 1.08); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
 //!   steps, 0.8 -> 1.2 never within 0.05, 1.2 -> 0.3 not within the 10 s (22 steps with
 //!   15 s), no fall (it fell at the ramp's end before the regulation paused while the
-//!   ramp moves); 10 N s pushes: 3 of 3 seeds fall.
+//!   ramp moves); 10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every
+//!   4 s): seeds 1 and 2 walk all five (forward recovered in 3 steps, backward in 1-3);
+//!   seed 3 falls at its first, a backward push on the launch ramp (before the push-off a
+//!   backward push near a touchdown fell on each of the 3 seeds).
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =

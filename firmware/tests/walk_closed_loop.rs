@@ -346,7 +346,8 @@ fn probe() {
 
 /// Acceptance 2: commanded 0.3 to 1.2 m/s by 0.1, each sustained >= 50 steps (seed 1);
 /// mean plant speed over the last 20 steps within 0.05 m/s of the command (asserted for
-/// every command; measured: within 0.01 but 1.2 m/s, +0.024; mean |error| 0.005). The
+/// every command; measured: within 0.01 but 0.4 m/s, +0.020, and 1.2 m/s, +0.018; mean
+/// |error| 0.006). The
 /// 0.3 m/s gait alone walks at 0.42 m/s; the regulation's torso lean below the slowest
 /// gait brings it to 0.30.
 #[test]
@@ -395,7 +396,7 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 
 /// Acceptance 3: speed changes after 30 steps: steps until the plant's per-step speed
 /// is within 0.05 m/s of the new command (and stays so for 3 steps). Target for
-/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 10). 1.0 -> 1.2 m/s (14 steps)
+/// 0.5 -> 0.8 m/s: within 10 steps (asserted; measured 9). 1.0 -> 1.2 m/s (12 steps)
 /// and 0.8 -> 0.5 m/s (14) printed and asserted within 20: the regulation's integral
 /// gain (0.1 m/s per m/s a step) is what the stop's rest relies on; at 0.2 the 1.0 -> 1.2
 /// change takes 5 steps but the stop no longer comes to rest.
@@ -509,7 +510,7 @@ fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
 /// down and the stand takes over (its targets rising from the walk's crouch); then it
 /// stands for 3 s. At 0.8 m/s for seeds 1..=5, and at 0.5 and 1.2 m/s (seed 1).
 /// Target: every case. Met at 0.8 (5 of 5, Stand about 3.3 s after the request) and 1.2
-/// m/s (6.5 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
+/// m/s (5.8 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
 /// gait walks on steadily at about 0.41 m/s (its hip never slower than about 0.07 m/s
 /// with the rear foot behind), so no rest comes within 10 steps. Asserted: every case
 /// but that one stands (printed in full).

@@ -128,15 +128,18 @@
 //!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.48 / 0.32 / 0.40 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 6021 / median 6141 / max 7461 instructions,
-//!   against 5000 / 8000: the median is missed by 1141. `tick_stages`: the Walker 4040
-//!   median (5320 max, the foot-placement ticks), the estimator 1160, sensors 400.
+//!   a stand on the MCU): whole tick min 5981 / median 6221 / max 7461 instructions,
+//!   against 5000 / 8000: the median is missed by 1221. `tick_stages`: the Walker 4040
+//!   median (5320 max, the foot-placement ticks; mean 4203), the estimator 1160, sensors
+//!   400. (The push-off's energy profile and checks cost about 120 on the Walker's mean
+//!   with the settings copied into each tick, 4359; read by reference, 4203 against 4240
+//!   before the push-off.)
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;
 
-/// Phase bins of the last step's orbital-energy profile.
-const ENERGY_BINS: usize = 16;
+/// Phase bins of the last step's orbital-energy profile (over the push-off's phases).
+const ENERGY_BINS: usize = 12;
 
 pub mod bezier;
 pub mod table;
@@ -308,10 +311,15 @@ pub struct WalkConfig {
     /// higher) ...
     pub push_off_height_m: f32,
     /// ... and at least this far behind the hip (m); not in a step whose gait is slower
-    /// than the last step's by more than [`WalkConfig::push_off_max_gait_change_mps`].
+    /// than the last step's by more than [`WalkConfig::push_off_max_gait_change_mps`],
+    /// nor after a step faster than the speed now aimed at by more than
+    /// [`WalkConfig::push_off_max_overspeed_mps`].
     pub push_off_behind_m: f32,
     /// See [`WalkConfig::push_off_behind_m`] (m/s).
     pub push_off_max_gait_change_mps: f32,
+    /// See [`WalkConfig::push_off_behind_m`] (m/s; the Walker's step speeds at 0.8 m/s
+    /// run up to about 0.06 above the aim).
+    pub push_off_max_overspeed_mps: f32,
     /// The swing knee's reference is extended from where it is by this much per m of
     /// the foot behind the hip beyond 5 cm (rad/m) ...
     pub push_off_knee_rad_per_m: f32,
@@ -384,6 +392,7 @@ impl WalkConfig {
         push_off_height_m: 0.05,
         push_off_behind_m: 0.0,
         push_off_max_gait_change_mps: 0.05,
+        push_off_max_overspeed_mps: 0.15,
         push_off_knee_rad_per_m: 1.2,
         push_off_min_extend_rad: 0.1,
         push_off_knee_rad: 0.4,
@@ -650,11 +659,12 @@ pub struct Walker {
     energy_n: u32,
     /// The swing foot's aim ahead of the hip this tick (m).
     x_fp: f32,
-    /// The orbital energy by phase over the last step (`ENERGY_BINS` bins of `s`,
-    /// m^2/s^2; NaN where it had no sample) and this step's sums and counts for it.
+    /// The orbital energy by phase over the last step's first
+    /// [`WalkConfig::push_off_phase`] (`ENERGY_BINS` bins of `s`, each its last sample,
+    /// m^2/s^2; NaN where it had none), this step's, and bins per unit of `s`.
     energy_prev: [f32; ENERGY_BINS],
-    energy_bin_sum: [f32; ENERGY_BINS],
-    energy_bin_n: [u16; ENERGY_BINS],
+    energy_cur: [f32; ENERGY_BINS],
+    energy_bin_scale: f32,
     /// Low-passed deviation of the orbital energy from the last step's at the same
     /// phase (m^2/s^2): a push since then.
     energy_dev: f32,
@@ -836,8 +846,8 @@ impl Walker {
             energy_n: 0,
             x_fp: 0.0,
             energy_prev: [f32::NAN; ENERGY_BINS],
-            energy_bin_sum: [0.0; ENERGY_BINS],
-            energy_bin_n: [0; ENERGY_BINS],
+            energy_cur: [f32::NAN; ENERGY_BINS],
+            energy_bin_scale: ENERGY_BINS as f32 / cfg.push_off_phase.max(0.05),
             energy_dev: 0.0,
             energy_now: 0.0,
             push_off: false,
@@ -1118,7 +1128,7 @@ impl Walker {
         est: &Estimate,
         period_s: f32,
     ) -> Result<WalkOutput, ModelError> {
-        let cfg = self.cfg;
+        let cfg = &self.cfg;
         let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
 
         // 0. The torso's own tilt: the gyro with the bias frozen at the walk's start,
@@ -1320,22 +1330,19 @@ impl Walker {
             self.energy_sum += e_now;
             self.energy_n = self.energy_n.saturating_add(1);
         }
-        // The energy is not constant over a step on this crouched walker (it falls by
-        // about 0.5 m^2/s^2 from mid-stance to the touchdown at 0.8 m/s): a push is seen
-        // as a deviation from the last step's energy at the same phase (bins of `s`,
-        // interpolated between their centres).
-        if !self.launching {
-            let fb = self.phase * ENERGY_BINS as f32;
-            let bin = (fb as usize).min(ENERGY_BINS - 1);
-            if let (Some(sum), Some(n)) = (
-                self.energy_bin_sum.get_mut(bin),
-                self.energy_bin_n.get_mut(bin),
-            ) {
-                *sum += e_now;
-                *n = n.saturating_add(1);
+        // The energy is not constant over a step on this crouched walker (at 0.8 m/s it
+        // falls by about 0.5 m^2/s^2 from mid-stance to the touchdown): a push is seen as
+        // a deviation from the last step's energy at the same phase, over the part of the
+        // step where a push-off may act (`ENERGY_BINS` bins of `s`, each holding its
+        // last sample, interpolated between the bins' ends; nothing is done later in the
+        // step, which keeps the tick's cost where the foot placement adds its own).
+        if !self.launching && self.phase < cfg.push_off_phase {
+            let fb = self.phase * self.energy_bin_scale;
+            if let Some(e) = self.energy_cur.get_mut((fb as usize).min(ENERGY_BINS - 1)) {
+                *e = e_now;
             }
-            let x = (fb - 0.5).max(0.0);
-            let i = (x as usize).min(ENERGY_BINS - 1);
+            let x = fb - 1.0;
+            let i = (x.max(0.0) as usize).min(ENERGY_BINS - 1);
             let lo = self.energy_prev.get(i).copied().unwrap_or(f32::NAN);
             let hi = self.energy_prev.get(i + 1).copied().unwrap_or(lo);
             let hi = if hi.is_finite() { hi } else { lo };
@@ -1422,61 +1429,68 @@ impl Walker {
         //    planted foot), until the energy suffices, the foot lifts or comes under the
         //    hip, the hip has risen by `push_off_rise_m`, or `push_off_max_s`. Then the
         //    swing leg's references are blended in again from where it is.
-        let behind = sw_rel.x < hip_rel.x - cfg.push_off_behind_m;
-        let rear_low = sw_rel.y < cfg.push_off_height_m && behind;
-        let [_, _, _, knee_sw] = measured;
-        let v_mid = cfg.mid_speed_ratio * self.place_speed_mps;
-        let short = e_now < cfg.push_off_energy_fraction * v_mid * v_mid;
-        if !self.push_off
-            && short
-            && !self.push_off_done
-            && !self.launching
-            && !self.stop_requested
-            && self.steps > cfg.settle_steps
-            && self.profile_steady
-            && self.phase < cfg.push_off_phase
-            && self.energy_dev < -cfg.push_off_energy
-            && rear_low
+        // (The cheap tests first: this runs in every tick.)
+        if self.push_off
+            || (!self.push_off_done
+                && self.phase < cfg.push_off_phase
+                && self.energy_dev < -cfg.push_off_energy)
         {
-            self.push_off = true;
-            self.push_off_ticks = 0;
-            self.push_off_hip_m = hip_rel.y;
-            self.push_off_count = self.push_off_count.saturating_add(1);
-        }
-        if self.push_off {
-            let elapsed = self.push_off_ticks as f32 * period_s;
-            if !short
-                || !behind
-                || sw_rel.y > cfg.push_off_height_m + 0.02
-                || knee_sw < cfg.push_off_min_knee_rad
-                || elapsed > cfg.push_off_max_s
-                || hip_rel.y > self.push_off_hip_m + cfg.push_off_rise_m
+            let behind = sw_rel.x < hip_rel.x - cfg.push_off_behind_m;
+            let rear_low = sw_rel.y < cfg.push_off_height_m && behind;
+            let [_, _, _, knee_sw] = measured;
+            let v_mid = cfg.mid_speed_ratio * self.place_speed_mps;
+            let short = e_now < cfg.push_off_energy_fraction * v_mid * v_mid;
+            if !self.push_off
+                && short
+                && !self.push_off_done
+                && !self.launching
+                && !self.stop_requested
+                && self.steps > cfg.settle_steps
+                && self.profile_steady
+                && self.phase < cfg.push_off_phase
+                && self.energy_dev < -cfg.push_off_energy
+                && rear_low
             {
-                self.push_off = false;
-                self.push_off_done = true;
-                // (As from a step's start: the offsets from where the outputs are,
-                // blended out over half a step.)
-                self.step_start_pending = true;
-            } else {
-                self.push_off_ticks = self.push_off_ticks.saturating_add(1);
-                // The swing hip lets the thigh turn about the planted foot (holding it
-                // against the extending knee throws the torso back).
-                let [_, r1, _, r3] = &mut reference;
-                let [_, m1, _, _] = measured;
-                *r1 = m1;
-                // The further behind the hip the foot, the more of the leg's push is
-                // forward: near under the hip a strong push lifts the body off the stance
-                // foot (which then swings back unloaded).
-                let behind_m = hip_rel.x - sw_rel.x;
-                let extend = clamp(
-                    cfg.push_off_knee_rad_per_m * (behind_m - 0.05),
-                    cfg.push_off_min_extend_rad,
-                    cfg.push_off_knee_rad,
-                );
-                *r3 = (knee_sw - extend).max(cfg.push_off_min_knee_rad);
-                let [_, rd1, _, rd3] = &mut reference_rate;
-                *rd1 = 0.0;
-                *rd3 = 0.0;
+                self.push_off = true;
+                self.push_off_ticks = 0;
+                self.push_off_hip_m = hip_rel.y;
+                self.push_off_count = self.push_off_count.saturating_add(1);
+            }
+            if self.push_off {
+                let elapsed = self.push_off_ticks as f32 * period_s;
+                if !short
+                    || !behind
+                    || sw_rel.y > cfg.push_off_height_m + 0.02
+                    || knee_sw < cfg.push_off_min_knee_rad
+                    || elapsed > cfg.push_off_max_s
+                    || hip_rel.y > self.push_off_hip_m + cfg.push_off_rise_m
+                {
+                    self.push_off = false;
+                    self.push_off_done = true;
+                    // (As from a step's start: the offsets from where the outputs are,
+                    // blended out over half a step.)
+                    self.step_start_pending = true;
+                } else {
+                    self.push_off_ticks = self.push_off_ticks.saturating_add(1);
+                    // The swing hip lets the thigh turn about the planted foot (holding it
+                    // against the extending knee throws the torso back).
+                    let [_, r1, _, r3] = &mut reference;
+                    let [_, m1, _, _] = measured;
+                    *r1 = m1;
+                    // The further behind the hip the foot, the more of the leg's push is
+                    // forward: near under the hip a strong push lifts the body off the stance
+                    // foot (which then swings back unloaded).
+                    let behind_m = hip_rel.x - sw_rel.x;
+                    let extend = clamp(
+                        cfg.push_off_knee_rad_per_m * (behind_m - 0.05),
+                        cfg.push_off_min_extend_rad,
+                        cfg.push_off_knee_rad,
+                    );
+                    *r3 = (knee_sw - extend).max(cfg.push_off_min_knee_rad);
+                    let [_, rd1, _, rd3] = &mut reference_rate;
+                    *rd1 = 0.0;
+                    *rd3 = 0.0;
+                }
             }
         }
 
@@ -1702,11 +1716,14 @@ impl Walker {
         self.place_speed_mps = target + self.vel_offset;
         let previous_gait_mps = self.gait_speed_mps;
         self.gait_speed_mps = clamp(self.place_speed_mps, slowest, max_speed_mps());
-        // The last step's energy profile is the reference for a push-off unless the gait
-        // slows (a slower gait, as on the command's ramp down, has less energy by design;
-        // a faster one more, which only makes a push's deficit look larger).
-        self.profile_steady =
-            self.gait_speed_mps - previous_gait_mps >= -cfg.push_off_max_gait_change_mps;
+        // The last step's energy profile is the reference for a push-off unless the walk
+        // is slowing by design: a slower gait (the command's ramp down), or a step that
+        // was faster than the speed now aimed at (the body still catching up with a ramp
+        // down; after a forward push). A faster gait has more energy, which only makes a
+        // push's deficit look larger.
+        self.profile_steady = self.gait_speed_mps - previous_gait_mps
+            >= -cfg.push_off_max_gait_change_mps
+            && speed_mps <= self.place_speed_mps + cfg.push_off_max_overspeed_mps;
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
@@ -1717,22 +1734,9 @@ impl Walker {
         self.lifted = false;
         self.energy_sum = 0.0;
         self.energy_n = 0;
-        // This step's energy profile is the next one's reference (a bin without a sample
-        // keeps no value).
-        for ((p, sum), n) in self
-            .energy_prev
-            .iter_mut()
-            .zip(self.energy_bin_sum.iter_mut())
-            .zip(self.energy_bin_n.iter_mut())
-        {
-            *p = if *n > 0 {
-                *sum / f32::from(*n)
-            } else {
-                f32::NAN
-            };
-            *sum = 0.0;
-            *n = 0;
-        }
+        // This step's energy profile is the next one's reference.
+        self.energy_prev = self.energy_cur;
+        self.energy_cur = [f32::NAN; ENERGY_BINS];
         self.energy_dev = 0.0;
         self.push_off = false;
         self.push_off_done = false;

@@ -82,8 +82,8 @@
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.800 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 0.4 m/s (+0.020; +0.026 without the push-off's
-//!   2 in the launch transient) and 1.2 m/s (+0.018); mean |error| 0.006 m/s. The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.026) and 1.2 m/s (+0.018); mean
+//!   |error| 0.007 m/s. The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
@@ -99,15 +99,16 @@
 //!   tips backward (FallHipLow before the first touchdown).
 //! - Torso pushes of +-10 N s at 0.8 m/s at 20 phases (s = 0.025..0.975 by 0.05), both
 //!   signs: 40 of 40 recovered within 5 steps for seed 1 (forward in 1-4 steps, backward
-//!   in 2-4), 200 of 200 over seeds 1-5, 99 of 100 backward over seeds 6-10 (one fall at
-//!   s = 0.925); `--ignored push_report_seeds`. Without the push-off 150 of 200: every
+//!   in 2-4); `--ignored push_report_seeds` for more seeds (below). Without the push-off 150 of 200: every
 //!   backward push at s <= 0.225 or >= 0.775 stalled before mid-stance and the crouched
 //!   stance knee gave way (FallHipLow). On the launch ramp (pushed 3-5 steps after the
 //!   start, 0.6-0.8 m/s): 12 of 15 backward pushes survived (2 without the push-off); the
 //!   ones at s = 0.15, 0.25 three steps in (0.63 m/s) and 0.95 five steps in fall.
-//!   No push-off fires in steady walking (the closed-loop summaries print the count: 0 at
-//!   0.8 m/s over seeds 1..=5 x 200 steps and at every commanded speed but 0.4 m/s, 2 in
-//!   the launch transient; 2 in the 0.8 -> 0.5 m/s change); 20 x 1000 steps: 0 falls.
+//!   Over seeds 1-5 at 0.8 m/s, 199 of 200 (seed 5's backward push at s = 0.925, 30 ms
+//!   before a touchdown, falls); seeds 6-10, backward: 99 of 100 (the same phase).
+//!   No push-off fires without a push (the closed-loop summaries print the count: 0 at
+//!   0.8 m/s over seeds 1..=5 x 200 steps, at every commanded speed 0.3..=1.2 and in the
+//!   speed changes); 20 x 1000 steps: 0 falls.
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.18 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
@@ -128,12 +129,12 @@
 //!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.48 / 0.32 / 0.40 at the
 //!   three perturbation sizes).
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 5981 / median 6221 / max 7461 instructions,
-//!   against 5000 / 8000: the median is missed by 1221. `tick_stages`: the Walker 4040
+//!   a stand on the MCU): whole tick min 5981 / median 6181 / max 7461 instructions,
+//!   against 5000 / 8000: the median is missed by 1181. `tick_stages`: the Walker 4040
 //!   median (5320 max, the foot-placement ticks; mean 4203), the estimator 1160, sensors
 //!   400. (The push-off's energy profile and checks cost about 120 on the Walker's mean
-//!   with the settings copied into each tick, 4359; read by reference, 4203 against 4240
-//!   before the push-off.)
+//!   with the settings copied into each tick, 4359; read by reference, 4204 against 4240
+//!   before the push-off; the whole tick's median 6181 against 6141.)
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;

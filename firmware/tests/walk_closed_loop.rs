@@ -346,8 +346,8 @@ fn probe() {
 
 /// Acceptance 2: commanded 0.3 to 1.2 m/s by 0.1, each sustained >= 50 steps (seed 1);
 /// mean plant speed over the last 20 steps within 0.05 m/s of the command (asserted for
-/// every command; measured: within 0.01 but 0.4 m/s, +0.020, and 1.2 m/s, +0.018; mean
-/// |error| 0.006). The
+/// every command; measured: within 0.01 but 0.4 m/s, +0.026, and 1.2 m/s, +0.018; mean
+/// |error| 0.007). The
 /// 0.3 m/s gait alone walks at 0.42 m/s; the regulation's torso lean below the slowest
 /// gait brings it to 0.30.
 #[test]
@@ -626,8 +626,8 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
 /// Pushes of +-10 N s at the torso at 0.8 m/s at 20 phases of a step (s = 0.025 to 0.975
 /// by 0.05, seed 1): recovered = walking on and the per-step speed back within 0.1 m/s of
 /// its mean before the push for 3 steps. Target: all, within 5 steps. Met: forward in 1-4
-/// steps, backward in 2-4 (`push_report_seeds`: 200 of 200 over seeds 1-5, 99 of 100
-/// backward over seeds 6-10). Before the push-off (the swing knee extending while the rear
+/// steps, backward in 2-4 (`push_report_seeds`: 199 of 200 over seeds 1-5, 99 of 100
+/// backward over seeds 6-10; the falls are backward pushes at s = 0.925). Before the push-off (the swing knee extending while the rear
 /// foot is still down behind the hip, `WalkConfig::push_off_energy`), every backward push
 /// at s <= 0.225 or >= 0.775 fell (150 of 200 over seeds 1-5): the body stalled before
 /// mid-stance and the crouched stance knee gave way (FallHipLow).

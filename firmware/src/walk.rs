@@ -122,7 +122,10 @@
 //!   ramp moves); 10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every
 //!   4 s): seeds 1 and 2 walk all five (forward recovered in 3 steps, backward in 1-3);
 //!   seed 3 falls at its first, a backward push on the launch ramp (before the push-off a
-//!   backward push near a touchdown fell on each of the 3 seeds).
+//!   backward push near a touchdown fell on each of the 3 seeds). Seeds 1-10
+//!   (`host_sim_walking -- --ignored push_report_seeds`): 3 fall, 36 of 40 pushes
+//!   recovered within 5 steps (without the push-off 7 fall, 26 of 31); seeds 4 and 9 fall
+//!   at a forward push (seed 4 also without the push-off).
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =

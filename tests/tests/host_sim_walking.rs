@@ -255,6 +255,52 @@ fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     );
 }
 
+/// The push scenario of [`recovers_from_10_ns_pushes_at_random_phases_within_5_steps`]
+/// over seeds 1..=`PUSH_SEEDS` (default 10): per seed the falls and each push's recovery,
+/// printed (a report, nothing asserted).
+#[test]
+#[ignore = "a report over more seeds"]
+fn push_report_seeds() {
+    let seeds: u64 = std::env::var("PUSH_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10);
+    let (mut fallen, mut pushes, mut recovered) = (0, 0, 0);
+    for seed in 1..=seeds {
+        let params = ScenarioParams {
+            push_ns: 10.0,
+            push_time: WALK_START_S + 1.5,
+            push_every: 4.0,
+            push_count: 5,
+            ..no_stride_map()
+        };
+        let duration = params.push_time + 5.0 * 4.0 + 4.0;
+        let (s, _) = walk("push-report", Scenario::WalkPush, duration, seed, params);
+        let g = gait(&s);
+        let rows: Vec<String> = g
+            .pushes
+            .iter()
+            .map(|p| format!("{:+.0}@{:.2}s:{:?}", p.impulse, p.time, p.steps_to_recover))
+            .collect();
+        println!(
+            "seed {seed:2}: {} falls (at {:?} s), {}",
+            g.falls,
+            s.fell_at,
+            rows.join(" ")
+        );
+        fallen += usize::from(g.falls > 0);
+        pushes += g.pushes.len();
+        recovered += g
+            .pushes
+            .iter()
+            .filter(|p| p.steps_to_recover.is_some_and(|n| n <= 5))
+            .count();
+    }
+    println!(
+        "{seeds} seeds: {fallen} fell; {recovered} of {pushes} pushes recovered within 5 steps"
+    );
+}
+
 #[test]
 fn the_stride_map_eigenvalue_is_at_most_0_6() {
     let (s, _) = walk("eigen", Scenario::Walk, 20.0, 1, ScenarioParams::default());

@@ -28,6 +28,17 @@
 //!    step. Fully in the first step from a stand and while stopping, at
 //!    [`WalkConfig::placement_gain`] (0.3) in a normal step: without it most walks stall
 //!    within a few hundred steps (20 seeds x 1000 at 0.8 m/s: 3 reached 1000, 12 stalls).
+//!    Push-off (a within-step reaction to a backward push near a touchdown, when the
+//!    foot placement would act too late): the orbital energy is compared, each tick, with
+//!    the last step's at the same phase (16 bins of `s`, interpolated; steady walking
+//!    stays within 0.02 m^2/s^2). Early in a step, with it well below
+//!    ([`WalkConfig::push_off_energy`]) and short of what the wanted mid-stance speed
+//!    needs, while the rear foot is still down behind the hip, the swing knee extends
+//!    instead of lifting (more the further behind the foot) and the swing hip lets the
+//!    thigh turn: the load on the rear foot behind the stance foot turns the body forward
+//!    over it. It ends when the energy suffices, the foot lifts, the hip has risen 2.5 cm
+//!    or after 0.15 s; the swing leg then blends back into the gait. Not while the gait
+//!    slows from the last step (the command's ramp down has less energy by design).
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
 //!    estimated positions with the outputs' nominal velocities and accelerations at the
@@ -104,10 +115,18 @@
 //!   it needs gaits with straighter stance knees (about 0.9 rad) for that load.
 //!   Through biped-sim (`--torso-payload-kg 10`) the stand itself falls at 1.8 s, before
 //!   the walk command at 2.5 s (the trim acts only after a walk request).
-//! - Torso pushes of +-10 N s at 0.8 m/s at s = 0.05, 0.25, 0.45, 0.65, 0.85: 8 of 10
-//!   recovered within 5 steps (all forward ones in 2-4, backward at 0.25, 0.45 and 0.65
-//!   in 3); the backward ones at 0.05 and 0.85 stall before mid-stance and the crouched
-//!   stance knee gives way (FallHipLow).
+//! - Torso pushes of +-10 N s at 0.8 m/s at 20 phases (s = 0.025..0.975 by 0.05), both
+//!   signs: 40 of 40 recovered within 5 steps for seed 1 (forward in 1-4 steps, backward
+//!   in 2-4); `--ignored push_report_seeds` for more seeds (below). Without the push-off 150 of 200: every
+//!   backward push at s <= 0.225 or >= 0.775 stalled before mid-stance and the crouched
+//!   stance knee gave way (FallHipLow). On the launch ramp (pushed 3-5 steps after the
+//!   start, 0.6-0.8 m/s): 12 of 15 backward pushes survived (2 without the push-off); the
+//!   ones at s = 0.15, 0.25 three steps in (0.63 m/s) and 0.95 five steps in fall.
+//!   Over seeds 1-5 at 0.8 m/s, 199 of 200 (seed 5's backward push at s = 0.925, 30 ms
+//!   before a touchdown, falls); seeds 6-10, backward: 99 of 100 (the same phase).
+//!   No push-off fires without a push (the closed-loop summaries print the count: 0 at
+//!   0.8 m/s over seeds 1..=5 x 200 steps, at every commanded speed 0.3..=1.2 and in the
+//!   speed changes); 20 x 1000 steps: 0 falls.
 //! - Launched mid-stride (`Robot::launch_walking` on the orbit just after a touchdown,
 //!   the Walker's first tilt from the line through the feet, [`Walker::level_at_start`]):
 //!   100 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.300, 0.505, 0.801, 1.001, 1.222 m/s; on
@@ -127,7 +146,13 @@
 //!   then the slowest gait holds its 0.42 m/s orbit for 4-5 steps until the integral
 //!   leans the torso back; a faster lean or a lead on the ramp tip the body back), no
 //!   fall (it fell at the ramp's end before the regulation paused while the ramp moves);
-//!   10 N s pushes: 3 of 3 seeds fall.
+//!   10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every
+//!   4 s): seeds 1 and 2 walk all five (forward recovered in 3 steps, backward in 1-3);
+//!   seed 3 falls at its first, a backward push on the launch ramp (before the push-off a
+//!   backward push near a touchdown fell on each of the 3 seeds). Seeds 1-10
+//!   (`host_sim_walking -- --ignored push_report_seeds`): 3 fall, 36 of 40 pushes
+//!   recovered within 5 steps (without the push-off 7 fall, 26 of 31); seeds 4 and 9 fall
+//!   at a forward push (seed 4 also without the push-off).
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
@@ -142,6 +167,9 @@
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;
+
+/// Phase bins of the last step's orbital-energy profile (over the push-off's phases).
+const ENERGY_BINS: usize = 12;
 
 pub mod bezier;
 pub mod table;
@@ -303,6 +331,46 @@ pub struct WalkConfig {
     /// ... by the foot placement, and below the slowest gait a torso lean back of this
     /// much per m/s (rad s/m).
     pub torso_lean_rad_per_mps: f32,
+    /// Time constant of the filter on the orbital energy's deviation from the last
+    /// step's at the same phase (s).
+    pub energy_dev_time_constant_s: f32,
+    /// Push-off (a backward push near a touchdown, see `Walker::tick` step 3b): only
+    /// before this phase of the step ...
+    pub push_off_phase: f32,
+    /// ... with the orbital energy this far below the last step's at the same phase
+    /// (m^2/s^2; steady walking stays within 0.02, a 0.1 m/s speed step changes it by
+    /// about 0.16, a 10 N s push by 0.4-1.0) ...
+    pub push_off_energy: f32,
+    /// ... and below this fraction of the wanted mid-stance speed squared (the deviation
+    /// alone also follows a faster step before, after a forward push) ...
+    pub push_off_energy_fraction: f32,
+    /// ... with the rear foot at most this high over the stance foot (m; it ends 2 cm
+    /// higher) ...
+    pub push_off_height_m: f32,
+    /// ... and at least this far behind the hip (m); not in a step whose gait is slower
+    /// than the last step's by more than [`WalkConfig::push_off_max_gait_change_mps`],
+    /// nor after a step faster than the speed now aimed at by more than
+    /// [`WalkConfig::push_off_max_overspeed_mps`].
+    pub push_off_behind_m: f32,
+    /// See [`WalkConfig::push_off_behind_m`] (m/s).
+    pub push_off_max_gait_change_mps: f32,
+    /// See [`WalkConfig::push_off_behind_m`] (m/s; the Walker's step speeds at 0.8 m/s
+    /// run up to about 0.06 above the aim).
+    pub push_off_max_overspeed_mps: f32,
+    /// The swing knee's reference is extended from where it is by this much per m of
+    /// the foot behind the hip beyond 5 cm (rad/m) ...
+    pub push_off_knee_rad_per_m: f32,
+    /// ... but at least this much (rad) ...
+    pub push_off_min_extend_rad: f32,
+    /// ... and at most this much (rad).
+    pub push_off_knee_rad: f32,
+    /// The push-off lasts at most this long (s) ...
+    pub push_off_max_s: f32,
+    /// ... extends the knee no further than this (rad) ...
+    pub push_off_min_knee_rad: f32,
+    /// ... and ends once the hip has risen this much over the stance foot (m): pushed
+    /// on, the body leaves the ground.
+    pub push_off_rise_m: f32,
 }
 
 impl WalkConfig {
@@ -356,6 +424,20 @@ impl WalkConfig {
         touchdown_bias_gain: 0.1,
         max_beyond_mps: 0.1,
         torso_lean_rad_per_mps: 1.0,
+        energy_dev_time_constant_s: 0.01,
+        push_off_phase: 0.3,
+        push_off_energy: 0.25,
+        push_off_energy_fraction: 0.5,
+        push_off_height_m: 0.05,
+        push_off_behind_m: 0.0,
+        push_off_max_gait_change_mps: 0.05,
+        push_off_max_overspeed_mps: 0.15,
+        push_off_knee_rad_per_m: 1.2,
+        push_off_min_extend_rad: 0.1,
+        push_off_knee_rad: 0.4,
+        push_off_max_s: 0.15,
+        push_off_min_knee_rad: 0.3,
+        push_off_rise_m: 0.025,
     };
 }
 
@@ -628,6 +710,27 @@ pub struct Walker {
     energy_n: u32,
     /// The swing foot's aim ahead of the hip this tick (m).
     x_fp: f32,
+    /// The orbital energy by phase over the last step's first
+    /// [`WalkConfig::push_off_phase`] (`ENERGY_BINS` bins of `s`, each its last sample,
+    /// m^2/s^2; NaN where it had none), this step's, and bins per unit of `s`.
+    energy_prev: [f32; ENERGY_BINS],
+    energy_cur: [f32; ENERGY_BINS],
+    energy_bin_scale: f32,
+    /// Low-passed deviation of the orbital energy from the last step's at the same
+    /// phase (m^2/s^2): a push since then.
+    energy_dev: f32,
+    /// The orbital energy of the last tick (m^2/s^2).
+    energy_now: f32,
+    /// The rear leg is pushing off this step, for this many ticks; it has pushed.
+    push_off: bool,
+    push_off_ticks: u32,
+    push_off_done: bool,
+    /// The hip's height over the stance foot where the push-off began (m).
+    push_off_hip_m: f32,
+    /// Push-offs since the walk began.
+    push_off_count: u32,
+    /// The gait has not changed at the last touchdown (the energy profile is comparable).
+    profile_steady: bool,
     /// The torso's own tilt (rad) and the gyro bias frozen at the start (rad/s).
     tilt: f32,
     bias: f32,
@@ -890,6 +993,17 @@ impl Walker {
             energy_sum: 0.0,
             energy_n: 0,
             x_fp: 0.0,
+            energy_prev: [f32::NAN; ENERGY_BINS],
+            energy_cur: [f32::NAN; ENERGY_BINS],
+            energy_bin_scale: ENERGY_BINS as f32 / cfg.push_off_phase.max(0.05),
+            energy_dev: 0.0,
+            energy_now: 0.0,
+            push_off: false,
+            push_off_ticks: 0,
+            push_off_done: false,
+            push_off_hip_m: 0.0,
+            push_off_count: 0,
+            profile_steady: false,
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
@@ -1028,6 +1142,28 @@ impl Walker {
         self.x_fp
     }
 
+    /// The orbital energy's deviation from the last step's at the same phase, low-passed
+    /// (m^2/s^2; negative: slower than the step before, as after a backward push).
+    pub fn energy_deviation(&self) -> f32 {
+        self.energy_dev
+    }
+
+    /// The orbital energy `v^2 - omega^2 d^2` of the hip over the stance foot in the last
+    /// tick (m^2/s^2).
+    pub fn orbital_energy(&self) -> f32 {
+        self.energy_now
+    }
+
+    /// Push-offs since the walk began (see [`WalkConfig::push_off_energy`]).
+    pub fn push_offs(&self) -> u32 {
+        self.push_off_count
+    }
+
+    /// The rear leg is pushing off (see [`WalkConfig::push_off_energy`]).
+    pub fn pushing_off(&self) -> bool {
+        self.push_off
+    }
+
     /// The normalised phase of the current step (never decreasing within it).
     pub fn phase(&self) -> f32 {
         self.phase
@@ -1077,7 +1213,7 @@ impl Walker {
         est_trig: &TrigTerms,
         period_s: f32,
     ) -> Result<WalkOutput, ModelError> {
-        let cfg = self.cfg;
+        let cfg = &self.cfg;
         let get = |v: &[f32; DOF], i: usize| v.get(i).copied().unwrap_or(0.0);
 
         // 0. The torso's own tilt: the gyro with the bias frozen at the walk's start,
@@ -1289,10 +1425,37 @@ impl Walker {
         let pm = model.params();
         let z = hip_rel.y.max(0.3);
         let omega2 = pm.g / z;
-        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching {
+        let e_now = {
             let d_hip = hip_rel.x;
-            self.energy_sum += self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip;
+            self.hip_vel * self.hip_vel - omega2 * d_hip * d_hip
+        };
+        self.energy_now = e_now;
+        if (cfg.energy_phase_lo..=cfg.energy_phase_hi).contains(&self.phase) && !self.launching {
+            self.energy_sum += e_now;
             self.energy_n = self.energy_n.saturating_add(1);
+        }
+        // The energy is not constant over a step on this crouched walker (at 0.8 m/s it
+        // falls by about 0.5 m^2/s^2 from mid-stance to the touchdown): a push is seen as
+        // a deviation from the last step's energy at the same phase, over the part of the
+        // step where a push-off may act (`ENERGY_BINS` bins of `s`, each holding its
+        // last sample, interpolated between the bins' ends; nothing is done later in the
+        // step, which keeps the tick's cost where the foot placement adds its own).
+        if !self.launching && self.phase < cfg.push_off_phase {
+            let fb = self.phase * self.energy_bin_scale;
+            if let Some(e) = self.energy_cur.get_mut((fb as usize).min(ENERGY_BINS - 1)) {
+                *e = e_now;
+            }
+            let x = fb - 1.0;
+            let i = (x.max(0.0) as usize).min(ENERGY_BINS - 1);
+            let lo = self.energy_prev.get(i).copied().unwrap_or(f32::NAN);
+            let hi = self.energy_prev.get(i + 1).copied().unwrap_or(lo);
+            let hi = if hi.is_finite() { hi } else { lo };
+            let prev = lo + (hi - lo) * clamp(x - i as f32, 0.0, 1.0);
+            if prev.is_finite() {
+                let tc = cfg.energy_dev_time_constant_s.max(period_s);
+                self.energy_dev +=
+                    clamp(period_s / tc, 0.0, 1.0) * (e_now - prev - self.energy_dev);
+            }
         }
         // The placement aims at the regulated speed, which may lie beyond the library's
         // ends (the end gaits walk slower or faster than their speed in closed loop).
@@ -1357,6 +1520,83 @@ impl Walker {
             *r1 += w * dbeta;
         }
         self.x_fp = x_fp;
+
+        // 3b. Push-off: a backward push near a touchdown leaves the body too slow to
+        //    vault over the new stance foot: it stalls before mid-stance and the crouched
+        //    stance knee gives way, and no foot placement acts before the next step.
+        //    While the rear foot is still on or near the ground behind the hip, its leg
+        //    can help within the step: its load behind the stance foot turns the body
+        //    forward about that foot, and extending its knee pushes the hip on. So early
+        //    in a step whose orbital energy lies well below the last step's at the same
+        //    phase (and below what the wanted mid-stance speed needs), the swing knee
+        //    extends instead of lifting (the swing hip lets the thigh turn about the
+        //    planted foot), until the energy suffices, the foot lifts or comes under the
+        //    hip, the hip has risen by `push_off_rise_m`, or `push_off_max_s`. Then the
+        //    swing leg's references are blended in again from where it is.
+        // (The cheap tests first: this runs in every tick.)
+        if self.push_off
+            || (!self.push_off_done
+                && self.phase < cfg.push_off_phase
+                && self.energy_dev < -cfg.push_off_energy)
+        {
+            let behind = sw_rel.x < hip_rel.x - cfg.push_off_behind_m;
+            let rear_low = sw_rel.y < cfg.push_off_height_m && behind;
+            let [_, _, _, knee_sw] = measured;
+            let v_mid = cfg.mid_speed_ratio * self.place_speed_mps;
+            let short = e_now < cfg.push_off_energy_fraction * v_mid * v_mid;
+            if !self.push_off
+                && short
+                && !self.push_off_done
+                && !self.launching
+                && !self.stop_requested
+                && self.steps > cfg.settle_steps
+                && self.profile_steady
+                && self.phase < cfg.push_off_phase
+                && self.energy_dev < -cfg.push_off_energy
+                && rear_low
+            {
+                self.push_off = true;
+                self.push_off_ticks = 0;
+                self.push_off_hip_m = hip_rel.y;
+                self.push_off_count = self.push_off_count.saturating_add(1);
+            }
+            if self.push_off {
+                let elapsed = self.push_off_ticks as f32 * period_s;
+                if !short
+                    || !behind
+                    || sw_rel.y > cfg.push_off_height_m + 0.02
+                    || knee_sw < cfg.push_off_min_knee_rad
+                    || elapsed > cfg.push_off_max_s
+                    || hip_rel.y > self.push_off_hip_m + cfg.push_off_rise_m
+                {
+                    self.push_off = false;
+                    self.push_off_done = true;
+                    // (As from a step's start: the offsets from where the outputs are,
+                    // blended out over half a step.)
+                    self.step_start_pending = true;
+                } else {
+                    self.push_off_ticks = self.push_off_ticks.saturating_add(1);
+                    // The swing hip lets the thigh turn about the planted foot (holding it
+                    // against the extending knee throws the torso back).
+                    let [_, r1, _, r3] = &mut reference;
+                    let [_, m1, _, _] = measured;
+                    *r1 = m1;
+                    // The further behind the hip the foot, the more of the leg's push is
+                    // forward: near under the hip a strong push lifts the body off the stance
+                    // foot (which then swings back unloaded).
+                    let behind_m = hip_rel.x - sw_rel.x;
+                    let extend = clamp(
+                        cfg.push_off_knee_rad_per_m * (behind_m - 0.05),
+                        cfg.push_off_min_extend_rad,
+                        cfg.push_off_knee_rad,
+                    );
+                    *r3 = (knee_sw - extend).max(cfg.push_off_min_knee_rad);
+                    let [_, rd1, _, rd3] = &mut reference_rate;
+                    *rd1 = 0.0;
+                    *rd3 = 0.0;
+                }
+            }
+        }
 
         // Stopping on the slowest gait the body comes to rest before mid-stance, the rear
         // foot still up: it is put down where it is (the leg's inverse kinematics to the
@@ -1586,7 +1826,16 @@ impl Walker {
         let hi = fastest_gait_mps() + cfg.max_beyond_mps;
         self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
         self.place_speed_mps = target + self.vel_offset;
+        let previous_gait_mps = self.gait_speed_mps;
         self.gait_speed_mps = clamp(self.place_speed_mps, slowest, fastest_gait_mps());
+        // The last step's energy profile is the reference for a push-off unless the walk
+        // is slowing by design: a slower gait (the command's ramp down), or a step that
+        // was faster than the speed now aimed at (the body still catching up with a ramp
+        // down; after a forward push). A faster gait has more energy, which only makes a
+        // push's deficit look larger.
+        self.profile_steady = self.gait_speed_mps - previous_gait_mps
+            >= -cfg.push_off_max_gait_change_mps
+            && speed_mps <= self.place_speed_mps + cfg.push_off_max_overspeed_mps;
         self.gait = gait_for_speed(self.gait_speed_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
@@ -1597,6 +1846,12 @@ impl Walker {
         self.lifted = false;
         self.energy_sum = 0.0;
         self.energy_n = 0;
+        // This step's energy profile is the next one's reference.
+        self.energy_prev = self.energy_cur;
+        self.energy_cur = [f32::NAN; ENERGY_BINS];
+        self.energy_dev = 0.0;
+        self.push_off = false;
+        self.push_off_done = false;
         // The new stance leg's phase rate: the old swing leg's, at the same torso.
         self.rate = self.rate.max(0.0);
         out.touchdown = true;

@@ -59,6 +59,8 @@ struct Walk {
     stalled: bool,
     mode: Option<Mode>,
     fault: Option<biped_firmware::Fault>,
+    /// The Walker's push-offs (its reaction to a backward push) over the walk.
+    push_offs: u32,
 }
 
 /// Three seconds without a touchdown while walking is a stall.
@@ -113,6 +115,9 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
             }
             _ if walked => break,
             _ => {}
+        }
+        if let Some(wk) = robot.walker() {
+            w.push_offs = wk.push_offs();
         }
         if let (Some(wk), Some(t0)) = (robot.walker(), step_t) {
             if wk.steps() != last_steps {
@@ -199,12 +204,13 @@ fn walk_from_stand(seed: u64, plant: Params, speed: f32, steps: usize) -> Walk {
 
 fn summary(w: &Walk) -> String {
     format!(
-        "{} steps, fell {} ({:?}), stalled {}, plant speed over the last 20 steps {:.3} m/s",
+        "{} steps, fell {} ({:?}), stalled {}, plant speed over the last 20 steps {:.3} m/s, {} push-offs",
         w.steps.len(),
         w.fell,
         w.fault.map(|f| f.reason),
         w.stalled,
-        w.mean_last(20)
+        w.mean_last(20),
+        w.push_offs
     )
 }
 
@@ -628,37 +634,152 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
     (rec, w)
 }
 
-/// Pushes of +-10 N s at the torso at 0.8 m/s at five phases of a step: recovered =
-/// walking on and the per-step speed back within 0.1 m/s of its mean before the push
-/// for 3 steps. Target: all, within 5 steps. Met by all five forward pushes (2-4 steps)
-/// and the backward ones at s = 0.25, 0.45 and 0.65 (3 steps); NOT by the backward pushes
-/// at s = 0.05 and 0.85: the walk loses about 0.3 m/s, the body stalls before
-/// mid-stance of that step or the next, and the crouched stance knee gives way
-/// (FallHipLow; the foot placement acts only on the next step and cannot step back).
-/// Asserted: those eight within 5 steps.
+/// Pushes of +-10 N s at the torso at 0.8 m/s at 20 phases of a step (s = 0.025 to 0.975
+/// by 0.05, seed 1): recovered = walking on and the per-step speed back within 0.1 m/s of
+/// its mean before the push for 3 steps. Target: all, within 5 steps. Met: forward in 1-4
+/// steps, backward in 2-4 (`push_report_seeds`: 199 of 200 over seeds 1-5, 99 of 100
+/// backward over seeds 6-10; the falls are backward pushes at s = 0.925). Before the push-off (the swing knee extending while the rear
+/// foot is still down behind the hip, `WalkConfig::push_off_energy`), every backward push
+/// at s <= 0.225 or >= 0.775 fell (150 of 200 over seeds 1-5): the body stalled before
+/// mid-stance and the crouched stance knee gave way (FallHipLow).
 #[test]
 fn recovers_from_torso_pushes() {
-    const NOT_MET: [(f32, f32); 2] = [(-10.0, 0.05), (-10.0, 0.85)];
     let mut survived = 0;
     let mut total = 0;
-    let mut unexpected = Vec::new();
+    let mut failed = Vec::new();
     for impulse in [10.0f32, -10.0] {
-        for phase in [0.05f32, 0.25, 0.45, 0.65, 0.85] {
+        for i in 0..20 {
+            let phase = 0.025 + 0.05 * i as f32;
             let (rec, w) = push(1, 0.8, impulse, phase);
             println!(
-                "push {impulse:+} N s at s = {phase}: recovered after {rec:?} steps; {}",
+                "push {impulse:+} N s at s = {phase:.3}: recovered after {rec:?} steps; {}",
                 summary(&w)
             );
             total += 1;
             if w.ok(40) && rec.is_some_and(|n| n <= 5) {
                 survived += 1;
-            } else if !NOT_MET.contains(&(impulse, phase)) {
-                unexpected.push((impulse, phase));
+            } else {
+                failed.push((impulse, phase));
             }
         }
     }
     println!("pushes recovered within 5 steps: {survived} of {total}");
-    assert!(unexpected.is_empty(), "not recovered: {unexpected:?}");
+    assert!(failed.is_empty(), "not recovered: {failed:?}");
+}
+
+/// Push probe: `PUSH_NS`, `PUSH_S`, `PUSH_SEED` from the environment; prints every 10
+/// ticks from the push for 2 s the true centre of mass over the stance foot, its orbital
+/// energy `vx^2 - g / y dx^2` and the walker's phase and foot aim.
+#[test]
+#[ignore]
+fn push_probe() {
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f32>().ok());
+    let impulse = env("PUSH_NS").unwrap_or(-10.0);
+    let phase = env("PUSH_S").unwrap_or(0.05);
+    let seed = env("PUSH_SEED").unwrap_or(1.0) as u64;
+    let after = env("PUSH_AFTER").unwrap_or(20.0) as usize;
+    let (mut robot, mut sim) = start(seed);
+    robot.request_walk(0.8).expect("in range");
+    let mut pushed_at: Option<u32> = None;
+    let mut hook = |tick: u32, r: &mut Robot<64>, s: &mut SimHal, w: &Walk| {
+        if pushed_at.is_none() && w.steps.len() >= after {
+            if let Some(wk) = r.walker() {
+                if wk.phase() >= phase {
+                    s.push(Vec2::new(impulse, 0.0));
+                    pushed_at = Some(tick);
+                }
+            }
+        }
+        let near = w.steps.len() + 1 >= after && pushed_at.is_none_or(|p| tick < p + 2500);
+        if near && tick % env("PUSH_EVERY").map_or(10, |v| v as u32) == 0 {
+            if let Some(wk) = r.walker() {
+                let t = s.truth();
+                let k = s.model().kinematics(t).unwrap();
+                let st = match wk.stance() {
+                    biped_firmware::walk::Leg::Left => (k.left.foot, k.right.foot),
+                    biped_firmware::walk::Leg::Right => (k.right.foot, k.left.foot),
+                };
+                let dx = k.com.pos.x - st.0.pos.x;
+                let y = k.com.pos.y - st.0.pos.y;
+                let e = k.com.vel.x * k.com.vel.x - 9.81 / y * dx * dx;
+                println!(
+                    "t {tick} {} step {} s {:.3} dev {:+.3} e {:+.3} {} com dx {:+.3} y {:.3} vx {:+.3} E {:+.3} | sw dx {:+.3} y {:.3} aim {:+.3} | st x {:.3} vx {:+.3} y {:.4} | x0 {:.3} vx0 {:+.3} | err {:+.2?} | alpha {:+.3} q {:.2?} tq {:.0?}",
+                    if pushed_at.is_some() { "P" } else { "-" },
+                    w.steps.len(),
+                    wk.phase(),
+                    wk.energy_deviation(),
+                    wk.orbital_energy(),
+                    if wk.pushing_off() { "PO" } else { "--" },
+                    dx,
+                    y,
+                    k.com.vel.x,
+                    e,
+                    st.1.pos.x - st.0.pos.x,
+                    st.1.pos.y,
+                    wk.foot_aim_m(),
+                    st.0.pos.x,
+                    st.0.vel.x,
+                    st.0.pos.y,
+                    t.q[0],
+                    t.qd[0],
+                    wk.output_errors(),
+                    t.q[idx::ALPHA],
+                    &t.q[3..],
+                    r.telemetry().latest().map(|x| x.torques.to_array()),
+                );
+            }
+        }
+    };
+    let w = run(&mut robot, &mut sim, 30, budget(30), &mut hook);
+    let sp: Vec<String> = w.true_speeds.iter().map(|v| format!("{v:.2}")).collect();
+    println!("{} | speeds {}", summary(&w), sp.join(" "));
+    println!("plant error: {:?}", sim.plant_error());
+}
+
+/// The push table of [`recovers_from_torso_pushes`] over seeds 1..=`PUSH_SEEDS` (default
+/// 5): recovered within 5 steps per seed and case, printed.
+#[test]
+#[ignore]
+fn push_report_seeds() {
+    let seeds: u64 = std::env::var("PUSH_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5);
+    let fine = std::env::var_os("PUSH_FINE").is_some();
+    let phases: Vec<f32> = if fine {
+        (0..20).map(|i| 0.025 + 0.05 * i as f32).collect()
+    } else {
+        vec![0.05, 0.25, 0.45, 0.65, 0.85]
+    };
+    let mut total = 0;
+    let mut ok = 0;
+    let impulses: &[f32] = if std::env::var_os("PUSH_BACK").is_some() {
+        &[-10.0]
+    } else {
+        &[10.0, -10.0]
+    };
+    for &impulse in impulses {
+        for &phase in &phases {
+            let mut row = Vec::new();
+            let first: u64 = std::env::var("PUSH_FIRST_SEED")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(1);
+            for seed in first..first + seeds {
+                let (rec, w) = push(seed, 0.8, impulse, phase);
+                let good = w.ok(40) && rec.is_some_and(|n| n <= 5);
+                total += 1;
+                ok += usize::from(good);
+                row.push(if w.fell {
+                    "fell".to_string()
+                } else {
+                    format!("{rec:?}")
+                });
+            }
+            println!("push {impulse:+} N s at s = {phase}: {}", row.join(" "));
+        }
+    }
+    println!("pushes recovered within 5 steps over {seeds} seeds: {ok} of {total}");
 }
 
 /// A robot released mid-stride on the `speed` gait's orbit (a gantry's release, just after

@@ -113,7 +113,9 @@ fn steady(seeds: std::ops::Range<u64>, steps: u32) {
     let duration = WALK_START_S + f64::from(steps) * 0.57 * 1.5;
     let mut failures = Vec::new();
     for seed in seeds {
-        let (s, _) = walk("steady", Scenario::Walk, duration, seed, no_stride_map());
+        // One folder per length: the 100- and 1000-step runs may run at once.
+        let name = format!("steady-{steps}");
+        let (s, _) = walk(&name, Scenario::Walk, duration, seed, no_stride_map());
         let g = gait(&s);
         println!(
             "seed {seed}: {} steps, {} falls, mean speed {:?} m/s, mode {:?}",

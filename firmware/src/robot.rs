@@ -63,6 +63,10 @@ pub const WALK_SPEED_TOLERANCE_MPS: f32 =
 /// ones over this time (s).
 const RISE_S: f32 = 1.5;
 
+/// The stand's hip and knee damping at the start of the rise after a walk, as multiples
+/// of the configured ones (blended to them over [`RISE_S`]).
+const RISE_DAMPING_SCALE: (f32, f32) = (1.5, 2.0);
+
 /// The launch trim's integral rates (1/s): each trim moves by this times its error a
 /// second, a time constant of 0.5 s, slower than the stand's own response (about 0.1 s)
 /// so that the two do not fight.
@@ -957,6 +961,13 @@ impl Parts<'_> {
             let f = (*ticks as f32 * self.cfg.period_s() / RISE_S).min(1.0);
             cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
             cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
+            // The crouch a walk ends in (knees 1.3-1.45 rad, the feet 0.2 m apart and
+            // the hip near the rear one) oscillates at about 25 Hz against the torque
+            // delay with the upright stand's damping (growing into a fall on 1 of 65
+            // stops): more damping there, blended out with the rise.
+            let (hip_kd, knee_kd) = RISE_DAMPING_SCALE;
+            cfg.hip_kd_nm_s_rad *= 1.0 + (hip_kd - 1.0) * (1.0 - f);
+            cfg.knee_kd_nm_s_rad *= 1.0 + (knee_kd - 1.0) * (1.0 - f);
             if f >= 1.0 {
                 *rise = None;
             }

@@ -168,6 +168,11 @@
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;
 
+/// A stop ramp that would start below this point of its grid (0.61 m/s: `k = 3` in
+/// `slowest + 0.01 + k * stop_decel_mps`) less one starts at it (see
+/// [`Walker::request_stop`]).
+const STOP_LOW_START_K: u32 = 3;
+
 /// Phase bins of the last step's orbital-energy profile (over the push-off's phases).
 const ENERGY_BINS: usize = 12;
 
@@ -1075,6 +1080,15 @@ impl Walker {
             // longer step, which the slowest gait's first step brakes from. (Ending on a
             // small decrement, 0.36 -> 0.30 m/s, the slowest gait walks on at 0.4 m/s,
             // its hip never below 0.28 m/s over mid-stance, and never comes to rest.)
+            // From a gait below 0.51 m/s (`k < 2`) the ramp starts at 0.61 instead, above
+            // the gait: the stop then walks a step each on the 0.51 and 0.41 gaits before
+            // the slowest, as every stop from 0.6 m/s and faster does on its way down.
+            // Their steps are longer (0.29 and 0.36-0.43 m, against 0.20 m on the slowest
+            // gait) and the body comes to rest on the slowest gait's first step after
+            // them. (From 0.5 m/s or below straight onto the slowest gait, or through the
+            // 0.41 gait alone, the slowest gait walks on at about 0.41 m/s, its hip never
+            // slower than 0.07-0.13 m/s with the rear foot behind; or the stand it came
+            // to at 0.4-0.5 m/s fell within 0.3 s on 7 of 30 seeds.)
             let lo = min_speed_mps() + STOP_GRID_OFFSET_MPS;
             let decel = self.cfg.stop_decel_mps;
             let k = if decel > 0.0 {
@@ -1082,7 +1096,11 @@ impl Walker {
             } else {
                 0
             };
-            self.stop_target_mps = (lo + decel * k as f32).min(self.gait_speed_mps);
+            self.stop_target_mps = if k + 1 < STOP_LOW_START_K {
+                lo + decel * STOP_LOW_START_K as f32
+            } else {
+                (lo + decel * k as f32).min(self.gait_speed_mps)
+            };
         }
     }
 

@@ -424,8 +424,9 @@ fn speed_changes() {
 }
 
 /// Walks 20 steps at `speed`, asks to stop, then needs Stand within 10 steps and the
-/// stand held 3 s, the plant at rest at the end. `Ok(ms from the request to Stand)`.
-fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
+/// stand held 3 s, the plant at rest at the end. `Ok((ms from the request to Stand,
+/// steps walked after the request))`.
+fn stop_after(seed: u64, speed: f32) -> Result<(u32, u32), String> {
     let (mut robot, mut sim) = start(seed);
     robot.request_walk(speed).expect("in range");
     let mut h = no_hook();
@@ -455,12 +456,13 @@ fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
                 }
             }
         }
-        if debug && tick % 50 == 0 {
+        if debug && tick % 10 == 0 {
             let t = sim.truth();
             let kt = sim.model().kinematics(t).unwrap();
             println!(
-                "t {tick} {:?} vx {:.2} hip y {:.3} feet x {:.3} {:.3} y {:.3} {:.3} q {:.2?}",
+                "t {tick} {:?} est tilt {:.3} vx {:.2} hip y {:.3} feet x {:.3} {:.3} y {:.3} {:.3} q {:.2?}",
                 robot.mode(),
+                robot.estimate().state.q[idx::ALPHA],
                 t.qd[idx::X0],
                 kt.hip.pos.y,
                 kt.left.foot.pos.x - kt.hip.pos.x,
@@ -501,39 +503,73 @@ fn stop_after(seed: u64, speed: f32) -> Result<u32, String> {
     if vx.abs() >= 0.05 {
         return Err(format!("standing but still moving at {vx:.3} m/s"));
     }
-    Ok(t)
+    Ok((t, last_steps - steps_before))
 }
 
-/// Acceptance 4: a stop request while walking: the gait slows by 0.1 m/s a step to the
-/// slowest, the body comes to rest in a step it cannot finish, the rear foot is put
-/// down and the stand takes over (its targets rising from the walk's crouch); then it
-/// stands for 3 s. At 0.8 m/s for seeds 1..=5, and at 0.5 and 1.2 m/s (seed 1).
-/// Target: every case. Met at 0.8 (5 of 5, Stand about 3.3 s after the request) and 1.2
-/// m/s (5.8 s); NOT at 0.5 m/s: the ramp reaches the slowest gait in two steps and that
-/// gait walks on steadily at about 0.41 m/s (its hip never slower than about 0.07 m/s
-/// with the rear foot behind), so no rest comes within 10 steps. Asserted: every case
-/// but that one stands (printed in full).
-#[test]
-fn a_stop_request_ends_in_a_stand_that_holds() {
-    const NOT_MET: [(u64, f32); 1] = [(1, 0.5)];
+/// Runs [`stop_after`] for each `(seed, speed)` (`WALK_SPEED`, `WALK_SEED` pick some of
+/// them, for tuning) and prints each; returns the failed ones.
+fn stop_cases(mut cases: Vec<(u64, f32)>) -> Vec<(u64, f32)> {
+    if let Some(v) = std::env::var("WALK_SPEED")
+        .ok()
+        .and_then(|v| v.parse::<f32>().ok())
+    {
+        cases.retain(|c| (c.1 - v).abs() < 1e-3);
+    }
+    if let Some(seed) = std::env::var("WALK_SEED")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        cases.retain(|c| c.0 == seed);
+    }
     let mut failed = Vec::new();
-    let mut cases: Vec<(u64, f32)> = (1..=5u64).map(|s| (s, 0.8f32)).collect();
-    cases.push((1, 0.5));
-    cases.push((1, 1.2));
     for (seed, speed) in cases {
         match stop_after(seed, speed) {
-            Ok(t) => println!(
-                "stop at {speed} m/s seed {seed}: Stand {t} ms after the request, held 3 s"
+            Ok((t, n)) => println!(
+                "stop at {speed:.1} m/s seed {seed}: Stand {t} ms and {n} steps after the request, held 3 s"
             ),
             Err(e) => {
-                println!("stop at {speed} m/s seed {seed}: FAILED: {e}");
+                println!("stop at {speed:.1} m/s seed {seed}: FAILED: {e}");
                 failed.push((seed, speed));
             }
         }
     }
-    println!("stops failed: {failed:?} (not met before: {NOT_MET:?})");
-    let unexpected: Vec<_> = failed.iter().filter(|c| !NOT_MET.contains(c)).collect();
-    assert!(unexpected.is_empty(), "stops failed: {unexpected:?}");
+    println!("stops failed: {failed:?}");
+    failed
+}
+
+/// The commanded speeds a stop is tried from: 0.3 to 1.2 m/s by 0.1.
+fn stop_speeds() -> Vec<f32> {
+    (3..=12).map(|i| i as f32 * 0.1).collect()
+}
+
+/// Acceptance 4: a stop request while walking: the gait slows by 0.1 m/s a step to the
+/// slowest (from below 0.51 m/s through the 0.51 and 0.41 gaits first), the body comes
+/// to rest in a step it cannot finish, the rear foot is put down and the stand takes
+/// over (its targets rising from the walk's crouch, with more damping at first); then it
+/// stands for 3 s at rest (|vx| < 0.05 m/s). Target: Stand within 10 steps of the
+/// request from every speed. Met: 0.3 to 1.2 m/s by 0.1 (seed 1), 0.8 m/s seeds 1..=5
+/// and 0.3, 0.4, 0.5 m/s seeds 1..=5 (Stand 2.8-3.1 s and 3 steps after the request
+/// from 0.3-0.5 m/s, 1.9 s / 2 steps from 0.6, 3.3 s / 4 from 0.8, 5.3 s / 7 from 1.0,
+/// 6.5 s / 9 from 1.2). Before, 0.3-0.5 m/s walked on (the slowest gait at about 0.41
+/// m/s) 11 steps after the request. `--ignored stop_report_seeds`: seeds 1..=10.
+#[test]
+fn a_stop_request_ends_in_a_stand_that_holds() {
+    let mut cases: Vec<(u64, f32)> = stop_speeds().into_iter().map(|v| (1u64, v)).collect();
+    cases.extend((2..=5u64).map(|s| (s, 0.8f32)));
+    cases.extend((2..=5u64).flat_map(|s| [(s, 0.3f32), (s, 0.4), (s, 0.5)]));
+    let failed = stop_cases(cases);
+    assert!(failed.is_empty(), "stops failed: {failed:?}");
+}
+
+/// Stops from every speed of [`stop_speeds`] over seeds 1..=10 (100 stops, about 10 s).
+#[test]
+#[ignore]
+fn stop_report_seeds() {
+    let cases: Vec<(u64, f32)> = (1..=10u64)
+        .flat_map(|s| stop_speeds().into_iter().map(move |v| (s, v)))
+        .collect();
+    let failed = stop_cases(cases);
+    assert!(failed.is_empty(), "stops failed: {failed:?}");
 }
 
 /// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg

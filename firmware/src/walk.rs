@@ -72,11 +72,13 @@
 //! settled (`Robot`'s launch trim), and the first step's touchdown is looked for only
 //! late in its phase ([`WalkConfig::launch_touchdown_phase`]).
 //! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest
-//! (on a grid that ends with a whole decrement from 0.41 m/s),
-//! where the body comes to rest before mid-stance with the rear foot still up; that foot is
-//! put down where it is (the leg's inverse kinematics) and, once down with the hip nearly
-//! still, the stand takes over (Robot: on the Walker's tilt, its targets rising from the
-//! crouch over 1.5 s).
+//! (on a grid that ends with a whole decrement from 0.41 m/s; from below 0.51 m/s it
+//! starts at 0.61, so that every stop walks the 0.51 and 0.41 gaits' longer steps before
+//! the slowest), where the body comes to rest before mid-stance with the rear foot still
+//! up; that foot is put down where it is (the leg's inverse kinematics) and, once down
+//! with the hip nearly still, the stand takes over (Robot: on the Walker's tilt, its
+//! targets rising from the crouch over 1.5 s, its hip and knee damping 1.5 and 2 times
+//! the stand's at first, blended back over the rise).
 //!
 //! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
@@ -97,10 +99,19 @@
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
 //! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 9 steps (target 10);
 //!   1.0 -> 1.2 after 4, 0.8 -> 0.5 after 12 (12 and 14 with a ramp of 0.1 m/s a step).
-//! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
-//!   request) and 1.2 m/s (5.8 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
-//!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
-//!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
+//! - Stop request (after 20 steps): Stand within 10 steps and held 3 s at rest (|vx| <
+//!   0.05 m/s) from every commanded speed 0.3..=1.2 by 0.1, seeds 1..=10 (100 of 100,
+//!   `--ignored stop_report_seeds`): from 0.3-0.5 m/s in 3 steps (2.8-3.1 s after the
+//!   request), 0.6 in 2 (1.9 s), 0.7 in 3 (2.6 s), 0.8 in 4 (3.3 s), 0.9 in 5 (4.0 s),
+//!   1.0 in 7 (5.3 s), 1.1 in 8 (5.9 s), 1.2 in 9 (6.5 s). Before the ramp's start at
+//!   0.61 from the slow gaits, 0.3-0.5 m/s reached the slowest gait in one or two steps
+//!   and walked on at about 0.41 m/s (still walking 11 steps after the request); through
+//!   the 0.41 gait alone, or without the rise's extra damping, the stand it came to from
+//!   0.4-0.5 m/s fell within 0.3-0.5 s on some seeds (a 25 Hz oscillation in the crouch
+//!   that grew; 1 of 65 with the 0.51 step and the stand's own damping). The rest relies
+//!   on the transient of the ramp: with the speed regulation's gain at 0.2 instead of 0.1
+//!   no stop comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a
+//!   handover at up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
 //! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.803 and
 //!   0.801 m/s; NOT +10 kg torso. Its stand leaned back 0.16 rad over the rear foot and
 //!   the launch tipped backward before the first touchdown; the Robot's launch trim (the

@@ -18,11 +18,15 @@
 
 use std::path::PathBuf;
 
+use biped_firmware::protocol::MotionMode;
 use biped_firmware::Mode;
 use biped_host_sim::firmware::FirmwareController;
 use biped_host_sim::gait::GaitSummary;
+use biped_host_sim::host::PlanStep;
 use biped_host_sim::run::{run, RunOptions, Summary};
 use biped_host_sim::scenario::{Scenario, ScenarioParams, SPEED_PROFILE, WALK_START_S};
+use biped_host_sim::time::ns_from_secs;
+use biped_host_sim::trace::mode_code;
 use biped_host_sim::world::WorldConfig;
 use biped_model::Params;
 
@@ -326,6 +330,109 @@ fn push_report_seeds() {
     println!(
         "{seeds} seeds: {fallen} fell; {recovered} of {pushes} pushes recovered within 5 steps"
     );
+}
+
+/// A stop through the bus: the host tool walks the robot at `speed` from
+/// [`WALK_START_S`] for `walk_s`, then sends `MotionCommand` stand. Returns the run's
+/// summary, the time from the stand command to the firmware's Stand (s, from the trace's
+/// `mode`), the longest step walked before it (s; `steps.csv` ends with the walk
+/// command) and the plant's mean torso speed over the run's last 3 s (m/s).
+fn stop_through_the_bus(
+    speed: f32,
+    seed: u64,
+    walk_s: f64,
+    stand_s: f64,
+) -> (Summary, Option<f64>, f64, f64) {
+    let params = ScenarioParams {
+        speed_mps: speed,
+        stride_map: false,
+        ..ScenarioParams::default()
+    };
+    let mut cfg = WorldConfig {
+        seed,
+        ..WorldConfig::default()
+    };
+    Scenario::Walk.apply(&params, &mut cfg);
+    let stop_at = WALK_START_S + walk_s;
+    let plan = cfg
+        .host
+        .as_mut()
+        .expect("the walk scenario has a host tool");
+    plan.steps.push(PlanStep {
+        from_ns: ns_from_secs(stop_at),
+        mode: MotionMode::Stand.code(),
+        speed_mps: 0.0,
+    });
+    let fw = FirmwareController::new(&cfg).expect("firmware");
+    let out = out_dir(&format!("stop-{speed}-{seed}"));
+    let s = run(
+        cfg,
+        &RunOptions {
+            duration: stop_at + stand_s,
+            out: out.clone(),
+            trace_every: 10,
+            progress: false,
+            stop_after_fall: Some(0.5),
+            scenario: Scenario::Walk,
+            params,
+        },
+        Box::new(fw),
+    )
+    .expect("run");
+    let read = |f: &str| std::fs::read_to_string(out.join(f)).expect(f);
+    let rows = |csv: &str| -> Vec<Vec<f64>> {
+        csv.lines()
+            .skip(1)
+            .map(|l| {
+                l.split(',')
+                    .map(|v| v.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect()
+    };
+    let longest_step = rows(&read("steps.csv"))
+        .iter()
+        .filter_map(|r| r.get(4).copied())
+        .filter(|d| d.is_finite())
+        .fold(0.0, f64::max);
+    // `trace.csv`: `t`, the true `q` (x0 first), ..., `mode` last.
+    let trace = rows(&read("trace.csv"));
+    let stand = f64::from(mode_code(Mode::Stand));
+    let stood_at = trace
+        .iter()
+        .find(|r| r[0] > stop_at && r.last() == Some(&stand))
+        .map(|r| r[0] - stop_at);
+    let x_at = |t: f64| trace.iter().find(|r| r[0] >= t).map_or(f64::NAN, |r| r[1]);
+    let end = trace.last().map_or(f64::NAN, |r| r[0]);
+    let mean_speed = (x_at(end) - x_at(end - 3.0)).abs() / 3.0;
+    let _ = std::fs::remove_dir_all(out);
+    (s, stood_at, longest_step, mean_speed)
+}
+
+/// A stop request through the bus (`MotionCommand` stand after 6 s of walking): the
+/// firmware comes to Stand within 10 steps (its time to Stand under 10 of the walk's
+/// longest steps) and stands at rest (mean torso speed under 0.05 m/s over the last 3 s)
+/// from the slowest, a middle and the fastest commanded speed. No scenario of `biped-sim`
+/// stops a walk; this adds the stand command to `walk`'s host plan.
+#[test]
+fn a_stop_through_the_bus_ends_in_a_stand_at_rest() {
+    for speed in [0.3f32, 0.5, 1.2] {
+        let (s, stood_at, step, v) = stop_through_the_bus(speed, 1, 6.0, 10.0);
+        println!(
+            "stop at {speed} m/s through the bus: Stand {} s after the stand command (steps up to {step:.3} s), mode {:?} at the end, fell at {:?}, mean speed over the last 3 s {v:.4} m/s",
+            stood_at.map_or("never".into(), |t| format!("{t:.2}")),
+            s.controller.mode,
+            s.fell_at
+        );
+        assert!(s.fell_at.is_none(), "{speed} m/s: fell at {:?}", s.fell_at);
+        assert_eq!(s.controller.mode, Mode::Stand, "{speed} m/s");
+        let t = stood_at.unwrap_or(f64::INFINITY);
+        assert!(
+            t < 10.0 * step,
+            "{speed} m/s: Stand {t} s after the stand command"
+        );
+        assert!(v < 0.05, "{speed} m/s: still moving at {v:.3} m/s");
+    }
 }
 
 #[test]

@@ -412,11 +412,14 @@ fn stop_through_the_bus(
 /// A stop request through the bus (`MotionCommand` stand after 6 s of walking): the
 /// firmware comes to Stand within 10 steps (its time to Stand under 10 of the walk's
 /// longest steps) and stands at rest (mean torso speed under 0.05 m/s over the last 3 s)
-/// from the slowest, a middle and the fastest commanded speed. No scenario of `biped-sim`
-/// stops a walk; this adds the stand command to `walk`'s host plan.
+/// from 0.3, 0.5, 0.8, 1.0 and 1.2 m/s (seed 1): Stand 2.29 / 2.78 / 2.87 / 5.23 / 6.50 s
+/// after the command, all at rest. (Before the stop ramp's start at 0.61 m/s from the slow
+/// gaits, 0.3 and 0.5 m/s walked on to the 12-step last resort, Stand after 5.6 / 6.2 s,
+/// and fell 6-9 s later.) No scenario of `biped-sim` stops a walk; this adds the stand
+/// command to `walk`'s host plan.
 #[test]
 fn a_stop_through_the_bus_ends_in_a_stand_at_rest() {
-    for speed in [0.3f32, 0.5, 1.2] {
+    for speed in [0.3f32, 0.5, 0.8, 1.0, 1.2] {
         let (s, stood_at, step, v) = stop_through_the_bus(speed, 1, 6.0, 10.0);
         println!(
             "stop at {speed} m/s through the bus: Stand {} s after the stand command (steps up to {step:.3} s), mode {:?} at the end, fell at {:?}, mean speed over the last 3 s {v:.4} m/s",

@@ -414,8 +414,8 @@ fn stop_through_the_bus(
 /// longest steps) and stands at rest (mean torso speed under 0.05 m/s over the last 3 s)
 /// from 0.3, 0.5, 0.8, 1.0 and 1.2 m/s (seed 1): Stand 2.29 / 2.78 / 2.87 / 5.23 / 6.50 s
 /// after the command, all at rest. (Before the stop ramp's start at 0.61 m/s from the slow
-/// gaits, 0.3 and 0.5 m/s walked on to the 12-step last resort, Stand after 5.6 / 6.2 s,
-/// and fell 6-9 s later.) No scenario of `biped-sim` stops a walk; this adds the stand
+/// gaits, 0.3 and 0.5 m/s reached Stand only 5.6 / 6.2 s after the command and fell
+/// 0.35 s later.) No scenario of `biped-sim` stops a walk; this adds the stand
 /// command to `walk`'s host plan.
 #[test]
 fn a_stop_through_the_bus_ends_in_a_stand_at_rest() {

@@ -961,10 +961,10 @@ impl Parts<'_> {
             let f = (*ticks as f32 * self.cfg.period_s() / RISE_S).min(1.0);
             cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
             cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
-            // The crouch a walk ends in (knees 1.3-1.45 rad, the feet 0.2 m apart and
-            // the hip near the rear one) oscillates at about 25 Hz against the torque
-            // delay with the upright stand's damping (growing into a fall on 1 of 65
-            // stops): more damping there, blended out with the rise.
+            // The crouch a walk ends in (knees 1.3-1.45 rad, the feet 0.2 m apart)
+            // oscillates at about 25 Hz with the upright stand's damping, and on some
+            // stops the oscillation grows into a fall (3 of 15 from 0.3-0.5 m/s, within
+            // 0.5 s of the handover): more damping there, blended out with the rise.
             let (hip_kd, knee_kd) = RISE_DAMPING_SCALE;
             cfg.hip_kd_nm_s_rad *= 1.0 + (hip_kd - 1.0) * (1.0 - f);
             cfg.knee_kd_nm_s_rad *= 1.0 + (knee_kd - 1.0) * (1.0 - f);

@@ -105,13 +105,14 @@
 //!   request), 0.6 in 2 (1.9 s), 0.7 in 3 (2.6 s), 0.8 in 4 (3.3 s), 0.9 in 5 (4.0 s),
 //!   1.0 in 7 (5.3 s), 1.1 in 8 (5.9 s), 1.2 in 9 (6.5 s). Before the ramp's start at
 //!   0.61 from the slow gaits, 0.3-0.5 m/s reached the slowest gait in one or two steps
-//!   and walked on at about 0.41 m/s (still walking 11 steps after the request); through
-//!   the 0.41 gait alone, or without the rise's extra damping, the stand it came to from
-//!   0.4-0.5 m/s fell within 0.3-0.5 s on some seeds (a 25 Hz oscillation in the crouch
-//!   that grew; 1 of 65 with the 0.51 step and the stand's own damping). The rest relies
-//!   on the transient of the ramp: with the speed regulation's gain at 0.2 instead of 0.1
-//!   no stop comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a
-//!   handover at up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
+//!   and walked on at about 0.41 m/s (still walking 11 steps after the request). Through
+//!   the 0.41 gait alone (a start at 0.51) 0.3 m/s walked on (10 of 10 seeds) and 7 of 20
+//!   stops from 0.4-0.5 m/s fell; with the start at 0.61 but the stand's own damping in
+//!   the rise, 3 of 15 stops from 0.3-0.5 m/s (seeds 1..=5) fell in the stand soon after
+//!   the handover (a 25 Hz oscillation in the crouch that grew). The rest relies on the
+//!   transient of the ramp: with the speed regulation's gain at 0.2 instead of 0.1 no stop
+//!   comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a handover at
+//!   up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
 //! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.803 and
 //!   0.801 m/s; NOT +10 kg torso. Its stand leaned back 0.16 rad over the rear foot and
 //!   the launch tipped backward before the first touchdown; the Robot's launch trim (the
@@ -1093,13 +1094,14 @@ impl Walker {
             // its hip never below 0.28 m/s over mid-stance, and never comes to rest.)
             // From a gait below 0.51 m/s (`k < 2`) the ramp starts at 0.61 instead, above
             // the gait: the stop then walks a step each on the 0.51 and 0.41 gaits before
-            // the slowest, as every stop from 0.6 m/s and faster does on its way down.
-            // Their steps are longer (0.29 and 0.36-0.43 m, against 0.20 m on the slowest
-            // gait) and the body comes to rest on the slowest gait's first step after
-            // them. (From 0.5 m/s or below straight onto the slowest gait, or through the
-            // 0.41 gait alone, the slowest gait walks on at about 0.41 m/s, its hip never
-            // slower than 0.07-0.13 m/s with the rear foot behind; or the stand it came
-            // to at 0.4-0.5 m/s fell within 0.3 s on 7 of 30 seeds.)
+            // the slowest, as every stop from 0.7 m/s and faster does on its way down.
+            // Their steps are longer (about 0.43 and 0.36 m, against 0.20 m on the
+            // slowest gait) and the body comes to rest on the slowest gait's first step
+            // after them. (From 0.5 m/s or below straight onto the slowest gait the walk
+            // goes on at about 0.41 m/s, its hip never slower than 0.07-0.13 m/s with the
+            // rear foot behind. Through the 0.41 gait alone, a start at 0.51, 0.3 m/s
+            // walked on the same way on 10 of 10 seeds and 7 of 20 stops from 0.4-0.5 m/s
+            // fell.)
             let lo = min_speed_mps() + STOP_GRID_OFFSET_MPS;
             let decel = self.cfg.stop_decel_mps;
             let k = if decel > 0.0 {

@@ -2028,7 +2028,9 @@ mod tests {
             let oa = a.tick(&model, &ctrl, &est, 1e-3);
             let ob = b.tick_with(&model, &ctrl, &est, &t, 1e-3);
             assert_eq!(oa, ob);
-            assert_eq!(a, b);
+            // (By their printed state: the energy profiles hold NaN where a bin has no
+            // sample yet, which `==` never finds equal.)
+            assert_eq!(format!("{a:?}"), format!("{b:?}"));
             let bits = |o: &Result<WalkOutput, ModelError>| {
                 o.map(|o| o.torques.to_array().map(f32::to_bits))
             };

@@ -72,11 +72,13 @@
 //! settled (`Robot`'s launch trim), and the first step's touchdown is looked for only
 //! late in its phase ([`WalkConfig::launch_touchdown_phase`]).
 //! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest
-//! (on a grid that ends with a whole decrement from 0.41 m/s),
-//! where the body comes to rest before mid-stance with the rear foot still up; that foot is
-//! put down where it is (the leg's inverse kinematics) and, once down with the hip nearly
-//! still, the stand takes over (Robot: on the Walker's tilt, its targets rising from the
-//! crouch over 1.5 s).
+//! (on a grid that ends with a whole decrement from 0.41 m/s; from below 0.51 m/s it
+//! starts at 0.61, so that every stop walks the 0.51 and 0.41 gaits' longer steps before
+//! the slowest), where the body comes to rest before mid-stance with the rear foot still
+//! up; that foot is put down where it is (the leg's inverse kinematics) and, once down
+//! with the hip nearly still, the stand takes over (Robot: on the Walker's tilt, its
+//! targets rising from the crouch over 1.5 s, its hip and knee damping 1.5 and 2 times
+//! the stand's at first, blended back over the rise).
 //!
 //! # Status (measured in closed loop on `SimHal`, noise on, from a settled stand;
 //! `cargo test --release -p biped-firmware --features sim --test walk_closed_loop -- --nocapture`)
@@ -97,10 +99,20 @@
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
 //! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 9 steps (target 10);
 //!   1.0 -> 1.2 after 4, 0.8 -> 0.5 after 12 (12 and 14 with a ramp of 0.1 m/s a step).
-//! - Stop request: Stand and held 3 s at rest for 0.8 m/s seeds 1..=5 (3.3 s after the
-//!   request) and 1.2 m/s (5.8 s); NOT at 0.5 m/s: the slowest gait walks on steadily and
-//!   never comes to rest within 10 steps. The rest relies on the transient of the ramp:
-//!   with the speed regulation's gain at 0.2 instead of 0.1 no stop comes to rest.
+//! - Stop request (after 20 steps): Stand within 10 steps and held 3 s at rest (|vx| <
+//!   0.05 m/s) from every commanded speed 0.3..=1.2 by 0.1, seeds 1..=10 (100 of 100,
+//!   `--ignored stop_report_seeds`): from 0.3-0.5 m/s in 3 steps (2.8-3.1 s after the
+//!   request), 0.6 in 2 (1.9 s), 0.7 in 3 (2.6 s), 0.8 in 4 (3.3 s), 0.9 in 5 (4.0 s),
+//!   1.0 in 7 (5.3 s), 1.1 in 8 (5.9 s), 1.2 in 9 (6.5 s). Before the ramp's start at
+//!   0.61 from the slow gaits, 0.3-0.5 m/s reached the slowest gait in one or two steps
+//!   and walked on at about 0.41 m/s (still walking 11 steps after the request). Through
+//!   the 0.41 gait alone (a start at 0.51) 0.3 m/s walked on (10 of 10 seeds) and 7 of 20
+//!   stops from 0.4-0.5 m/s fell; with the start at 0.61 but the stand's own damping in
+//!   the rise, 3 of 15 stops from 0.3-0.5 m/s (seeds 1..=5) fell in the stand soon after
+//!   the handover (a 25 Hz oscillation in the crouch that grew). The rest relies on the
+//!   transient of the ramp: with the speed regulation's gain at 0.2 instead of 0.1 no stop
+//!   comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a handover at
+//!   up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
 //! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.803 and
 //!   0.801 m/s; NOT +10 kg torso. Its stand leaned back 0.16 rad over the rear foot and
 //!   the launch tipped backward before the first touchdown; the Robot's launch trim (the
@@ -167,6 +179,11 @@
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;
+
+/// A stop ramp that would start below this point of its grid (0.61 m/s: `k = 3` in
+/// `slowest + 0.01 + k * stop_decel_mps`) less one starts at it (see
+/// [`Walker::request_stop`]).
+const STOP_LOW_START_K: u32 = 3;
 
 /// Phase bins of the last step's orbital-energy profile (over the push-off's phases).
 const ENERGY_BINS: usize = 12;
@@ -1075,6 +1092,16 @@ impl Walker {
             // longer step, which the slowest gait's first step brakes from. (Ending on a
             // small decrement, 0.36 -> 0.30 m/s, the slowest gait walks on at 0.4 m/s,
             // its hip never below 0.28 m/s over mid-stance, and never comes to rest.)
+            // From a gait below 0.51 m/s (`k < 2`) the ramp starts at 0.61 instead, above
+            // the gait: the stop then walks a step each on the 0.51 and 0.41 gaits before
+            // the slowest, as every stop from 0.7 m/s and faster does on its way down.
+            // Their steps are longer (about 0.43 and 0.36 m, against 0.20 m on the
+            // slowest gait) and the body comes to rest on the slowest gait's first step
+            // after them. (From 0.5 m/s or below straight onto the slowest gait the walk
+            // goes on at about 0.41 m/s, its hip never slower than 0.07-0.13 m/s with the
+            // rear foot behind. Through the 0.41 gait alone, a start at 0.51, 0.3 m/s
+            // walked on the same way on 10 of 10 seeds and 7 of 20 stops from 0.4-0.5 m/s
+            // fell.)
             let lo = min_speed_mps() + STOP_GRID_OFFSET_MPS;
             let decel = self.cfg.stop_decel_mps;
             let k = if decel > 0.0 {
@@ -1082,7 +1109,11 @@ impl Walker {
             } else {
                 0
             };
-            self.stop_target_mps = (lo + decel * k as f32).min(self.gait_speed_mps);
+            self.stop_target_mps = if k + 1 < STOP_LOW_START_K {
+                lo + decel * STOP_LOW_START_K as f32
+            } else {
+                (lo + decel * k as f32).min(self.gait_speed_mps)
+            };
         }
     }
 
@@ -1997,7 +2028,9 @@ mod tests {
             let oa = a.tick(&model, &ctrl, &est, 1e-3);
             let ob = b.tick_with(&model, &ctrl, &est, &t, 1e-3);
             assert_eq!(oa, ob);
-            assert_eq!(a, b);
+            // (By their printed state: the energy profiles hold NaN where a bin has no
+            // sample yet, which `==` never finds equal.)
+            assert_eq!(format!("{a:?}"), format!("{b:?}"));
             let bits = |o: &Result<WalkOutput, ModelError>| {
                 o.map(|o| o.torques.to_array().map(f32::to_bits))
             };

@@ -92,12 +92,12 @@
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s +0.000 (+0.018 with the
-//!   library ending at 1.2); mean |error| 0.005 m/s. The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s -0.008 (+0.018 with the
+//!   library ending at 1.2); mean |error| 0.006 m/s. The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 9 steps (target 10);
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 4 steps (target 10);
 //!   1.0 -> 1.2 after 4, 0.8 -> 0.5 after 12 (12 and 14 with a ramp of 0.1 m/s a step).
 //! - Stop request (after 20 steps): Stand within 10 steps and held 3 s at rest (|vx| <
 //!   0.05 m/s) from every commanded speed 0.3..=1.2 by 0.1, seeds 1..=10 (100 of 100,
@@ -113,7 +113,7 @@
 //!   transient of the ramp: with the speed regulation's gain at 0.2 instead of 0.1 no stop
 //!   comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a handover at
 //!   up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
-//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.803 and
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 and
 //!   0.801 m/s; NOT +10 kg torso. Its stand leaned back 0.16 rad over the rear foot and
 //!   the launch tipped backward before the first touchdown; the Robot's launch trim (the
 //!   stand after a walk request: integrals on the torso pitch, the model centre of mass's
@@ -141,15 +141,15 @@
 //!   speed changes); 20 x 1000 steps: 0 falls.
 //! - Launched mid-stride (`Robot::launch_walking` on the orbit just after a touchdown,
 //!   the Walker's first tilt from the line through the feet, [`Walker::level_at_start`]):
-//!   100 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.300, 0.505, 0.801, 1.001, 1.222 m/s; on
+//!   100 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.300, 0.503, 0.802, 1.003, 1.196 m/s; on
 //!   the estimator's first tilt, upright, all but 0.8 fell within 2 steps).
 //! - On the plant's true state (`tests/walk_true_state.rs`, launched on the orbit): 20
 //!   steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.31, 0.52, 0.83, 1.00, 1.19 m/s; with the
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - End to end through biped-sim (`cargo test --release -p biped-tests --test
 //!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
-//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.978, 1.145 m/s on the mean, errors 0.009,
-//!   0.005, 0.017, 0.010, 0.038 m/s (1.2: the 1.2 gait alone walks at 1.08 there, its
+//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.978, 1.143 m/s on the mean, errors 0.007,
+//!   0.005, 0.017, 0.010, 0.035 m/s (1.2: the 1.2 gait alone walks at 1.08 there, its
 //!   steps 0.554 s instead of 0.508: the servos' 1 ms torque lag and one frame of latency
 //!   (either alone off: 1.19-1.21; hip and knee reach the 80 N m clamp with or without
 //!   them); the regulation walks it on the 1.3-1.4 gaits, 1.14-1.29 m/s in a slow
@@ -157,7 +157,9 @@
 //!   steps, 0.8 -> 1.2 in 10, 1.2 -> 0.3 in 12 (target 10: the ramp is done in 7 steps,
 //!   then the slowest gait holds its 0.42 m/s orbit for 4-5 steps until the integral
 //!   leans the torso back; a faster lean or a lead on the ramp tip the body back), no
-//!   fall (it fell at the ramp's end before the regulation paused while the ramp moves);
+//!   fall (it fell at the ramp's end before the regulation paused while the ramp moves),
+//!   but the slow steps after 1.2 -> 0.3 clear the ground by only 3.2-4.9 cm at mid-swing
+//!   (steps 54-58; the 5 cm bound holds for the gaits, not for that transient);
 //!   10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every
 //!   4 s): seeds 1 and 2 walk all five (forward recovered in 3 steps, backward in 1-3);
 //!   seed 3 falls at its first, a backward push on the launch ramp (before the push-off a
@@ -168,14 +170,17 @@
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
-//!   0.8 on some steps; stride-map |lambda| 0.40 at 0.8 m/s (0.40 / 0.36 / 0.43 at the
-//!   three perturbation sizes).
+//!   0.8 on some steps; stride-map |lambda| 0.34 at 0.8 m/s (0.34 / 0.33 / 0.38 at the
+//!   three perturbation sizes, spread 15 %).
+//!   A stop through the bus (`MotionCommand` stand after 6 s of walking): Stand 2.3 /
+//!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
+//!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4141 / max 5461 instructions,
-//!   against 5000 / 8000: met (6141 / 7461 with the 5x5 Gauss-Jordan solve and the trig
-//!   terms evaluated again). `tick_stages`: the Walker 2160 median (3440 max, the
-//!   touchdown ticks; the foot placement adds about 450 in the second half of a step),
-//!   the estimator 1120, sensors 400.
+//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5501 instructions,
+//!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
+//!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
+//!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the
+//!   second half of a step), the estimator 1120, sensors 440.
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
 const STOP_GRID_OFFSET_MPS: f32 = 0.01;

@@ -142,7 +142,8 @@ struct WorldArgs {
     #[arg(long, default_value_t = 500.0, value_parser = real(Min::Closed(1e-3), 60_000.0, "ms"))]
     burst_period_ms: f64,
     /// Scenarios walk and walk-push: the walking speed the host tool commands (m/s),
-    /// within the firmware's gait library (0.3 ..= 1.2).
+    /// within the firmware's command range (0.3 ..= 1.2; the gait library goes on to 1.4
+    /// for the speed regulation only).
     #[arg(long, default_value_t = 0.8, value_parser = real(Min::Closed(-10.0), 10.0, "m/s"))]
     speed_mps: f64,
     /// Scenario walk-speeds: how long each speed of 0.5, 0.8, 1.2, 0.3 m/s is held (s),

@@ -53,7 +53,7 @@ impl core::fmt::Display for RobotError {
 
 impl core::error::Error for RobotError {}
 
-/// A walking speed within this of the gait library's range (m/s) is taken as the range's
+/// A walking speed within this of the command range (m/s, 0.3 to 1.2) is taken as the range's
 /// end: half of [`MotionCommand`](crate::protocol::MotionCommand)'s 0.01 m/s step, so that
 /// 0.30 m/s on the wire (0.29999998 decoded) is the slowest gait, not a refusal.
 pub const WALK_SPEED_TOLERANCE_MPS: f32 =
@@ -122,7 +122,7 @@ impl LaunchTrim {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum WalkCommandError {
-    /// NaN, infinite, or outside the gait library's speeds (m/s, the value given).
+    /// NaN, infinite, or outside the command range, 0.3 to 1.2 (m/s, the value given).
     SpeedOutOfRange(f32),
     /// [`Robot::launch_walking`] outside Idle, or with a fault latched.
     NotIdle,
@@ -297,7 +297,7 @@ impl<const N: usize> Robot<N> {
         self.walk_requested = None;
     }
 
-    /// Asks to walk at `speed_mps` (m/s, within the gait library's range): Stand goes to
+    /// Asks to walk at `speed_mps` (m/s, within the command range, 0.3 to 1.2): Stand goes to
     /// Walk once standing has settled; while walking, the new speed applies from the
     /// next step. Implies a stand request. A NaN, infinite or out-of-range speed is
     /// refused and changes nothing; within [`WALK_SPEED_TOLERANCE_MPS`] of the range's ends it
@@ -354,7 +354,7 @@ impl<const N: usize> Robot<N> {
         self.walk_requested
     }
 
-    /// Host `MotionCommand`s refused since boot for a speed outside the gait library
+    /// Host `MotionCommand`s refused since boot for a speed outside the command range
     /// (saturating).
     pub fn motion_commands_refused(&self) -> u32 {
         self.motion_commands_refused
@@ -1018,7 +1018,8 @@ impl Parts<'_> {
             let height_error = height_target - hip_height(est);
             let step = TRIM_RATE_PER_S * dt;
             let (max_pitch, max_x, max_y) = TRIM_MAX;
-            // A NaN error leaves the trim as it was (`clamp` keeps NaN: skip it).
+            // A NaN error leaves the trim as it was (`clamp_abs` would turn a NaN into a
+            // limit: skip it).
             if com_error.is_finite() && pitch_error.is_finite() && height_error.is_finite() {
                 trim.pitch_rad = clamp_abs(trim.pitch_rad + step * pitch_error, max_pitch);
                 trim.hip_x_m = clamp_abs(trim.hip_x_m + step * com_error, max_x);

@@ -30,7 +30,7 @@
 //!    within a few hundred steps (20 seeds x 1000 at 0.8 m/s: 3 reached 1000, 12 stalls).
 //!    Push-off (a within-step reaction to a backward push near a touchdown, when the
 //!    foot placement would act too late): the orbital energy is compared, each tick, with
-//!    the last step's at the same phase (16 bins of `s`, interpolated; steady walking
+//!    the last step's at the same phase (12 bins over the push-off's phases, interpolated; steady walking
 //!    stays within 0.02 m^2/s^2). Early in a step, with it well below
 //!    ([`WalkConfig::push_off_energy`]) and short of what the wanted mid-stance speed
 //!    needs, while the rear foot is still down behind the hip, the swing knee extends
@@ -72,9 +72,9 @@
 //! settled (`Robot`'s launch trim), and the first step's touchdown is looked for only
 //! late in its phase ([`WalkConfig::launch_touchdown_phase`]).
 //! Stopping: the gait ramps down by [`WalkConfig::stop_decel_mps`] a step to the slowest
-//! (on a grid that ends with a whole decrement from 0.41 m/s; from below 0.51 m/s it
-//! starts at 0.61, so that every stop walks the 0.51 and 0.41 gaits' longer steps before
-//! the slowest), where the body comes to rest before mid-stance with the rear foot still
+//! (on a grid that ends with a whole decrement from 0.41 m/s; from about 0.51 m/s and
+//! below it starts at 0.61, so that such a stop walks the 0.51 and 0.41 gaits' longer
+//! steps before the slowest, as stops from 0.7 m/s and faster do on their way down), where the body comes to rest before mid-stance with the rear foot still
 //! up; that foot is put down where it is (the leg's inverse kinematics) and, once down
 //! with the hip nearly still, the stand takes over (Robot: on the Walker's tilt, its
 //! targets rising from the crouch over 1.5 s, its hip and knee damping 1.5 and 2 times
@@ -1078,7 +1078,8 @@ impl Walker {
         self.level_at_start = true;
     }
 
-    /// Sets the speed command (clamped to the library's range; NaN is ignored: the
+    /// Sets the speed command (clamped to the command range, [`min_speed_mps`] to
+    /// [`max_speed_mps`]; NaN is ignored: the
     /// caller validates commands before they get here). It applies from the next step.
     pub fn set_command(&mut self, command_mps: f32) {
         if command_mps.is_finite() {
@@ -1097,7 +1098,8 @@ impl Walker {
             // longer step, which the slowest gait's first step brakes from. (Ending on a
             // small decrement, 0.36 -> 0.30 m/s, the slowest gait walks on at 0.4 m/s,
             // its hip never below 0.28 m/s over mid-stance, and never comes to rest.)
-            // From a gait below 0.51 m/s (`k < 2`) the ramp starts at 0.61 instead, above
+            // From a gait below about 0.51 m/s (`k < 2`; the f32 quotient puts the 0.51
+            // gait itself there too) the ramp starts at 0.61 instead, above
             // the gait: the stop then walks a step each on the 0.51 and 0.41 gaits before
             // the slowest, as every stop from 0.7 m/s and faster does on its way down.
             // Their steps are longer (about 0.43 and 0.36 m, against 0.20 m on the
@@ -1114,7 +1116,8 @@ impl Walker {
             } else {
                 0
             };
-            self.stop_target_mps = if k + 1 < STOP_LOW_START_K {
+            // `k` saturates for a tiny `stop_decel_mps`: no `k + 1` here.
+            self.stop_target_mps = if k < STOP_LOW_START_K - 1 {
                 lo + decel * STOP_LOW_START_K as f32
             } else {
                 (lo + decel * k as f32).min(self.gait_speed_mps)
@@ -1487,7 +1490,8 @@ impl Walker {
             let hi = self.energy_prev.get(i + 1).copied().unwrap_or(lo);
             let hi = if hi.is_finite() { hi } else { lo };
             let prev = lo + (hi - lo) * clamp(x - i as f32, 0.0, 1.0);
-            if prev.is_finite() {
+            // A non-finite energy now would stick in the filter until the next touchdown.
+            if prev.is_finite() && e_now.is_finite() {
                 let tc = cfg.energy_dev_time_constant_s.max(period_s);
                 self.energy_dev +=
                     clamp(period_s / tc, 0.0, 1.0) * (e_now - prev - self.energy_dev);

@@ -11,7 +11,8 @@ use crate::hzd::{VirtualConstraints, PARAMS};
 use crate::optimize::{design, design_with, initial_guess, Design};
 use crate::plant::{walk, WalkReport};
 
-/// The library's design speeds (m/s): 0.3 to 1.2 in steps of 0.1.
+/// The library's design speeds (m/s): 0.3 to 1.4 in steps of 0.1 (the firmware commands
+/// 0.3 to 1.2; its speed regulation alone walks the two above).
 pub const SPEEDS: [f64; 12] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4];
 
 /// Where the continuation starts (m/s): a speed the first guess reaches directly.

@@ -61,13 +61,15 @@ impl FirmwareController {
 
     /// The firmware with the configuration `cfg`, asked to stand (for comparisons, e.g.
     /// a firmware without the descent).
+    /// Its model takes [`WorldConfig::firmware_params`] where set, else the plant's.
     pub fn with_config(world: &WorldConfig, cfg: Config) -> Result<Self, SimError> {
         let can = SimCan::firmware();
         let clock = SimClock::default();
+        let params = world.firmware_params.unwrap_or(world.plant.params);
         Ok(FirmwareController {
             hal: CanHal::new(can.clone(), clock.clone()),
-            robot: Self::boot(cfg, world.plant.params)?,
-            params: world.plant.params,
+            robot: Self::boot(cfg, params)?,
+            params,
             can,
             clock,
             last_fault: None,

@@ -353,6 +353,9 @@ impl RunArgs {
         if self.segment_mass_scale == 1.0 && self.torso_payload_kg == 0.0 {
             return;
         }
+        // The firmware's model keeps the nominal masses, in every firmware built from
+        // `cfg` (the stride map's re-runs too).
+        cfg.firmware_params = Some(cfg.plant.params);
         let p = &mut cfg.plant.params;
         let k = self.segment_mass_scale as f32;
         p.m0 *= k;

@@ -225,6 +225,7 @@ pub fn run_one(spec: &SweepSpec, i: u64) -> (RunRow, f64, f64) {
         Ok(c) => c,
         Err(e) => return (row(Outcome::Error(format!("firmware: {e}"))), 0.0, 0.0),
     };
+    cfg.firmware_params = Some(cfg.plant.params);
     cfg.plant.params.m0 *= (1.0 + mass_error) as f32;
     let opts = RunOptions {
         duration: spec.design.duration,

@@ -135,6 +135,11 @@ pub struct WorldConfig {
     pub seed: u64,
     /// A host tool on the bus sending `MotionCommand`s along this plan, if any.
     pub host: Option<MotionPlan>,
+    /// The masses and lengths the in-process firmware's model is built with, where they
+    /// differ from the plant's (a model-error run: `--torso-payload-kg`,
+    /// `--segment-mass-scale`); `None`: the plant's. Every firmware built from this
+    /// configuration (the run's and the stride map's re-runs) takes them.
+    pub firmware_params: Option<biped_model::Params>,
 }
 
 impl Default for WorldConfig {
@@ -153,6 +158,7 @@ impl Default for WorldConfig {
             pushes: Vec::new(),
             seed: 1,
             host: None,
+            firmware_params: None,
         }
     }
 }

@@ -66,11 +66,12 @@ fn walk_on(
         ..WorldConfig::default()
     };
     scenario.apply(&params, &mut cfg);
-    let fw = FirmwareController::new(&cfg).expect("firmware");
-    // After the firmware is built: its model keeps the nominal masses.
+    // The firmware's model keeps the nominal masses.
     if let Some(p) = plant {
+        cfg.firmware_params = Some(cfg.plant.params);
         cfg.plant.params = p;
     }
+    let fw = FirmwareController::new(&cfg).expect("firmware");
     let out = out_dir(&format!("{name}-{seed}"));
     let s = run(
         cfg,
@@ -456,6 +457,42 @@ fn the_stride_map_eigenvalue_is_at_most_0_6() {
         m.max_abs_eigenvalue <= 0.6,
         "dominant |eigenvalue| {:.3} (target 0.6)",
         m.max_abs_eigenvalue
+    );
+}
+
+/// A model-error run measures its stride map on the same closed loop: the map's re-runs
+/// build their firmware from the run's configuration, whose model must keep the nominal
+/// masses while the plant has the error (`WorldConfig::firmware_params`). With the
+/// scaled masses in the re-runs' firmware the re-run from the start differed from the
+/// run and the map was refused as not deterministic.
+#[test]
+fn the_stride_map_of_a_mass_error_run_is_measured_on_the_runs_firmware() {
+    let r = Params::RABBIT;
+    let plant = Params {
+        m0: r.m0 * 1.2,
+        m1: r.m1 * 1.2,
+        m2: r.m2 * 1.2,
+        ..r
+    };
+    let (s, _) = walk_on(
+        "eigen-mass",
+        Scenario::Walk,
+        20.0,
+        1,
+        ScenarioParams::default(),
+        Some(plant),
+    );
+    let g = gait(&s);
+    assert_eq!(g.falls, 0, "fell: {}", s.text());
+    let m = g.stride_map.as_ref().unwrap_or_else(|| {
+        panic!(
+            "stride map not measured with +20 % segments: {:?}",
+            g.stride_map_note
+        )
+    });
+    println!(
+        "+20 % segments: stride map |lambda| max {:.3} ({:?})",
+        m.max_abs_eigenvalue, m.max_abs_by_scale
     );
 }
 

@@ -21,7 +21,7 @@ pub const MODE_VALUES: &[(i32, &str)] = &[(0, "Idle"), (1, "Stand"), (2, "Walk")
 
 signals! {
     /// Field layout and scaling (speed ±327.67 m/s on the wire, 0.01 m/s steps; the MCU
-    /// accepts only its gait library's range).
+    /// accepts only its command range, 0.3 to 1.2 m/s).
     pub mod field {}
 
     /// A read/write view of a `MotionCommand` payload. Never panics: on a buffer shorter

@@ -800,7 +800,8 @@ struct Parts<'a> {
 }
 
 /// The stand's settings, the hip height and torso pitch targets moved along the rise
-/// after a walk (see [`RISE_S`]); the rise ends when they reach the configured ones.
+/// after a walk (see [`RISE_S`]) and its damping raised at first; the rise ends when the
+/// targets reach the configured ones.
 fn rise_targets(config: &Config, rise: &mut Option<(f32, f32, u32)>) -> ControllerConfig {
     let mut cfg = config.controller;
     if let Some((h0, p0, ticks)) = rise.as_mut() {
@@ -808,6 +809,14 @@ fn rise_targets(config: &Config, rise: &mut Option<(f32, f32, u32)>) -> Controll
         let f = (*ticks as f32 * config.period_s() / RISE_S).min(1.0);
         cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
         cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
+        // The crouch a walk ends in (knees 1.3-1.45 rad, the feet 0.2 m apart)
+        // oscillates at about 25 Hz with the upright stand's damping, and on some
+        // stops the oscillation grows into a fall (3 of 15 from 0.3-0.5 m/s, within
+        // 0.5 s of the handover): more damping there, blended out with the rise (also
+        // in the trimmed stand of a walk asked for again during the rise).
+        let (hip_kd, knee_kd) = RISE_DAMPING_SCALE;
+        cfg.hip_kd_nm_s_rad *= 1.0 + (hip_kd - 1.0) * (1.0 - f);
+        cfg.knee_kd_nm_s_rad *= 1.0 + (knee_kd - 1.0) * (1.0 - f);
         if f >= 1.0 {
             *rise = None;
         }
@@ -955,23 +964,7 @@ impl Parts<'_> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
-        let mut cfg = self.cfg.controller;
-        if let Some((h0, p0, ticks)) = rise.as_mut() {
-            *ticks = ticks.saturating_add(1);
-            let f = (*ticks as f32 * self.cfg.period_s() / RISE_S).min(1.0);
-            cfg.hip_height_m = *h0 + (cfg.hip_height_m - *h0) * f;
-            cfg.torso_pitch_rad = *p0 + (cfg.torso_pitch_rad - *p0) * f;
-            // The crouch a walk ends in (knees 1.3-1.45 rad, the feet 0.2 m apart)
-            // oscillates at about 25 Hz with the upright stand's damping, and on some
-            // stops the oscillation grows into a fall (3 of 15 from 0.3-0.5 m/s, within
-            // 0.5 s of the handover): more damping there, blended out with the rise.
-            let (hip_kd, knee_kd) = RISE_DAMPING_SCALE;
-            cfg.hip_kd_nm_s_rad *= 1.0 + (hip_kd - 1.0) * (1.0 - f);
-            cfg.knee_kd_nm_s_rad *= 1.0 + (knee_kd - 1.0) * (1.0 - f);
-            if f >= 1.0 {
-                *rise = None;
-            }
-        }
+        let cfg = rise_targets(self.cfg, rise);
         probe.enter(Stage::Controller);
         let out = match trig {
             Some(t) => controller::stand_with(self.model, &cfg, est, t),

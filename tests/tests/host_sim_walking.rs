@@ -66,12 +66,13 @@ fn walk_on(
         ..WorldConfig::default()
     };
     scenario.apply(&params, &mut cfg);
-    // The firmware's model keeps the nominal masses.
+    // Built before the plant's masses change, as `biped-sim run` does; the firmware's
+    // model keeps the nominal masses, in the stride map's re-runs too.
+    let fw = FirmwareController::new(&cfg).expect("firmware");
     if let Some(p) = plant {
         cfg.firmware_params = Some(cfg.plant.params);
         cfg.plant.params = p;
     }
-    let fw = FirmwareController::new(&cfg).expect("firmware");
     let out = out_dir(&format!("{name}-{seed}"));
     let s = run(
         cfg,
@@ -464,7 +465,10 @@ fn the_stride_map_eigenvalue_is_at_most_0_6() {
 /// build their firmware from the run's configuration, whose model must keep the nominal
 /// masses while the plant has the error (`WorldConfig::firmware_params`). With the
 /// scaled masses in the re-runs' firmware the re-run from the start differed from the
-/// run and the map was refused as not deterministic.
+/// run and the map was refused as not deterministic. Measured: |lambda| 3.2, poorly
+/// determined (6.4 / 3.2 / 2.6 at the three perturbation sizes), though the walk itself
+/// holds 0.80 m/s for 100 steps: the map of the nominal firmware on a heavier plant is
+/// not the 0.6 target's (printed, not asserted).
 #[test]
 fn the_stride_map_of_a_mass_error_run_is_measured_on_the_runs_firmware() {
     let r = Params::RABBIT;

@@ -393,6 +393,20 @@ pub struct WalkConfig {
     /// ... and ends once the hip has risen this much over the stance foot (m): pushed
     /// on, the body leaves the ground.
     pub push_off_rise_m: f32,
+    /// While the orbital energy over the stance foot is below
+    /// [`WalkConfig::push_off_stall_energy`] (the body would stop short of the foot and
+    /// fall back, or only just pass it), the push-off lasts up to this long (s) instead
+    /// of [`WalkConfig::push_off_max_s`] ...
+    pub push_off_stall_max_s: f32,
+    /// ... and lets the hip rise this much (m) instead of
+    /// [`WalkConfig::push_off_rise_m`] (biped-sim, seed 3: a backward push on the launch
+    /// ramp at 0.63 m/s, s = 0.14, ended at 2.5 cm with the energy at -0.13 m^2/s^2 and
+    /// fell back; SimHal's backward pushes at s = 0.025, 0.075 with this rise at any
+    /// energy lifted the stance foot off and stalled).
+    pub push_off_stall_rise_m: f32,
+    /// See [`WalkConfig::push_off_stall_max_s`] (m^2/s^2; 0 gave seed 3 above recoveries
+    /// in 16 and 12 steps instead of 5 and 1).
+    pub push_off_stall_energy: f32,
 }
 
 impl WalkConfig {
@@ -458,8 +472,11 @@ impl WalkConfig {
         push_off_min_extend_rad: 0.1,
         push_off_knee_rad: 0.4,
         push_off_max_s: 0.15,
+        push_off_stall_max_s: 0.25,
         push_off_min_knee_rad: 0.3,
         push_off_rise_m: 0.025,
+        push_off_stall_rise_m: 0.045,
+        push_off_stall_energy: 0.05,
     };
 }
 
@@ -1598,12 +1615,17 @@ impl Walker {
             }
             if self.push_off {
                 let elapsed = self.push_off_ticks as f32 * period_s;
+                let (max_s, rise_m) = if e_now < cfg.push_off_stall_energy {
+                    (cfg.push_off_stall_max_s, cfg.push_off_stall_rise_m)
+                } else {
+                    (cfg.push_off_max_s, cfg.push_off_rise_m)
+                };
                 if !short
                     || !behind
                     || sw_rel.y > cfg.push_off_height_m + 0.02
                     || knee_sw < cfg.push_off_min_knee_rad
-                    || elapsed > cfg.push_off_max_s
-                    || hip_rel.y > self.push_off_hip_m + cfg.push_off_rise_m
+                    || elapsed > max_s
+                    || hip_rel.y > self.push_off_hip_m + rise_m
                 {
                     self.push_off = false;
                     self.push_off_done = true;

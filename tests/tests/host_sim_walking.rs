@@ -233,14 +233,15 @@ fn goes_from_0_5_to_0_8_mps_within_10_steps() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// Target: +-10 N s at any phase recovered within 5 steps. Achieved: seeds 1 and 2 walk
-/// all five pushes (forward ones recovered in 3 steps, backward in 1-3, the ones near a
-/// touchdown through the rear leg's push-off); seed 3 falls at its first push, a backward
-/// one 2 s into the walk, while the launch ramp walks at about 0.7 m/s (SimHal: 12 of 15
-/// backward pushes on that ramp recovered, those at mid-lift fail). Before the push-off a
-/// backward push near a touchdown fell on each of the 3 seeds. Asserted is what holds: at
-/// most one seed falls, and every push of a seed that does not fall is recovered within 5
-/// steps.
+/// Target: +-10 N s at any phase recovered within 5 steps. Achieved: seeds 1-3 walk all
+/// five pushes, each recovered within 5 steps (15 of 15; the ones near a touchdown through
+/// the rear leg's push-off). Seed 3's first push, a backward one at s = 0.14 on the launch
+/// ramp (0.63 m/s, 2 s into the walk), fell while the push-off ended at a 2.5 cm rise of
+/// the hip with the body's orbital energy still negative; with the push-off going on while
+/// the energy is low (`WalkConfig::push_off_stall_energy`) it recovers in 5 steps. Over
+/// seeds 1-10 (`push_report_seeds`) 0 fall, 47 of 50 pushes recovered within 5 steps (the
+/// rest in 7-10). Before the push-off a backward push near a touchdown fell on each of the
+/// 3 seeds. Asserted is what holds: no seed falls, every push recovered within 5 steps.
 #[test]
 fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     let mut failures = Vec::new();
@@ -281,10 +282,10 @@ fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     }
     println!("pushes recovered within 5 steps on the seeds that did not fall: {recovered}");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
-    assert!(fallen <= 1, "{fallen} of 3 seeds fell (achieved: 1)");
+    assert!(fallen == 0, "{fallen} of 3 seeds fell (achieved: 0)");
     assert!(
-        recovered >= 10,
-        "{recovered} pushes recovered (achieved: 10)"
+        recovered >= 15,
+        "{recovered} pushes recovered (achieved: 15)"
     );
 }
 

@@ -37,7 +37,9 @@
 //!    instead of lifting (more the further behind the foot) and the swing hip lets the
 //!    thigh turn: the load on the rear foot behind the stance foot turns the body forward
 //!    over it. It ends when the energy suffices, the foot lifts, the hip has risen 2.5 cm
-//!    or after 0.15 s; the swing leg then blends back into the gait. Not while the gait
+//!    or after 0.15 s (4.5 cm and 0.25 s while the energy is still below
+//!    [`WalkConfig::push_off_stall_energy`]: the body would stop short of the stance foot);
+//!    the swing leg then blends back into the gait. Not while the gait
 //!    slows from the last step (the command's ramp down has less energy by design).
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
@@ -133,9 +135,14 @@
 //!   backward push at s <= 0.225 or >= 0.775 stalled before mid-stance and the crouched
 //!   stance knee gave way (FallHipLow). On the launch ramp (pushed 3-5 steps after the
 //!   start, 0.6-0.8 m/s): 12 of 15 backward pushes survived (2 without the push-off); the
-//!   ones at s = 0.15, 0.25 three steps in (0.63 m/s) and 0.95 five steps in fall.
-//!   Over seeds 1-5 at 0.8 m/s, 199 of 200 (seed 5's backward push at s = 0.925, 30 ms
-//!   before a touchdown, falls); seeds 6-10, backward: 99 of 100 (the same phase).
+//!   ones at s = 0.15, 0.25 three steps in (0.63 m/s) and 0.95 five steps in fall. At the
+//!   20 phases (seed 1, pushed 3, 4, 5 steps in) 55 of 60 backward pushes survive (52 of
+//!   60 before the push-off went on at a low energy, [`WalkConfig::push_off_stall_energy`]):
+//!   three steps in those at s = 0.275, 0.875-0.975 fall, four steps in s = 0.025.
+//!   Over seeds 1-5 at 0.8 m/s, 200 of 200 (199 before: seed 5's backward push at
+//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 98 of 100 (seed 8 at
+//!   s = 0.925 falls as before; seed 7 at s = 0.025, recovered in 4 steps before, now
+//!   takes longer: its second push-off, from a body almost at rest, goes on longer).
 //!   No push-off fires without a push (the closed-loop summaries print the count: 0 at
 //!   0.8 m/s over seeds 1..=5 x 200 steps, at every commanded speed 0.3..=1.2 and in the
 //!   speed changes); 20 x 1000 steps: 0 falls.

@@ -37,7 +37,9 @@
 //!    instead of lifting (more the further behind the foot) and the swing hip lets the
 //!    thigh turn: the load on the rear foot behind the stance foot turns the body forward
 //!    over it. It ends when the energy suffices, the foot lifts, the hip has risen 2.5 cm
-//!    or after 0.15 s; the swing leg then blends back into the gait. Not while the gait
+//!    or after 0.15 s (4.5 cm and 0.25 s while the energy is still below
+//!    [`WalkConfig::push_off_stall_energy`]: the body would stop short of the stance foot);
+//!    the swing leg then blends back into the gait. Not while the gait
 //!    slows from the last step (the command's ramp down has less energy by design).
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
@@ -133,9 +135,14 @@
 //!   backward push at s <= 0.225 or >= 0.775 stalled before mid-stance and the crouched
 //!   stance knee gave way (FallHipLow). On the launch ramp (pushed 3-5 steps after the
 //!   start, 0.6-0.8 m/s): 12 of 15 backward pushes survived (2 without the push-off); the
-//!   ones at s = 0.15, 0.25 three steps in (0.63 m/s) and 0.95 five steps in fall.
-//!   Over seeds 1-5 at 0.8 m/s, 199 of 200 (seed 5's backward push at s = 0.925, 30 ms
-//!   before a touchdown, falls); seeds 6-10, backward: 99 of 100 (the same phase).
+//!   ones at s = 0.15, 0.25 three steps in (0.63 m/s) and 0.95 five steps in fall. At the
+//!   20 phases (seed 1, pushed 3, 4, 5 steps in) 55 of 60 backward pushes survive (52 of
+//!   60 before the push-off went on at a low energy, [`WalkConfig::push_off_stall_energy`]):
+//!   three steps in those at s = 0.275, 0.875-0.975 fall, four steps in s = 0.025.
+//!   Over seeds 1-5 at 0.8 m/s, 200 of 200 (199 before: seed 5's backward push at
+//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 98 of 100 (seed 8 at
+//!   s = 0.925 falls as before; seed 7 at s = 0.025, recovered in 4 steps before, now
+//!   takes longer: its second push-off, from a body almost at rest, goes on longer).
 //!   No push-off fires without a push (the closed-loop summaries print the count: 0 at
 //!   0.8 m/s over seeds 1..=5 x 200 steps, at every commanded speed 0.3..=1.2 and in the
 //!   speed changes); 20 x 1000 steps: 0 falls.
@@ -176,8 +183,9 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5501 instructions,
-//!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
+//!   a stand on the MCU): whole tick min 4019 / median 4259 / max 5539 instructions,
+//!   against 5000 / 8000: met (4021 / 4221 / 5501 before the push-off's low-energy
+//!   limits, the same walk: code generation, no push-off fires there; 6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
 //!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the
 //!   second half of a step), the estimator 1120, sensors 440.
@@ -393,6 +401,20 @@ pub struct WalkConfig {
     /// ... and ends once the hip has risen this much over the stance foot (m): pushed
     /// on, the body leaves the ground.
     pub push_off_rise_m: f32,
+    /// While the orbital energy over the stance foot is below
+    /// [`WalkConfig::push_off_stall_energy`] (the body would stop short of the foot and
+    /// fall back, or only just pass it), the push-off lasts up to this long (s) instead
+    /// of [`WalkConfig::push_off_max_s`] ...
+    pub push_off_stall_max_s: f32,
+    /// ... and lets the hip rise this much (m) instead of
+    /// [`WalkConfig::push_off_rise_m`] (biped-sim, seed 3: a backward push on the launch
+    /// ramp at 0.63 m/s, s = 0.14, ended at 2.5 cm with the energy at -0.13 m^2/s^2 and
+    /// fell back; SimHal's backward pushes at s = 0.025, 0.075 with this rise at any
+    /// energy lifted the stance foot off and stalled).
+    pub push_off_stall_rise_m: f32,
+    /// See [`WalkConfig::push_off_stall_max_s`] (m^2/s^2; 0 gave seed 3 above recoveries
+    /// in 16 and 12 steps instead of 5 and 1).
+    pub push_off_stall_energy: f32,
 }
 
 impl WalkConfig {
@@ -458,8 +480,11 @@ impl WalkConfig {
         push_off_min_extend_rad: 0.1,
         push_off_knee_rad: 0.4,
         push_off_max_s: 0.15,
+        push_off_stall_max_s: 0.25,
         push_off_min_knee_rad: 0.3,
         push_off_rise_m: 0.025,
+        push_off_stall_rise_m: 0.045,
+        push_off_stall_energy: 0.05,
     };
 }
 
@@ -1602,12 +1627,17 @@ impl Walker {
             }
             if self.push_off {
                 let elapsed = self.push_off_ticks as f32 * period_s;
+                let (max_s, rise_m) = if e_now < cfg.push_off_stall_energy {
+                    (cfg.push_off_stall_max_s, cfg.push_off_stall_rise_m)
+                } else {
+                    (cfg.push_off_max_s, cfg.push_off_rise_m)
+                };
                 if !short
                     || !behind
                     || sw_rel.y > cfg.push_off_height_m + 0.02
                     || knee_sw < cfg.push_off_min_knee_rad
-                    || elapsed > cfg.push_off_max_s
-                    || hip_rel.y > self.push_off_hip_m + cfg.push_off_rise_m
+                    || elapsed > max_s
+                    || hip_rel.y > self.push_off_hip_m + rise_m
                 {
                     self.push_off = false;
                     self.push_off_done = true;

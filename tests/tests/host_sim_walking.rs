@@ -235,6 +235,20 @@ fn goes_from_0_5_to_0_8_mps_within_10_steps() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// The `walk-push` run of the push tests: five 10 N s pushes (signs and phases drawn
+/// from `seed`) from 1.5 s into the walk, every 4 s.
+fn walk_pushed(name: &str, seed: u64) -> Summary {
+    let params = ScenarioParams {
+        push_ns: 10.0,
+        push_time: WALK_START_S + 1.5,
+        push_every: 4.0,
+        push_count: 5,
+        ..no_stride_map()
+    };
+    let duration = params.push_time + 5.0 * 4.0 + 4.0;
+    walk(name, Scenario::WalkPush, duration, seed, params).0
+}
+
 /// Target: +-10 N s at any phase recovered within 5 steps. Achieved: seeds 1-3 walk all
 /// five pushes, each recovered within 5 steps (15 of 15; the ones near a touchdown through
 /// the rear leg's push-off). Seed 3's first push, a backward one at s = 0.14 on the launch
@@ -250,15 +264,7 @@ fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     let mut recovered = 0;
     let mut fallen = 0;
     for seed in 1..4u64 {
-        let params = ScenarioParams {
-            push_ns: 10.0,
-            push_time: WALK_START_S + 1.5,
-            push_every: 4.0,
-            push_count: 5,
-            ..no_stride_map()
-        };
-        let duration = params.push_time + 5.0 * 4.0 + 4.0;
-        let (s, _) = walk("push", Scenario::WalkPush, duration, seed, params);
+        let s = walk_pushed("push", seed);
         let g = gait(&s);
         println!(
             "seed {seed}: {} steps, {} falls, {:?}",
@@ -303,15 +309,7 @@ fn push_report_seeds() {
         .unwrap_or(10);
     let (mut fallen, mut pushes, mut recovered) = (0, 0, 0);
     for seed in 1..=seeds {
-        let params = ScenarioParams {
-            push_ns: 10.0,
-            push_time: WALK_START_S + 1.5,
-            push_every: 4.0,
-            push_count: 5,
-            ..no_stride_map()
-        };
-        let duration = params.push_time + 5.0 * 4.0 + 4.0;
-        let (s, _) = walk("push-report", Scenario::WalkPush, duration, seed, params);
+        let s = walk_pushed("push-report", seed);
         let g = gait(&s);
         let rows: Vec<String> = g
             .pushes

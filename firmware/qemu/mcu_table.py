@@ -59,7 +59,10 @@ HOT = [
     # column, image, symbol substring (demangled)
     ("fwd dyn", "model_bench", "model_bench::forward_dynamics_minimax"),
     ("RK4", "model_bench", "model_bench::rk4_step_minimax"),
-    ("tick", "firmware_stand", "biped_firmware::robot::Robot<16>>::tick"),
+    # `Robot::tick` itself, or its body `Robot::run` where the compiler inlined `tick`
+    # into its caller (the plain tick's `run` has no probe: `()`).
+    ("tick", "firmware_stand", ("biped_firmware::robot::Robot<16>>::tick",
+                                "biped_firmware::robot::Robot<16>>::run::<biped_firmware::sim::SimHal, ()>")),
 ]
 
 
@@ -127,9 +130,10 @@ def mix(elf, symbol_part):
     every function it calls, transitively (each once), less the COLD ones. Each function is
     disassembled over its whole extent (`--disassemble-symbols` stops at a literal pool)."""
     syms = symbols(elf)
-    start = [d for d in syms if symbol_part in d]
+    parts = symbol_part if isinstance(symbol_part, tuple) else (symbol_part,)
+    start = next(([d for d in syms if p in d] for p in parts if any(p in d for d in syms)), [])
     if not start:
-        raise SystemExit(f"{elf}: no symbol containing {symbol_part!r}")
+        raise SystemExit(f"{elf}: no symbol containing any of {parts!r}")
     counts, total = {}, 0
     todo, seen = [start[0]], set()
     while todo:

@@ -353,6 +353,17 @@ pub struct WalkConfig {
     /// ... by the foot placement, and below the slowest gait a torso lean back of this
     /// much per m/s (rad s/m).
     pub torso_lean_rad_per_mps: f32,
+    /// After a ramp down to the slowest gait the speed regulation's offset is set to
+    /// this (m/s; biped-sim's integral settles there walking 0.3 m/s on the 0.3 gait,
+    /// which walks 0.42 on its own) ...
+    pub slow_offset_mps: f32,
+    /// ... at the first step at least this much faster than that gait (m/s; not the
+    /// short slow step where the body first stops catching up with the ramp) ...
+    pub slow_offset_min_excess_mps: f32,
+    /// ... and at most this much (m/s: the plant walks that gait's own orbit) ...
+    pub slow_offset_max_excess_mps: f32,
+    /// ... and held for this many steps before the integral goes on.
+    pub slow_offset_hold_steps: u32,
     /// Time constant of the filter on the orbital energy's deviation from the last
     /// step's at the same phase (s).
     pub energy_dev_time_constant_s: f32,
@@ -446,6 +457,10 @@ impl WalkConfig {
         touchdown_bias_gain: 0.1,
         max_beyond_mps: 0.1,
         torso_lean_rad_per_mps: 1.0,
+        slow_offset_mps: -0.035,
+        slow_offset_min_excess_mps: 0.07,
+        slow_offset_max_excess_mps: 0.15,
+        slow_offset_hold_steps: 2,
         energy_dev_time_constant_s: 0.01,
         push_off_phase: 0.3,
         push_off_energy: 0.25,
@@ -747,6 +762,11 @@ pub struct Walker {
     push_off: bool,
     push_off_ticks: u32,
     push_off_done: bool,
+    /// A ramp down has reached the slowest gait: the speed regulation's offset is to be
+    /// set to [`WalkConfig::slow_offset_mps`] once the plant walks that gait's orbit.
+    slow_ff_pending: bool,
+    /// Steps left in which the speed regulation holds that offset.
+    slow_ff_hold: u32,
     /// The hip's height over the stance foot where the push-off began (m).
     push_off_hip_m: f32,
     /// Push-offs since the walk began.
@@ -1023,6 +1043,8 @@ impl Walker {
             push_off: false,
             push_off_ticks: 0,
             push_off_done: false,
+            slow_ff_pending: false,
+            slow_ff_hold: 0,
             push_off_hip_m: 0.0,
             push_off_count: 0,
             profile_steady: false,
@@ -1835,7 +1857,39 @@ impl Walker {
         } else {
             0.0
         };
+        let previous_ramp_mps = self.ramp_mps;
         self.ramp_mps += clamp(self.command_mps - self.ramp_mps, -down, ramp_step);
+        // Arrived at the slowest gait from a faster speed, the offset the regulation
+        // carries is the faster gait's (biped-sim: +0.09 m/s at 1.2, where the slowest
+        // gait needs -0.035 for its 0.42 m/s orbit to walk 0.3): integrated from there
+        // it leans the body back 4-5 steps late and overshoots. Once the plant walks that
+        // orbit the offset is set to the slowest gait's own and held while the lean
+        // takes effect. (Set on the ramp's last steps or while the plant still walks
+        // faster, or integrated on after it, the lean tipped the body back.)
+        let slowest_mps = cfg.min_gait_speed_mps.max(min_speed_mps());
+        if self.ramp_mps < previous_ramp_mps - 1e-4 && self.ramp_mps <= slowest_mps + 1e-4 {
+            self.slow_ff_pending = true;
+        }
+        let mut hold_offset = self.slow_ff_hold > 0;
+        self.slow_ff_hold = self.slow_ff_hold.saturating_sub(1);
+        let excess_mps = speed_mps - slowest_mps;
+        // (Stopping, the offset is let go: see above.)
+        if self.stop_requested {
+            self.slow_ff_pending = false;
+            self.slow_ff_hold = 0;
+            hold_offset = false;
+        }
+        if self.slow_ff_pending
+            && excess_mps >= cfg.slow_offset_min_excess_mps
+            && excess_mps <= cfg.slow_offset_max_excess_mps
+        {
+            self.slow_ff_pending = false;
+            if self.ramp_mps <= slowest_mps + 1e-4 && self.vel_offset > cfg.slow_offset_mps {
+                self.vel_offset = cfg.slow_offset_mps;
+                hold_offset = true;
+                self.slow_ff_hold = cfg.slow_offset_hold_steps;
+            }
+        }
         let target = if self.stop_requested {
             self.stop_target_mps
         } else {
@@ -1848,7 +1902,7 @@ impl Walker {
         // ramp, and the integral wound up over a 1.2 -> 0.3 m/s ramp leans the slowing
         // body back past what it recovers from (biped-sim: a fall backward at 38.7 s).
         let ramping = (self.command_mps - self.ramp_mps).abs() > ramp_step + 1e-4;
-        if self.steps >= cfg.settle_steps && !self.stop_requested && !ramping {
+        if self.steps >= cfg.settle_steps && !self.stop_requested && !ramping && !hold_offset {
             self.vel_offset = clamp_abs(
                 self.vel_offset + cfg.speed_gain * (target - speed_mps),
                 cfg.max_correction_mps,

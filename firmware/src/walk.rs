@@ -154,12 +154,17 @@
 //!   (either alone off: 1.19-1.21; hip and knee reach the 80 N m clamp with or without
 //!   them); the regulation walks it on the 1.3-1.4 gaits, 1.14-1.29 m/s in a slow
 //!   swing, 1.20 over steps 20-50); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
-//!   steps, 0.8 -> 1.2 in 10, 1.2 -> 0.3 in 12 (target 10: the ramp is done in 7 steps,
-//!   then the slowest gait holds its 0.42 m/s orbit for 4-5 steps until the integral
-//!   leans the torso back; a faster lean or a lead on the ramp tip the body back), no
+//!   steps, 0.8 -> 1.2 in 10, 1.2 -> 0.3 in 10 (target 10; the ramp is done in 7 steps,
+//!   then the slowest gait walks its 0.42 m/s orbit; the offset the regulation carried
+//!   from 1.2 m/s, +0.09, is set to the slowest gait's own, [`WalkConfig::slow_offset_mps`],
+//!   at the first step on that orbit and held 2 steps: 0.30-0.31 m/s from the 10th step
+//!   on, no undershoot. Before, integrated from +0.09, it leaned the torso back 4-5
+//!   steps late and undershot to 0.27: 12 steps. The offset set on the ramp's last
+//!   steps, on the short slow step before the orbit, or integrated on from it without
+//!   the hold, tipped the body back; so did a faster lean or a lead on the ramp), no
 //!   fall (it fell at the ramp's end before the regulation paused while the ramp moves),
-//!   but the slow steps after 1.2 -> 0.3 clear the ground by only 3.2-4.9 cm at mid-swing
-//!   (steps 54-58; the 5 cm bound holds for the gaits, not for that transient);
+//!   but the slow steps after 1.2 -> 0.3 clear the ground by only 3.2-4.5 cm at mid-swing
+//!   (steps 54, 55, 57; the 5 cm bound holds for the gaits, not for that transient);
 //!   10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every
 //!   4 s): seeds 1 and 2 walk all five (forward recovered in 3 steps, backward in 1-3);
 //!   seed 3 falls at its first, a backward push on the launch ramp (before the push-off a

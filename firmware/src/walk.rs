@@ -367,8 +367,12 @@ pub struct WalkConfig {
     pub slow_offset_min_excess_mps: f32,
     /// ... and at most this much (m/s: the plant walks that gait's own orbit) ...
     pub slow_offset_max_excess_mps: f32,
-    /// ... and held for this many steps before the integral goes on.
+    /// ... and held for this many steps before the integral goes on; only within this
+    /// many steps of the ramp's arrival (later, a step on that orbit is a push, not the
+    /// ramp's lag; biped-sim: the third step after it).
     pub slow_offset_hold_steps: u32,
+    /// See [`WalkConfig::slow_offset_hold_steps`].
+    pub slow_offset_window_steps: u32,
     /// Time constant of the filter on the orbital energy's deviation from the last
     /// step's at the same phase (s).
     pub energy_dev_time_constant_s: f32,
@@ -466,6 +470,7 @@ impl WalkConfig {
         slow_offset_min_excess_mps: 0.07,
         slow_offset_max_excess_mps: 0.15,
         slow_offset_hold_steps: 2,
+        slow_offset_window_steps: 5,
         energy_dev_time_constant_s: 0.01,
         push_off_phase: 0.3,
         push_off_energy: 0.25,
@@ -767,9 +772,10 @@ pub struct Walker {
     push_off: bool,
     push_off_ticks: u32,
     push_off_done: bool,
-    /// A ramp down has reached the slowest gait: the speed regulation's offset is to be
-    /// set to [`WalkConfig::slow_offset_mps`] once the plant walks that gait's orbit.
-    slow_ff_pending: bool,
+    /// Steps left since a ramp down reached the slowest gait in which the speed
+    /// regulation's offset is set to [`WalkConfig::slow_offset_mps`] once the plant
+    /// walks that gait's orbit.
+    slow_ff_pending: u32,
     /// Steps left in which the speed regulation holds that offset.
     slow_ff_hold: u32,
     /// The hip's height over the stance foot where the push-off began (m).
@@ -1048,7 +1054,7 @@ impl Walker {
             push_off: false,
             push_off_ticks: 0,
             push_off_done: false,
-            slow_ff_pending: false,
+            slow_ff_pending: 0,
             slow_ff_hold: 0,
             push_off_hip_m: 0.0,
             push_off_count: 0,
@@ -1873,22 +1879,25 @@ impl Walker {
         // faster, or integrated on after it, the lean tipped the body back.)
         let slowest_mps = cfg.min_gait_speed_mps.max(min_speed_mps());
         if self.ramp_mps < previous_ramp_mps - 1e-4 && self.ramp_mps <= slowest_mps + 1e-4 {
-            self.slow_ff_pending = true;
+            self.slow_ff_pending = cfg.slow_offset_window_steps;
         }
+        let pending = self.slow_ff_pending > 0;
+        self.slow_ff_pending = self.slow_ff_pending.saturating_sub(1);
         let mut hold_offset = self.slow_ff_hold > 0;
         self.slow_ff_hold = self.slow_ff_hold.saturating_sub(1);
         let excess_mps = speed_mps - slowest_mps;
         // (Stopping, the offset is let go: see above.)
         if self.stop_requested {
-            self.slow_ff_pending = false;
+            self.slow_ff_pending = 0;
             self.slow_ff_hold = 0;
             hold_offset = false;
         }
-        if self.slow_ff_pending
+        if pending
+            && !self.stop_requested
             && excess_mps >= cfg.slow_offset_min_excess_mps
             && excess_mps <= cfg.slow_offset_max_excess_mps
         {
-            self.slow_ff_pending = false;
+            self.slow_ff_pending = 0;
             if self.ramp_mps <= slowest_mps + 1e-4 && self.vel_offset > cfg.slow_offset_mps {
                 self.vel_offset = cfg.slow_offset_mps;
                 hold_offset = true;

@@ -6,11 +6,9 @@
 //! Each target is its own test. Where a target is met the test asserts it; where it is
 //! missed the test asserts the level achieved today (so that it cannot get worse
 //! unnoticed), names the target and prints `TARGET MISSED` with the measured figure.
-//! Missed today: the 1.2 -> 0.3 change of the profile converges in 12 steps (target 10:
-//! the slowest gait's orbit is at 0.42 m/s and the torso lean that slows it is an
-//! integral's); 10 N s pushes: one of 3 seeds falls (a backward push on the launch ramp); cost of
-//! transport 0.115 (target 0.10); +10 kg on the plant's torso falls in the stand before
-//! the walk command.
+//! Missed today: cost of transport 0.115 (target 0.10); +10 kg on the plant's torso falls
+//! in the stand before the walk command; over 10 seeds (`push_report_seeds`) 3 of 50
+//! pushes take 7-10 steps to recover.
 //!
 //! The default tests are bounded (a few seconds of CPU each); the full-length targets
 //! (20 seeds x 1000 steps) are `#[ignore]`d: `cargo test --release -p biped-tests --test

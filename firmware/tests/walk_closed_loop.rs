@@ -589,31 +589,9 @@ fn stop_report_seeds() {
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
     let cases = [
-        (
-            "+10 kg torso",
-            Params {
-                m0: r.m0 + 10.0,
-                ..r
-            },
-        ),
-        (
-            "+20 % segments",
-            Params {
-                m0: r.m0 * 1.2,
-                m1: r.m1 * 1.2,
-                m2: r.m2 * 1.2,
-                ..r
-            },
-        ),
-        (
-            "-20 % segments",
-            Params {
-                m0: r.m0 * 0.8,
-                m1: r.m1 * 0.8,
-                m2: r.m2 * 0.8,
-                ..r
-            },
-        ),
+        ("+10 kg torso", r.with_mass_error(1.0, 10.0)),
+        ("+20 % segments", r.with_mass_error(1.2, 0.0)),
+        ("-20 % segments", r.with_mass_error(0.8, 0.0)),
     ];
     let speed = 0.8;
     let mut failures = Vec::new();

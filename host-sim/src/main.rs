@@ -356,12 +356,10 @@ impl RunArgs {
         // The firmware's model keeps the nominal masses, in every firmware built from
         // `cfg` (the stride map's re-runs too).
         cfg.firmware_params = Some(cfg.plant.params);
-        let p = &mut cfg.plant.params;
-        let k = self.segment_mass_scale as f32;
-        p.m0 *= k;
-        p.m1 *= k;
-        p.m2 *= k;
-        p.m0 += self.torso_payload_kg as f32;
+        cfg.plant.params = cfg
+            .plant
+            .params
+            .with_mass_error(self.segment_mass_scale as f32, self.torso_payload_kg as f32);
     }
 }
 

@@ -84,6 +84,20 @@ impl Params {
     pub fn total_mass(&self) -> f32 {
         self.m0 + 2.0 * self.m1 + 2.0 * self.m2
     }
+
+    /// These parameters with a mass error: the point masses `m0`, `m1`, `m2` scaled by
+    /// `segment_scale`, then `torso_payload_kg` (kg) added to the torso's. For a plant
+    /// that differs from the model its controller was built with (`biped-sim run
+    /// --segment-mass-scale`, `--torso-payload-kg`). Not validated here:
+    /// [`Params::validate`] (and so [`Model::new`]) checks the result.
+    pub fn with_mass_error(self, segment_scale: f32, torso_payload_kg: f32) -> Params {
+        Params {
+            m0: self.m0 * segment_scale + torso_payload_kg,
+            m1: self.m1 * segment_scale,
+            m2: self.m2 * segment_scale,
+            ..self
+        }
+    }
 }
 
 impl Default for Params {

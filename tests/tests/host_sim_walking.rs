@@ -468,13 +468,7 @@ fn the_stride_map_eigenvalue_is_at_most_0_6() {
 /// not the 0.6 target's (printed, not asserted).
 #[test]
 fn the_stride_map_of_a_mass_error_run_is_measured_on_the_runs_firmware() {
-    let r = Params::RABBIT;
-    let plant = Params {
-        m0: r.m0 * 1.2,
-        m1: r.m1 * 1.2,
-        m2: r.m2 * 1.2,
-        ..r
-    };
+    let plant = Params::RABBIT.with_mass_error(1.2, 0.0);
     let (s, _) = walk_on(
         "eigen-mass",
         Scenario::Walk,
@@ -543,31 +537,9 @@ fn cost_of_transport_at_0_8_mps_0_115_achieved_against_0_10() {
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
     let cases = [
-        (
-            "+10 kg torso",
-            Params {
-                m0: r.m0 + 10.0,
-                ..r
-            },
-        ),
-        (
-            "+20 % segments",
-            Params {
-                m0: r.m0 * 1.2,
-                m1: r.m1 * 1.2,
-                m2: r.m2 * 1.2,
-                ..r
-            },
-        ),
-        (
-            "-20 % segments",
-            Params {
-                m0: r.m0 * 0.8,
-                m1: r.m1 * 0.8,
-                m2: r.m2 * 0.8,
-                ..r
-            },
-        ),
+        ("+10 kg torso", r.with_mass_error(1.0, 10.0)),
+        ("+20 % segments", r.with_mass_error(1.2, 0.0)),
+        ("-20 % segments", r.with_mass_error(0.8, 0.0)),
     ];
     let steps = 100u32;
     let duration = WALK_START_S + f64::from(steps) * 0.57 * 1.5;

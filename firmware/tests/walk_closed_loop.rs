@@ -800,6 +800,13 @@ fn push_report_seeds() {
 /// a touchdown, left foot in stance): [`Robot::launch_walking`] from Idle after one tick
 /// that initialises the estimator on the released state.
 fn launch_mid_stride(seed: u64, speed: f32, steps: usize) -> Walk {
+    let (mut robot, mut sim) = released_mid_stride(seed, speed);
+    let mut h = no_hook();
+    run(&mut robot, &mut sim, steps, 1000 * steps as u32, &mut h)
+}
+
+/// The robot and plant of [`launch_mid_stride`], launched and not yet ticked in Walk.
+fn released_mid_stride(seed: u64, speed: f32) -> (Robot<64>, SimHal) {
     let model = Model::new(Params::RABBIT).expect("valid params");
     let p = model.params();
     let sink = p.total_mass() * p.g / GroundContact::DEFAULT.stiffness;
@@ -828,8 +835,34 @@ fn launch_mid_stride(seed: u64, speed: f32, steps: usize) -> Walk {
     robot
         .launch_walking(speed, Leg::Left)
         .expect("launch from Idle");
-    let mut h = no_hook();
-    run(&mut robot, &mut sim, steps, 1000 * steps as u32, &mut h)
+    (robot, sim)
+}
+
+/// The Walker's first tilt on a mid-stride launch, from the line through the feet
+/// ([`biped_firmware::walk::Walker::level_at_start`]), against the plant's torso at that
+/// tick (seed 1): within 3 mrad at every speed (measured -0.7 to -2.3 mrad). Released on
+/// the orbit, both feet stand at the same depth, so their apparent height difference is
+/// all tilt error. The level check after a touchdown subtracts
+/// `WalkConfig::touchdown_level_m` (1.6 mm: the landed foot's apparent height 5 ms into
+/// a real touchdown, the new stance foot loading while the rear one unloads); taken off
+/// here too it put the first tilt +1.1 to +6.9 mrad off (6.9 at 0.3 m/s, the shortest
+/// step), so the start leaves it out.
+#[test]
+fn the_first_tilt_of_a_mid_stride_launch_is_the_plants() {
+    let mut worst = 0.0f32;
+    for speed in [0.3f32, 0.5, 0.8, 1.0, 1.2] {
+        let (mut robot, mut sim) = released_mid_stride(1, speed);
+        robot.tick(&mut sim);
+        assert_eq!(robot.mode(), Mode::Walk);
+        let tilt = robot.walker().expect("walking").tilt();
+        let truth = sim.truth().q[idx::ALPHA];
+        println!(
+            "{speed:.1} m/s: first tilt {tilt:+.4} rad, plant {truth:+.4}, error {:+.4}",
+            tilt - truth
+        );
+        worst = worst.max((tilt - truth).abs());
+    }
+    assert!(worst < 0.003, "first tilt off by {worst:.4} rad");
 }
 
 /// `Robot::launch_walking` mid-stride (a gantry's release on the orbit just after a

@@ -294,8 +294,13 @@ pub struct WalkConfig {
     pub min_gait_speed_mps: f32,
     /// The foot placement's gain while stopping (0..=1).
     pub stop_placement_gain: f32,
-    /// A stop is completed at the latest this many steps after it was asked for.
-    pub stop_steps: u32,
+    /// A stop that has not come to rest is completed at a touchdown (the last resort)
+    /// once this many steps have begun on the slowest gait at the ramp's end: the bound
+    /// follows the ramp's length from whatever gait the stop starts (from the library's
+    /// fastest, 1.4 m/s, ten steps at 0.1 m/s a step), instead of a count from the
+    /// request (12, which left 2 steps on the slowest gait from 1.4 m/s and would end a
+    /// slower ramp or a longer library before the slowest gait).
+    pub stop_brake_steps: u32,
     /// While stopping, the gait's speed drops by this much a step (m/s).
     pub stop_decel_mps: f32,
     /// ... and on the slowest gait the stop's placement gain grows by this a step.
@@ -458,7 +463,7 @@ impl WalkConfig {
         max_rate_fraction: 1.3,
         placement_gain: 0.3,
         stop_placement_gain: 0.3,
-        stop_steps: 12,
+        stop_brake_steps: 4,
         stop_decel_mps: 0.1,
         stop_gain_step: 0.2,
         stop_rest_speed_mps: 0.08,
@@ -815,8 +820,6 @@ pub struct Walker {
     /// The first tick takes the tilt from the line through the feet (both on the level
     /// ground just after a touchdown): a walk launched mid-stride.
     level_at_start: bool,
-    /// Steps since the stop request.
-    stop_steps: u32,
     /// While stopping, the gait's speed ramping down (m/s).
     stop_target_mps: f32,
     /// Stopping: at rest on the slowest gait, the rear foot being put down.
@@ -1087,7 +1090,6 @@ impl Walker {
             bias: 0.0,
             tilt_init: false,
             level_at_start: false,
-            stop_steps: 0,
             stop_target_mps: v,
             settling: false,
             brake_steps: 0,
@@ -1145,8 +1147,9 @@ impl Walker {
     }
 
     /// Asks to stop: the gait slows by [`WalkConfig::stop_decel_mps`] a step to the
-    /// slowest, and the walk stops at the first touchdown after that with a step at most
-    /// ... (see [`WalkConfig::stop_rest_speed_mps`]), or [`WalkConfig::stop_steps`] after the request.
+    /// slowest, where the walk stops once the body has come to rest (see
+    /// [`WalkConfig::stop_rest_speed_mps`]), or at the latest at a touchdown
+    /// [`WalkConfig::stop_brake_steps`] steps into the slowest gait.
     pub fn request_stop(&mut self) {
         if !self.stop_requested {
             self.stop_requested = true;
@@ -1992,15 +1995,13 @@ impl Walker {
         // The new stance leg's phase rate: the old swing leg's, at the same torso.
         self.rate = self.rate.max(0.0);
         out.touchdown = true;
-        if self.stop_requested {
-            self.stop_steps = self.stop_steps.saturating_add(1);
-            if self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps {
-                self.brake_steps = self.brake_steps.saturating_add(1);
-            }
+        if self.stop_requested && self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps
+        {
+            self.brake_steps = self.brake_steps.saturating_add(1);
         }
         // At a touchdown only as the last resort: the body moves at about 1 m/s there on
         // the slow gaits, too fast for the stand (it is stopped at rest, see `tick`).
-        out.stopped = self.stop_requested && self.stop_steps >= cfg.stop_steps;
+        out.stopped = self.stop_requested && self.brake_steps >= cfg.stop_brake_steps;
     }
 }
 
@@ -2143,6 +2144,50 @@ mod tests {
             assert_eq!(bits(&oa), bits(&ob));
         }
         assert!(a.tilt() != 0.0);
+    }
+
+    /// The forced stop (the last resort of a stop that does not come to rest) comes a
+    /// fixed number of steps into the slowest gait, after the ramp down from any gait:
+    /// from the library's fastest at the default ramp and at slower ramps (with a count
+    /// from the request, 12 steps, a ramp of 0.05 m/s a step from 1.4 m/s was cut off at
+    /// 0.76 m/s).
+    #[test]
+    fn a_stop_is_forced_only_on_the_slowest_gait_after_the_ramp() {
+        for decel in [0.1f32, 0.05, 0.02] {
+            let cfg = WalkConfig {
+                stop_decel_mps: decel,
+                ..WalkConfig::DEFAULT
+            };
+            let mut w = Walker::new(cfg, Leg::Left, max_speed_mps());
+            // The speed regulation may walk the fastest gait.
+            w.gait_speed_mps = fastest_gait_mps();
+            w.request_stop();
+            let slowest = min_speed_mps() + 0.5 * decel;
+            let mut reached = None;
+            let mut forced = None;
+            for n in 1..=500u32 {
+                // Fast steps: the body never comes to rest.
+                w.ticks_in_step = 500;
+                let mut out = WalkOutput::default();
+                w.touchdown(1e-3, 0.6, &mut out);
+                if reached.is_none() && w.stop_target_mps <= slowest {
+                    reached = Some(n);
+                }
+                if out.stopped {
+                    forced = Some(n);
+                    break;
+                }
+            }
+            let (reached, forced) = (reached.expect("ramp ends"), forced.expect("forced"));
+            // The ramp's length from the grid point below the fastest gait.
+            let ramp =
+                ((fastest_gait_mps() - min_speed_mps() - STOP_GRID_OFFSET_MPS) / decel) as u32;
+            assert!(
+                reached.abs_diff(ramp) <= 1,
+                "{decel}: ramp {reached} vs {ramp}"
+            );
+            assert_eq!(forced, reached + cfg.stop_brake_steps - 1, "{decel}");
+        }
     }
 
     fn get_alpha(q: &[f32; DOF]) -> f32 {

@@ -173,12 +173,21 @@
 //!   but the slow steps after 1.2 -> 0.3 clear the ground by only 3.2-4.5 cm at mid-swing
 //!   (steps 54, 55, 57; the 5 cm bound holds for the gaits, not for that transient);
 //!   10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every
-//!   4 s): seeds 1 and 2 walk all five (forward recovered in 3 steps, backward in 1-3);
-//!   seed 3 falls at its first, a backward push on the launch ramp (before the push-off a
+//!   4 s): seeds 1-3 walk all five, each recovered within 5 steps (before the push-off a
 //!   backward push near a touchdown fell on each of the 3 seeds). Seeds 1-10
-//!   (`host_sim_walking -- --ignored push_report_seeds`): 3 fall, 36 of 40 pushes
-//!   recovered within 5 steps (without the push-off 7 fall, 26 of 31); seeds 4 and 9 fall
-//!   at a forward push (seed 4 also without the push-off).
+//!   (`host_sim_walking -- --ignored push_report_seeds`): 0 fall, 47 of 50 within 5
+//!   steps; over seeds 1-300 (`PUSH_SEEDS=300`) 31 seeds fall (at one of their five
+//!   pushes, mostly backward ones near a touchdown) and 1327 of 1423 pushes recover
+//!   within 5 steps. The slow recoveries (7-16 steps) are the speed regulation's: a
+//!   pushed step's error (0.2-0.45 m/s) stays in its integral, and through biped-sim the
+//!   0.8 m/s gait walks at 0.845 (the integral settles near -0.045); the launch's lag
+//!   behind the ramp leaves it at +0.045 and repeated forward pushes wound it to -0.13,
+//!   and at a tenth of a small error a step it takes 7-10 steps to come within 0.05 m/s
+//!   of the command. Integrating only the error within 0.1 m/s and letting the rest act
+//!   on the next steps through a term that decays by 0.7 a step: 1372 of 1422 over 300
+//!   seeds, 30 fall, but 0.8 -> 1.2 m/s then took 14 steps instead of 10 (the lag of a
+//!   ramp up is an offset the faster gaits need); without the decaying term 11 of 60
+//!   seeds fell instead of 2.
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
@@ -1677,7 +1686,15 @@ impl Walker {
                     self.push_off = false;
                     self.push_off_done = true;
                     // (As from a step's start: the offsets from where the outputs are,
-                    // blended out over half a step.)
+                    // blended out over half a step; of all four, though only the swing
+                    // leg's references left the gait. The torso thrown back by the
+                    // push-off (0.07 rad of error, SimHal seed 8), pulled upright at once
+                    // through the stance hip, pushes the hip back and takes the energy
+                    // the push-off gave. Re-offset the swing leg only: SimHal's two
+                    // misses near a touchdown recover (300 of 300), but through biped-sim
+                    // 11 of 120 seeds fall instead of 7, seeds 2 and 3 among them; the
+                    // stance knee kept as well: 5 of 120, but seed 3's launch-ramp push
+                    // then takes 8 steps and SimHal recovers 294 of 300.)
                     self.step_start_pending = true;
                 } else {
                     self.push_off_ticks = self.push_off_ticks.saturating_add(1);

@@ -254,7 +254,8 @@ fn walk_pushed(name: &str, seed: u64) -> Summary {
 /// the hip with the body's orbital energy still negative; with the push-off going on while
 /// the energy is low (`WalkConfig::push_off_stall_energy`) it recovers in 5 steps. Over
 /// seeds 1-10 (`push_report_seeds`) 0 fall, 47 of 50 pushes recovered within 5 steps (the
-/// rest in 7-10). Before the push-off a backward push near a touchdown fell on each of the
+/// rest in 7-10: the speed regulation's integral keeps the pushed step's error, or the
+/// launch's); over seeds 1-300 (`PUSH_SEEDS=300`) 31 fall, 1327 of 1423 within 5. Before the push-off a backward push near a touchdown fell on each of the
 /// 3 seeds. Asserted is what holds: no seed falls, every push recovered within 5 steps.
 #[test]
 fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {

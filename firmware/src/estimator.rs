@@ -49,6 +49,14 @@ pub struct Estimator {
     trig: Option<TrigTerms>,
 }
 
+/// The terms of `q`, off the hot path: the estimator's updates keep its terms current, so
+/// this runs only before the first update and after a [`Estimator::set_tilt`].
+#[cold]
+#[inline(never)]
+fn evaluate_trig<T: Trig>(model: &Model<T>, q: &[f32; biped_model::DOF]) -> TrigTerms {
+    model.trig_terms(q)
+}
+
 /// `a` wrapped into `[-pi, pi]` (for differences of angles already in that range).
 fn wrap(a: f32) -> f32 {
     use core::f32::consts::{PI, TAU};
@@ -84,6 +92,17 @@ impl Estimator {
     /// [`Estimator::set_tilt`] (the torso angle changed).
     pub fn trig_terms(&self) -> Option<&TrigTerms> {
         self.trig.as_ref()
+    }
+
+    /// The latest estimate with the trigonometric terms of its positions: the last
+    /// update's when they are still current ([`Estimator::trig_terms`]), else evaluated
+    /// here with `model`'s backend and kept (before the first update, or after
+    /// [`Estimator::set_tilt`]). The one place the controllers' terms come from, so every
+    /// controller has a single path.
+    #[inline]
+    pub fn estimate_with_trig<T: Trig>(&mut self, model: &Model<T>) -> (&Estimate, &TrigTerms) {
+        let q = &self.est.state.q;
+        (&self.est, self.trig.get_or_insert_with(|| evaluate_trig(model, q)))
     }
 
     /// Whether at least one update has run.
@@ -376,17 +395,7 @@ mod tests {
         let model = Model::new(Params::RABBIT).expect("valid");
         let mut e = Estimator::new(Config::DEFAULT.estimator);
         assert!(e.trig_terms().is_none());
-        let bits = |t: &TrigTerms| {
-            [
-                t.alpha,
-                t.beta_l,
-                t.gamma_r,
-                t.thigh_l,
-                t.shank_r,
-                t.beta_gamma_l,
-            ]
-            .map(|sc| (sc.sin.to_bits(), sc.cos.to_bits()))
-        };
+        let bits = |t: &TrigTerms| t.to_array().map(|sc| (sc.sin.to_bits(), sc.cos.to_bits()));
         for i in 0..50 {
             let m = level_measurements(0.1 + 0.01 * i as f32, 0.3);
             let est = *e.update(&model, &m, 0, 1e-3, 2e-3);
@@ -395,11 +404,27 @@ mod tests {
         }
         e.set_tilt(0.2, 0.0);
         assert!(e.trig_terms().is_none());
+        // The controllers' path evaluates them again, for the new tilt.
+        let (est, t) = e.estimate_with_trig(&model);
+        let (q, got) = (est.state.q, bits(t));
+        assert_eq!(q[idx::ALPHA], 0.2);
+        assert_eq!(got, bits(&model.trig_terms(&q)));
+        assert_eq!(e.trig_terms().map(bits), Some(got));
         let est = *e.update(&model, &level_measurements(0.2, 0.0), 0, 1e-3, 2e-3);
         assert_eq!(
             e.trig_terms().map(bits),
             Some(bits(&model.trig_terms(&est.state.q)))
         );
+        let (_, t) = e.estimate_with_trig(&model);
+        assert_eq!(bits(t), bits(&model.trig_terms(&est.state.q)));
+    }
+
+    #[test]
+    fn the_terms_before_the_first_update_are_those_of_the_default_estimate() {
+        let model = Model::new(Params::RABBIT).expect("valid");
+        let mut e = Estimator::new(Config::DEFAULT.estimator);
+        let (est, t) = e.estimate_with_trig(&model);
+        assert_eq!(*t, model.trig_terms(&est.state.q));
     }
 
     #[test]

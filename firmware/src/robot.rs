@@ -668,7 +668,7 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
-            let (est, trig) = (self.estimator.estimate(), self.estimator.trig_terms());
+            let (est, trig) = self.estimator.estimate_with_trig(&self.model);
             match parts.walk_torques(&mut self.walker, est, trig, probe) {
                 Ok((c, sat, stopped)) => {
                     cmd = c;
@@ -702,7 +702,7 @@ impl<const N: usize> Robot<N> {
             };
             // The stand on its own takes the path it always took: the trim is only for a
             // stand with a walk asked for.
-            let (est, trig) = (self.estimator.estimate(), self.estimator.trig_terms());
+            let (est, trig) = self.estimator.estimate_with_trig(&self.model);
             let out = if self.walk_requested.is_some() {
                 parts.trimmed_stand_torques(&mut self.rise, &mut self.trim, est, trig, probe)
             } else {
@@ -837,7 +837,7 @@ impl Parts<'_> {
         &mut self,
         walker: &mut Option<Walker>,
         est: &Estimate,
-        trig: Option<&TrigTerms>,
+        trig: &TrigTerms,
         probe: &mut P,
     ) -> Result<(JointCommand, u8, bool), FaultReason> {
         let period_s = self.cfg.period_s();
@@ -846,10 +846,7 @@ impl Parts<'_> {
             return Err(FaultReason::NonFiniteTorque);
         };
         probe.enter(Stage::Controller);
-        let out = match trig {
-            Some(t) => walker.tick_with(self.model, &self.cfg.controller, est, t, period_s),
-            None => walker.tick(self.model, &self.cfg.controller, est, period_s),
-        };
+        let out = walker.tick_with(self.model, &self.cfg.controller, est, trig, period_s);
         probe.enter(Stage::Modes);
         // The tilt checked is the Walker's own (set in its tick): the estimator's jolts by
         // up to 0.3 rad around touchdowns, past the limit on the forward-leaning fast gaits.
@@ -958,7 +955,7 @@ impl Parts<'_> {
         &mut self,
         rise: &mut Option<(f32, f32, u32)>,
         est: &Estimate,
-        trig: Option<&TrigTerms>,
+        trig: &TrigTerms,
         probe: &mut P,
     ) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
@@ -966,10 +963,7 @@ impl Parts<'_> {
         }
         let cfg = rise_targets(self.cfg, rise);
         probe.enter(Stage::Controller);
-        let out = match trig {
-            Some(t) => controller::stand_with(self.model, &cfg, est, t),
-            None => controller::stand(self.model, &cfg, est),
-        };
+        let out = controller::stand_with(self.model, &cfg, est, trig);
         probe.enter(Stage::Modes);
         self.guard(out)
     }
@@ -981,7 +975,7 @@ impl Parts<'_> {
         rise: &mut Option<(f32, f32, u32)>,
         trim: &mut LaunchTrim,
         est: &Estimate,
-        trig: Option<&TrigTerms>,
+        trig: &TrigTerms,
         probe: &mut P,
     ) -> Result<(JointCommand, u8), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
@@ -993,13 +987,7 @@ impl Parts<'_> {
         cfg.torso_pitch_rad += trim.pitch_rad;
         cfg.hip_height_m += trim.hip_y_m;
         probe.enter(Stage::Controller);
-        let out = match trig {
-            Some(t) => controller::stand_shifted(self.model, &cfg, est, t, trim.hip_x_m),
-            None => {
-                let t = self.model.trig_terms(&est.state.q);
-                controller::stand_shifted(self.model, &cfg, est, &t, trim.hip_x_m)
-            }
-        };
+        let out = controller::stand_shifted(self.model, &cfg, est, trig, trim.hip_x_m);
         probe.enter(Stage::Modes);
         if let Ok(o) = &out {
             let k = &est.kinematics;

@@ -188,7 +188,7 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5541 instructions,
+//!   a stand on the MCU): whole tick min 3981 / median 4221 / max 5501 instructions,
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
 //!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the
@@ -1301,6 +1301,10 @@ impl Walker {
     /// (the estimator's, [`crate::estimator::Estimator::trig_terms`], from the same
     /// model's backend): the same result, with the joints' terms taken from them instead
     /// of evaluated again (the Walker's own torso tilt is evaluated).
+    // Never inlined: `Robot::run` is its one caller, and inlined there it merges the
+    // walker's frame and registers into every tick's (on the M4F: the tick's stack 1448
+    // -> 1840 B, a standing tick 40 instructions and a walking one 120 more).
+    #[inline(never)]
     pub fn tick_with<T: Trig>(
         &mut self,
         model: &Model<T>,

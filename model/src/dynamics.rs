@@ -41,19 +41,7 @@ pub(crate) fn check_trig(t: &TrigTerms) -> Result<(), ModelError> {
 /// The 22 values of trig terms.
 #[inline(always)]
 pub(crate) fn trig_values(t: &TrigTerms) -> [f32; 22] {
-    let v = [
-        t.alpha,
-        t.beta_l,
-        t.beta_r,
-        t.gamma_l,
-        t.gamma_r,
-        t.thigh_l,
-        t.thigh_r,
-        t.shank_l,
-        t.shank_r,
-        t.beta_gamma_l,
-        t.beta_gamma_r,
-    ];
+    let v = t.to_array();
     let mut out = [0.0; 22];
     for (o, sc) in out.chunks_exact_mut(2).zip(v) {
         o[0] = sc.sin;

@@ -196,19 +196,7 @@ impl Gen {
     fn trig(&mut self, model: &Model, q: &[f32; 7]) -> TrigTerms {
         let mut t = model.trig_terms(q);
         if self.p_hostile > 0.0 && self.rng.random_bool(self.p_hostile) {
-            let fields = [
-                &mut t.alpha,
-                &mut t.beta_l,
-                &mut t.beta_r,
-                &mut t.gamma_l,
-                &mut t.gamma_r,
-                &mut t.thigh_l,
-                &mut t.thigh_r,
-                &mut t.shank_l,
-                &mut t.shank_r,
-                &mut t.beta_gamma_l,
-                &mut t.beta_gamma_r,
-            ];
+            let fields = t.each_mut();
             let k = self.rng.random_range(0..fields.len());
             let v = self.hostile();
             if self.rng.random_bool(0.5) {
@@ -316,19 +304,7 @@ impl Values for SinCos {
 impl Values for TrigTerms {
     fn values(&self, out: &mut Vec<f32>) {
         let t = self;
-        for sc in [
-            t.alpha,
-            t.beta_l,
-            t.beta_r,
-            t.gamma_l,
-            t.gamma_r,
-            t.thigh_l,
-            t.thigh_r,
-            t.shank_l,
-            t.shank_r,
-            t.beta_gamma_l,
-            t.beta_gamma_r,
-        ] {
+        for sc in t.to_array() {
             sc.values(out);
         }
     }

@@ -342,20 +342,7 @@ fn terms_at_hand_give_the_same_bits() {
         let got = t.with_alpha(biped_model::SinCos { sin, cos });
         // Bit for bit (PartialEq on f32 would let -0 == +0 through).
         let bits = |t: &biped_model::TrigTerms| {
-            [
-                t.alpha,
-                t.beta_l,
-                t.beta_r,
-                t.gamma_l,
-                t.gamma_r,
-                t.thigh_l,
-                t.thigh_r,
-                t.shank_l,
-                t.shank_r,
-                t.beta_gamma_l,
-                t.beta_gamma_r,
-            ]
-            .map(|sc| (sc.sin.to_bits(), sc.cos.to_bits()))
+            t.to_array().map(|sc| (sc.sin.to_bits(), sc.cos.to_bits()))
         };
         assert_eq!(bits(&got), bits(&want));
     }

@@ -144,6 +144,48 @@ pub struct TrigTerms {
 }
 
 impl TrigTerms {
+    /// The number of angles, [`TrigTerms::to_array`]'s length.
+    pub const LEN: usize = 11;
+
+    /// Every term, in the fields' order (`alpha`, `beta_l`, `beta_r`, `gamma_l`,
+    /// `gamma_r`, `thigh_l`, `thigh_r`, `shank_l`, `shank_r`, `beta_gamma_l`,
+    /// `beta_gamma_r`): the one list of them, for checks, comparisons and logs.
+    #[inline(always)]
+    pub fn to_array(&self) -> [SinCos; Self::LEN] {
+        let t = self;
+        [
+            t.alpha,
+            t.beta_l,
+            t.beta_r,
+            t.gamma_l,
+            t.gamma_r,
+            t.thigh_l,
+            t.thigh_r,
+            t.shank_l,
+            t.shank_r,
+            t.beta_gamma_l,
+            t.beta_gamma_r,
+        ]
+    }
+
+    /// Every term by mutable reference, in [`TrigTerms::to_array`]'s order.
+    pub fn each_mut(&mut self) -> [&mut SinCos; Self::LEN] {
+        let t = self;
+        [
+            &mut t.alpha,
+            &mut t.beta_l,
+            &mut t.beta_r,
+            &mut t.gamma_l,
+            &mut t.gamma_r,
+            &mut t.thigh_l,
+            &mut t.thigh_r,
+            &mut t.shank_l,
+            &mut t.shank_r,
+            &mut t.beta_gamma_l,
+            &mut t.beta_gamma_r,
+        ]
+    }
+
     /// Five backend evaluations and six angle sums.
     #[inline]
     pub fn new<T: Trig>(q: &Coords) -> TrigTerms {

@@ -393,6 +393,52 @@ pub fn stack_used_by(window: usize, f: impl FnOnce()) -> usize {
     top - first_used(bottom, top)
 }
 
+// ---- the closed-loop scenario ------------------------------------------------------------
+
+/// The robot and plant the closed-loop images (`firmware_stand`, `firmware_walk`,
+/// `tick_stages`) start from, as `(Robot<16>, SimHal)`: `Robot<16>` with
+/// [`biped_firmware::Config::DEFAULT`] on the `sim` plant with
+/// [`biped_model::Params::RABBIT`], standing at the controller's hip height on feet 0.24 m
+/// apart with the torso at `$alpha_rad` and the base moving forward at `$nudge_m_s` (m/s),
+/// held in Stand. Exits with status 2 and a message if any part of it is refused.
+///
+/// A macro, not a function: expanded in each image, the images compile as they did with
+/// the setup written out. As a library function it changed the code layout, and with it
+/// the tick's instruction counts by 40 and each image's flash by 15 KB.
+#[macro_export]
+macro_rules! closed_loop {
+    ($alpha_rad:expr, $nudge_m_s:expr) => {{
+        use biped_firmware::sim::{SimConfig, SimHal};
+        use biped_firmware::{Config, Robot};
+        use biped_model::{idx, GroundContact, Model, Params, Stance};
+        use $crate::{exit, hprintln};
+        let params = Params::RABBIT;
+        let cfg = Config::DEFAULT;
+        let stance = Stance {
+            hip_height: cfg.controller.hip_height_m,
+            half_stance: 0.12,
+            alpha: $alpha_rad,
+        };
+        let Ok(mut initial) =
+            Model::new(params).and_then(|m| m.standing_state(&stance, &GroundContact::DEFAULT))
+        else {
+            hprintln!("sim: stance out of reach");
+            exit(2)
+        };
+        initial.qd[idx::X0] = $nudge_m_s;
+        let Ok(mut sim) = SimHal::new(SimConfig::DEFAULT, params, initial) else {
+            hprintln!("sim: invalid start");
+            exit(2)
+        };
+        let Ok(mut robot) = Robot::<16>::new(cfg, params) else {
+            hprintln!("robot: invalid params");
+            exit(2)
+        };
+        sim.start_held(&mut robot);
+        (robot, sim)
+    }};
+}
+
 // ---- exit, panic, faults ---------------------------------------------------------------
 
 /// Ends the QEMU run with `code` as its exit status (0 = success), via semihosting

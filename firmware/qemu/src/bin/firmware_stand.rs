@@ -6,9 +6,8 @@
 #![no_std]
 #![no_main]
 
-use biped_firmware::sim::{SimConfig, SimHal};
-use biped_firmware::{Config, Mode, Robot};
-use biped_model::{idx, GroundContact, Model, Params, Stance};
+use biped_firmware::{Mode, Robot};
+use biped_model::idx;
 use biped_qemu::{exit, hprintln, instructions, peak_stack, stack_used_by};
 use cortex_m_rt::entry;
 
@@ -17,29 +16,7 @@ const TICKS: usize = 2000;
 #[entry]
 fn main() -> ! {
     biped_qemu::init();
-    let params = Params::RABBIT;
-    let cfg = Config::DEFAULT;
-    let stance = Stance {
-        hip_height: cfg.controller.hip_height_m,
-        half_stance: 0.12,
-        alpha: 0.02,
-    };
-    let Ok(mut initial) =
-        Model::new(params).and_then(|m| m.standing_state(&stance, &GroundContact::DEFAULT))
-    else {
-        hprintln!("sim: stance out of reach");
-        exit(2)
-    };
-    initial.qd[idx::X0] = 0.02;
-    let Ok(mut sim) = SimHal::new(SimConfig::DEFAULT, params, initial) else {
-        hprintln!("sim: invalid start");
-        exit(2)
-    };
-    let Ok(mut robot) = Robot::<16>::new(cfg, params) else {
-        hprintln!("robot: invalid params");
-        exit(2)
-    };
-    sim.start_held(&mut robot);
+    let (mut robot, mut sim) = biped_qemu::closed_loop!(0.02, 0.02);
 
     // Instructions per tick, u16 to keep RAM small (a tick is well under 65k).
     let mut samples = [0u16; TICKS];

@@ -7,9 +7,8 @@
 #![no_std]
 #![no_main]
 
-use biped_firmware::sim::{SimConfig, SimHal};
-use biped_firmware::{Config, Mode, Robot};
-use biped_model::{idx, GroundContact, Model, Params, Stance};
+use biped_firmware::{Config, Mode};
+use biped_model::idx;
 use biped_qemu::{exit, hprintln, instructions};
 use cortex_m_rt::entry;
 
@@ -23,28 +22,8 @@ const SAMPLES: usize = 12_000;
 #[entry]
 fn main() -> ! {
     biped_qemu::init();
-    let params = Params::RABBIT;
     let cfg = Config::DEFAULT;
-    let stance = Stance {
-        hip_height: cfg.controller.hip_height_m,
-        half_stance: 0.12,
-        alpha: 0.0,
-    };
-    let Ok(initial) =
-        Model::new(params).and_then(|m| m.standing_state(&stance, &GroundContact::DEFAULT))
-    else {
-        hprintln!("sim: stance out of reach");
-        exit(2)
-    };
-    let Ok(mut sim) = SimHal::new(SimConfig::DEFAULT, params, initial) else {
-        hprintln!("sim: invalid start");
-        exit(2)
-    };
-    let Ok(mut robot) = Robot::<16>::new(cfg, params) else {
-        hprintln!("robot: invalid params");
-        exit(2)
-    };
-    sim.start_held(&mut robot);
+    let (mut robot, mut sim) = biped_qemu::closed_loop!(0.0, 0.0);
     if robot.request_walk(SPEED_MPS).is_err() {
         hprintln!("walk: {} m/s refused", SPEED_MPS);
         exit(2)

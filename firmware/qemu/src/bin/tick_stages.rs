@@ -18,9 +18,9 @@
 #![no_std]
 #![no_main]
 
-use biped_firmware::sim::{SimConfig, SimHal};
+use biped_firmware::sim::SimHal;
 use biped_firmware::{Config, Mode, Robot};
-use biped_model::{idx, GroundContact, Model, Params, Stance};
+use biped_model::idx;
 use biped_qemu::{exit, hprintln, Breakdown, StageTimer};
 use cortex_m_rt::entry;
 
@@ -29,33 +29,6 @@ const SPEED_MPS: f32 = 0.8;
 const STEPS: u32 = 20;
 const MIN_DISTANCE_M: f32 = 6.0;
 const WALK_SAMPLES: usize = 12_000;
-
-fn setup(alpha: f32, nudge_m_s: f32) -> (Robot<16>, SimHal) {
-    let params = Params::RABBIT;
-    let cfg = Config::DEFAULT;
-    let stance = Stance {
-        hip_height: cfg.controller.hip_height_m,
-        half_stance: 0.12,
-        alpha,
-    };
-    let Ok(mut initial) =
-        Model::new(params).and_then(|m| m.standing_state(&stance, &GroundContact::DEFAULT))
-    else {
-        hprintln!("sim: stance out of reach");
-        exit(2)
-    };
-    initial.qd[idx::X0] = nudge_m_s;
-    let Ok(mut sim) = SimHal::new(SimConfig::DEFAULT, params, initial) else {
-        hprintln!("sim: invalid start");
-        exit(2)
-    };
-    let Ok(mut robot) = Robot::<16>::new(cfg, params) else {
-        hprintln!("robot: invalid params");
-        exit(2)
-    };
-    sim.start_held(&mut robot);
-    (robot, sim)
-}
 
 /// One probed tick and the plant's step; the stages if `keep`.
 fn tick(robot: &mut Robot<16>, sim: &mut SimHal) -> [u64; biped_qemu::STAGES] {
@@ -72,7 +45,7 @@ fn main() -> ! {
     let mut ok = true;
 
     // Stand, as `firmware_stand`.
-    let (mut robot, mut sim) = setup(0.02, 0.02);
+    let (mut robot, mut sim) = biped_qemu::closed_loop!(0.02, 0.02);
     let mut stand = Breakdown::<STAND_TICKS>::new();
     for _ in 0..STAND_TICKS {
         let stages = tick(&mut robot, &mut sim);
@@ -89,7 +62,7 @@ fn main() -> ! {
     stand.print();
 
     // Walk, as `firmware_walk`.
-    let (mut robot, mut sim) = setup(0.0, 0.0);
+    let (mut robot, mut sim) = biped_qemu::closed_loop!(0.0, 0.0);
     if robot.request_walk(SPEED_MPS).is_err() {
         hprintln!("walk: {} m/s refused", SPEED_MPS);
         exit(2)

@@ -16,7 +16,10 @@
 //! 4. Feedback: joint PD (torque gains) to the reference; then soft joint limits and
 //!    saturation.
 
-use biped_model::{idx, FootForces, JointTorques, Model, ModelError, State, Trig, TrigTerms, Vec2};
+use biped_model::{
+    idx, FootForces, JointTorques, Kinematics, LegPoints, Model, ModelError, State, Trig,
+    TrigTerms, Vec2,
+};
 
 use crate::config::ControllerConfig;
 use crate::estimator::Estimate;
@@ -38,6 +41,10 @@ pub struct StandOutput {
     pub non_finite: u8,
     /// The hip position aimed for (m, world frame).
     pub hip_target: Vec2,
+    /// The saturated moments less the feed-forward (N m), in [`JointTorques::to_array`]
+    /// order: what the model's gravity and contact terms left to the feedback, for
+    /// [`unmodelled_weight_n`].
+    pub feedback: [f32; 4],
 }
 
 impl ControllerConfig {
@@ -188,7 +195,8 @@ pub fn stand_shifted<T: Trig>(
         s.qd[idx::GAMMA_L],
         s.qd[idx::GAMMA_R],
     ];
-    let mut torques = id.torques.to_array();
+    let feed_forward = id.torques.to_array();
+    let mut torques = feed_forward;
     let mut saturated = 0u8;
     let mut non_finite = 0u8;
     for ((t, j), ((&q, &qd), r)) in torques
@@ -213,12 +221,48 @@ pub fn stand_shifted<T: Trig>(
         }
         *t = clamp_abs(*t, limit);
     }
+    let mut feedback = [0.0; 4];
+    for ((f, t), ff) in feedback.iter_mut().zip(torques).zip(feed_forward) {
+        *f = t - ff;
+    }
     Ok(StandOutput {
         torques: JointTorques::from_array(torques),
         saturated,
         non_finite,
         hip_target,
+        feedback,
     })
+}
+
+/// The vertical ground force (N, up) that the feet carry beyond what the stand's
+/// feed-forward assumed, from its joint `feedback` ([`StandOutput::feedback`]) at the
+/// points `k`: a load the model does not know (a payload). At rest a joint's moment is its
+/// gravity term less the foot force's virtual work (`tau_j = G_j - (dp_foot/dq_j) . F`),
+/// so the feedback that holds the pose is `-(dp_foot/dq_j) . dF`, two equations per leg
+/// for the foot force's error `dF`; the torso's own point moves with no joint, so a
+/// payload on it shows only through `dF`. Quasi-static: accelerations read as load. 0
+/// for a leg stretched straight (the two equations then coincide).
+pub fn unmodelled_weight_n(k: &Kinematics, feedback: &[f32; 4]) -> f32 {
+    leg_force_error(k.hip.pos, &k.left, feedback[0], feedback[2]).y
+        + leg_force_error(k.hip.pos, &k.right, feedback[1], feedback[3]).y
+}
+
+/// The foot force error (N) of one leg from its hip and knee feedback (N m).
+fn leg_force_error(hip: Vec2, leg: &LegPoints, hip_nm: f32, knee_nm: f32) -> Vec2 {
+    // The thigh's absolute angle is alpha - beta and the shank's that plus gamma, each
+    // point `below` its joint along -(sin, cos): dp_foot/dbeta = (-d.y, d.x) with d the
+    // foot from the hip, dp_foot/dgamma = (e.y, -e.x) with e the foot from the knee.
+    let d = leg.foot.pos - hip;
+    let e = leg.foot.pos - leg.knee.pos;
+    let det = d.y * e.x - d.x * e.y;
+    if !(det.abs() > 1e-4) {
+        return Vec2::new(0.0, 0.0);
+    }
+    let inv = 1.0 / det;
+    Vec2::new(
+        (hip_nm * e.x + d.x * knee_nm) * inv,
+        (d.y * knee_nm + hip_nm * e.y) * inv,
+    )
 }
 
 #[cfg(test)]
@@ -228,6 +272,72 @@ mod tests {
     use crate::estimator::Estimator;
     use crate::sensors::Measurements;
     use biped_model::Params;
+
+    #[test]
+    fn the_feedback_that_holds_a_heavier_load_gives_its_weight_back() {
+        let model = Model::new(Params::RABBIT).expect("valid");
+        let mut s = State::default();
+        s.q[idx::Y0] = 1.0;
+        for (i, (a, b, c, d, e)) in [
+            (0.0, 0.3, -0.2, 0.5, 0.4),
+            (0.1, 0.6, 0.1, 0.7, 0.9),
+            (-0.2, 0.2, 0.5, 0.3, 1.1),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            s.q[idx::ALPHA] = a;
+            s.q[idx::BETA_L] = b;
+            s.q[idx::BETA_R] = c;
+            s.q[idx::GAMMA_L] = d;
+            s.q[idx::GAMMA_R] = e;
+            let k = model.kinematics(&s).expect("finite");
+            let assumed = FootForces {
+                left: Vec2::new(0.0, 150.0),
+                right: Vec2::new(0.0, 160.0),
+            };
+            let extra = [
+                Vec2::new(3.0 + i as f32, 40.0),
+                Vec2::new(-5.0, 58.0 - i as f32),
+            ];
+            let truth = FootForces {
+                left: assumed.left + extra[0],
+                right: assumed.right + extra[1],
+            };
+            let zero = [0.0; biped_model::DOF];
+            let ff = model.inverse_dynamics(&s, &zero, &assumed).expect("id");
+            let needed = model.inverse_dynamics(&s, &zero, &truth).expect("id");
+            let mut feedback = [0.0; 4];
+            for ((f, n), a) in feedback
+                .iter_mut()
+                .zip(needed.torques.to_array())
+                .zip(ff.torques.to_array())
+            {
+                *f = n - a;
+            }
+            let left = leg_force_error(k.hip.pos, &k.left, feedback[0], feedback[2]);
+            let right = leg_force_error(k.hip.pos, &k.right, feedback[1], feedback[3]);
+            for (got, want) in [left, right].into_iter().zip(extra) {
+                let err = got - want;
+                assert!(
+                    err.x.abs() < 1e-2 && err.y.abs() < 1e-2,
+                    "pose {i}: {got:?} vs {want:?}"
+                );
+            }
+            let w = unmodelled_weight_n(&k, &feedback);
+            assert!(
+                (w - (extra[0].y + extra[1].y)).abs() < 2e-2,
+                "pose {i}: {w}"
+            );
+        }
+        // A straight leg: the equations coincide, no estimate.
+        s.q[idx::GAMMA_L] = 0.0;
+        let k = model.kinematics(&s).expect("finite");
+        assert_eq!(
+            leg_force_error(k.hip.pos, &k.left, 5.0, 3.0),
+            Vec2::new(0.0, 0.0)
+        );
+    }
 
     #[test]
     fn stand_with_the_estimators_terms_is_stand() {

@@ -86,6 +86,35 @@ const TRIM_COM_TOLERANCE_M: f32 = 0.01;
 /// The low-pass on the trim's errors for the launch's check (s).
 const TRIM_FILTER_S: f32 = 0.1;
 
+/// The load estimate's low-pass on the unmodelled load (s): the stand's own response is
+/// about 0.1 s.
+const LOAD_FILTER_S: f32 = 0.2;
+
+/// The load estimate acts once the low-passed unmodelled load exceeds this (kg): a
+/// payload on the torso. Below it the model keeps its masses exactly, so the stand and
+/// walk of a robot within it are the ones without the estimate (the nominal stand's
+/// estimate stays within about +-1 kg, also through a 5 N s push).
+const LOAD_ON_KG: f32 = 5.5;
+
+/// The time constant (s) with which the model's torso mass follows the estimate.
+const LOAD_TIME_S: f32 = 0.2;
+
+/// The most the estimate adds to the model's torso mass (kg): beyond the robot's own
+/// 32 kg nothing stands.
+const LOAD_MAX_KG: f32 = 32.0;
+
+/// What the stand learns of a load the model does not know (a payload on the torso):
+/// the vertical force its feedback adds to the feet ([`controller::unmodelled_weight_n`])
+/// is low-passed and, above [`LOAD_ON_KG`], integrated into the model's torso mass, so the
+/// stand's (and then the walk's) feed-forward and centre of mass carry it.
+#[derive(Debug, Clone, Copy, Default)]
+struct LoadEstimate {
+    /// The low-passed unmodelled load against the current model (kg).
+    residual_kg: f32,
+    /// Added to the model's torso mass (kg), 0 ..= [`LOAD_MAX_KG`].
+    payload_kg: f32,
+}
+
 /// The stand before a walk (Stand with a walk asked for) trims out what the model does not
 /// know, a payload on the torso: without it the stand holds its targets only through
 /// the joint PD's errors (+10 kg on the torso: leaning back 0.16 rad, the hip behind both
@@ -252,6 +281,9 @@ pub struct Robot<const N: usize = 64> {
     /// The stand's trim while a walk is asked for, reset on every mode change and at a
     /// new walk request.
     trim: LaunchTrim,
+    /// The parameters the robot was built with: the model's, less the load estimate.
+    params: Params,
+    load: LoadEstimate,
 }
 
 impl<const N: usize> Robot<N> {
@@ -283,6 +315,8 @@ impl<const N: usize> Robot<N> {
             reading: sensors::Reading::default(),
             foreign_commands_seen: 0,
             telemetry: Telemetry::new(),
+            params,
+            load: LoadEstimate::default(),
         })
     }
 
@@ -490,6 +524,52 @@ impl<const N: usize> Robot<N> {
         let now = hal.now_us();
         let start = self.scheduler.start(now);
         self.run(hal, start, probe)
+    }
+
+    /// One stand tick of the [`LoadEstimate`] from the standing controller's `feedback`:
+    /// not in the rise after a walk (its transient reads as load), and never past a
+    /// non-finite estimate. Rebuilds the model when its torso mass changes.
+    fn estimate_load(&mut self, feedback: &[f32; 4]) {
+        if self.rise.is_some() {
+            return;
+        }
+        let kg = controller::unmodelled_weight_n(&self.estimator.estimate().kinematics, feedback)
+            / self.params.g;
+        if !kg.is_finite() {
+            return;
+        }
+        let dt = self.cfg.period_s();
+        let l = &mut self.load;
+        l.residual_kg += (dt / LOAD_FILTER_S).min(1.0) * (kg - l.residual_kg);
+        if l.payload_kg > 0.0 || l.residual_kg > LOAD_ON_KG {
+            let payload = crate::math::clamp(
+                l.payload_kg + dt / LOAD_TIME_S * l.residual_kg,
+                0.0,
+                LOAD_MAX_KG,
+            );
+            if payload != l.payload_kg {
+                let params = Params {
+                    m0: self.params.m0 + payload,
+                    ..self.params
+                };
+                // Valid for every payload in range: a failure keeps the model as it was.
+                if let Ok(m) = FirmwareModel::with_trig(params) {
+                    self.model = m;
+                    l.payload_kg = payload;
+                }
+            }
+        }
+    }
+
+    /// The torso payload the stand has estimated and added to the model (kg; 0 while the
+    /// unmodelled load stays below the estimate's threshold).
+    pub fn payload_estimate_kg(&self) -> f32 {
+        self.load.payload_kg
+    }
+
+    /// The stand's low-passed unmodelled load against the current model (kg).
+    pub fn unmodelled_load_kg(&self) -> f32 {
+        self.load.residual_kg
     }
 
     fn set_mode(&mut self, mode: Mode) {
@@ -709,9 +789,10 @@ impl<const N: usize> Robot<N> {
                 parts.stand_torques(&mut self.rise, est, trig, probe)
             };
             match out {
-                Ok((c, sat)) => {
+                Ok((c, sat, feedback)) => {
                     cmd = c;
                     saturated = sat;
+                    self.estimate_load(&feedback);
                 }
                 Err(r) => {
                     self.enter_safe(r, now);
@@ -953,14 +1034,15 @@ impl Parts<'_> {
     }
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
-    /// before saturation (which would turn a NaN into a valid-looking `-limit`).
+    /// before saturation (which would turn a NaN into a valid-looking `-limit`). Also
+    /// returns the controller's feedback ([`controller::StandOutput::feedback`]).
     fn stand_torques<P: Probe>(
         &mut self,
         rise: &mut Option<(f32, f32, u32)>,
         est: &Estimate,
         trig: Option<&TrigTerms>,
         probe: &mut P,
-    ) -> Result<(JointCommand, u8), FaultReason> {
+    ) -> Result<(JointCommand, u8, [f32; 4]), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
@@ -971,7 +1053,9 @@ impl Parts<'_> {
             None => controller::stand(self.model, &cfg, est),
         };
         probe.enter(Stage::Modes);
-        self.guard(out)
+        let feedback = out.as_ref().map_or([0.0; 4], |o| o.feedback);
+        let (c, sat) = self.guard(out)?;
+        Ok((c, sat, feedback))
     }
 
     /// [`Self::stand_torques`] with a walk asked for: the launch trim's offsets added to
@@ -983,7 +1067,7 @@ impl Parts<'_> {
         est: &Estimate,
         trig: Option<&TrigTerms>,
         probe: &mut P,
-    ) -> Result<(JointCommand, u8), FaultReason> {
+    ) -> Result<(JointCommand, u8, [f32; 4]), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
@@ -1027,7 +1111,9 @@ impl Parts<'_> {
                 trim.ticks = trim.ticks.saturating_add(1);
             }
         }
-        self.guard(out)
+        let feedback = out.as_ref().map_or([0.0; 4], |o| o.feedback);
+        let (c, sat) = self.guard(out)?;
+        Ok((c, sat, feedback))
     }
 
     /// The standing controller's result through the finiteness guard, counted.

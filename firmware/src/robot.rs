@@ -103,6 +103,23 @@ const LOAD_TIME_S: f32 = 0.2;
 /// 32 kg nothing stands.
 const LOAD_MAX_KG: f32 = 32.0;
 
+/// The walk's torso leaned forward by this per kg of the estimated payload (rad/kg), up
+/// to [`LOAD_LEAN_MAX_RAD`]: see [`WalkConfig::load_torso_lean_rad`].
+const LOAD_LEAN_RAD_PER_KG: f32 = 0.0075;
+
+/// The most the torso is leaned forward for a payload (rad).
+const LOAD_LEAN_MAX_RAD: f32 = 0.2;
+
+/// The walking configuration for a payload of `payload_kg` (kg) estimated by the stand:
+/// the default one without.
+fn walk_config(payload_kg: f32) -> WalkConfig {
+    let mut cfg = WalkConfig::DEFAULT;
+    if payload_kg > 0.0 {
+        cfg.load_torso_lean_rad = (LOAD_LEAN_RAD_PER_KG * payload_kg).min(LOAD_LEAN_MAX_RAD);
+    }
+    cfg
+}
+
 /// What the stand learns of a load the model does not know (a payload on the torso):
 /// the vertical force its feedback adds to the feet ([`controller::unmodelled_weight_n`])
 /// is low-passed and, above [`LOAD_ON_KG`], integrated into the model's torso mass, so the
@@ -715,7 +732,7 @@ impl<const N: usize> Robot<N> {
                     // `Walker::from_stand`).
                     if self.ticks_in_stand > self.cfg.walk_settle_ticks && self.trim.settled() {
                         self.walker = Some(Walker::from_stand(
-                            WalkConfig::DEFAULT,
+                            walk_config(self.load.payload_kg),
                             self.estimator.estimate(),
                             v,
                         ));

@@ -434,6 +434,9 @@ pub struct WalkConfig {
     /// See [`WalkConfig::push_off_stall_max_s`] (m^2/s^2; 0 gave seed 3 above recoveries
     /// in 16 and 12 steps instead of 5 and 1).
     pub push_off_stall_energy: f32,
+    /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
+    /// the Robot sets it for a payload its stand has estimated.
+    pub load_torso_lean_rad: f32,
 }
 
 impl WalkConfig {
@@ -509,6 +512,7 @@ impl WalkConfig {
         push_off_rise_m: 0.025,
         push_off_stall_rise_m: 0.045,
         push_off_stall_energy: 0.05,
+        load_torso_lean_rad: 0.0,
     };
 }
 
@@ -1447,7 +1451,13 @@ impl Walker {
         let [h0, h1, h2, h3] = d.h;
         let _ = h0;
         let [_, dh1, dh2, dh3] = d.dh;
-        let nominal = [alpha_nom, h1, h2, h3];
+        let mut nominal = [alpha_nom, h1, h2, h3];
+        // (Skipped at 0: the walk without a load keeps its bits.)
+        if cfg.load_torso_lean_rad != 0.0 {
+            if let Some(n0) = nominal.first_mut() {
+                *n0 += cfg.load_torso_lean_rad;
+            }
+        }
         let nominal_rate = [dalpha_nom * rate, dh1 * rate, dh2 * rate, dh3 * rate];
         let measured = [
             get(&s.q, idx::ALPHA),

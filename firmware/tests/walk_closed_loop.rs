@@ -574,17 +574,15 @@ fn stop_report_seeds() {
 
 /// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg
 /// torso, and all segments +-20 %. Target: still walks (100 steps), speed within
-/// 0.05 m/s, at 0.8 m/s. Met for +-20 % (asserted). NOT met for +10 kg torso. The stand
-/// before the walk is trimmed (`Robot`'s launch trim: integrals on the torso pitch, the
-/// model centre of mass's offset from the feet midpoint and the hip height, only after a
-/// walk request), so it launches upright with the centre of mass between the feet
-/// (untrimmed it leaned back 0.16 rad over the rear foot and tipped backward before the
-/// first touchdown), and the first step lands (asserted: at least that step). The second
-/// step stalls before mid-stance and the stance knee gives way at its 80 N m clamp
-/// (FallHipLow): holding the crouched gaits' stance knee (about 1.2 rad at mid-stance)
-/// in single support takes about 9.81 x 0.4 sin(0.6) x 41 = 91 N m at 42 kg (69 at 32).
-/// Even with the true masses in the firmware's model the walk falls after 8-31 steps,
-/// the stance knee at the clamp through each stance.
+/// 0.05 m/s, at 0.8 m/s. Met, asserted for all three. +10 kg: the stand estimates the
+/// payload from its feedback (`Robot`'s load estimate, the model's torso mass then
+/// carries it), the launch trim starts the walk upright with the centre of mass between
+/// the feet, and the walk leans the torso forward by 0.0075 rad per estimated kg
+/// (`WalkConfig::load_torso_lean_rad`). Upright, the crouched gaits' stance knee (about
+/// 1.2 rad at mid-stance) held 42 kg at its 80 N m clamp early in each stance and the
+/// walk fell after 1 step with the nominal model, 35 with the estimated payload;
+/// leaning forward brings the ground force's line nearer the knee. Seeds 1-5, 200
+/// steps: 6, 8, 10, 12 kg walk (0.801-0.810 m/s); 15 kg falls after 8-15 steps.
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -594,7 +592,6 @@ fn walks_with_plant_mass_errors() {
         ("-20 % segments", r.with_mass_error(0.8, 0.0)),
     ];
     let speed = 0.8;
-    let mut failures = Vec::new();
     for (name, plant) in cases {
         let w = walk_from_stand(1, plant, speed, 100);
         println!(
@@ -602,21 +599,10 @@ fn walks_with_plant_mass_errors() {
             summary(&w),
             w.mean_last(20) - speed
         );
-        if !name.starts_with("+10") {
-            assert!(w.ok(100), "{name}: {}", summary(&w));
-            let err = w.mean_last(20) - speed;
-            assert!(err.abs() <= 0.05, "{name}: speed error {err:+.3} m/s");
-        } else if !w.ok(100) {
-            println!(
-                "TARGET MISSED: {name}: {} of 100 steps ({:?}); asserted: the launch's first step lands",
-                w.steps.len(),
-                w.fault.map(|f| f.reason)
-            );
-            assert!(!w.steps.is_empty(), "{name}: {}", summary(&w));
-            failures.push(name);
-        }
+        assert!(w.ok(100), "{name}: {}", summary(&w));
+        let err = w.mean_last(20) - speed;
+        assert!(err.abs() <= 0.05, "{name}: speed error {err:+.3} m/s");
     }
-    println!("mass errors not walking 100 steps: {failures:?}");
 }
 
 /// Acceptance 6: torso pushes of +-10 N s at several phases of a step, after 20 steps at
@@ -855,4 +841,30 @@ fn launches_mid_stride_at_every_speed() {
         }
     }
     assert!(failures.is_empty(), "{failures:?}");
+}
+
+/// Torso payloads of 6 to 15 kg (the stand's load estimate acts above 5.5 kg) at 0.8 m/s,
+/// seeds 1-5, 200 steps each (about 10 s): 6, 8, 10, 12 kg walk within 0.05 m/s
+/// (asserted); 15 kg falls after 8-15 steps (printed: the stance knee at its clamp again).
+#[test]
+#[ignore]
+fn payload_report_seeds() {
+    let mut failed = Vec::new();
+    for kg in [6.0f32, 8.0, 10.0, 12.0, 15.0] {
+        for seed in 1..=5u64 {
+            let w = walk_from_stand(seed, Params::RABBIT.with_mass_error(1.0, kg), 0.8, 200);
+            let err = w.mean_last(20) - 0.8;
+            println!(
+                "+{kg} kg torso, seed {seed}: {}, speed error {err:+.3} m/s",
+                summary(&w)
+            );
+            if kg <= 12.0 && !(w.ok(200) && err.abs() <= 0.05) {
+                failed.push((kg, seed));
+            }
+        }
+    }
+    assert!(
+        failed.is_empty(),
+        "payloads (kg, seed) not walking: {failed:?}"
+    );
 }

@@ -528,11 +528,12 @@ fn cost_of_transport_at_0_8_mps_0_115_achieved_against_0_10() {
 
 /// Target: +10 kg on the torso and +-20 % on the segment masses in the plant (not in the
 /// firmware): still walks, speed within 0.05 m/s (0.8 m/s, 100 steps; `biped-sim run
-/// --scenario walk --torso-payload-kg 10` / `--segment-mass-scale 1.2`). Met for +-20 %
-/// (asserted). NOT met for +10 kg: the stand before the walk command (at 2.5 s) drifts
-/// back and falls at about 1.8 s, before the walk is asked for, so the launch trim (active
-/// only after a walk request: the stand on its own is unchanged) never acts. Asserted
-/// for it: the fall is caught (the firmware ends in Safe with a fault).
+/// --scenario walk --torso-payload-kg 10` / `--segment-mass-scale 1.2`). Met, asserted
+/// for all three. +10 kg: the stand estimates the payload from its feedback and adds it
+/// to the model's torso mass (`Robot`'s load estimate; without it the stand drifted
+/// back and fell at 2.2 s, before the walk command), and the walk leans the torso
+/// forward by 0.0075 rad per estimated kg (upright, the crouched stance knee held 42 kg
+/// at its 80 N m clamp and the walk fell).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -564,18 +565,6 @@ fn walks_with_plant_mass_errors() {
             s.controller.mode,
             s.controller.fault.map(|f| (f.reason, f.time))
         );
-        if name.starts_with("+10") {
-            if g.falls > 0 || g.steps < steps {
-                println!(
-                    "TARGET MISSED: {name}: {} of {steps} steps, fell at {:?} s (the walk is commanded at {WALK_START_S} s)",
-                    g.steps, s.fell_at
-                );
-                if s.controller.mode != Mode::Safe || s.controller.fault.is_none() {
-                    failures.push(format!("{name}: fell without a latched fault"));
-                }
-            }
-            continue;
-        }
         let ok = g.falls == 0
             && g.steps >= steps
             && g.speed_error_mean.is_some_and(|e| e <= SPEED_TOLERANCE);

@@ -184,7 +184,8 @@ impl<C: Can, K: Clock, const TXQ: usize> Actuators for CanHal<C, K, TXQ> {
             finite(health.step_speed_mps),
             self.motion_seq,
         )
-        .map_err(|_| ActuatorError::Encode)?;
+        .map_err(|_| ActuatorError::Encode)?
+        .with_walk_refused(health.walk_refused);
         self.motion_seq = self.motion_seq.wrapping_add(1);
         let node = Node::Mcu;
         let a = self.link.send(&Message::Status { node, status });

@@ -169,4 +169,6 @@ pub struct HealthReport {
     /// The last step's speed as the firmware estimated it (m/s), while walking after the
     /// first step.
     pub step_speed_mps: Option<f32>,
+    /// Why the last walk asked for was refused, until a stand or idle request.
+    pub walk_refused: Option<crate::protocol::WalkRefusal>,
 }

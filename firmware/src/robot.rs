@@ -11,7 +11,7 @@ use crate::estimator::{Estimate, Estimator};
 use crate::fault::{Fault, FaultReason, HealthReport, Mode, SafeAction};
 use crate::hal::{Hal, JointCommand};
 use crate::math::clamp_abs;
-use crate::protocol::MotionMode;
+use crate::protocol::{MotionMode, WalkRefusal};
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
 use crate::telemetry::{Telemetry, TickRecord};
@@ -85,6 +85,12 @@ const TRIM_COM_TOLERANCE_M: f32 = 0.01;
 
 /// The low-pass on the trim's errors for the launch's check (s).
 const TRIM_FILTER_S: f32 = 0.1;
+
+/// A stand trimmed this long (s) after a walk request without settling refuses the walk
+/// ([`WalkRefusal::LaunchUnsettled`]): a load beyond what the trim's bounds take out
+/// would otherwise keep it waiting for ever. (A +10 kg torso payload settles before the
+/// stand's own settle time, 2 s.)
+const LAUNCH_TIMEOUT_S: f32 = 5.0;
 
 /// The load estimate's low-pass on the unmodelled load (s): the stand's own response is
 /// about 0.1 s.
@@ -172,6 +178,9 @@ pub enum WalkCommandError {
     SpeedOutOfRange(f32),
     /// [`Robot::launch_walking`] outside Idle, or with a fault latched.
     NotIdle,
+    /// A walk was refused ([`Robot::walk_refused`]) and no stand or idle request has
+    /// cleared it since.
+    Refused(WalkRefusal),
 }
 
 impl core::fmt::Display for WalkCommandError {
@@ -184,6 +193,11 @@ impl core::fmt::Display for WalkCommandError {
                 walk::max_speed_mps()
             ),
             WalkCommandError::NotIdle => write!(f, "walking can be launched only from Idle"),
+            WalkCommandError::Refused(WalkRefusal::LaunchUnsettled) => write!(
+                f,
+                "walk refused: the stand did not settle within {LAUNCH_TIMEOUT_S} s (a load \
+                 beyond the launch trim); ask to stand, then walk again"
+            ),
         }
     }
 }
@@ -274,8 +288,10 @@ pub struct Robot<const N: usize = 64> {
     motion_seen_us: Option<u64>,
     /// Whether the current walk request came over the bus (and so times out).
     walk_from_bus: bool,
-    /// Host `MotionCommand`s refused (speed out of range), saturating.
+    /// Host `MotionCommand`s refused (speed out of range, or a walk refused), saturating.
     motion_commands_refused: u32,
+    /// Why the last walk asked for was refused, until a stand or idle request.
+    walk_refused: Option<WalkRefusal>,
     fault: Option<Fault>,
     /// What Safe does; `Limp` outside Safe.
     safe_action: SafeAction,
@@ -322,6 +338,7 @@ impl<const N: usize> Robot<N> {
             motion_seen_us: None,
             walk_from_bus: false,
             motion_commands_refused: 0,
+            walk_refused: None,
             fault: None,
             safe_action: SafeAction::Limp,
             descent_start: (0, 0.0),
@@ -340,12 +357,14 @@ impl<const N: usize> Robot<N> {
     /// Asks to stand: Idle goes to Stand on the first tick with healthy sensors.
     pub fn request_stand(&mut self) {
         self.stand_requested = true;
+        self.walk_refused = None;
     }
 
     /// Asks to go limp: Stand (or Walk) goes to Idle on the next tick.
     pub fn request_idle(&mut self) {
         self.stand_requested = false;
         self.walk_requested = None;
+        self.walk_refused = None;
     }
 
     /// Asks to walk at `speed_mps` (m/s, within the command range, 0.3 to 1.2): Stand goes to
@@ -359,6 +378,9 @@ impl<const N: usize> Robot<N> {
             && speed_mps <= hi + WALK_SPEED_TOLERANCE_MPS)
         {
             return Err(WalkCommandError::SpeedOutOfRange(speed_mps));
+        }
+        if let Some(r) = self.walk_refused {
+            return Err(WalkCommandError::Refused(r));
         }
         let speed_mps = crate::math::clamp(speed_mps, lo, hi);
         self.stand_requested = true;
@@ -405,10 +427,17 @@ impl<const N: usize> Robot<N> {
         self.walk_requested
     }
 
-    /// Host `MotionCommand`s refused since boot for a speed outside the command range
-    /// (saturating).
+    /// Host `MotionCommand`s refused since boot, for a speed outside the command range or
+    /// a walk refused ([`Robot::walk_refused`]) (saturating).
     pub fn motion_commands_refused(&self) -> u32 {
         self.motion_commands_refused
+    }
+
+    /// Why the last walk asked for was refused, if it was: held (later walk requests are
+    /// refused, the robot stands) until [`Robot::request_stand`], [`Robot::request_idle`]
+    /// or [`Robot::reset`]. Reported in `MotionStatus`.
+    pub fn walk_refused(&self) -> Option<WalkRefusal> {
+        self.walk_refused
     }
 
     /// Acts on the HAL's latest host command if it is new; stops a bus-requested walk
@@ -463,6 +492,7 @@ impl<const N: usize> Robot<N> {
         self.released = 0;
         self.stand_requested = false;
         self.walk_requested = None;
+        self.walk_refused = None;
         self.walker = None;
         self.estimator.reset();
     }
@@ -737,6 +767,13 @@ impl<const N: usize> Robot<N> {
                             v,
                         ));
                         self.set_mode(Mode::Walk);
+                    } else if self.trim.ticks as f32 * period_s > LAUNCH_TIMEOUT_S {
+                        // The trim has not settled in time: stand on, untrimmed, and say
+                        // why (MotionStatus) instead of waiting for ever.
+                        self.walk_requested = None;
+                        self.walk_from_bus = false;
+                        self.walk_refused = Some(WalkRefusal::LaunchUnsettled);
+                        self.trim = LaunchTrim::default();
                     }
                 }
             }
@@ -854,6 +891,7 @@ impl<const N: usize> Robot<N> {
                     .as_ref()
                     .and_then(Walker::last_step)
                     .map(|s| s.speed_mps),
+                walk_refused: self.walk_refused,
             };
             if hal.report(&health).is_err() {
                 self.counters.command_errors = self.counters.command_errors.saturating_add(1);

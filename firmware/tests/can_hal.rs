@@ -403,6 +403,7 @@ fn a_frame_the_bus_cannot_carry_is_frame_rejected() {
         steps: 0,
         walk_command_mps: None,
         step_speed_mps: None,
+        walk_refused: None,
     };
     // Status and MotionStatus are 8 bytes: both refused.
     assert_eq!(hal.report(&health), Err(ActuatorError::FrameRejected));

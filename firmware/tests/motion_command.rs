@@ -2,12 +2,13 @@
 //! the CAN HAL (mode requests, the speed range, the stale-command stop).
 
 use biped_firmware::can_hal::CanHal;
+use biped_firmware::hal::Actuators as _;
 use biped_firmware::protocol::{
     CanFrame, ControllerMode, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
     MotionCommand, MotionCommandPacket, MotionMode, MotionStatus, MotionStatusPacket,
-    ProtocolError,
+    ProtocolError, WalkRefusal,
 };
-use biped_firmware::{Config, Mode, Robot};
+use biped_firmware::{Config, HealthReport, Mode, Robot};
 use biped_model::Params;
 
 #[path = "common/mock_can.rs"]
@@ -232,11 +233,66 @@ fn motion_status_layout_and_refusals() {
         MotionStatus::new(ControllerMode::Safe, 0, f32::NAN, 0.0, 0),
         Err(ProtocolError::NotFinite)
     );
-    let mut bytes = *frame.data().first_chunk::<8>().unwrap();
-    bytes[0] |= 0x04;
-    assert_eq!(
-        MotionStatus::parse(&MotionStatusPacket::new_unchecked(&bytes[..])),
-        Err(ProtocolError::ReservedBitsSet)
-    );
+    // Bits 2..4 say why a walk was refused (code 1: the stand did not settle); codes 2
+    // and 3 and the reserved bits 4..8 are refused.
+    let refused = m.with_walk_refused(Some(WalkRefusal::LaunchUnsettled));
+    let rframe = Message::MotionStatus(refused).to_frame();
+    assert_eq!(rframe.data(), &[2 | 0x04, 0x01, 0x02, 80, 0, 0xE7, 0xFF, 9]);
+    match Message::parse(&rframe) {
+        Ok(Message::MotionStatus(d)) => {
+            assert_eq!(d.walk_refused(), Some(WalkRefusal::LaunchUnsettled));
+            assert_eq!(
+                (d.mode(), d.steps(), d.seq()),
+                (ControllerMode::Walk, 513, 9)
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(m.walk_refused(), None);
+    for bit in [0x08u8, 0x0C, 0x10, 0x80] {
+        let mut bytes = *frame.data().first_chunk::<8>().unwrap();
+        bytes[0] |= bit;
+        assert_eq!(
+            MotionStatus::parse(&MotionStatusPacket::new_unchecked(&bytes[..])),
+            Err(ProtocolError::ReservedBitsSet),
+            "{bit:#x}"
+        );
+    }
     const { assert!(MotionStatus::ID > MotionCommand::ID && MotionStatus::ID < 0x300) };
+}
+
+/// A refused walk reaches the host: the `HealthReport`'s refusal goes out in
+/// `MotionStatus` (the Robot fills it from `Robot::walk_refused`, `walk_closed_loop.rs`).
+#[test]
+fn the_mcu_reports_a_refused_walk_in_motion_status() {
+    let time = std::rc::Rc::new(std::cell::Cell::new(0u64));
+    let mut hal: Hal = CanHal::new(MockBus::default(), FakeClock(time));
+    let mut sent = Vec::new();
+    for refused in [None, Some(WalkRefusal::LaunchUnsettled)] {
+        let health = HealthReport {
+            mode: Mode::Stand,
+            fault: None,
+            safe_action: None,
+            predicted: 0,
+            error_count: 0,
+            overruns: 0,
+            steps: 0,
+            walk_command_mps: None,
+            step_speed_mps: None,
+            walk_refused: refused,
+        };
+        hal.report(&health).expect("sent");
+        let frames = std::mem::take(&mut hal.link_mut().bus_mut().tx);
+        sent.extend(frames.iter().filter_map(|f| match Message::parse(f) {
+            Ok(Message::MotionStatus(m)) => Some((m.mode(), m.walk_refused())),
+            _ => None,
+        }));
+    }
+    assert_eq!(
+        sent,
+        [
+            (ControllerMode::Stand, None),
+            (ControllerMode::Stand, Some(WalkRefusal::LaunchUnsettled))
+        ]
+    );
 }

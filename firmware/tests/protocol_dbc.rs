@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 use biped_firmware::protocol::{
     dbc, ControllerMode, FaultCode, Heartbeat, ImuFlags, ImuSample, Joint, JointFeedback,
     JointFlags, Message, MessageSpec, MotionCommand, MotionMode, MotionStatus, Node, NodeState,
-    SignalSpec, Status, TorqueCommand, MESSAGES,
+    SignalSpec, Status, TorqueCommand, WalkRefusal, MESSAGES,
 };
 
 const DBC_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/biped.dbc");
@@ -325,6 +325,11 @@ fn expected(message: &Message) -> Vec<(&'static str, f64, f64)> {
         ],
         Message::MotionStatus(m) => vec![
             ("mode", f64::from(m.mode().code()), 0.0),
+            (
+                "walk_refused",
+                f64::from(m.walk_refused().map_or(0, |r| r.code())),
+                0.0,
+            ),
             ("steps", f64::from(m.steps()), 0.0),
             ("speed_command", clamp(m.speed_command_mps(), 327.67), 0.005),
             ("step_speed", clamp(m.step_speed_mps(), 327.67), 0.005),
@@ -413,8 +418,11 @@ fn sample_messages() -> Vec<Message> {
     .into_iter()
     .enumerate()
     {
+        let refused = (i == 1).then_some(WalkRefusal::LaunchUnsettled);
         out.push(Message::MotionStatus(
-            MotionStatus::new(mode, steps, command, step, (i * 77) as u8).unwrap(),
+            MotionStatus::new(mode, steps, command, step, (i * 77) as u8)
+                .unwrap()
+                .with_walk_refused(refused),
         ));
     }
     for (i, node) in Node::ALL.into_iter().enumerate() {

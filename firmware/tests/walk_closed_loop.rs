@@ -12,6 +12,7 @@
 //! the Walker's own estimate; both are printed.
 #![cfg(feature = "sim")]
 
+use biped_firmware::protocol::WalkRefusal;
 use biped_firmware::sim::{SimConfig, SimHal};
 use biped_firmware::walk::{gait_for_speed, post_impact_state, Leg, StepReport};
 use biped_firmware::{Config, Mode, Robot, WalkCommandError};
@@ -867,4 +868,50 @@ fn payload_report_seeds() {
         failed.is_empty(),
         "payloads (kg, seed) not walking: {failed:?}"
     );
+}
+
+/// A stand that does not settle refuses the walk after the launch timeout (5 s of the
+/// launch trim) instead of waiting for ever: here a hip stop at 0.45 rad (the stand's
+/// front hip needs about 0.5) holds the torso about 0.1 rad back, beyond what the trim
+/// takes out. The robot stands on, the refusal is held (a walk asked for again is refused
+/// with it; `MotionStatus` carries it, `motion_command.rs`) until a stand request clears
+/// it, after which a walk may be asked for again.
+#[test]
+fn a_stand_that_does_not_settle_refuses_the_walk() {
+    let (_, mut sim) = start(1);
+    let mut cfg = Config::DEFAULT;
+    cfg.controller.hip_range_rad.1 = 0.45;
+    let mut robot = Robot::<64>::new(cfg, Params::RABBIT).expect("valid");
+    sim.start_held(&mut robot);
+    robot.request_walk(0.8).expect("in range");
+    let mut refused_at = None;
+    for t in 0..8_000u32 {
+        robot.tick(&mut sim);
+        sim.step();
+        assert_eq!(robot.mode(), Mode::Stand, "tick {t}: {:?}", robot.fault());
+        if refused_at.is_none() && robot.walk_refused().is_some() {
+            refused_at = Some(t);
+        }
+    }
+    println!(
+        "refused after {refused_at:?} ticks, torso {:.3} rad",
+        sim.truth().q[idx::ALPHA]
+    );
+    // The trim starts with the request (tick 0); refused once it has trimmed 5 s.
+    assert!(
+        refused_at.is_some_and(|t| (5_000..=5_002).contains(&t)),
+        "{refused_at:?}"
+    );
+    assert_eq!(robot.walk_refused(), Some(WalkRefusal::LaunchUnsettled));
+    assert_eq!(robot.walk_request(), None);
+    assert_eq!(
+        robot.request_walk(0.8),
+        Err(WalkCommandError::Refused(WalkRefusal::LaunchUnsettled))
+    );
+    robot.request_stand();
+    assert_eq!(robot.walk_refused(), None);
+    robot
+        .request_walk(0.8)
+        .expect("asked again after a stand request");
+    assert_eq!(robot.walk_request(), Some(0.8));
 }

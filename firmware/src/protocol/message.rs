@@ -398,9 +398,10 @@ pub const MESSAGES: &[MessageSpec] = &[
         cycle_time_ms: HOUSEKEEPING_PERIOD_MS,
         signals: motion_status::SIGNALS,
         signal_docs: motion_status::SIGNAL_DOCS,
-        comment: "The MCU's controller mode (idle, stand, walk, safe), steps walked, the \
-                  walking speed it follows and its last step's measured speed, with its \
-                  Status every 100 ms. Speeds 0.01 m/s. Bits 2..7 reserved, 0.",
+        comment: "The MCU's controller mode (idle, stand, walk, safe), why a walk asked \
+                  for was refused, steps walked, the walking speed it follows and its last \
+                  step's measured speed, with its Status every 100 ms. Speeds 0.01 m/s. \
+                  Bits 4..7 reserved, 0.",
     },
     status_spec(Node::HipLeftServo),
     status_spec(Node::HipRightServo),

@@ -101,7 +101,7 @@ pub use joint_feedback::{JointFeedback, JointFeedbackPacket, JointFlags};
 pub use link::{CanLink, LinkCounters, RxFrame, SendError, Timestamped};
 pub use message::{message_spec, Message, CONTROL_PERIOD_MS, HOUSEKEEPING_PERIOD_MS, MESSAGES};
 pub use motion_command::{MotionCommand, MotionCommandPacket, MotionMode};
-pub use motion_status::{ControllerMode, MotionStatus, MotionStatusPacket};
+pub use motion_status::{ControllerMode, MotionStatus, MotionStatusPacket, WalkRefusal};
 pub use node::{FaultCode, Joint, Node, NodeState};
 pub use seq::{SeqEvent, SeqTracker, SeqWidth};
 pub use signal::{MessageSpec, SignalDoc, SignalSpec};

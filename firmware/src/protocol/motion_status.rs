@@ -1,11 +1,12 @@
 //! `MotionStatus`, id 0x201, DLC 8, MCU → host tool, with the MCU's `Status` every 100 ms:
 //! what the controller is doing (its mode, not only the node state `Status` gives), the
-//! steps walked, the walking speed it follows and the last step's measured speed. The
-//! answer to [`MotionCommand`](super::MotionCommand), so a tool can close its own loop.
+//! steps walked, the walking speed it follows and the last step's measured speed, and why
+//! a walk asked for was refused. The answer to [`MotionCommand`](super::MotionCommand),
+//! so a tool can close its own loop.
 //!
 //! Priority: just below `MotionCommand` (0x200), above all housekeeping.
 //!
-//! Signals and layout: [`field`]; bits 2..8 are reserved and must be 0 (refused as
+//! Signals and layout: [`field`]; bits 4..8 are reserved and must be 0 (refused as
 //! [`ProtocolError::ReservedBitsSet`]).
 
 use super::ProtocolError;
@@ -17,6 +18,37 @@ pub const DLC: u8 = 8;
 
 /// The controller mode codes on the wire, for the DBC's value table.
 pub const MODE_VALUES: &[(i32, &str)] = &[(0, "Idle"), (1, "Stand"), (2, "Walk"), (3, "Safe")];
+
+/// The walk refusal codes on the wire, for the DBC's value table.
+pub const WALK_REFUSAL_VALUES: &[(i32, &str)] = &[(0, "None"), (1, "LaunchUnsettled")];
+
+/// Why the controller refused a walk asked for, as `MotionStatus` carries it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum WalkRefusal {
+    /// The stand before the walk did not settle (its launch trim did not bring the torso
+    /// upright and the centre of mass over the feet in time): a load beyond what the
+    /// trim takes out. The robot keeps standing; a stand (or idle) command clears it, and
+    /// a walk command after that tries again.
+    LaunchUnsettled,
+}
+
+impl WalkRefusal {
+    /// The wire code (0 is no refusal).
+    pub const fn code(self) -> u8 {
+        match self {
+            WalkRefusal::LaunchUnsettled => 1,
+        }
+    }
+
+    /// The refusal of a non-zero wire code (`None` for 0 and for a code without one).
+    pub const fn from_code(code: u8) -> Option<WalkRefusal> {
+        match code {
+            1 => Some(WalkRefusal::LaunchUnsettled),
+            _ => None,
+        }
+    }
+}
 
 signals! {
     /// Field layout and scaling (speeds ±327.67 m/s on the wire, 0.01 m/s steps).
@@ -31,6 +63,11 @@ signals! {
         /// The controller's mode: 0 idle, 1 stand, 2 walk, 3 safe.
         MODE = unsigned("mode", 0, 2, "")
             => mode -> u8, set_mode(u8), values = MODE_VALUES;
+        /// Why the last walk asked for was refused: 0 not refused, 1 the stand before it
+        /// did not settle (a load beyond the launch trim); held until a stand or idle
+        /// command. Codes 2 and 3 are refused as reserved.
+        WALK_REFUSED = unsigned("walk_refused", 2, 2, "")
+            => walk_refused -> u8, set_walk_refused(u8), values = WALK_REFUSAL_VALUES;
         /// Steps walked since the walk began (touchdowns), saturating; 0 when not walking.
         STEPS = unsigned("steps", 8, 16, "") => steps -> u16, set_steps(u16);
         /// The walking speed being followed, forward positive; 0 when not walking.
@@ -44,8 +81,8 @@ signals! {
         SEQ = unsigned("seq", 56, 8, "") => seq -> u8, set_seq(u8);
     }
     reserved {
-        /// Reserved bits 2..8: 0 (a frame with any set is refused). Not a DBC signal.
-        RESERVED = unsigned("reserved", 2, 6, "") => reserved -> u8, set_reserved(u8);
+        /// Reserved bits 4..8: 0 (a frame with any set is refused). Not a DBC signal.
+        RESERVED = unsigned("reserved", 4, 4, "") => reserved -> u8, set_reserved(u8);
     }
 }
 
@@ -99,6 +136,7 @@ pub struct MotionStatus {
     speed_command_mps: f32,
     step_speed_mps: f32,
     seq: u8,
+    walk_refused: Option<WalkRefusal>,
 }
 
 impl MotionStatus {
@@ -107,7 +145,8 @@ impl MotionStatus {
     /// Data length.
     pub const DLC: u8 = DLC;
 
-    /// A report; fails with [`ProtocolError::NotFinite`] on a NaN or infinite speed.
+    /// A report (no walk refused: [`with_walk_refused`](Self::with_walk_refused)); fails
+    /// with [`ProtocolError::NotFinite`] on a NaN or infinite speed.
     pub fn new(
         mode: ControllerMode,
         steps: u16,
@@ -122,10 +161,22 @@ impl MotionStatus {
                 speed_command_mps,
                 step_speed_mps,
                 seq,
+                walk_refused: None,
             })
         } else {
             Err(ProtocolError::NotFinite)
         }
+    }
+
+    /// This report with why a walk was refused.
+    pub const fn with_walk_refused(mut self, refused: Option<WalkRefusal>) -> Self {
+        self.walk_refused = refused;
+        self
+    }
+
+    /// Why the last walk asked for was refused, if it was.
+    pub const fn walk_refused(&self) -> Option<WalkRefusal> {
+        self.walk_refused
     }
 
     /// The controller's mode.
@@ -154,7 +205,8 @@ impl MotionStatus {
     }
 
     /// Decodes a payload. Fails with [`ProtocolError::Truncated`] on a short buffer and
-    /// [`ProtocolError::ReservedBitsSet`] on reserved bits.
+    /// [`ProtocolError::ReservedBitsSet`] on reserved bits or a refusal code without a
+    /// meaning.
     pub fn parse<T: AsRef<[u8]>>(packet: &MotionStatusPacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
         if packet.reserved() != 0 {
@@ -163,12 +215,17 @@ impl MotionStatus {
         // Two bits: every code is a mode.
         let mode =
             ControllerMode::from_code(packet.mode()).ok_or(ProtocolError::ReservedBitsSet)?;
+        let walk_refused = match packet.walk_refused() {
+            0 => None,
+            c => Some(WalkRefusal::from_code(c).ok_or(ProtocolError::ReservedBitsSet)?),
+        };
         Ok(MotionStatus {
             mode,
             steps: packet.steps(),
             speed_command_mps: field::SPEED_COMMAND.decode(packet.speed_command_raw().into()),
             step_speed_mps: field::STEP_SPEED.decode(packet.step_speed_raw().into()),
             seq: packet.seq(),
+            walk_refused,
         })
     }
 
@@ -176,6 +233,7 @@ impl MotionStatus {
     /// range).
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut MotionStatusPacket<T>) {
         packet.set_mode(self.mode.code());
+        packet.set_walk_refused(self.walk_refused.map_or(0, WalkRefusal::code));
         packet.set_reserved(0);
         packet.set_steps(self.steps);
         let data = packet.buffer.as_mut();

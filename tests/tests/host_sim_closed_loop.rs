@@ -19,11 +19,25 @@ fn out_dir(name: &str) -> PathBuf {
 }
 
 fn run_scenario(scenario: Scenario, seconds: f64) -> Summary {
+    run_scenario_on(scenario, seconds, None)
+}
+
+/// [`run_scenario`] on a plant with `plant` parameters (the firmware's model keeping
+/// RABBIT's), if given.
+fn run_scenario_on(scenario: Scenario, seconds: f64, plant: Option<Params>) -> Summary {
     let params = ScenarioParams::default();
     let mut cfg = WorldConfig::default();
     scenario.apply(&params, &mut cfg);
     let fw = FirmwareController::new(&cfg).expect("firmware");
-    let out = out_dir(scenario.name());
+    if let Some(p) = plant {
+        cfg.firmware_params = Some(cfg.plant.params);
+        cfg.plant.params = p;
+    }
+    // (Its own directory: the tests run in parallel, each removing its files.)
+    let out = match plant {
+        Some(_) => out_dir(&format!("{}-plant", scenario.name())),
+        None => out_dir(scenario.name()),
+    };
     let s = run(
         cfg,
         &RunOptions {
@@ -60,6 +74,22 @@ fn firmware_stands_through_the_can_hal() {
     assert_eq!(s.world.imu.samples_sent, 4000);
     assert!(s.bus_load > 0.5 && s.bus_load < 0.75, "{}", s.bus_load);
     assert_eq!(s.world.invalid_frames.total(), 0);
+}
+
+/// +10 kg on the plant's torso, not in the firmware's model: the stand estimates the load
+/// from its feedback and adds it to the model's torso mass (`Robot`'s load estimate).
+/// Without it the stand drifted back onto the rear foot and fell at 2.2 s. Measured:
+/// largest tilt 2.2 deg standing 10 s, 5.1 deg through the default 5 N s push.
+#[test]
+fn a_torso_payload_the_model_does_not_know_stands() {
+    let plant = Params::RABBIT.with_mass_error(1.0, 10.0);
+    for (scenario, max_tilt_deg) in [(Scenario::Stand, 3.0), (Scenario::Push, 6.0)] {
+        let s = run_scenario_on(scenario, 10.0, Some(plant));
+        print!("{}", s.text());
+        assert!(s.stood, "{}", s.text());
+        assert!(s.max_tilt_deg < max_tilt_deg, "{}", s.text());
+        assert_eq!(s.controller.mode, Mode::Stand);
+    }
 }
 
 /// The firmware's counters reach `summary.json` as objects with one number per counter

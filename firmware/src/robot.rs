@@ -73,7 +73,8 @@ const RISE_DAMPING_SCALE: (f32, f32) = (1.5, 2.0);
 const TRIM_RATE_PER_S: f32 = 2.0;
 
 /// The launch trim's bounds: torso pitch (rad), hip target forward (m) and up (m). A
-/// payload beyond what these take out is not walked with (the launch then waits).
+/// load beyond what these take out is not walked with (after [`LAUNCH_TIMEOUT_S`] the
+/// walk is refused).
 const TRIM_MAX: (f32, f32, f32) = (0.3, 0.1, 0.05);
 
 /// The walk launches once the trimmed stand is this close (low-passed): torso pitch
@@ -92,17 +93,21 @@ const TRIM_FILTER_S: f32 = 0.1;
 /// stand's own settle time, 2 s.)
 const LAUNCH_TIMEOUT_S: f32 = 5.0;
 
-/// The load estimate's low-pass on the unmodelled load (s): the stand's own response is
-/// about 0.1 s.
+/// The load estimate's low-pass on the unmodelled load (s): longer than the stand's own
+/// response (about 0.1 s), so that a push's transient stays well below [`LOAD_ON_KG`]
+/// (biped-sim, 5 N s: -1.8..+1.0 kg; 7 N s: -3.4..+1.6 kg; 0.05 s gave -8.4..+6.0 kg).
 const LOAD_FILTER_S: f32 = 0.2;
 
 /// The load estimate acts once the low-passed unmodelled load exceeds this (kg): a
 /// payload on the torso. Below it the model keeps its masses exactly, so the stand and
-/// walk of a robot within it are the ones without the estimate (the nominal stand's
-/// estimate stays within about +-1 kg, also through a 5 N s push).
+/// walk of a robot within it are the ones without the estimate, bit for bit (the nominal
+/// stand reads within +-0.5 kg at rest; +20 % segment masses read 4.7 kg, -20 % -4.8 kg,
+/// +10 kg on the torso 9.9 kg). biped-sim's stand without the estimate stands with 5 kg
+/// and falls with 6 kg.
 const LOAD_ON_KG: f32 = 5.5;
 
-/// The time constant (s) with which the model's torso mass follows the estimate.
+/// The time constant (s) with which the model's torso mass follows the estimate (+10 kg
+/// in biped-sim: over the threshold 0.2 s into the stand, 10.0 kg after 10 s).
 const LOAD_TIME_S: f32 = 0.2;
 
 /// The most the estimate adds to the model's torso mass (kg): beyond the robot's own
@@ -139,9 +144,10 @@ struct LoadEstimate {
 }
 
 /// The stand before a walk (Stand with a walk asked for) trims out what the model does not
-/// know, a payload on the torso: without it the stand holds its targets only through
-/// the joint PD's errors (+10 kg on the torso: leaning back 0.16 rad, the hip behind both
-/// feet, the centre of mass over the rear foot, from where the launch tips backward).
+/// know (what the [`LoadEstimate`] leaves): without it the stand holds its targets only
+/// through the joint PD's errors (+10 kg on the torso before the load estimate: leaning
+/// back 0.16 rad, the hip behind both feet, the centre of mass over the rear foot, from
+/// where the launch tipped backward).
 /// Integrals on the torso pitch, on the model centre of mass's offset from the feet
 /// midpoint and on the hip height are added to the standing controller's targets. Only
 /// after a walk request: the stand on its own stays as it is.

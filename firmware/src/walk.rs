@@ -116,19 +116,20 @@
 //!   comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a handover at
 //!   up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
 //! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 and
-//!   0.801 m/s; NOT +10 kg torso. Its stand leaned back 0.16 rad over the rear foot and
-//!   the launch tipped backward before the first touchdown; the Robot's launch trim (the
-//!   stand after a walk request: integrals on the torso pitch, the model centre of mass's
-//!   offset from the feet midpoint and the hip height, the launch once they have settled)
-//!   now launches it upright with the centre of mass between the feet, and with
-//!   [`WalkConfig::launch_touchdown_phase`] the first step lands (seeds 1..=8). The second
-//!   step stalls before mid-stance with the stance knee at its 80 N m clamp (FallHipLow):
-//!   the crouched gaits' stance knee (about 1.2 rad at mid-stance) takes about 91 N m to
-//!   hold 42 kg in single support (69 N m at 32 kg). With the true masses in the model
-//!   the walk still falls after 8-31 steps, the knee at the clamp through each stance:
-//!   it needs gaits with straighter stance knees (about 0.9 rad) for that load.
-//!   Through biped-sim (`--torso-payload-kg 10`) the stand itself falls at 1.8 s, before
-//!   the walk command at 2.5 s (the trim acts only after a walk request).
+//!   0.801 m/s, +10 kg torso at 0.801 (biped-sim: 168 steps at 0.813 m/s, error 0.028).
+//!   For the payload the Robot's stand estimates it from its feedback and adds it to the
+//!   model's torso mass (above 5.5 kg; before, biped-sim's stand drifted back and fell at
+//!   2.2 s), the launch trim (the stand after a walk request: integrals on the torso
+//!   pitch, the model centre of mass's offset from the feet midpoint and the hip height,
+//!   the launch once they have settled) launches it upright, and
+//!   [`WalkConfig::load_torso_lean_rad`] leans the torso forward 0.0075 rad per estimated
+//!   kg. Upright, the crouched gaits' stance knee (about 1.2 rad at mid-stance, about
+//!   91 N m to hold 42 kg in single support, 69 N m at 32 kg) sat at its 80 N m clamp
+//!   early in each stance: the walk fell after 1 step with the nominal model, after 35
+//!   with the estimated payload. Seeds 1-5 x 200 steps: 6-12 kg walk (0.801-0.810 m/s),
+//!   15 kg falls after 8-15 steps. Tried and dropped: the stance knee held straighter
+//!   (0.1-0.3 rad, the swing knee blended to it for the touchdown): the body stalled in
+//!   the second step.
 //! - Torso pushes of +-10 N s at 0.8 m/s at 20 phases (s = 0.025..0.975 by 0.05), both
 //!   signs: 40 of 40 recovered within 5 steps for seed 1 (forward in 1-4 steps, backward
 //!   in 2-4); `--ignored push_report_seeds` for more seeds (below). Without the push-off 150 of 200: every

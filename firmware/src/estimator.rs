@@ -49,12 +49,16 @@ pub struct Estimator {
     trig: Option<TrigTerms>,
 }
 
-/// The terms of `q`, off the hot path: the estimator's updates keep its terms current, so
-/// this runs only before the first update and after a [`Estimator::set_tilt`].
-#[cold]
+/// Evaluates the terms of `q` into `slot`: one copy of the evaluation for the update and
+/// for [`Estimator::estimate_with_trig`]'s fallback (inlined into both it was 1.4 KB of
+/// flash twice).
 #[inline(never)]
-fn evaluate_trig<T: Trig>(model: &Model<T>, q: &[f32; biped_model::DOF]) -> TrigTerms {
-    model.trig_terms(q)
+fn evaluate_trig<'a, T: Trig>(
+    model: &Model<T>,
+    q: &[f32; biped_model::DOF],
+    slot: &'a mut Option<TrigTerms>,
+) -> &'a TrigTerms {
+    slot.insert(model.trig_terms(q))
 }
 
 /// `a` wrapped into `[-pi, pi]` (for differences of angles already in that range).
@@ -102,7 +106,11 @@ impl Estimator {
     #[inline]
     pub fn estimate_with_trig<T: Trig>(&mut self, model: &Model<T>) -> (&Estimate, &TrigTerms) {
         let q = &self.est.state.q;
-        (&self.est, self.trig.get_or_insert_with(|| evaluate_trig(model, q)))
+        let trig = match &mut self.trig {
+            Some(t) => &*t,
+            slot => evaluate_trig(model, q, slot),
+        };
+        (&self.est, trig)
     }
 
     /// Whether at least one update has run.
@@ -263,7 +271,7 @@ impl Estimator {
         s.qd[idx::GAMMA_R] = kr.velocity;
         // Kept for the controllers (written in place: the kinematics read them from
         // memory anyway).
-        let trig = self.trig.insert(model.trig_terms(&s.q));
+        let trig = evaluate_trig(model, &s.q, &mut self.trig);
         let rel = model.kinematics_with(trig, &s);
         let feet = [rel.left.foot, rel.right.foot];
 

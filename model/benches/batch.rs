@@ -1,14 +1,15 @@
 //! The batch forward dynamics against the scalar one, per state, in the same run.
 //!
-//! `cargo bench -p biped-model --bench batch` (SSE2, the default x86-64 target), and
-//! `RUSTFLAGS="-C target-cpu=native" cargo bench -p biped-model --bench batch` for AVX2
-//! (see `biped_model::batch` for why the crate does not dispatch at run time). Prints
-//! `ns/state` of both and their ratio, from criterion's estimates.
+//! `cargo bench -p biped-model --bench batch`: the scalar routine, the batch as callers get
+//! it (`forward_dynamics_batch`: AVX2 by run-time detection where the machine has it) and
+//! the batch's portable path (SSE2 on the default x86-64 target), per state, and the
+//! ratios to the scalar, from interleaved rounds and from criterion's estimates.
+//! `RUSTFLAGS="-C target-cpu=native"` builds every path for this machine.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use biped_model::batch::{FootForceBatch, StateBatch, TorqueBatch, LANES};
+use biped_model::batch::{BatchPath, FootForceBatch, StateBatch, TorqueBatch, LANES};
 use biped_model::trig::Minimax;
 use biped_model::{FootForces, JointTorques, Model, Params, State, Vec2};
 use criterion::{Criterion, Throughput};
@@ -55,13 +56,17 @@ fn main() {
         .map(|c| StateBatch::from_states(c.try_into().unwrap()))
         .collect();
     let (mb, fb) = (TorqueBatch::splat(&m), FootForceBatch::splat(&f));
-    // The batch gives the scalar bits (the tests check this at many more states).
-    for (b, chunk) in batches.iter().zip(states.chunks_exact(LANES)) {
-        let out = model.forward_dynamics_batch(b, &mb, &fb);
-        for (r, s) in out.results().iter().zip(chunk) {
-            assert_eq!(*r, model.forward_dynamics(s, &m, &f));
+    let detected = BatchPath::detected();
+    // Every path gives the scalar bits (the tests check this at many more states).
+    for path in [BatchPath::PORTABLE, detected] {
+        for (b, chunk) in batches.iter().zip(states.chunks_exact(LANES)) {
+            let out = model.forward_dynamics_batch_on(path, b, &mb, &fb);
+            for (r, s) in out.results().iter().zip(chunk) {
+                assert_eq!(*r, model.forward_dynamics(s, &m, &f));
+            }
         }
     }
+    println!("batch path detected on this machine: {}", detected.name());
 
     let mut c = Criterion::default()
         .measurement_time(Duration::from_secs(3))
@@ -84,6 +89,17 @@ fn main() {
             black_box(model.forward_dynamics_batch(black_box(&batches[i]), &mb, &fb))
         })
     });
+    g.bench_function("batch_8_lanes_portable", |b| {
+        b.iter(|| {
+            i = (i + 1) % NBATCHES;
+            black_box(model.forward_dynamics_batch_on(
+                BatchPath::PORTABLE,
+                black_box(&batches[i]),
+                &mb,
+                &fb,
+            ))
+        })
+    });
     g.finish();
     c.final_summary();
 
@@ -102,8 +118,9 @@ fn main() {
         Some(point[..end].parse::<f64>().ok()? / LANES as f64)
     };
     // On a loaded machine criterion's means wander; the minimum over short interleaved
-    // rounds of the two is the steadier comparison.
-    let (mut best_scalar, mut best_batch) = (f64::INFINITY, f64::INFINITY);
+    // rounds of the three is the steadier comparison.
+    let mut best = [f64::INFINITY; 3];
+    let per_round = (50 * states.len()) as f64;
     for _ in 0..200 {
         let t = Instant::now();
         for _ in 0..50 {
@@ -111,25 +128,48 @@ fn main() {
                 black_box(model.forward_dynamics(black_box(s), &m, &f).unwrap());
             }
         }
-        best_scalar = best_scalar.min(t.elapsed().as_nanos() as f64 / (50 * states.len()) as f64);
+        best[0] = best[0].min(t.elapsed().as_nanos() as f64 / per_round);
         let t = Instant::now();
         for _ in 0..50 {
             for b in &batches {
                 black_box(model.forward_dynamics_batch(black_box(b), &mb, &fb));
             }
         }
-        best_batch = best_batch.min(t.elapsed().as_nanos() as f64 / (50 * states.len()) as f64);
+        best[1] = best[1].min(t.elapsed().as_nanos() as f64 / per_round);
+        let t = Instant::now();
+        for _ in 0..50 {
+            for b in &batches {
+                black_box(model.forward_dynamics_batch_on(
+                    BatchPath::PORTABLE,
+                    black_box(b),
+                    &mb,
+                    &fb,
+                ));
+            }
+        }
+        best[2] = best[2].min(t.elapsed().as_nanos() as f64 / per_round);
     }
+    let [scalar, batch, portable] = best;
     println!(
-        "forward dynamics per state, best of 200 interleaved rounds: scalar {best_scalar:.1} ns, \
-         batch of {LANES} {best_batch:.1} ns, batch/scalar {:.2} (target <= 0.25)",
-        best_batch / best_scalar
+        "forward dynamics per state, best of 200 interleaved rounds: scalar {scalar:.1} ns; \
+         forward_dynamics_batch ({}) {batch:.1} ns, batch/scalar {:.2} (target <= 0.25); \
+         portable path {portable:.1} ns, {:.2}",
+        detected.name(),
+        batch / scalar,
+        portable / scalar
     );
-    match (per_state("scalar_x8"), per_state("batch_8_lanes")) {
-        (Some(scalar), Some(batch)) => println!(
-            "forward dynamics per state, criterion means: scalar {scalar:.1} ns, batch of {LANES} {batch:.1} ns, \
-             batch/scalar {:.2} (target <= 0.25)",
-            batch / scalar
+    match (
+        per_state("scalar_x8"),
+        per_state("batch_8_lanes"),
+        per_state("batch_8_lanes_portable"),
+    ) {
+        (Some(scalar), Some(batch), Some(portable)) => println!(
+            "forward dynamics per state, criterion means: scalar {scalar:.1} ns; \
+             forward_dynamics_batch ({}) {batch:.1} ns, batch/scalar {:.2} (target <= 0.25); \
+             portable path {portable:.1} ns, {:.2}",
+            detected.name(),
+            batch / scalar,
+            portable / scalar
         ),
         _ => println!("forward dynamics per state: criterion estimates not found"),
     }

@@ -13,15 +13,19 @@
 //! scalar operation on state `i`. The rare lanes that need more than that loop (a trig
 //! argument beyond `2^13` rad, or any lane whose one end-of-computation test fails: a
 //! non-finite input, a bad pivot, an overflow) are redone with the scalar routine, which
-//! gives the exact error. `no_std`, no allocation, no `unsafe`.
+//! gives the exact error. `no_std`, no allocation.
 //!
-//! Vector width: the library contains no `#[target_feature]` dispatch (run-time CPU
-//! detection needs `std`, and calling a `#[target_feature]` function needs `unsafe`,
-//! which this crate forbids). A default x86-64 build vectorises the lane loop with SSE2
-//! (4 lanes per instruction); build with `RUSTFLAGS="-C target-cpu=native"` (or
-//! `-C target-feature=+avx2`) for AVX2's 8 lanes per instruction. The results are the
-//! same bits either way. On a Cortex-M4F (one single-precision lane) the loop simply
-//! runs `N` times.
+//! Vector width: on x86-64 the lane loop is compiled twice, for the default target
+//! (SSE2, 4 lanes per instruction) and with `#[target_feature(enable = "avx2")]` (8 lanes
+//! per instruction), and [`Model::forward_dynamics_batch`] calls the AVX2 one when the
+//! processor and the operating system support it (asked once with CPUID and XGETBV, since
+//! `std`'s detection is not available here, then cached in an atomic; see
+//! [`BatchPath`]). The two are one generic body inlined into each, so they perform the
+//! same IEEE operations in the same order: the same bits (FMA is not enabled, and Rust
+//! never contracts on its own anyway). [`Model::forward_dynamics_batch_on`] runs a chosen
+//! path, for tests and benches. A build that already targets AVX2 (`-C target-cpu=native`
+//! on such a machine) needs no detection. Other targets (the Cortex-M4F, one
+//! single-precision lane) compile the plain loop only, which runs `N` times.
 //!
 //! ```
 //! use biped_model::batch::{FootForceBatch, StateBatch, TorqueBatch, LANES};
@@ -193,6 +197,60 @@ fn lane_of<const N: usize>(c: &[[f32; N]; DOF], i: usize) -> Option<Coords> {
     }
 }
 
+/// Which compiled instance of the batch's lane code runs: the build's own target features
+/// ([`BatchPath::PORTABLE`]: SSE2 on a default x86-64 build, the FPU's one lane on a
+/// Cortex-M) or, on x86-64, AVX2 ([`BatchPath::avx2`]). The results are the same bits on
+/// every path; only the speed differs.
+///
+/// A `BatchPath` other than `PORTABLE` can only be had from a machine that runs it, which
+/// is what makes [`Model::forward_dynamics_batch_on`] safe to call with any value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BatchPath(PathKind);
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PathKind {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl BatchPath {
+    /// The lane code compiled for the build's target features, which every machine that
+    /// runs the build supports.
+    pub const PORTABLE: BatchPath = BatchPath(PathKind::Portable);
+
+    /// The AVX2 path, if this is x86-64 and the processor and the OS support AVX2 (a
+    /// CPUID / XGETBV test, made once and cached); `None` on other targets.
+    #[inline]
+    pub fn avx2() -> Option<BatchPath> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            // A build for AVX2 runs only where it is supported: no need to ask. (Its
+            // portable path is then AVX2 code too.)
+            if cfg!(target_feature = "avx2") || crate::cpu::has_avx2() {
+                return Some(BatchPath(PathKind::Avx2));
+            }
+        }
+        None
+    }
+
+    /// The fastest path this machine runs: [`BatchPath::avx2`] where there is one, else
+    /// [`BatchPath::PORTABLE`]. What [`Model::forward_dynamics_batch`] uses.
+    #[inline]
+    pub fn detected() -> BatchPath {
+        Self::avx2().unwrap_or(Self::PORTABLE)
+    }
+
+    /// `"portable"` or `"avx2"`, for reports.
+    pub fn name(self) -> &'static str {
+        match self.0 {
+            PathKind::Portable => "portable",
+            #[cfg(target_arch = "x86_64")]
+            PathKind::Avx2 => "avx2",
+        }
+    }
+}
+
 /// A [`Trig`] backend that evaluates many arguments at once for the batch dynamics, with
 /// the same bits as its scalar [`Trig::sin_cos`] in every lane.
 pub trait LaneTrig: Trig {
@@ -225,12 +283,90 @@ impl LaneTrig for crate::trig::Micromath {}
 impl<T: LaneTrig> Model<T> {
     /// `q''` of `N` states at once (see the [module docs](self)): lane `i` is exactly
     /// `self.forward_dynamics(lane i of s, lane i of m, lane i of f)`, its result or its
-    /// error, whatever the other lanes hold.
-    ///
-    /// Out of line: its code (and whether LLVM vectorises it) then does not depend on the
-    /// caller, and one call is amortised over `N` states.
-    #[inline(never)]
+    /// error, whatever the other lanes hold. Runs the widest vector path this machine
+    /// supports ([`BatchPath::detected`]).
+    #[inline]
     pub fn forward_dynamics_batch<const N: usize>(
+        &self,
+        s: &StateBatch<N>,
+        m: &TorqueBatch<N>,
+        f: &FootForceBatch<N>,
+    ) -> AccelBatch<N> {
+        self.forward_dynamics_batch_on(BatchPath::detected(), s, m, f)
+    }
+
+    /// [`Model::forward_dynamics_batch`] on the given vector path: the same bits on every
+    /// path (the tests run each one the machine has against the scalar routine).
+    #[inline]
+    pub fn forward_dynamics_batch_on<const N: usize>(
+        &self,
+        path: BatchPath,
+        s: &StateBatch<N>,
+        m: &TorqueBatch<N>,
+        f: &FootForceBatch<N>,
+    ) -> AccelBatch<N> {
+        match path.0 {
+            PathKind::Portable => self.batch_portable(s, m, f),
+            #[cfg(target_arch = "x86_64")]
+            PathKind::Avx2 => self.batch_avx2_checked(s, m, f),
+        }
+    }
+
+    /// The lane code for the build's own target features.
+    ///
+    /// Out of line (as is the AVX2 one): its code (and whether LLVM vectorises it) then
+    /// does not depend on the caller, and one call is amortised over `N` states.
+    #[inline(never)]
+    fn batch_portable<const N: usize>(
+        &self,
+        s: &StateBatch<N>,
+        m: &TorqueBatch<N>,
+        f: &FootForceBatch<N>,
+    ) -> AccelBatch<N> {
+        self.batch_lanes(s, m, f)
+    }
+
+    /// The AVX2 lane code, reached only with a [`PathKind::Avx2`].
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[inline]
+    fn batch_avx2_checked<const N: usize>(
+        &self,
+        s: &StateBatch<N>,
+        m: &TorqueBatch<N>,
+        f: &FootForceBatch<N>,
+    ) -> AccelBatch<N> {
+        // SAFETY: calling a `#[target_feature(enable = "avx2")]` function is sound when the
+        // processor executes AVX2 and the OS preserves the YMM registers. A `PathKind::Avx2`
+        // exists only in a `BatchPath` made by `BatchPath::avx2` (the field is private to
+        // this module), which makes one only when the build targets AVX2 already or
+        // `cpu::has_avx2` found both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM state).
+        unsafe { self.batch_avx2(s, m, f) }
+    }
+
+    /// [`Model::batch_portable`]'s body compiled with AVX2 (and AVX): the same generic
+    /// lane code, inlined here, so the same operations on 8 lanes per instruction.
+    ///
+    /// # Safety
+    ///
+    /// The processor must support AVX2 and the OS the YMM state (see `cpu`).
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    unsafe fn batch_avx2<const N: usize>(
+        &self,
+        s: &StateBatch<N>,
+        m: &TorqueBatch<N>,
+        f: &FootForceBatch<N>,
+    ) -> AccelBatch<N> {
+        self.batch_lanes(s, m, f)
+    }
+
+    /// The one body of every path: inlined into each, so each is compiled with its own
+    /// target features.
+    #[inline(always)]
+    fn batch_lanes<const N: usize>(
         &self,
         s: &StateBatch<N>,
         m: &TorqueBatch<N>,

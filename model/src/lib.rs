@@ -32,11 +32,15 @@
 //! `alpha - beta`, of a shank `alpha - beta + gamma`.
 #![no_std]
 #![deny(missing_docs)]
-#![forbid(unsafe_code)]
+// `deny`, not `forbid`: two items on x86-64 allow it, the CPUID / XGETBV test (`cpu`) and
+// the call of the AVX2 batch code (`batch`), each with its safety argument. Nothing else.
+#![deny(unsafe_code)]
 
 pub mod batch;
 pub mod body_contact;
 pub mod contact;
+#[cfg(target_arch = "x86_64")]
+mod cpu;
 pub mod dynamics;
 pub mod error;
 pub mod integrate;
@@ -50,7 +54,7 @@ pub mod stance;
 pub mod trig;
 pub mod types;
 
-pub use batch::{AccelBatch, FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
+pub use batch::{AccelBatch, BatchPath, FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
 pub use body_contact::{BodyContact, BodyPoint, PointJacobian, BODY_POINTS};
 pub use contact::GroundContact;
 pub use dynamics::InverseDynamics;

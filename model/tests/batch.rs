@@ -1,7 +1,9 @@
 //! The batch forward dynamics against the scalar one: every lane bit for bit the same
-//! result, or the same error, whatever the other lanes hold.
+//! result, or the same error, whatever the other lanes hold, on every vector path this
+//! machine runs (the portable one and, on x86-64 with AVX2, the AVX2 one), each called
+//! explicitly, and through the run-time dispatch.
 
-use biped_model::batch::{FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
+use biped_model::batch::{BatchPath, FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
 use biped_model::trig::Minimax;
 use biped_model::{
     idx, Coords, FootForces, InputKind, JointTorques, Model, ModelError, Params, State, Vec2,
@@ -59,6 +61,13 @@ fn inputs(seed: &mut u32, specials: usize) -> (State, JointTorques, FootForces) 
     (s, m, f)
 }
 
+/// The paths to check: the portable one, and every other one this machine runs.
+fn paths() -> Vec<BatchPath> {
+    let mut paths = vec![BatchPath::PORTABLE];
+    paths.extend(BatchPath::avx2());
+    paths
+}
+
 fn same(a: &Result<Coords, ModelError>, b: &Result<Coords, ModelError>) -> bool {
     match (a, b) {
         (Ok(a), Ok(b)) => a.iter().zip(b).all(|(a, b)| a.to_bits() == b.to_bits()),
@@ -66,35 +75,74 @@ fn same(a: &Result<Coords, ModelError>, b: &Result<Coords, ModelError>) -> bool 
     }
 }
 
-/// Runs one batch and checks every lane against the scalar routine; returns how many
-/// lanes were errors.
+/// Runs one batch on every path (and through the dispatch) and checks every lane against
+/// the scalar routine; returns how many lanes were errors.
 fn check_batch<T: LaneTrig>(
     model: &Model<T>,
     lanes: &[(State, JointTorques, FootForces); LANES],
 ) -> usize {
-    let out = model.forward_dynamics_batch(
-        &StateBatch::from_states(&lanes.map(|l| l.0)),
-        &TorqueBatch::from_torques(&lanes.map(|l| l.1)),
-        &FootForceBatch::from_forces(&lanes.map(|l| l.2)),
+    let (s, m, f) = (
+        StateBatch::from_states(&lanes.map(|l| l.0)),
+        TorqueBatch::from_torques(&lanes.map(|l| l.1)),
+        FootForceBatch::from_forces(&lanes.map(|l| l.2)),
     );
-    let results = out.results();
+    let dispatched = model.forward_dynamics_batch(&s, &m, &f);
     let mut errors = 0;
-    for (i, ((s, m, f), batch)) in lanes.iter().zip(&results).enumerate() {
-        let scalar = model.forward_dynamics(s, m, f);
-        assert!(
-            same(batch, &scalar),
-            "lane {i}: {s:?} {m:?} {f:?}: batch {batch:?}, scalar {scalar:?}"
+    for path in paths() {
+        let out = model.forward_dynamics_batch_on(path, &s, &m, &f);
+        // Every path, and the dispatch, the same bits (also the zeros of error lanes).
+        assert_eq!(
+            out.qdd.map(|c| c.map(f32::to_bits)),
+            dispatched.qdd.map(|c| c.map(f32::to_bits)),
+            "{}",
+            path.name()
         );
-        assert!(same(&out.lane(i).unwrap(), &scalar));
-        // Never a NaN in the output, also in the error lanes.
-        assert!(
-            out.qdd.iter().all(|c| c[i].is_finite()),
-            "lane {i}: {out:?}"
-        );
-        errors += usize::from(batch.is_err());
+        assert_eq!(out.status, dispatched.status, "{}", path.name());
+        let results = out.results();
+        errors = 0;
+        for (i, ((s, m, f), batch)) in lanes.iter().zip(&results).enumerate() {
+            let scalar = model.forward_dynamics(s, m, f);
+            assert!(
+                same(batch, &scalar),
+                "{} lane {i}: {s:?} {m:?} {f:?}: batch {batch:?}, scalar {scalar:?}",
+                path.name()
+            );
+            assert!(same(&out.lane(i).unwrap(), &scalar));
+            // Never a NaN in the output, also in the error lanes.
+            assert!(
+                out.qdd.iter().all(|c| c[i].is_finite()),
+                "{} lane {i}: {out:?}",
+                path.name()
+            );
+            errors += usize::from(batch.is_err());
+        }
+        assert!(out.lane(LANES).is_none());
     }
-    assert!(out.lane(LANES).is_none());
     errors
+}
+
+/// The CPU test without `std` agrees with `std`'s, and the dispatch takes the widest path
+/// the machine has.
+#[test]
+fn detection_matches_std() {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let std_avx2 = std::is_x86_feature_detected!("avx2");
+        assert_eq!(BatchPath::avx2().is_some(), std_avx2);
+        println!("AVX2 on this machine: {std_avx2}");
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    assert_eq!(BatchPath::avx2(), None);
+    assert_eq!(
+        BatchPath::detected(),
+        BatchPath::avx2().unwrap_or(BatchPath::PORTABLE)
+    );
+    // Asked twice (the second time from the cache): the same answer.
+    assert_eq!(BatchPath::detected(), BatchPath::detected());
+    println!(
+        "paths checked by these tests: {:?}",
+        paths().iter().map(|p| p.name()).collect::<Vec<_>>()
+    );
 }
 
 /// Ordinary states (angles within +-4 rad, rates within +-4): every lane bit-identical to
@@ -188,15 +236,18 @@ fn one_nan_lane_each_input_kind() {
 fn all_nan_lanes() {
     let model = Model::new(Params::RABBIT).unwrap();
     let nan = [[f32::NAN; LANES]; 7];
-    let out = model.forward_dynamics_batch(
-        &StateBatch { q: nan, qd: nan },
-        &TorqueBatch::splat(&JointTorques::ZERO),
-        &FootForceBatch::splat(&FootForces::ZERO),
-    );
-    for r in out.results() {
-        assert_eq!(r, Err(ModelError::NonFiniteInput(InputKind::Position)));
+    for path in paths() {
+        let out = model.forward_dynamics_batch_on(
+            path,
+            &StateBatch { q: nan, qd: nan },
+            &TorqueBatch::splat(&JointTorques::ZERO),
+            &FootForceBatch::splat(&FootForces::ZERO),
+        );
+        for r in out.results() {
+            assert_eq!(r, Err(ModelError::NonFiniteInput(InputKind::Position)));
+        }
+        assert!(out.qdd.as_flattened().iter().all(|&x| x == 0.0));
     }
-    assert!(out.qdd.as_flattened().iter().all(|&x| x == 0.0));
 }
 
 /// The singular straight pose (all point masses on one line) in lane 5 only: that lane's
@@ -225,13 +276,20 @@ fn other_widths_and_backends() {
         for n in 0..2_000usize {
             let lanes: [(State, JointTorques, FootForces); N] =
                 core::array::from_fn(|i| inputs(seed, (n + i) % 3));
-            let out = model.forward_dynamics_batch(
-                &StateBatch::from_states(&lanes.map(|l| l.0)),
-                &TorqueBatch::from_torques(&lanes.map(|l| l.1)),
-                &FootForceBatch::from_forces(&lanes.map(|l| l.2)),
-            );
-            for ((s, m, f), batch) in lanes.iter().zip(out.results()) {
-                assert!(same(&batch, &model.forward_dynamics(s, m, f)));
+            for path in paths() {
+                let out = model.forward_dynamics_batch_on(
+                    path,
+                    &StateBatch::from_states(&lanes.map(|l| l.0)),
+                    &TorqueBatch::from_torques(&lanes.map(|l| l.1)),
+                    &FootForceBatch::from_forces(&lanes.map(|l| l.2)),
+                );
+                for ((s, m, f), batch) in lanes.iter().zip(out.results()) {
+                    assert!(
+                        same(&batch, &model.forward_dynamics(s, m, f)),
+                        "{}",
+                        path.name()
+                    );
+                }
             }
         }
     }

@@ -36,6 +36,25 @@ impl Trig for Minimax {
     fn sin_cos(x: f32) -> (f32, f32) {
         sin_cos(x)
     }
+
+    /// On x86-64 the four joint angles side by side in one SSE register
+    /// ([`sin_cos_lanes`], the scalar bits in every lane) and `alpha` on its own: about 3%
+    /// off the scalar forward dynamics. (All five in two registers, three lanes idle, is
+    /// slower: packing and unpacking them costs more latency than it saves.) Elsewhere,
+    /// e.g. a Cortex-M's one FPU lane, five scalar calls.
+    #[inline(always)]
+    fn sin_cos_5(x: [f32; 5]) -> [(f32, f32); 5] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let (s, c) = sin_cos_lanes(&[x[1], x[2], x[3], x[4]]);
+            let a = sin_cos(x[0]);
+            [a, (s[0], c[0]), (s[1], c[1]), (s[2], c[2]), (s[3], c[3])]
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            x.map(sin_cos)
+        }
+    }
 }
 
 /// Inputs with `|x|` below this (bit pattern of 2^-12) give `(x, 1.0)`: the Taylor
@@ -357,6 +376,50 @@ mod tests {
             }
         });
         m.check("all f32, stride 97", BOUND);
+    }
+
+    /// The lane routine and `Trig::sin_cos_5` give `sin_cos`'s bits in every lane, at
+    /// every 4099th bit pattern (NaNs, infinities, large and tiny arguments, -0 among
+    /// them), each pattern in every lane position, the other lanes ordinary.
+    #[test]
+    fn lanes_and_five_match_scalar() {
+        use crate::trig::Trig;
+        let same = |a: (f32, f32), b: (f32, f32)| {
+            a.0.to_bits() == b.0.to_bits() && a.1.to_bits() == b.1.to_bits()
+        };
+        let mut extra = [
+            0.0f32,
+            -0.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            8192.0,
+        ]
+        .into_iter()
+        .map(f32::to_bits);
+        let mut bits = (0u64..1 << 32).step_by(4099).map(|b| b as u32);
+        let mut n = 0;
+        for b in core::iter::from_fn(|| bits.next().or_else(|| extra.next())) {
+            let x = f32::from_bits(b);
+            for lane in 0..8 {
+                let mut v = [0.3f32, -1.2, 2.0, 0.7, -0.1, 5.0, -3.3, 1.0];
+                v[lane] = x;
+                let (s, c) = sin_cos_lanes(&v);
+                for (i, &vi) in v.iter().enumerate() {
+                    assert!(same((s[i], c[i]), sin_cos(vi)), "{vi:e} lane {i} of {v:?}");
+                }
+                if lane < 5 {
+                    let mut v5 = [0.3f32, -1.2, 2.0, 0.7, -0.1];
+                    v5[lane] = x;
+                    let out = Minimax::sin_cos_5(v5);
+                    for (i, &vi) in v5.iter().enumerate() {
+                        assert!(same(out[i], sin_cos(vi)), "{vi:e} lane {i} of {v5:?}");
+                    }
+                }
+            }
+            n += 1;
+        }
+        assert!(n > 1_000_000, "{n}");
     }
 
     /// All 2^32 inputs; minutes of runtime, so kept out of the quick `cargo test` and run

@@ -28,6 +28,14 @@ use crate::types::{idx, Coords};
 pub trait Trig {
     /// `(sin x, cos x)` for `x` in radians.
     fn sin_cos(x: f32) -> (f32, f32);
+
+    /// `(sin, cos)` of five angles, each bit for bit [`Trig::sin_cos`] of its argument:
+    /// the five of [`TrigTerms::new`]. A backend may evaluate them side by side in vector
+    /// registers; the default calls [`Trig::sin_cos`] five times.
+    #[inline(always)]
+    fn sin_cos_5(x: [f32; 5]) -> [(f32, f32); 5] {
+        x.map(Self::sin_cos)
+    }
 }
 
 /// Backend on the `libm` crate.
@@ -154,17 +162,15 @@ impl TrigTerms {
     /// registers, and the ones the dynamics do not use are never computed.
     #[inline(always)]
     pub(crate) fn new_inline<T: Trig>(q: &Coords) -> TrigTerms {
-        let sc = |x: f32| {
-            let (sin, cos) = T::sin_cos(x);
-            SinCos { sin, cos }
-        };
-        Self::from_joint_angles(
-            sc(q[idx::ALPHA]),
-            sc(q[idx::BETA_L]),
-            sc(q[idx::BETA_R]),
-            sc(q[idx::GAMMA_L]),
-            sc(q[idx::GAMMA_R]),
-        )
+        let [a, bl, br, gl, gr] = T::sin_cos_5([
+            q[idx::ALPHA],
+            q[idx::BETA_L],
+            q[idx::BETA_R],
+            q[idx::GAMMA_L],
+            q[idx::GAMMA_R],
+        ])
+        .map(|(sin, cos)| SinCos { sin, cos });
+        Self::from_joint_angles(a, bl, br, gl, gr)
     }
 
     /// The terms of the same joint angles with the torso at the angle whose sine and

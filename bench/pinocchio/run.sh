@@ -7,15 +7,20 @@
 # from PyPI (Pinocchio's and Eigen's headers and libraries) into a venv, and takes minutes.
 #  1. `cargo run --example pinocchio_reference` writes 512 random states, moments, foot
 #     forces and our q'' and times our scalar and batch forward dynamics (best of 200
-#     interleaved rounds, ns per state);
+#     interleaved rounds, ns per state), twice: built for the default x86-64 target (what
+#     `cargo build` gives; the batch picks AVX2 at run time) and with
+#     `-C target-cpu=native`, the ISA Pinocchio is built for (like for like); the two
+#     builds' q'' must be the same bits (checked);
 #  2. g++ -O3 -march=native builds biped.cpp, the same biped in Pinocchio (point masses,
 #     planar root, two 2-joint legs), which checks that its q'' agrees with ours at those
 #     states (double and float) and times aba (LOCAL, WORLD) and crba + Cholesky + solve +
 #     nonLinearEffects, float and double, the same way;
-#  3. the criterion bench of the batch (`cargo bench --bench batch`);
-#  4. a table of every route and the ratios to Pinocchio's fastest float route.
-# Environment: PIN_VENV (default target/pinocchio/venv), RUSTFLAGS (e.g.
-# "-C target-cpu=native" for AVX2 in the batch; both builds then use the host's ISA).
+#  3. the criterion bench of the batch (`cargo bench --bench batch`, default target);
+#  4. a table of every route and the ratios to Pinocchio's fastest float route, for both
+#     builds of ours, each labelled.
+# Environment: PIN_VENV (default target/pinocchio/venv). RUSTFLAGS is not used: the
+# default build runs without it, the native one with "-C target-cpu=native" (in
+# target/native, so the two builds do not evict each other).
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -44,9 +49,16 @@ prefix="$("$venv/bin/python" -c 'import cmeel, sys; print(cmeel.__path__[0] + ".
     { echo "run.sh: Pinocchio or Eigen headers not found under $prefix" >&2; exit 1; }
 
 # ---- our reference data and timings -------------------------------------------------------
-echo "=== biped-model: reference states and timings"
-cargo run --quiet --release -p biped-model --example pinocchio_reference -- "$work/states.txt" |
-    tee "$work/ours.txt"
+echo "=== biped-model, default x86-64 target: reference states and timings"
+env -u RUSTFLAGS cargo run --quiet --release -p biped-model --example pinocchio_reference -- \
+    "$work/states.txt" | tee "$work/ours.txt"
+echo "=== biped-model, -C target-cpu=native (Pinocchio's -march=native): timings"
+RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR="$root/target/native" \
+    cargo run --quiet --release -p biped-model --example pinocchio_reference -- \
+    "$work/states-native.txt" | sed 's/^ours_/native_/' | tee "$work/ours-native.txt"
+cmp -s "$work/states.txt" "$work/states-native.txt" ||
+    { echo "run.sh: the native build's q'' differs from the default build's" >&2; exit 1; }
+echo "the native build's q'' at the 512 states: the same bits as the default build's"
 
 # ---- Pinocchio ----------------------------------------------------------------------------
 echo "=== Pinocchio $("$venv/bin/python" -c 'import importlib.metadata as m; print(m.version("pin"))'): build"
@@ -64,7 +76,8 @@ echo "=== Pinocchio: agreement and timings"
 
 # ---- criterion ----------------------------------------------------------------------------
 echo "=== criterion: cargo bench -p biped-model --bench batch"
-cargo bench --quiet -p biped-model --bench batch 2>&1 | grep -E "^forward|time:|thrpt:"
+env -u RUSTFLAGS cargo bench --quiet -p biped-model --bench batch 2>&1 |
+    grep -E "^forward|^batch path|time:|thrpt:"
 
 # ---- table --------------------------------------------------------------------------------
 echo
@@ -78,16 +91,21 @@ awk '
             k = "pinocchio_float_" r[i] "_ns"
             if (v[k] < fastest) fastest = v[k]
         }
-        printf "%-44s %8s %14s\n", "route", "ns", "vs Pinocchio"
-        printf "%-44s %8.1f %13.1fx\n", "biped-model forward_dynamics (f32)", v["ours_scalar_ns"], fastest / v["ours_scalar_ns"]
-        printf "%-44s %8.1f %13.1fx\n", "biped-model forward_dynamics_batch, per state", v["ours_batch_ns"], fastest / v["ours_batch_ns"]
+        printf "%-70s %8s %14s\n", "route", "ns", "vs Pinocchio"
+        printf "%-70s %8.1f %13.1fx\n", "biped-model forward_dynamics (f32), default target", v["ours_scalar_ns"], fastest / v["ours_scalar_ns"]
+        printf "%-70s %8.1f %13.1fx\n", "biped-model forward_dynamics (f32), target-cpu=native", v["native_scalar_ns"], fastest / v["native_scalar_ns"]
+        printf "%-70s %8.1f %13.1fx\n", "biped-model forward_dynamics_batch (" v["ours_batch_path"] "), default target, per state", v["ours_batch_ns"], fastest / v["ours_batch_ns"]
+        printf "%-70s %8.1f %13.1fx\n", "biped-model batch, portable path (SSE2), default target, per state", v["ours_batch_portable_ns"], fastest / v["ours_batch_portable_ns"]
+        printf "%-70s %8.1f %13.1fx\n", "biped-model forward_dynamics_batch, target-cpu=native, per state", v["native_batch_ns"], fastest / v["native_batch_ns"]
         split("float double", s, " ")
         for (j = 1; j <= 2; j++) {
-            printf "%-44s %8.1f\n", "Pinocchio aba LOCAL (" s[j] ")", v["pinocchio_" s[j] "_aba_local_ns"]
-            printf "%-44s %8.1f\n", "Pinocchio aba WORLD (" s[j] ")", v["pinocchio_" s[j] "_aba_world_ns"]
-            printf "%-44s %8.1f\n", "Pinocchio crba WORLD + Cholesky + nle (" s[j] ")", v["pinocchio_" s[j] "_crba_world_ns"]
-            printf "%-44s %8.1f\n", "Pinocchio crba LOCAL + Cholesky + nle (" s[j] ")", v["pinocchio_" s[j] "_crba_local_ns"]
+            printf "%-70s %8.1f\n", "Pinocchio aba LOCAL (" s[j] ")", v["pinocchio_" s[j] "_aba_local_ns"]
+            printf "%-70s %8.1f\n", "Pinocchio aba WORLD (" s[j] ")", v["pinocchio_" s[j] "_aba_world_ns"]
+            printf "%-70s %8.1f\n", "Pinocchio crba WORLD + Cholesky + nle (" s[j] ")", v["pinocchio_" s[j] "_crba_world_ns"]
+            printf "%-70s %8.1f\n", "Pinocchio crba LOCAL + Cholesky + nle (" s[j] ")", v["pinocchio_" s[j] "_crba_local_ns"]
         }
-        printf "speedup over Pinocchio'"'"'s fastest float route (%.1f ns): scalar %.1fx (target >= 10x), batch %.1fx per state\n",
-            fastest, fastest / v["ours_scalar_ns"], fastest / v["ours_batch_ns"]
-    }' "$work/ours.txt" "$work/pinocchio.txt"
+        printf "speedup of our scalar over Pinocchio'"'"'s fastest float route (%.1f ns, -march=native): default target %.1fx, target-cpu=native %.1fx (target >= 10x)\n",
+            fastest, fastest / v["ours_scalar_ns"], fastest / v["native_scalar_ns"]
+        printf "batch per state: default target (%s) %.1fx, target-cpu=native %.1fx\n",
+            v["ours_batch_path"], fastest / v["ours_batch_ns"], fastest / v["native_batch_ns"]
+    }' "$work/ours.txt" "$work/ours-native.txt" "$work/pinocchio.txt"

@@ -5,7 +5,9 @@
 //! `STATES.txt`, one state per line (`q[7] qd[7] M[4] F[4] qdd[7]`, SI units, the
 //! coordinate order of `biped_model::idx`, shortest round-trip decimals), then times the
 //! scalar and the batch forward dynamics at those states and prints
-//! `ours_scalar_ns X` and `ours_batch_ns Y` (per state, best of 200 interleaved rounds:
+//! `ours_scalar_ns X`, `ours_batch_ns Y` (`forward_dynamics_batch`, whose vector path is
+//! chosen at run time), `ours_batch_portable_ns Z` (the batch's path for the build's own
+//! target features) and `ours_batch_path NAME` (per state, best of 200 interleaved rounds:
 //! the minimum is the figure least disturbed by other load on the machine; the Pinocchio
 //! program times its routes the same way).
 
@@ -13,7 +15,7 @@ use std::fmt::Write as _;
 use std::hint::black_box;
 use std::time::Instant;
 
-use biped_model::batch::{FootForceBatch, StateBatch, TorqueBatch, LANES};
+use biped_model::batch::{BatchPath, FootForceBatch, StateBatch, TorqueBatch, LANES};
 use biped_model::{FootForces, JointTorques, Model, Params, State, Vec2};
 
 const NSTATES: usize = 512;
@@ -87,7 +89,7 @@ fn main() {
             )
         })
         .collect();
-    let (mut scalar, mut batch) = (f64::INFINITY, f64::INFINITY);
+    let (mut scalar, mut batch, mut portable) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
     for _ in 0..200 {
         let t = Instant::now();
         for (s, m, f) in &cases {
@@ -99,7 +101,14 @@ fn main() {
             black_box(model.forward_dynamics_batch(black_box(s), m, f));
         }
         batch = batch.min(t.elapsed().as_nanos() as f64 / NSTATES as f64);
+        let t = Instant::now();
+        for (s, m, f) in &batches {
+            black_box(model.forward_dynamics_batch_on(BatchPath::PORTABLE, black_box(s), m, f));
+        }
+        portable = portable.min(t.elapsed().as_nanos() as f64 / NSTATES as f64);
     }
     println!("ours_scalar_ns {scalar:.1}");
     println!("ours_batch_ns {batch:.1}");
+    println!("ours_batch_portable_ns {portable:.1}");
+    println!("ours_batch_path {}", BatchPath::detected().name());
 }

@@ -1,16 +1,17 @@
 //! The batch forward dynamics against the scalar one, per state, in the same run.
 //!
-//! `cargo bench -p biped-model --bench batch`: the scalar routine, the batch as callers get
-//! it (`forward_dynamics_batch`: AVX2 by run-time detection where the machine has it) and
-//! the batch's portable path (SSE2 on the default x86-64 target), per state, and the
-//! ratios to the scalar, from interleaved rounds and from criterion's estimates.
+//! `cargo bench -p biped-model --bench batch`: the scalar routine and the batch as callers
+//! get them (AVX2 by run-time detection where the machine has it) and their portable paths
+//! (SSE2 on the default x86-64 target), per state, and the batch's ratios to the scalar,
+//! from interleaved rounds and from criterion's estimates.
 //! `RUSTFLAGS="-C target-cpu=native"` builds every path for this machine.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use biped_model::batch::{BatchPath, FootForceBatch, StateBatch, TorqueBatch, LANES};
+use biped_model::batch::{FootForceBatch, StateBatch, TorqueBatch, LANES};
 use biped_model::trig::Minimax;
+use biped_model::SimdPath;
 use biped_model::{FootForces, JointTorques, Model, Params, State, Vec2};
 use criterion::{Criterion, Throughput};
 
@@ -56,9 +57,9 @@ fn main() {
         .map(|c| StateBatch::from_states(c.try_into().unwrap()))
         .collect();
     let (mb, fb) = (TorqueBatch::splat(&m), FootForceBatch::splat(&f));
-    let detected = BatchPath::detected();
+    let detected = SimdPath::detected();
     // Every path gives the scalar bits (the tests check this at many more states).
-    for path in [BatchPath::PORTABLE, detected] {
+    for path in [SimdPath::PORTABLE, detected] {
         for (b, chunk) in batches.iter().zip(states.chunks_exact(LANES)) {
             let out = model.forward_dynamics_batch_on(path, b, &mb, &fb);
             for (r, s) in out.results().iter().zip(chunk) {
@@ -93,7 +94,7 @@ fn main() {
         b.iter(|| {
             i = (i + 1) % NBATCHES;
             black_box(model.forward_dynamics_batch_on(
-                BatchPath::PORTABLE,
+                SimdPath::PORTABLE,
                 black_box(&batches[i]),
                 &mb,
                 &fb,
@@ -119,7 +120,7 @@ fn main() {
     };
     // On a loaded machine criterion's means wander; the minimum over short interleaved
     // rounds of the three is the steadier comparison.
-    let mut best = [f64::INFINITY; 3];
+    let mut best = [f64::INFINITY; 4];
     let per_round = (50 * states.len()) as f64;
     for _ in 0..200 {
         let t = Instant::now();
@@ -140,7 +141,7 @@ fn main() {
         for _ in 0..50 {
             for b in &batches {
                 black_box(model.forward_dynamics_batch_on(
-                    BatchPath::PORTABLE,
+                    SimdPath::PORTABLE,
                     black_box(b),
                     &mb,
                     &fb,
@@ -148,12 +149,25 @@ fn main() {
             }
         }
         best[2] = best[2].min(t.elapsed().as_nanos() as f64 / per_round);
+        let t = Instant::now();
+        for _ in 0..50 {
+            for s in &states {
+                black_box(
+                    model
+                        .forward_dynamics_on(SimdPath::PORTABLE, black_box(s), &m, &f)
+                        .unwrap(),
+                );
+            }
+        }
+        best[3] = best[3].min(t.elapsed().as_nanos() as f64 / per_round);
     }
-    let [scalar, batch, portable] = best;
+    let [scalar, batch, portable, scalar_portable] = best;
     println!(
-        "forward dynamics per state, best of 200 interleaved rounds: scalar {scalar:.1} ns; \
+        "forward dynamics per state, best of 200 interleaved rounds: scalar ({}) {scalar:.1} ns \
+         (its portable path {scalar_portable:.1} ns); \
          forward_dynamics_batch ({}) {batch:.1} ns, batch/scalar {:.2} (target <= 0.25); \
          portable path {portable:.1} ns, {:.2}",
+        detected.name(),
         detected.name(),
         batch / scalar,
         portable / scalar

@@ -15,7 +15,8 @@ use std::fmt::Write as _;
 use std::hint::black_box;
 use std::time::Instant;
 
-use biped_model::batch::{BatchPath, FootForceBatch, StateBatch, TorqueBatch, LANES};
+use biped_model::batch::{FootForceBatch, StateBatch, TorqueBatch, LANES};
+use biped_model::SimdPath;
 use biped_model::{FootForces, JointTorques, Model, Params, State, Vec2};
 
 const NSTATES: usize = 512;
@@ -103,12 +104,12 @@ fn main() {
         batch = batch.min(t.elapsed().as_nanos() as f64 / NSTATES as f64);
         let t = Instant::now();
         for (s, m, f) in &batches {
-            black_box(model.forward_dynamics_batch_on(BatchPath::PORTABLE, black_box(s), m, f));
+            black_box(model.forward_dynamics_batch_on(SimdPath::PORTABLE, black_box(s), m, f));
         }
         portable = portable.min(t.elapsed().as_nanos() as f64 / NSTATES as f64);
     }
     println!("ours_scalar_ns {scalar:.1}");
     println!("ours_batch_ns {batch:.1}");
     println!("ours_batch_portable_ns {portable:.1}");
-    println!("ours_batch_path {}", BatchPath::detected().name());
+    println!("ours_batch_path {}", SimdPath::detected().name());
 }

@@ -20,7 +20,7 @@
 //! per instruction), and [`Model::forward_dynamics_batch`] calls the AVX2 one when the
 //! processor and the operating system support it (asked once with CPUID and XGETBV, since
 //! `std`'s detection is not available here, then cached in an atomic; see
-//! [`BatchPath`]). The two are one generic body inlined into each, so they perform the
+//! [`SimdPath`]). The two are one generic body inlined into each, so they perform the
 //! same IEEE operations in the same order: the same bits (FMA is not enabled, and Rust
 //! never contracts on its own anyway). [`Model::forward_dynamics_batch_on`] runs a chosen
 //! path, for tests and benches. A build that already targets AVX2 (`-C target-cpu=native`
@@ -52,6 +52,7 @@
 
 use crate::error::{sum_of, ModelError};
 use crate::params::Model;
+use crate::simd::{PathKind, SimdPath};
 use crate::trig::{Minimax, SinCos, Trig, TrigTerms};
 use crate::types::{idx, Coords, FootForces, JointTorques, State, Vec2, DOF};
 
@@ -197,60 +198,6 @@ fn lane_of<const N: usize>(c: &[[f32; N]; DOF], i: usize) -> Option<Coords> {
     }
 }
 
-/// Which compiled instance of the batch's lane code runs: the build's own target features
-/// ([`BatchPath::PORTABLE`]: SSE2 on a default x86-64 build, the FPU's one lane on a
-/// Cortex-M) or, on x86-64, AVX2 ([`BatchPath::avx2`]). The results are the same bits on
-/// every path; only the speed differs.
-///
-/// A `BatchPath` other than `PORTABLE` can only be had from a machine that runs it, which
-/// is what makes [`Model::forward_dynamics_batch_on`] safe to call with any value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct BatchPath(PathKind);
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum PathKind {
-    Portable,
-    #[cfg(target_arch = "x86_64")]
-    Avx2,
-}
-
-impl BatchPath {
-    /// The lane code compiled for the build's target features, which every machine that
-    /// runs the build supports.
-    pub const PORTABLE: BatchPath = BatchPath(PathKind::Portable);
-
-    /// The AVX2 path, if this is x86-64 and the processor and the OS support AVX2 (a
-    /// CPUID / XGETBV test, made once and cached); `None` on other targets.
-    #[inline]
-    pub fn avx2() -> Option<BatchPath> {
-        #[cfg(target_arch = "x86_64")]
-        {
-            // A build for AVX2 runs only where it is supported: no need to ask. (Its
-            // portable path is then AVX2 code too.)
-            if cfg!(target_feature = "avx2") || crate::cpu::has_avx2() {
-                return Some(BatchPath(PathKind::Avx2));
-            }
-        }
-        None
-    }
-
-    /// The fastest path this machine runs: [`BatchPath::avx2`] where there is one, else
-    /// [`BatchPath::PORTABLE`]. What [`Model::forward_dynamics_batch`] uses.
-    #[inline]
-    pub fn detected() -> BatchPath {
-        Self::avx2().unwrap_or(Self::PORTABLE)
-    }
-
-    /// `"portable"` or `"avx2"`, for reports.
-    pub fn name(self) -> &'static str {
-        match self.0 {
-            PathKind::Portable => "portable",
-            #[cfg(target_arch = "x86_64")]
-            PathKind::Avx2 => "avx2",
-        }
-    }
-}
-
 /// A [`Trig`] backend that evaluates many arguments at once for the batch dynamics, with
 /// the same bits as its scalar [`Trig::sin_cos`] in every lane.
 pub trait LaneTrig: Trig {
@@ -284,7 +231,7 @@ impl<T: LaneTrig> Model<T> {
     /// `q''` of `N` states at once (see the [module docs](self)): lane `i` is exactly
     /// `self.forward_dynamics(lane i of s, lane i of m, lane i of f)`, its result or its
     /// error, whatever the other lanes hold. Runs the widest vector path this machine
-    /// supports ([`BatchPath::detected`]).
+    /// supports ([`SimdPath::detected`]).
     #[inline]
     pub fn forward_dynamics_batch<const N: usize>(
         &self,
@@ -292,7 +239,7 @@ impl<T: LaneTrig> Model<T> {
         m: &TorqueBatch<N>,
         f: &FootForceBatch<N>,
     ) -> AccelBatch<N> {
-        self.forward_dynamics_batch_on(BatchPath::detected(), s, m, f)
+        self.forward_dynamics_batch_on(SimdPath::detected(), s, m, f)
     }
 
     /// [`Model::forward_dynamics_batch`] on the given vector path: the same bits on every
@@ -300,7 +247,7 @@ impl<T: LaneTrig> Model<T> {
     #[inline]
     pub fn forward_dynamics_batch_on<const N: usize>(
         &self,
-        path: BatchPath,
+        path: SimdPath,
         s: &StateBatch<N>,
         m: &TorqueBatch<N>,
         f: &FootForceBatch<N>,
@@ -338,9 +285,9 @@ impl<T: LaneTrig> Model<T> {
     ) -> AccelBatch<N> {
         // SAFETY: calling a `#[target_feature(enable = "avx2")]` function is sound when the
         // processor executes AVX2 and the OS preserves the YMM registers. A `PathKind::Avx2`
-        // exists only in a `BatchPath` made by `BatchPath::avx2` (the field is private to
+        // exists only in a `SimdPath` made by `SimdPath::avx2` (the field is private to
         // this module), which makes one only when the build targets AVX2 already or
-        // `cpu::has_avx2` found both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM state).
+        // `simd::has_avx2` found both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM state).
         unsafe { self.batch_avx2(s, m, f) }
     }
 
@@ -349,7 +296,7 @@ impl<T: LaneTrig> Model<T> {
     ///
     /// # Safety
     ///
-    /// The processor must support AVX2 and the OS the YMM state (see `cpu`).
+    /// The processor must support AVX2 and the OS the YMM state (see `simd`).
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
     #[target_feature(enable = "avx2")]

@@ -2,6 +2,7 @@
 
 use crate::error::{all_finite, sum_of, InputKind, ModelError};
 use crate::params::Model;
+use crate::simd::{PathKind, SimdPath};
 use crate::trig::{Trig, TrigTerms};
 use crate::types::{idx, Coords, FootForces, JointTorques, State};
 
@@ -97,8 +98,80 @@ impl<T: Trig> Model<T> {
     /// `q''` from the state, the joint moments and the foot forces: solves `A q'' = b` with
     /// the unrolled LDL^T. Errors on any non-finite input, a non-positive pivot, or a
     /// non-finite result; never returns a NaN.
+    ///
+    /// On x86-64 it runs the AVX2 instance of its code where the machine has AVX2 (see
+    /// [`crate::simd`]; the same bits): about 10% faster than SSE2's two-operand forms. A
+    /// build for AVX2 and other targets inline the one instance they compile.
     #[inline]
     pub fn forward_dynamics(
+        &self,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        if cfg!(target_feature = "avx2") {
+            self.forward_dynamics_inline(s, m, f)
+        } else {
+            self.forward_dynamics_on(SimdPath::detected(), s, m, f)
+        }
+    }
+
+    /// [`Model::forward_dynamics`] on the given instruction-set path: the same bits on
+    /// every path (tested).
+    #[inline]
+    pub fn forward_dynamics_on(
+        &self,
+        path: SimdPath,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        match path.0 {
+            PathKind::Portable => self.forward_dynamics_inline(s, m, f),
+            #[cfg(target_arch = "x86_64")]
+            PathKind::Avx2 => self.forward_dynamics_avx2_checked(s, m, f),
+        }
+    }
+
+    /// The AVX2 instance, reached only with a [`PathKind::Avx2`].
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[inline]
+    fn forward_dynamics_avx2_checked(
+        &self,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        // SAFETY: calling a `#[target_feature(enable = "avx2")]` function is sound when the
+        // processor executes AVX2 and the OS preserves the YMM registers. A
+        // `PathKind::Avx2` exists only in a `SimdPath` made by `SimdPath::avx2`, which
+        // makes one only when the build targets AVX2 already or `simd::has_avx2` found
+        // both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM state).
+        unsafe { self.forward_dynamics_avx2(s, m, f) }
+    }
+
+    /// [`Model::forward_dynamics`]'s body compiled with AVX2: the same code, inlined here.
+    ///
+    /// # Safety
+    ///
+    /// The processor must support AVX2 and the OS the YMM state (see [`crate::simd`]).
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    unsafe fn forward_dynamics_avx2(
+        &self,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        self.forward_dynamics_inline(s, m, f)
+    }
+
+    /// The body of [`Model::forward_dynamics`], inlined into each instance.
+    #[inline(always)]
+    fn forward_dynamics_inline(
         &self,
         s: &State,
         m: &JointTorques,

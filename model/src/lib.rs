@@ -32,15 +32,13 @@
 //! `alpha - beta`, of a shank `alpha - beta + gamma`.
 #![no_std]
 #![deny(missing_docs)]
-// `deny`, not `forbid`: two items on x86-64 allow it, the CPUID / XGETBV test (`cpu`) and
-// the call of the AVX2 batch code (`batch`), each with its safety argument. Nothing else.
+// `deny`, not `forbid`: two items on x86-64 allow it, the CPUID / XGETBV test (`simd`) and
+// the calls of the AVX2 instances (`dynamics`, `batch`), each with its safety argument. Nothing else.
 #![deny(unsafe_code)]
 
 pub mod batch;
 pub mod body_contact;
 pub mod contact;
-#[cfg(target_arch = "x86_64")]
-mod cpu;
 pub mod dynamics;
 pub mod error;
 pub mod integrate;
@@ -50,11 +48,12 @@ pub mod mass_matrix;
 pub mod math;
 pub mod params;
 pub mod rhs;
+pub mod simd;
 pub mod stance;
 pub mod trig;
 pub mod types;
 
-pub use batch::{AccelBatch, BatchPath, FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
+pub use batch::{AccelBatch, FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
 pub use body_contact::{BodyContact, BodyPoint, PointJacobian, BODY_POINTS};
 pub use contact::GroundContact;
 pub use dynamics::InverseDynamics;
@@ -64,6 +63,7 @@ pub use kinematics::{Energy, Kinematics, LegPoints, Point};
 pub use ldl::Ldl;
 pub use mass_matrix::MassMatrix;
 pub use params::{Model, Params};
+pub use simd::SimdPath;
 pub use stance::{LegAngles, Stance};
 pub use trig::{SinCos, Trig, TrigTerms};
 pub use types::{idx, Coords, FootForces, JointTorques, State, Vec2, DOF};

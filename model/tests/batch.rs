@@ -1,10 +1,12 @@
 //! The batch forward dynamics against the scalar one: every lane bit for bit the same
-//! result, or the same error, whatever the other lanes hold, on every vector path this
-//! machine runs (the portable one and, on x86-64 with AVX2, the AVX2 one), each called
-//! explicitly, and through the run-time dispatch.
+//! result, or the same error, whatever the other lanes hold, on every instruction-set path
+//! this machine runs (the portable one and, on x86-64 with AVX2, the AVX2 one), each
+//! called explicitly, and through the run-time dispatch; the scalar routine's own paths
+//! against each other the same way.
 
-use biped_model::batch::{BatchPath, FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
+use biped_model::batch::{FootForceBatch, LaneTrig, StateBatch, TorqueBatch, LANES};
 use biped_model::trig::Minimax;
+use biped_model::SimdPath;
 use biped_model::{
     idx, Coords, FootForces, InputKind, JointTorques, Model, ModelError, Params, State, Vec2,
 };
@@ -62,9 +64,9 @@ fn inputs(seed: &mut u32, specials: usize) -> (State, JointTorques, FootForces) 
 }
 
 /// The paths to check: the portable one, and every other one this machine runs.
-fn paths() -> Vec<BatchPath> {
-    let mut paths = vec![BatchPath::PORTABLE];
-    paths.extend(BatchPath::avx2());
+fn paths() -> Vec<SimdPath> {
+    let mut paths = vec![SimdPath::PORTABLE];
+    paths.extend(SimdPath::avx2());
     paths
 }
 
@@ -101,7 +103,15 @@ fn check_batch<T: LaneTrig>(
         let results = out.results();
         errors = 0;
         for (i, ((s, m, f), batch)) in lanes.iter().zip(&results).enumerate() {
-            let scalar = model.forward_dynamics(s, m, f);
+            // The scalar routine's portable instance is the reference; its other
+            // instances and its dispatch give the same.
+            let scalar = model.forward_dynamics_on(SimdPath::PORTABLE, s, m, f);
+            assert!(same(&model.forward_dynamics(s, m, f), &scalar), "{s:?}");
+            assert!(
+                same(&model.forward_dynamics_on(path, s, m, f), &scalar),
+                "scalar on {}: {s:?} {m:?} {f:?}",
+                path.name()
+            );
             assert!(
                 same(batch, &scalar),
                 "{} lane {i}: {s:?} {m:?} {f:?}: batch {batch:?}, scalar {scalar:?}",
@@ -128,17 +138,17 @@ fn detection_matches_std() {
     #[cfg(target_arch = "x86_64")]
     {
         let std_avx2 = std::is_x86_feature_detected!("avx2");
-        assert_eq!(BatchPath::avx2().is_some(), std_avx2);
+        assert_eq!(SimdPath::avx2().is_some(), std_avx2);
         println!("AVX2 on this machine: {std_avx2}");
     }
     #[cfg(not(target_arch = "x86_64"))]
-    assert_eq!(BatchPath::avx2(), None);
+    assert_eq!(SimdPath::avx2(), None);
     assert_eq!(
-        BatchPath::detected(),
-        BatchPath::avx2().unwrap_or(BatchPath::PORTABLE)
+        SimdPath::detected(),
+        SimdPath::avx2().unwrap_or(SimdPath::PORTABLE)
     );
     // Asked twice (the second time from the cache): the same answer.
-    assert_eq!(BatchPath::detected(), BatchPath::detected());
+    assert_eq!(SimdPath::detected(), SimdPath::detected());
     println!(
         "paths checked by these tests: {:?}",
         paths().iter().map(|p| p.name()).collect::<Vec<_>>()

@@ -99,9 +99,10 @@ impl<T: Trig> Model<T> {
     /// the unrolled LDL^T. Errors on any non-finite input, a non-positive pivot, or a
     /// non-finite result; never returns a NaN.
     ///
-    /// On x86-64 it runs the AVX2 instance of its code where the machine has AVX2 (see
-    /// [`crate::simd`]; the same bits): about 10% faster than SSE2's two-operand forms. A
-    /// build for AVX2 and other targets inline the one instance they compile.
+    /// Inlined into its caller, compiled for the build's target (SSE2 on a default x86-64
+    /// build). [`Model::forward_dynamics_on`] with [`SimdPath::detected`] runs an AVX2
+    /// instance instead where the machine has it, which pays only for states at rest in
+    /// memory (see there).
     #[inline]
     pub fn forward_dynamics(
         &self,
@@ -109,15 +110,19 @@ impl<T: Trig> Model<T> {
         m: &JointTorques,
         f: &FootForces,
     ) -> Result<Coords, ModelError> {
-        if cfg!(target_feature = "avx2") {
-            self.forward_dynamics_inline(s, m, f)
-        } else {
-            self.forward_dynamics_on(SimdPath::detected(), s, m, f)
-        }
+        self.forward_dynamics_inline(s, m, f)
     }
 
     /// [`Model::forward_dynamics`] on the given instruction-set path: the same bits on
-    /// every path (tested).
+    /// every path (tested). [`SimdPath::PORTABLE`] is `forward_dynamics` itself.
+    ///
+    /// The AVX2 instance is an out-of-line call (a `#[target_feature]` function cannot be
+    /// inlined into code compiled without the feature). On this project's x86-64 machine,
+    /// best of 2000 rounds over 64 states: 65 ns against 72 ns when the states are at rest
+    /// in memory (an array of stored states, as in a benchmark or a data set), but 85-89
+    /// ns against 71 ns when each state was written just before the call (an
+    /// integrator's stage state: the call boundary sends it through memory, where the
+    /// inlined portable body keeps it in registers). Hence not the default.
     #[inline]
     pub fn forward_dynamics_on(
         &self,

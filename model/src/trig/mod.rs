@@ -155,11 +155,35 @@ impl TrigTerms {
     /// Five backend evaluations and six angle sums.
     #[inline]
     pub fn new<T: Trig>(q: &Coords) -> TrigTerms {
-        Self::new_inline::<T>(q)
+        Self::new_scalar::<T>(q)
     }
 
-    /// [`TrigTerms::new`], always inlined into the forward dynamics: the terms stay in
-    /// registers, and the ones the dynamics do not use are never computed.
+    /// [`TrigTerms::new`]'s body, always inlined into it (as the integrators' callers have
+    /// it inlined into them).
+    #[inline(always)]
+    fn new_scalar<T: Trig>(q: &Coords) -> TrigTerms {
+        let sc = |x: f32| {
+            let (sin, cos) = T::sin_cos(x);
+            SinCos { sin, cos }
+        };
+        Self::from_joint_angles(
+            sc(q[idx::ALPHA]),
+            sc(q[idx::BETA_L]),
+            sc(q[idx::BETA_R]),
+            sc(q[idx::GAMMA_L]),
+            sc(q[idx::GAMMA_R]),
+        )
+    }
+
+    /// [`TrigTerms::new`] (the same bits) with the five evaluations through
+    /// [`Trig::sin_cos_5`], always inlined into [`crate::Model::forward_dynamics`]: the terms
+    /// stay in registers, and the ones the dynamics do not use are never computed.
+    ///
+    /// Only there: `sin_cos_5` of `Minimax` on x86-64 loads the four joint angles as one
+    /// vector, which is quicker where the state has been in memory a while, but stalls on
+    /// a state whose coordinates were stored one by one just before (a store cannot be
+    /// forwarded to a wider load), as the integrators' stage states are: the simulator's
+    /// plant (`step_with_body_contact`, through `TrigTerms::new`) was 3% slower with it.
     #[inline(always)]
     pub(crate) fn new_inline<T: Trig>(q: &Coords) -> TrigTerms {
         let [a, bl, br, gl, gr] = T::sin_cos_5([

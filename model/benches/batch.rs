@@ -1,9 +1,10 @@
 //! The batch forward dynamics against the scalar one, per state, in the same run.
 //!
-//! `cargo bench -p biped-model --bench batch`: the scalar routine and the batch as callers
-//! get them (AVX2 by run-time detection where the machine has it) and their portable paths
-//! (SSE2 on the default x86-64 target), per state, and the batch's ratios to the scalar,
-//! from interleaved rounds and from criterion's estimates.
+//! `cargo bench -p biped-model --bench batch`: the scalar routine, the batch as callers get
+//! it (AVX2 by run-time detection where the machine has it) and its portable path (SSE2 on
+//! the default x86-64 target), per state, and the batch's ratios to the scalar, from
+//! interleaved rounds and from criterion's estimates; also the scalar's AVX2 instance
+//! (`forward_dynamics_on`), which callers choose explicitly.
 //! `RUSTFLAGS="-C target-cpu=native"` builds every path for this machine.
 
 use std::hint::black_box;
@@ -154,17 +155,17 @@ fn main() {
             for s in &states {
                 black_box(
                     model
-                        .forward_dynamics_on(SimdPath::PORTABLE, black_box(s), &m, &f)
+                        .forward_dynamics_on(detected, black_box(s), &m, &f)
                         .unwrap(),
                 );
             }
         }
         best[3] = best[3].min(t.elapsed().as_nanos() as f64 / per_round);
     }
-    let [scalar, batch, portable, scalar_portable] = best;
+    let [scalar, batch, portable, scalar_on] = best;
     println!(
-        "forward dynamics per state, best of 200 interleaved rounds: scalar ({}) {scalar:.1} ns \
-         (its portable path {scalar_portable:.1} ns); \
+        "forward dynamics per state, best of 200 interleaved rounds: scalar {scalar:.1} ns \
+         (forward_dynamics_on({}) {scalar_on:.1} ns); \
          forward_dynamics_batch ({}) {batch:.1} ns, batch/scalar {:.2} (target <= 0.25); \
          portable path {portable:.1} ns, {:.2}",
         detected.name(),

@@ -37,11 +37,11 @@ impl Trig for Minimax {
         sin_cos(x)
     }
 
-    /// On x86-64 the four joint angles side by side in one SSE register
-    /// ([`sin_cos_lanes`], the scalar bits in every lane) and `alpha` on its own: about 3%
-    /// off the scalar forward dynamics. (All five in two registers, three lanes idle, is
-    /// slower: packing and unpacking them costs more latency than it saves.) Elsewhere,
-    /// e.g. a Cortex-M's one FPU lane, five scalar calls.
+    /// On x86-64 the four joint angles side by side in one SSE register (the batch's lane
+    /// routine, the scalar bits in every lane) and `alpha` on its own: about 5% off the
+    /// scalar forward dynamics. (All five in two registers, three lanes idle, is slower:
+    /// packing and unpacking them costs more latency than it saves.) Elsewhere, e.g. a
+    /// Cortex-M's one FPU lane, five scalar calls.
     #[inline(always)]
     fn sin_cos_5(x: [f32; 5]) -> [(f32, f32); 5] {
         #[cfg(target_arch = "x86_64")]

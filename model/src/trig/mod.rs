@@ -186,6 +186,11 @@ impl TrigTerms {
     /// plant (`step_with_body_contact`, through `TrigTerms::new`) was 3% slower with it.
     #[inline(always)]
     pub(crate) fn new_inline<T: Trig>(q: &Coords) -> TrigTerms {
+        // Elsewhere the five scalar calls as they were: through the arrays of `sin_cos_5`
+        // the M4F's forward dynamics took 32 more instructions (804 against 771).
+        if cfg!(not(target_arch = "x86_64")) {
+            return Self::new_scalar::<T>(q);
+        }
         let [a, bl, br, gl, gr] = T::sin_cos_5([
             q[idx::ALPHA],
             q[idx::BETA_L],

@@ -34,7 +34,15 @@ pub trait Trig {
     /// registers; the default calls [`Trig::sin_cos`] five times.
     #[inline(always)]
     fn sin_cos_5(x: [f32; 5]) -> [(f32, f32); 5] {
-        x.map(Self::sin_cos)
+        // Five plain calls, not `x.map`: through that the forward dynamics with the
+        // micromath backend were 12% slower on x86-64.
+        [
+            Self::sin_cos(x[0]),
+            Self::sin_cos(x[1]),
+            Self::sin_cos(x[2]),
+            Self::sin_cos(x[3]),
+            Self::sin_cos(x[4]),
+        ]
     }
 }
 
@@ -197,9 +205,9 @@ impl TrigTerms {
             q[idx::BETA_R],
             q[idx::GAMMA_L],
             q[idx::GAMMA_R],
-        ])
-        .map(|(sin, cos)| SinCos { sin, cos });
-        Self::from_joint_angles(a, bl, br, gl, gr)
+        ]);
+        let sc = |(sin, cos): (f32, f32)| SinCos { sin, cos };
+        Self::from_joint_angles(sc(a), sc(bl), sc(br), sc(gl), sc(gr))
     }
 
     /// The terms of the same joint angles with the torso at the angle whose sine and

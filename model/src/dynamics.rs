@@ -162,8 +162,13 @@ impl<T: Trig> Model<T> {
         self.forward_dynamics_inline(s, m, f)
     }
 
-    /// The body of [`Model::forward_dynamics`], inlined into each instance.
-    #[inline(always)]
+    /// The body of [`Model::forward_dynamics`]. On x86-64 always inlined, into the
+    /// portable and the AVX2 instance. Elsewhere only a hint, so that `forward_dynamics`
+    /// stays one out-of-line function where the compiler judges it big (always inlined on
+    /// the M4F it was copied into every caller: the QEMU `model_bench` image grew from
+    /// 115 to 145 KB).
+    #[cfg_attr(target_arch = "x86_64", inline(always))]
+    #[cfg_attr(not(target_arch = "x86_64"), inline)]
     fn forward_dynamics_inline(
         &self,
         s: &State,

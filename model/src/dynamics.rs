@@ -87,8 +87,8 @@ impl<T: Trig> Model<T> {
     /// the unrolled LDL^T. Errors on any non-finite input, a non-positive pivot, or a
     /// non-finite result; never returns a NaN.
     ///
-    /// Inlined into its caller, compiled for the build's target (SSE2 on a default x86-64
-    /// build). [`Model::forward_dynamics_on`] with [`SimdPath::detected`] runs an AVX2
+    /// On x86-64 inlined into its caller, compiled for the build's target (SSE2 on a
+    /// default build). [`Model::forward_dynamics_on`] with [`SimdPath::detected`] runs an AVX2
     /// instance instead where the machine has it, which pays only for states at rest in
     /// memory (see there).
     #[inline]

@@ -11,7 +11,7 @@ use crate::estimator::{Estimate, Estimator};
 use crate::fault::{Fault, FaultReason, HealthReport, Mode, SafeAction};
 use crate::hal::{Hal, JointCommand};
 use crate::math::clamp_abs;
-use crate::protocol::MotionMode;
+use crate::protocol::{MotionMode, WalkRefusal};
 use crate::scheduler::{ClockEvent, Scheduler, SchedulerStats, TickStart};
 use crate::sensors::{self, ErrorCounters, Expect};
 use crate::telemetry::{Telemetry, TickRecord};
@@ -73,7 +73,8 @@ const RISE_DAMPING_SCALE: (f32, f32) = (1.5, 2.0);
 const TRIM_RATE_PER_S: f32 = 2.0;
 
 /// The launch trim's bounds: torso pitch (rad), hip target forward (m) and up (m). A
-/// payload beyond what these take out is not walked with (the launch then waits).
+/// load beyond what these take out is not walked with (after [`LAUNCH_TIMEOUT_S`] the
+/// walk is refused).
 const TRIM_MAX: (f32, f32, f32) = (0.3, 0.1, 0.05);
 
 /// The walk launches once the trimmed stand is this close (low-passed): torso pitch
@@ -86,10 +87,67 @@ const TRIM_COM_TOLERANCE_M: f32 = 0.01;
 /// The low-pass on the trim's errors for the launch's check (s).
 const TRIM_FILTER_S: f32 = 0.1;
 
+/// A stand trimmed this long (s) after a walk request without settling refuses the walk
+/// ([`WalkRefusal::LaunchUnsettled`]): a load beyond what the trim's bounds take out
+/// would otherwise keep it waiting for ever. (A +10 kg torso payload settles before the
+/// stand's own settle time, 2 s.)
+const LAUNCH_TIMEOUT_S: f32 = 5.0;
+
+/// The load estimate's low-pass on the unmodelled load (s): longer than the stand's own
+/// response (about 0.1 s), so that a push's transient stays well below [`LOAD_ON_KG`]
+/// (biped-sim, 5 N s: -1.8..+1.0 kg; 7 N s: -3.4..+1.6 kg; 0.05 s gave -8.4..+6.0 kg).
+const LOAD_FILTER_S: f32 = 0.2;
+
+/// The load estimate acts once the low-passed unmodelled load exceeds this (kg): a
+/// payload on the torso. Below it the model keeps its masses exactly, so the stand and
+/// walk of a robot within it are the ones without the estimate, bit for bit (the nominal
+/// stand reads within +-0.5 kg at rest; +20 % segment masses read 4.7 kg, -20 % -4.8 kg,
+/// +10 kg on the torso 9.9 kg). biped-sim's stand without the estimate stands with 5 kg
+/// and falls with 6 kg.
+const LOAD_ON_KG: f32 = 5.5;
+
+/// The time constant (s) with which the model's torso mass follows the estimate (+10 kg
+/// in biped-sim: over the threshold 0.2 s into the stand, 10.0 kg after 10 s).
+const LOAD_TIME_S: f32 = 0.2;
+
+/// The most the estimate adds to the model's torso mass (kg): beyond the robot's own
+/// 32 kg nothing stands.
+const LOAD_MAX_KG: f32 = 32.0;
+
+/// The walk's torso leaned forward by this per kg of the estimated payload (rad/kg), up
+/// to [`LOAD_LEAN_MAX_RAD`]: see [`WalkConfig::load_torso_lean_rad`].
+const LOAD_LEAN_RAD_PER_KG: f32 = 0.0075;
+
+/// The most the torso is leaned forward for a payload (rad).
+const LOAD_LEAN_MAX_RAD: f32 = 0.2;
+
+/// The walking configuration for a payload of `payload_kg` (kg) estimated by the stand:
+/// the default one without.
+fn walk_config(payload_kg: f32) -> WalkConfig {
+    let mut cfg = WalkConfig::DEFAULT;
+    if payload_kg > 0.0 {
+        cfg.load_torso_lean_rad = (LOAD_LEAN_RAD_PER_KG * payload_kg).min(LOAD_LEAN_MAX_RAD);
+    }
+    cfg
+}
+
+/// What the stand learns of a load the model does not know (a payload on the torso):
+/// the vertical force its feedback adds to the feet ([`controller::unmodelled_weight_n`])
+/// is low-passed and, above [`LOAD_ON_KG`], integrated into the model's torso mass, so the
+/// stand's (and then the walk's) feed-forward and centre of mass carry it.
+#[derive(Debug, Clone, Copy, Default)]
+struct LoadEstimate {
+    /// The low-passed unmodelled load against the current model (kg).
+    residual_kg: f32,
+    /// Added to the model's torso mass (kg), 0 ..= [`LOAD_MAX_KG`].
+    payload_kg: f32,
+}
+
 /// The stand before a walk (Stand with a walk asked for) trims out what the model does not
-/// know, a payload on the torso: without it the stand holds its targets only through
-/// the joint PD's errors (+10 kg on the torso: leaning back 0.16 rad, the hip behind both
-/// feet, the centre of mass over the rear foot, from where the launch tips backward).
+/// know (what the [`LoadEstimate`] leaves): without it the stand holds its targets only
+/// through the joint PD's errors (+10 kg on the torso before the load estimate: leaning
+/// back 0.16 rad, the hip behind both feet, the centre of mass over the rear foot, from
+/// where the launch tipped backward).
 /// Integrals on the torso pitch, on the model centre of mass's offset from the feet
 /// midpoint and on the hip height are added to the standing controller's targets. Only
 /// after a walk request: the stand on its own stays as it is.
@@ -126,6 +184,9 @@ pub enum WalkCommandError {
     SpeedOutOfRange(f32),
     /// [`Robot::launch_walking`] outside Idle, or with a fault latched.
     NotIdle,
+    /// A walk was refused ([`Robot::walk_refused`]) and no stand or idle request has
+    /// cleared it since.
+    Refused(WalkRefusal),
 }
 
 impl core::fmt::Display for WalkCommandError {
@@ -138,6 +199,11 @@ impl core::fmt::Display for WalkCommandError {
                 walk::max_speed_mps()
             ),
             WalkCommandError::NotIdle => write!(f, "walking can be launched only from Idle"),
+            WalkCommandError::Refused(WalkRefusal::LaunchUnsettled) => write!(
+                f,
+                "walk refused: the stand did not settle within {LAUNCH_TIMEOUT_S} s (a load \
+                 beyond the launch trim); ask to stand, then walk again"
+            ),
         }
     }
 }
@@ -228,8 +294,10 @@ pub struct Robot<const N: usize = 64> {
     motion_seen_us: Option<u64>,
     /// Whether the current walk request came over the bus (and so times out).
     walk_from_bus: bool,
-    /// Host `MotionCommand`s refused (speed out of range), saturating.
+    /// Host `MotionCommand`s refused (speed out of range, or a walk refused), saturating.
     motion_commands_refused: u32,
+    /// Why the last walk asked for was refused, until a stand or idle request.
+    walk_refused: Option<WalkRefusal>,
     fault: Option<Fault>,
     /// What Safe does; `Limp` outside Safe.
     safe_action: SafeAction,
@@ -252,6 +320,9 @@ pub struct Robot<const N: usize = 64> {
     /// The stand's trim while a walk is asked for, reset on every mode change and at a
     /// new walk request.
     trim: LaunchTrim,
+    /// The parameters the robot was built with: the model's, less the load estimate.
+    params: Params,
+    load: LoadEstimate,
 }
 
 impl<const N: usize> Robot<N> {
@@ -273,6 +344,7 @@ impl<const N: usize> Robot<N> {
             motion_seen_us: None,
             walk_from_bus: false,
             motion_commands_refused: 0,
+            walk_refused: None,
             fault: None,
             safe_action: SafeAction::Limp,
             descent_start: (0, 0.0),
@@ -283,18 +355,22 @@ impl<const N: usize> Robot<N> {
             reading: sensors::Reading::default(),
             foreign_commands_seen: 0,
             telemetry: Telemetry::new(),
+            params,
+            load: LoadEstimate::default(),
         })
     }
 
     /// Asks to stand: Idle goes to Stand on the first tick with healthy sensors.
     pub fn request_stand(&mut self) {
         self.stand_requested = true;
+        self.walk_refused = None;
     }
 
     /// Asks to go limp: Stand (or Walk) goes to Idle on the next tick.
     pub fn request_idle(&mut self) {
         self.stand_requested = false;
         self.walk_requested = None;
+        self.walk_refused = None;
     }
 
     /// Asks to walk at `speed_mps` (m/s, within the command range, 0.3 to 1.2): Stand goes to
@@ -308,6 +384,9 @@ impl<const N: usize> Robot<N> {
             && speed_mps <= hi + WALK_SPEED_TOLERANCE_MPS)
         {
             return Err(WalkCommandError::SpeedOutOfRange(speed_mps));
+        }
+        if let Some(r) = self.walk_refused {
+            return Err(WalkCommandError::Refused(r));
         }
         let speed_mps = crate::math::clamp(speed_mps, lo, hi);
         self.stand_requested = true;
@@ -354,10 +433,17 @@ impl<const N: usize> Robot<N> {
         self.walk_requested
     }
 
-    /// Host `MotionCommand`s refused since boot for a speed outside the command range
-    /// (saturating).
+    /// Host `MotionCommand`s refused since boot, for a speed outside the command range or
+    /// a walk refused ([`Robot::walk_refused`]) (saturating).
     pub fn motion_commands_refused(&self) -> u32 {
         self.motion_commands_refused
+    }
+
+    /// Why the last walk asked for was refused, if it was: held (later walk requests are
+    /// refused, the robot stands) until [`Robot::request_stand`], [`Robot::request_idle`]
+    /// or [`Robot::reset`]. Reported in `MotionStatus`.
+    pub fn walk_refused(&self) -> Option<WalkRefusal> {
+        self.walk_refused
     }
 
     /// Acts on the HAL's latest host command if it is new; stops a bus-requested walk
@@ -412,6 +498,7 @@ impl<const N: usize> Robot<N> {
         self.released = 0;
         self.stand_requested = false;
         self.walk_requested = None;
+        self.walk_refused = None;
         self.walker = None;
         self.estimator.reset();
     }
@@ -490,6 +577,52 @@ impl<const N: usize> Robot<N> {
         let now = hal.now_us();
         let start = self.scheduler.start(now);
         self.run(hal, start, probe)
+    }
+
+    /// One stand tick of the [`LoadEstimate`] from the standing controller's `feedback`:
+    /// not in the rise after a walk (its transient reads as load), and never past a
+    /// non-finite estimate. Rebuilds the model when its torso mass changes.
+    fn estimate_load(&mut self, feedback: &[f32; 4]) {
+        if self.rise.is_some() {
+            return;
+        }
+        let kg = controller::unmodelled_weight_n(&self.estimator.estimate().kinematics, feedback)
+            / self.params.g;
+        if !kg.is_finite() {
+            return;
+        }
+        let dt = self.cfg.period_s();
+        let l = &mut self.load;
+        l.residual_kg += (dt / LOAD_FILTER_S).min(1.0) * (kg - l.residual_kg);
+        if l.payload_kg > 0.0 || l.residual_kg > LOAD_ON_KG {
+            let payload = crate::math::clamp(
+                l.payload_kg + dt / LOAD_TIME_S * l.residual_kg,
+                0.0,
+                LOAD_MAX_KG,
+            );
+            if payload != l.payload_kg {
+                let params = Params {
+                    m0: self.params.m0 + payload,
+                    ..self.params
+                };
+                // Valid for every payload in range: a failure keeps the model as it was.
+                if let Ok(m) = FirmwareModel::with_trig(params) {
+                    self.model = m;
+                    l.payload_kg = payload;
+                }
+            }
+        }
+    }
+
+    /// The torso payload the stand has estimated and added to the model (kg; 0 while the
+    /// unmodelled load stays below the estimate's threshold).
+    pub fn payload_estimate_kg(&self) -> f32 {
+        self.load.payload_kg
+    }
+
+    /// The stand's low-passed unmodelled load against the current model (kg).
+    pub fn unmodelled_load_kg(&self) -> f32 {
+        self.load.residual_kg
     }
 
     fn set_mode(&mut self, mode: Mode) {
@@ -635,11 +768,18 @@ impl<const N: usize> Robot<N> {
                     // `Walker::from_stand`).
                     if self.ticks_in_stand > self.cfg.walk_settle_ticks && self.trim.settled() {
                         self.walker = Some(Walker::from_stand(
-                            WalkConfig::DEFAULT,
+                            walk_config(self.load.payload_kg),
                             self.estimator.estimate(),
                             v,
                         ));
                         self.set_mode(Mode::Walk);
+                    } else if self.trim.ticks as f32 * period_s > LAUNCH_TIMEOUT_S {
+                        // The trim has not settled in time: stand on, untrimmed, and say
+                        // why (MotionStatus) instead of waiting for ever.
+                        self.walk_requested = None;
+                        self.walk_from_bus = false;
+                        self.walk_refused = Some(WalkRefusal::LaunchUnsettled);
+                        self.trim = LaunchTrim::default();
                     }
                 }
             }
@@ -668,7 +808,7 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
-            let (est, trig) = (self.estimator.estimate(), self.estimator.trig_terms());
+            let (est, trig) = self.estimator.estimate_with_trig(&self.model);
             match parts.walk_torques(&mut self.walker, est, trig, probe) {
                 Ok((c, sat, stopped)) => {
                     cmd = c;
@@ -702,16 +842,17 @@ impl<const N: usize> Robot<N> {
             };
             // The stand on its own takes the path it always took: the trim is only for a
             // stand with a walk asked for.
-            let (est, trig) = (self.estimator.estimate(), self.estimator.trig_terms());
+            let (est, trig) = self.estimator.estimate_with_trig(&self.model);
             let out = if self.walk_requested.is_some() {
                 parts.trimmed_stand_torques(&mut self.rise, &mut self.trim, est, trig, probe)
             } else {
                 parts.stand_torques(&mut self.rise, est, trig, probe)
             };
             match out {
-                Ok((c, sat)) => {
+                Ok((c, sat, feedback)) => {
                     cmd = c;
                     saturated = sat;
+                    self.estimate_load(&feedback);
                 }
                 Err(r) => {
                     self.enter_safe(r, now);
@@ -756,6 +897,7 @@ impl<const N: usize> Robot<N> {
                     .as_ref()
                     .and_then(Walker::last_step)
                     .map(|s| s.speed_mps),
+                walk_refused: self.walk_refused,
             };
             if hal.report(&health).is_err() {
                 self.counters.command_errors = self.counters.command_errors.saturating_add(1);
@@ -837,7 +979,7 @@ impl Parts<'_> {
         &mut self,
         walker: &mut Option<Walker>,
         est: &Estimate,
-        trig: Option<&TrigTerms>,
+        trig: &TrigTerms,
         probe: &mut P,
     ) -> Result<(JointCommand, u8, bool), FaultReason> {
         let period_s = self.cfg.period_s();
@@ -846,10 +988,7 @@ impl Parts<'_> {
             return Err(FaultReason::NonFiniteTorque);
         };
         probe.enter(Stage::Controller);
-        let out = match trig {
-            Some(t) => walker.tick_with(self.model, &self.cfg.controller, est, t, period_s),
-            None => walker.tick(self.model, &self.cfg.controller, est, period_s),
-        };
+        let out = walker.tick_with(self.model, &self.cfg.controller, est, trig, period_s);
         probe.enter(Stage::Modes);
         // The tilt checked is the Walker's own (set in its tick): the estimator's jolts by
         // up to 0.3 rad around touchdowns, past the limit on the forward-leaning fast gaits.
@@ -953,25 +1092,25 @@ impl Parts<'_> {
     }
 
     /// Fall checks, the standing controller, and the finiteness guard on the torques
-    /// before saturation (which would turn a NaN into a valid-looking `-limit`).
+    /// before saturation (which would turn a NaN into a valid-looking `-limit`). Also
+    /// returns the controller's feedback ([`controller::StandOutput::feedback`]).
     fn stand_torques<P: Probe>(
         &mut self,
         rise: &mut Option<(f32, f32, u32)>,
         est: &Estimate,
-        trig: Option<&TrigTerms>,
+        trig: &TrigTerms,
         probe: &mut P,
-    ) -> Result<(JointCommand, u8), FaultReason> {
+    ) -> Result<(JointCommand, u8, [f32; 4]), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
         let cfg = rise_targets(self.cfg, rise);
         probe.enter(Stage::Controller);
-        let out = match trig {
-            Some(t) => controller::stand_with(self.model, &cfg, est, t),
-            None => controller::stand(self.model, &cfg, est),
-        };
+        let out = controller::stand_with(self.model, &cfg, est, trig);
         probe.enter(Stage::Modes);
-        self.guard(out)
+        let feedback = out.as_ref().map_or([0.0; 4], |o| o.feedback);
+        let (c, sat) = self.guard(out)?;
+        Ok((c, sat, feedback))
     }
 
     /// [`Self::stand_torques`] with a walk asked for: the launch trim's offsets added to
@@ -981,9 +1120,9 @@ impl Parts<'_> {
         rise: &mut Option<(f32, f32, u32)>,
         trim: &mut LaunchTrim,
         est: &Estimate,
-        trig: Option<&TrigTerms>,
+        trig: &TrigTerms,
         probe: &mut P,
-    ) -> Result<(JointCommand, u8), FaultReason> {
+    ) -> Result<(JointCommand, u8, [f32; 4]), FaultReason> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
@@ -993,13 +1132,7 @@ impl Parts<'_> {
         cfg.torso_pitch_rad += trim.pitch_rad;
         cfg.hip_height_m += trim.hip_y_m;
         probe.enter(Stage::Controller);
-        let out = match trig {
-            Some(t) => controller::stand_shifted(self.model, &cfg, est, t, trim.hip_x_m),
-            None => {
-                let t = self.model.trig_terms(&est.state.q);
-                controller::stand_shifted(self.model, &cfg, est, &t, trim.hip_x_m)
-            }
-        };
+        let out = controller::stand_shifted(self.model, &cfg, est, trig, trim.hip_x_m);
         probe.enter(Stage::Modes);
         if let Ok(o) = &out {
             let k = &est.kinematics;
@@ -1027,7 +1160,9 @@ impl Parts<'_> {
                 trim.ticks = trim.ticks.saturating_add(1);
             }
         }
-        self.guard(out)
+        let feedback = out.as_ref().map_or([0.0; 4], |o| o.feedback);
+        let (c, sat) = self.guard(out)?;
+        Ok((c, sat, feedback))
     }
 
     /// The standing controller's result through the finiteness guard, counted.

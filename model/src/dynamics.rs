@@ -2,6 +2,7 @@
 
 use crate::error::{all_finite, sum_of, InputKind, ModelError};
 use crate::params::Model;
+use crate::simd::{PathKind, SimdPath};
 use crate::trig::{Trig, TrigTerms};
 use crate::types::{idx, Coords, FootForces, JointTorques, State};
 
@@ -41,19 +42,7 @@ pub(crate) fn check_trig(t: &TrigTerms) -> Result<(), ModelError> {
 /// The 22 values of trig terms.
 #[inline(always)]
 pub(crate) fn trig_values(t: &TrigTerms) -> [f32; 22] {
-    let v = [
-        t.alpha,
-        t.beta_l,
-        t.beta_r,
-        t.gamma_l,
-        t.gamma_r,
-        t.thigh_l,
-        t.thigh_r,
-        t.shank_l,
-        t.shank_r,
-        t.beta_gamma_l,
-        t.beta_gamma_r,
-    ];
+    let v = t.to_array();
     let mut out = [0.0; 22];
     for (o, sc) in out.chunks_exact_mut(2).zip(v) {
         o[0] = sc.sin;
@@ -97,8 +86,90 @@ impl<T: Trig> Model<T> {
     /// `q''` from the state, the joint moments and the foot forces: solves `A q'' = b` with
     /// the unrolled LDL^T. Errors on any non-finite input, a non-positive pivot, or a
     /// non-finite result; never returns a NaN.
+    ///
+    /// On x86-64 inlined into its caller, compiled for the build's target (SSE2 on a
+    /// default build). [`Model::forward_dynamics_on`] with [`SimdPath::detected`] runs an AVX2
+    /// instance instead where the machine has it, which pays only for states at rest in
+    /// memory (see there).
     #[inline]
     pub fn forward_dynamics(
+        &self,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        self.forward_dynamics_inline(s, m, f)
+    }
+
+    /// [`Model::forward_dynamics`] on the given instruction-set path: the same bits on
+    /// every path (tested). [`SimdPath::PORTABLE`] is `forward_dynamics` itself.
+    ///
+    /// The AVX2 instance is an out-of-line call (a `#[target_feature]` function cannot be
+    /// inlined into code compiled without the feature). On this project's x86-64 machine,
+    /// best of 2000 rounds over 64 states: 65 ns against 72 ns when the states are at rest
+    /// in memory (an array of stored states, as in a benchmark or a data set), but 85-89
+    /// ns against 71 ns when each state was written just before the call (an
+    /// integrator's stage state: the call boundary sends it through memory, where the
+    /// inlined portable body keeps it in registers). Hence not the default.
+    #[inline]
+    pub fn forward_dynamics_on(
+        &self,
+        path: SimdPath,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        match path.0 {
+            PathKind::Portable => self.forward_dynamics_inline(s, m, f),
+            #[cfg(target_arch = "x86_64")]
+            PathKind::Avx2 => self.forward_dynamics_avx2_checked(s, m, f),
+        }
+    }
+
+    /// The AVX2 instance, reached only with a [`PathKind::Avx2`].
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[inline]
+    fn forward_dynamics_avx2_checked(
+        &self,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        // SAFETY: calling a `#[target_feature(enable = "avx2")]` function is sound when the
+        // processor executes AVX2 and the OS preserves the YMM registers. A
+        // `PathKind::Avx2` exists only in a `SimdPath` made by `SimdPath::avx2`, which
+        // makes one only when the build targets AVX2 already or `simd::has_avx2` found
+        // both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM state).
+        unsafe { self.forward_dynamics_avx2(s, m, f) }
+    }
+
+    /// [`Model::forward_dynamics`]'s body compiled with AVX2: the same code, inlined here.
+    ///
+    /// # Safety
+    ///
+    /// The processor must support AVX2 and the OS the YMM state (see [`crate::simd`]).
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    unsafe fn forward_dynamics_avx2(
+        &self,
+        s: &State,
+        m: &JointTorques,
+        f: &FootForces,
+    ) -> Result<Coords, ModelError> {
+        self.forward_dynamics_inline(s, m, f)
+    }
+
+    /// The body of [`Model::forward_dynamics`]. On x86-64 always inlined, into the
+    /// portable and the AVX2 instance. Elsewhere only a hint, so that `forward_dynamics`
+    /// stays one out-of-line function where the compiler judges it big (always inlined on
+    /// the M4F it was copied into every caller: the QEMU `model_bench` image grew from
+    /// 115 to 145 KB).
+    #[cfg_attr(target_arch = "x86_64", inline(always))]
+    #[cfg_attr(not(target_arch = "x86_64"), inline)]
+    fn forward_dynamics_inline(
         &self,
         s: &State,
         m: &JointTorques,

@@ -32,7 +32,9 @@
 //! `alpha - beta`, of a shank `alpha - beta + gamma`.
 #![no_std]
 #![deny(missing_docs)]
-#![forbid(unsafe_code)]
+// `deny`, not `forbid`: two items on x86-64 allow it, the CPUID / XGETBV test (`simd`) and
+// the calls of the AVX2 instances (`dynamics`, `batch`), each with its safety argument. Nothing else.
+#![deny(unsafe_code)]
 
 pub mod batch;
 pub mod body_contact;
@@ -46,6 +48,7 @@ pub mod mass_matrix;
 pub mod math;
 pub mod params;
 pub mod rhs;
+pub mod simd;
 pub mod stance;
 pub mod trig;
 pub mod types;
@@ -60,6 +63,7 @@ pub use kinematics::{Energy, Kinematics, LegPoints, Point};
 pub use ldl::Ldl;
 pub use mass_matrix::MassMatrix;
 pub use params::{Model, Params};
+pub use simd::SimdPath;
 pub use stance::{LegAngles, Stance};
 pub use trig::{SinCos, Trig, TrigTerms};
 pub use types::{idx, Coords, FootForces, JointTorques, State, Vec2, DOF};

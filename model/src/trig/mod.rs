@@ -28,6 +28,22 @@ use crate::types::{idx, Coords};
 pub trait Trig {
     /// `(sin x, cos x)` for `x` in radians.
     fn sin_cos(x: f32) -> (f32, f32);
+
+    /// `(sin, cos)` of five angles, each bit for bit [`Trig::sin_cos`] of its argument:
+    /// the five of [`TrigTerms::new`]. A backend may evaluate them side by side in vector
+    /// registers; the default calls [`Trig::sin_cos`] five times.
+    #[inline(always)]
+    fn sin_cos_5(x: [f32; 5]) -> [(f32, f32); 5] {
+        // Five plain calls, not `x.map`: through that the forward dynamics with the
+        // micromath backend were 12% slower on x86-64.
+        [
+            Self::sin_cos(x[0]),
+            Self::sin_cos(x[1]),
+            Self::sin_cos(x[2]),
+            Self::sin_cos(x[3]),
+            Self::sin_cos(x[4]),
+        ]
+    }
 }
 
 /// Backend on the `libm` crate.
@@ -144,16 +160,58 @@ pub struct TrigTerms {
 }
 
 impl TrigTerms {
+    /// The number of angles, [`TrigTerms::to_array`]'s length.
+    pub const LEN: usize = 11;
+
+    /// Every term, in the fields' order (`alpha`, `beta_l`, `beta_r`, `gamma_l`,
+    /// `gamma_r`, `thigh_l`, `thigh_r`, `shank_l`, `shank_r`, `beta_gamma_l`,
+    /// `beta_gamma_r`): the one list of them, for checks, comparisons and logs.
+    #[inline(always)]
+    pub fn to_array(&self) -> [SinCos; Self::LEN] {
+        let t = self;
+        [
+            t.alpha,
+            t.beta_l,
+            t.beta_r,
+            t.gamma_l,
+            t.gamma_r,
+            t.thigh_l,
+            t.thigh_r,
+            t.shank_l,
+            t.shank_r,
+            t.beta_gamma_l,
+            t.beta_gamma_r,
+        ]
+    }
+
+    /// Every term by mutable reference, in [`TrigTerms::to_array`]'s order.
+    pub fn each_mut(&mut self) -> [&mut SinCos; Self::LEN] {
+        let t = self;
+        [
+            &mut t.alpha,
+            &mut t.beta_l,
+            &mut t.beta_r,
+            &mut t.gamma_l,
+            &mut t.gamma_r,
+            &mut t.thigh_l,
+            &mut t.thigh_r,
+            &mut t.shank_l,
+            &mut t.shank_r,
+            &mut t.beta_gamma_l,
+            &mut t.beta_gamma_r,
+        ]
+    }
+
     /// Five backend evaluations and six angle sums.
     #[inline]
     pub fn new<T: Trig>(q: &Coords) -> TrigTerms {
-        Self::new_inline::<T>(q)
+        Self::new_scalar::<T>(q)
     }
 
-    /// [`TrigTerms::new`], always inlined into the forward dynamics: the terms stay in
-    /// registers, and the ones the dynamics do not use are never computed.
+    /// [`TrigTerms::new`]'s body, always inlined into it (as the integrators' callers have
+    /// it inlined into them).
     #[inline(always)]
-    pub(crate) fn new_inline<T: Trig>(q: &Coords) -> TrigTerms {
+    fn new_scalar<T: Trig>(q: &Coords) -> TrigTerms {
         let sc = |x: f32| {
             let (sin, cos) = T::sin_cos(x);
             SinCos { sin, cos }
@@ -165,6 +223,33 @@ impl TrigTerms {
             sc(q[idx::GAMMA_L]),
             sc(q[idx::GAMMA_R]),
         )
+    }
+
+    /// [`TrigTerms::new`] (the same bits) with the five evaluations through
+    /// [`Trig::sin_cos_5`], always inlined into [`crate::Model::forward_dynamics`]: the terms
+    /// stay in registers, and the ones the dynamics do not use are never computed.
+    ///
+    /// Only there: `sin_cos_5` of `Minimax` on x86-64 loads the four joint angles as one
+    /// vector, which is quicker where the state has been in memory a while, but stalls on
+    /// a state whose coordinates were stored one by one just before (a store cannot be
+    /// forwarded to a wider load), as the integrators' stage states are: the simulator's
+    /// plant (`step_with_body_contact`, through `TrigTerms::new`) was 3% slower with it.
+    #[inline(always)]
+    pub(crate) fn new_inline<T: Trig>(q: &Coords) -> TrigTerms {
+        // Elsewhere the five scalar calls as they were: through the arrays of `sin_cos_5`
+        // the M4F's forward dynamics took 32 more instructions (804 against 771).
+        if cfg!(not(target_arch = "x86_64")) {
+            return Self::new_scalar::<T>(q);
+        }
+        let [a, bl, br, gl, gr] = T::sin_cos_5([
+            q[idx::ALPHA],
+            q[idx::BETA_L],
+            q[idx::BETA_R],
+            q[idx::GAMMA_L],
+            q[idx::GAMMA_R],
+        ]);
+        let sc = |(sin, cos): (f32, f32)| SinCos { sin, cos };
+        Self::from_joint_angles(sc(a), sc(bl), sc(br), sc(gl), sc(gr))
     }
 
     /// The terms of the same joint angles with the torso at the angle whose sine and

@@ -255,7 +255,10 @@ fn leg_force_error(hip: Vec2, leg: &LegPoints, hip_nm: f32, knee_nm: f32) -> Vec
     let d = leg.foot.pos - hip;
     let e = leg.foot.pos - leg.knee.pos;
     let det = d.y * e.x - d.x * e.y;
-    if !(det.abs() > 1e-4) {
+    // `det` is |d| |e| sin(knee): near a straight knee the feedback's force is amplified
+    // without bound, so below a knee of about 0.1 rad the leg reads no error at all.
+    let (dd, ee) = (d.x * d.x + d.y * d.y, e.x * e.x + e.y * e.y);
+    if !(det * det > 0.01 * dd * ee) {
         return Vec2::new(0.0, 0.0);
     }
     let inv = 1.0 / det;

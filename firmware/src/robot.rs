@@ -416,7 +416,7 @@ impl<const N: usize> Robot<N> {
             return Err(WalkCommandError::NotIdle);
         }
         self.request_walk(speed_mps)?;
-        let mut walker = Walker::new(WalkConfig::DEFAULT, stance, speed_mps);
+        let mut walker = Walker::new(walk_config(self.load.payload_kg), stance, speed_mps);
         walker.level_at_start();
         self.walker = Some(walker);
         self.set_mode(Mode::Walk);
@@ -501,6 +501,17 @@ impl<const N: usize> Robot<N> {
         self.walk_refused = None;
         self.walker = None;
         self.estimator.reset();
+        // The load estimate starts again from the model's own masses (a payload taken off
+        // while the robot was limp, or an estimate that misled it into a fall). Across
+        // Idle and Safe it is kept: the load is the robot's, not the mode's.
+        if self.load.payload_kg != 0.0 {
+            if let Ok(m) = FirmwareModel::with_trig(self.params) {
+                self.model = m;
+                self.load = LoadEstimate::default();
+            }
+        } else {
+            self.load = LoadEstimate::default();
+        }
     }
 
     /// The current mode.
@@ -591,6 +602,8 @@ impl<const N: usize> Robot<N> {
         if !kg.is_finite() {
             return;
         }
+        // One tick's reading never moves the filter by more than the whole range.
+        let kg = crate::math::clamp(kg, -LOAD_MAX_KG, LOAD_MAX_KG);
         let dt = self.cfg.period_s();
         let l = &mut self.load;
         l.residual_kg += (dt / LOAD_FILTER_S).min(1.0) * (kg - l.residual_kg);
@@ -773,7 +786,11 @@ impl<const N: usize> Robot<N> {
                             v,
                         ));
                         self.set_mode(Mode::Walk);
-                    } else if self.trim.ticks as f32 * period_s > LAUNCH_TIMEOUT_S {
+                    } else if self.ticks_in_stand > self.cfg.walk_settle_ticks
+                        && self.trim.ticks as f32 * period_s > LAUNCH_TIMEOUT_S
+                    {
+                        // (Only once the stand's own settle time is over: a long one
+                        // must not refuse every walk.)
                         // The trim has not settled in time: stand on, untrimmed, and say
                         // why (MotionStatus) instead of waiting for ever.
                         self.walk_requested = None;

@@ -1199,6 +1199,14 @@ impl Walker {
         }
     }
 
+    /// Whether a stop's ramp has come down to the slowest gait; at once without a ramp
+    /// (a `stop_decel_mps` that is not positive, or NaN), so that the forced stop after
+    /// [`WalkConfig::stop_brake_steps`] still comes.
+    fn stop_ramp_done(&self) -> bool {
+        let decel = self.cfg.stop_decel_mps;
+        !(decel > 0.0) || self.stop_target_mps <= min_speed_mps() + 0.5 * decel
+    }
+
     /// The stance leg.
     pub fn stance(&self) -> Leg {
         self.stance
@@ -1591,8 +1599,7 @@ impl Walker {
             cfg.energy_phase_hi
         };
         // Stopping, on the slowest gait: the rest and the rear foot put down, below.
-        let braking = self.stop_requested
-            && self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps;
+        let braking = self.stop_requested && self.stop_ramp_done();
         let gain = if self.launching {
             cfg.launch_placement_gain
         } else if self.stop_requested {
@@ -2027,8 +2034,7 @@ impl Walker {
         // The new stance leg's phase rate: the old swing leg's, at the same torso.
         self.rate = self.rate.max(0.0);
         out.touchdown = true;
-        if self.stop_requested && self.stop_target_mps <= min_speed_mps() + 0.5 * cfg.stop_decel_mps
-        {
+        if self.stop_requested && self.stop_ramp_done() {
             self.brake_steps = self.brake_steps.saturating_add(1);
         }
         // At a touchdown only as the last resort: the body moves at about 1 m/s there on
@@ -2219,6 +2225,25 @@ mod tests {
                 "{decel}: ramp {reached} vs {ramp}"
             );
             assert_eq!(forced, reached + cfg.stop_brake_steps - 1, "{decel}");
+        }
+    }
+
+    #[test]
+    fn a_stop_without_a_ramp_is_still_forced() {
+        for decel in [0.0f32, -0.1, f32::NAN, f32::NEG_INFINITY] {
+            let cfg = WalkConfig {
+                stop_decel_mps: decel,
+                ..WalkConfig::DEFAULT
+            };
+            let mut w = Walker::new(cfg, Leg::Left, max_speed_mps());
+            w.request_stop();
+            let forced = (1..=50u32).find(|_| {
+                w.ticks_in_step = 500;
+                let mut out = WalkOutput::default();
+                w.touchdown(1e-3, 0.6, &mut out);
+                out.stopped
+            });
+            assert_eq!(forced, Some(cfg.stop_brake_steps), "{decel}");
         }
     }
 

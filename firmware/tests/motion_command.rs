@@ -262,7 +262,8 @@ fn motion_status_layout_and_refusals() {
 }
 
 /// A refused walk reaches the host: the `HealthReport`'s refusal goes out in
-/// `MotionStatus` (the Robot fills it from `Robot::walk_refused`, `walk_closed_loop.rs`).
+/// `MotionStatus` (that the Robot's report carries its refusal is tested in
+/// `walk_closed_loop.rs`, `a_stand_that_does_not_settle_refuses_the_walk`).
 #[test]
 fn the_mcu_reports_a_refused_walk_in_motion_status() {
     let time = std::rc::Rc::new(std::cell::Cell::new(0u64));

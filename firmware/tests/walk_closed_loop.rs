@@ -12,10 +12,14 @@
 //! the Walker's own estimate; both are printed.
 #![cfg(feature = "sim")]
 
+use biped_firmware::hal::{
+    ActuatorError, Actuators, Clock, ImuReading, Joint, JointCommand, JointReading, SensorError,
+    Sensors,
+};
 use biped_firmware::protocol::WalkRefusal;
 use biped_firmware::sim::{SimConfig, SimHal};
 use biped_firmware::walk::{gait_for_speed, post_impact_state, Leg, StepReport};
-use biped_firmware::{Config, Mode, Robot, WalkCommandError};
+use biped_firmware::{Config, HealthReport, Mode, Robot, WalkCommandError};
 use biped_model::{idx, GroundContact, Model, Params, Stance, Vec2};
 
 /// A robot standing (held, then on its own) on a plant with `plant` parameters, the
@@ -573,6 +577,38 @@ fn stop_report_seeds() {
     assert!(failed.is_empty(), "stops failed: {failed:?}");
 }
 
+/// The stand's load estimate (SimHal, 10 s of standing): a torso payload the model does
+/// not know is found and added to the model; the nominal robot and +-20 % segment
+/// masses stay below the estimate's threshold, so their model keeps its masses; a reset
+/// forgets the estimate.
+#[test]
+fn the_stand_estimates_a_torso_payload_and_a_reset_forgets_it() {
+    let r = Params::RABBIT;
+    let cases = [
+        ("nominal", r, 0.0, 0.0),
+        ("+20 % segments", r.with_mass_error(1.2, 0.0), 0.0, 0.0),
+        ("-20 % segments", r.with_mass_error(0.8, 0.0), 0.0, 0.0),
+        ("+10 kg torso", r.with_mass_error(1.0, 10.0), 9.0, 11.0),
+    ];
+    for (name, plant, lo, hi) in cases {
+        let (mut robot, mut sim) = start_with(1, plant);
+        for _ in 0..10_000 {
+            robot.tick(&mut sim);
+            sim.step();
+        }
+        let (payload, residual) = (robot.payload_estimate_kg(), robot.unmodelled_load_kg());
+        println!("{name}: payload estimate {payload:.2} kg, residual {residual:+.2} kg");
+        assert_eq!(robot.mode(), Mode::Stand, "{name}");
+        assert!(
+            (lo..=hi).contains(&payload),
+            "{name}: payload estimate {payload} kg, not in {lo}..={hi}"
+        );
+        robot.reset();
+        assert_eq!(robot.payload_estimate_kg(), 0.0, "{name}");
+        assert_eq!(robot.unmodelled_load_kg(), 0.0, "{name}");
+    }
+}
+
 /// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg
 /// torso, and all segments +-20 %. Target: still walks (100 steps), speed within
 /// 0.05 m/s, at 0.8 m/s. Met, asserted for all three. +10 kg: the stand estimates the
@@ -903,6 +939,36 @@ fn payload_report_seeds() {
     );
 }
 
+/// SimHal keeping the Robot's last health report.
+struct Reporting<'a>(&'a mut SimHal, &'a mut Option<HealthReport>);
+
+impl Clock for Reporting<'_> {
+    fn now_us(&mut self) -> u64 {
+        self.0.now_us()
+    }
+}
+
+impl Sensors for Reporting<'_> {
+    fn imu(&mut self) -> Result<ImuReading, SensorError> {
+        self.0.imu()
+    }
+
+    fn joint(&mut self, joint: Joint) -> Result<JointReading, SensorError> {
+        self.0.joint(joint)
+    }
+}
+
+impl Actuators for Reporting<'_> {
+    fn command(&mut self, cmd: &JointCommand) -> Result<(), ActuatorError> {
+        self.0.command(cmd)
+    }
+
+    fn report(&mut self, health: &HealthReport) -> Result<(), ActuatorError> {
+        *self.1 = Some(*health);
+        Ok(())
+    }
+}
+
 /// A stand that does not settle refuses the walk after the launch timeout (5 s of the
 /// launch trim) instead of waiting for ever: here a hip stop at 0.45 rad (the stand's
 /// front hip needs about 0.5) holds the torso about 0.1 rad back, beyond what the trim
@@ -918,8 +984,9 @@ fn a_stand_that_does_not_settle_refuses_the_walk() {
     sim.start_held(&mut robot);
     robot.request_walk(0.8).expect("in range");
     let mut refused_at = None;
+    let mut report = None;
     for t in 0..8_000u32 {
-        robot.tick(&mut sim);
+        robot.tick(&mut Reporting(&mut sim, &mut report));
         sim.step();
         assert_eq!(robot.mode(), Mode::Stand, "tick {t}: {:?}", robot.fault());
         if refused_at.is_none() && robot.walk_refused().is_some() {
@@ -936,6 +1003,10 @@ fn a_stand_that_does_not_settle_refuses_the_walk() {
         "{refused_at:?}"
     );
     assert_eq!(robot.walk_refused(), Some(WalkRefusal::LaunchUnsettled));
+    // And the Robot says so in its health report (MotionStatus on the bus).
+    let report = report.expect("reported");
+    assert_eq!(report.walk_refused, Some(WalkRefusal::LaunchUnsettled));
+    assert_eq!(report.mode, Mode::Stand);
     assert_eq!(robot.walk_request(), None);
     assert_eq!(
         robot.request_walk(0.8),

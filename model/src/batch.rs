@@ -252,7 +252,7 @@ impl<T: LaneTrig> Model<T> {
         m: &TorqueBatch<N>,
         f: &FootForceBatch<N>,
     ) -> AccelBatch<N> {
-        match path.0 {
+        match path.kind() {
             PathKind::Portable => self.batch_portable(s, m, f),
             #[cfg(target_arch = "x86_64")]
             PathKind::Avx2 => self.batch_avx2_checked(s, m, f),
@@ -285,8 +285,8 @@ impl<T: LaneTrig> Model<T> {
     ) -> AccelBatch<N> {
         // SAFETY: calling a `#[target_feature(enable = "avx2")]` function is sound when the
         // processor executes AVX2 and the OS preserves the YMM registers. A `PathKind::Avx2`
-        // exists only in a `SimdPath` made by `SimdPath::avx2` (the field is private to
-        // this module), which makes one only when the build targets AVX2 already or
+        // exists only in a `SimdPath` made by `SimdPath::avx2` (its field is private to
+        // `simd`), which makes one only when the build targets AVX2 already or
         // `simd::has_avx2` found both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM state).
         unsafe { self.batch_avx2(s, m, f) }
     }

@@ -119,7 +119,7 @@ impl<T: Trig> Model<T> {
         m: &JointTorques,
         f: &FootForces,
     ) -> Result<Coords, ModelError> {
-        match path.0 {
+        match path.kind() {
             PathKind::Portable => self.forward_dynamics_inline(s, m, f),
             #[cfg(target_arch = "x86_64")]
             PathKind::Avx2 => self.forward_dynamics_avx2_checked(s, m, f),
@@ -138,9 +138,10 @@ impl<T: Trig> Model<T> {
     ) -> Result<Coords, ModelError> {
         // SAFETY: calling a `#[target_feature(enable = "avx2")]` function is sound when the
         // processor executes AVX2 and the OS preserves the YMM registers. A
-        // `PathKind::Avx2` exists only in a `SimdPath` made by `SimdPath::avx2`, which
-        // makes one only when the build targets AVX2 already or `simd::has_avx2` found
-        // both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM state).
+        // `PathKind::Avx2` exists only in a `SimdPath` made by `SimdPath::avx2` (its field
+        // is private to `simd`), which makes one only when the build targets AVX2 already
+        // or `simd::has_avx2` found both (CPUID AVX, OSXSAVE, AVX2; XCR0 XMM and YMM
+        // state).
         unsafe { self.forward_dynamics_avx2(s, m, f) }
     }
 

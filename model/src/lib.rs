@@ -32,8 +32,9 @@
 //! `alpha - beta`, of a shank `alpha - beta + gamma`.
 #![no_std]
 #![deny(missing_docs)]
-// `deny`, not `forbid`: two items on x86-64 allow it, the CPUID / XGETBV test (`simd`) and
-// the calls of the AVX2 instances (`dynamics`, `batch`), each with its safety argument. Nothing else.
+// `deny`, not `forbid`: on x86-64 the CPUID / XGETBV test (`simd`) and the AVX2 instances
+// with their calls (`dynamics`, `batch`) allow it, each with its safety argument. Nothing
+// else.
 #![deny(unsafe_code)]
 
 pub mod batch;

@@ -4,8 +4,10 @@
 //! target (SSE2 by default) and in `#[target_feature(enable = "avx2")]` functions (AVX2's
 //! three-operand VEX forms and 8-lane registers), from one generic body inlined into each,
 //! so both do the same IEEE operations in the same order and give the same bits (no FMA is
-//! enabled, and Rust never contracts `a * b + c` on its own). The public functions run the
-//! AVX2 instance where the machine supports it.
+//! enabled, and Rust never contracts `a * b + c` on its own). The batch forward dynamics run
+//! the AVX2 instance where the machine supports it; the scalar forward dynamics run it only
+//! when asked (`Model::forward_dynamics_on`: an out-of-line call pays only for states at
+//! rest in memory).
 //!
 //! `std::is_x86_feature_detected!` is not available to a `no_std` crate, so this asks the
 //! processor itself (CPUID) and the operating system (XGETBV), once, and caches the answer
@@ -30,7 +32,7 @@
 /// is what makes [`Model::forward_dynamics_on`](crate::Model::forward_dynamics_on) and [`Model::forward_dynamics_batch_on`](crate::Model::forward_dynamics_batch_on)
 /// safe to call with any value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SimdPath(pub(crate) PathKind);
+pub struct SimdPath(PathKind);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum PathKind {
@@ -40,6 +42,13 @@ pub(crate) enum PathKind {
 }
 
 impl SimdPath {
+    /// Which instance: the field is private to this module, so that only
+    /// [`SimdPath::avx2`] makes a non-portable path.
+    #[inline]
+    pub(crate) fn kind(self) -> PathKind {
+        self.0
+    }
+
     /// The code compiled for the build's target features, which every machine that
     /// runs the build supports.
     pub const PORTABLE: SimdPath = SimdPath(PathKind::Portable);
@@ -60,8 +69,8 @@ impl SimdPath {
     }
 
     /// The fastest path this machine runs: [`SimdPath::avx2`] where there is one, else
-    /// [`SimdPath::PORTABLE`]. What [`Model::forward_dynamics`](crate::Model::forward_dynamics) and
-    /// [`Model::forward_dynamics_batch`](crate::Model::forward_dynamics_batch) use.
+    /// [`SimdPath::PORTABLE`]. What
+    /// [`Model::forward_dynamics_batch`](crate::Model::forward_dynamics_batch) uses.
     #[inline]
     pub fn detected() -> SimdPath {
         Self::avx2().unwrap_or(Self::PORTABLE)

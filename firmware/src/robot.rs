@@ -106,6 +106,10 @@ const LOAD_FILTER_S: f32 = 0.2;
 /// and falls with 6 kg.
 const LOAD_ON_KG: f32 = 5.5;
 
+/// How long (s) the low-passed load must stay over [`LOAD_ON_KG`] before the estimate
+/// acts: longer than a push's transient while standing.
+const LOAD_HOLD_S: f32 = 0.15;
+
 /// The time constant (s) with which the model's torso mass follows the estimate (+10 kg
 /// in biped-sim: over the threshold 0.2 s into the stand, 10.0 kg after 10 s).
 const LOAD_TIME_S: f32 = 0.2;
@@ -141,6 +145,8 @@ struct LoadEstimate {
     residual_kg: f32,
     /// Added to the model's torso mass (kg), 0 ..= [`LOAD_MAX_KG`].
     payload_kg: f32,
+    /// Consecutive stand ticks with `residual_kg` over [`LOAD_ON_KG`].
+    above_ticks: u32,
 }
 
 /// The stand before a walk (Stand with a walk asked for) trims out what the model does not
@@ -607,7 +613,14 @@ impl<const N: usize> Robot<N> {
         let dt = self.cfg.period_s();
         let l = &mut self.load;
         l.residual_kg += (dt / LOAD_FILTER_S).min(1.0) * (kg - l.residual_kg);
-        if l.payload_kg > 0.0 || l.residual_kg > LOAD_ON_KG {
+        // A load held, not a push's transient (which can pass the threshold for a few
+        // hundredths of a second: 7 N s on +20 % segments).
+        l.above_ticks = if l.residual_kg > LOAD_ON_KG {
+            l.above_ticks.saturating_add(1)
+        } else {
+            0
+        };
+        if l.payload_kg > 0.0 || l.above_ticks as f32 * dt > LOAD_HOLD_S {
             let payload = crate::math::clamp(
                 l.payload_kg + dt / LOAD_TIME_S * l.residual_kg,
                 0.0,

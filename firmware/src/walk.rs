@@ -126,8 +126,8 @@
 //!   kg. Upright, the crouched gaits' stance knee (about 1.2 rad at mid-stance, about
 //!   91 N m to hold 42 kg in single support, 69 N m at 32 kg) sat at its 80 N m clamp
 //!   early in each stance: the walk fell after 1 step with the nominal model, after 35
-//!   with the estimated payload. Seeds 1-5 x 200 steps: 6-12 kg walk (0.801-0.810 m/s),
-//!   15 kg falls after 8-15 steps. Tried and dropped: the stance knee held straighter
+//!   with the estimated payload. Seeds 1-5 x 200 steps: 6-12 kg walk (0.800-0.823 m/s),
+//!   15 kg falls after 6-20 steps. Tried and dropped: the stance knee held straighter
 //!   (0.1-0.3 rad, the swing knee blended to it for the touchdown): the body stalled in
 //!   the second step.
 //! - Torso pushes of +-10 N s at 0.8 m/s at 20 phases (s = 0.025..0.975 by 0.05), both

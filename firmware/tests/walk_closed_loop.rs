@@ -607,6 +607,23 @@ fn the_stand_estimates_a_torso_payload_and_a_reset_forgets_it() {
         assert_eq!(robot.payload_estimate_kg(), 0.0, "{name}");
         assert_eq!(robot.unmodelled_load_kg(), 0.0, "{name}");
     }
+    // A push while standing reads as a transient, not a payload: the +20 % segments'
+    // residual (4.7 kg) is the nearest to the threshold.
+    for impulse in [5.0f32, -5.0, 7.0, -7.0] {
+        let (mut robot, mut sim) = start_with(1, r.with_mass_error(1.2, 0.0));
+        let mut peak = 0.0f32;
+        for t in 0..6_000 {
+            if t == 3_000 {
+                sim.push(Vec2::new(impulse, 0.0));
+            }
+            robot.tick(&mut sim);
+            sim.step();
+            peak = peak.max(robot.unmodelled_load_kg());
+        }
+        println!("+20 % segments, {impulse:+} N s push standing: residual peak {peak:.2} kg");
+        assert_eq!(robot.mode(), Mode::Stand, "{impulse:+} N s");
+        assert_eq!(robot.payload_estimate_kg(), 0.0, "{impulse:+} N s");
+    }
 }
 
 /// Acceptance 5: the plant's masses differ from the robot's model (RABBIT): +10 kg
@@ -619,7 +636,7 @@ fn the_stand_estimates_a_torso_payload_and_a_reset_forgets_it() {
 /// 1.2 rad at mid-stance) held 42 kg at its 80 N m clamp early in each stance and the
 /// walk fell after 1 step with the nominal model, 35 with the estimated payload;
 /// leaning forward brings the ground force's line nearer the knee. Seeds 1-5, 200
-/// steps: 6, 8, 10, 12 kg walk (0.801-0.810 m/s); 15 kg falls after 8-15 steps.
+/// steps: 6, 8, 10, 12 kg walk (0.800-0.823 m/s); 15 kg falls after 6-20 steps.
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -915,7 +932,7 @@ fn launches_mid_stride_at_every_speed() {
 
 /// Torso payloads of 6 to 15 kg (the stand's load estimate acts above 5.5 kg) at 0.8 m/s,
 /// seeds 1-5, 200 steps each (about 10 s): 6, 8, 10, 12 kg walk within 0.05 m/s
-/// (asserted); 15 kg falls after 8-15 steps (printed: the stance knee at its clamp again).
+/// (asserted); 15 kg falls after 6-20 steps (printed: the stance knee at its clamp again).
 #[test]
 #[ignore]
 fn payload_report_seeds() {

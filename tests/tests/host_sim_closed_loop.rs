@@ -79,7 +79,9 @@ fn firmware_stands_through_the_can_hal() {
 /// +10 kg on the plant's torso, not in the firmware's model: the stand estimates the load
 /// from its feedback and adds it to the model's torso mass (`Robot`'s load estimate).
 /// Without it the stand drifted back onto the rear foot and fell at 2.2 s. Measured:
-/// largest tilt 2.2 deg standing 10 s, 5.1 deg through the default 5 N s push.
+/// largest tilt 2.9 deg standing 10 s, 5.2 deg through the default 5 N s push (2.2 and 5.1
+/// before the estimate waited 0.15 s over its threshold, which keeps a push on a robot with
+/// +20 % segment masses from reading as a payload).
 #[test]
 fn a_torso_payload_the_model_does_not_know_stands() {
     let plant = Params::RABBIT.with_mass_error(1.0, 10.0);

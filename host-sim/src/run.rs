@@ -443,10 +443,26 @@ impl Summary {
             s.push_str(&g.text());
         }
         s.push_str(&format!(
-            "  speed: {:.1} s simulated in {:.3} s wall, {:.3} s CPU on one core = {:.0}x real time (wall), {:.0}x (CPU)\n",
-            self.sim_time, self.wall_time, self.cpu_time, self.speed_x_realtime, self.speed_x_realtime_cpu
+            "  speed: {:.1} s simulated in {:.3} s wall, {:.3} s CPU on one core = {}x real time (wall), {}x (CPU)\n",
+            self.sim_time,
+            self.wall_time,
+            self.cpu_time,
+            speed_ratio(self.speed_x_realtime),
+            speed_ratio(self.speed_x_realtime_cpu)
         ));
         s
+    }
+}
+
+/// A real-time ratio with the digits it needs: whole numbers from 10 up, else three
+/// significant digits (a run paced by a slow client or QEMU at 0.11x printed as "0x").
+fn speed_ratio(x: f64) -> String {
+    if !x.is_finite() || x >= 10.0 {
+        format!("{x:.0}")
+    } else if x >= 1.0 {
+        format!("{x:.2}")
+    } else {
+        format!("{x:.3}")
     }
 }
 
@@ -988,6 +1004,15 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_speed_ratio_below_one_keeps_its_digits() {
+        assert_eq!(speed_ratio(0.111), "0.111");
+        assert_eq!(speed_ratio(0.0004), "0.000");
+        assert_eq!(speed_ratio(1.5), "1.50");
+        assert_eq!(speed_ratio(167.4), "167");
+        assert_eq!(speed_ratio(f64::INFINITY), "inf");
+    }
 
     fn opts(duration: f64, scenario: Scenario) -> RunOptions {
         RunOptions {

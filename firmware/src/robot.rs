@@ -627,10 +627,7 @@ impl<const N: usize> Robot<N> {
                 LOAD_MAX_KG,
             );
             if payload != l.payload_kg {
-                let params = Params {
-                    m0: self.params.m0 + payload,
-                    ..self.params
-                };
+                let params = self.params.with_mass_error(1.0, payload);
                 // Valid for every payload in range: a failure keeps the model as it was.
                 if let Ok(m) = FirmwareModel::with_trig(params) {
                     self.model = m;
@@ -802,10 +799,10 @@ impl<const N: usize> Robot<N> {
                     } else if self.ticks_in_stand > self.cfg.walk_settle_ticks
                         && self.trim.ticks as f32 * period_s > LAUNCH_TIMEOUT_S
                     {
-                        // (Only once the stand's own settle time is over: a long one
-                        // must not refuse every walk.)
-                        // The trim has not settled in time: stand on, untrimmed, and say
-                        // why (MotionStatus) instead of waiting for ever.
+                        // The trim has not settled in time (counted once the stand's own
+                        // settle time is over: a long one must not refuse every walk):
+                        // stand on, untrimmed, and say why (MotionStatus) instead of
+                        // waiting for ever.
                         self.walk_requested = None;
                         self.walk_from_bus = false;
                         self.walk_refused = Some(WalkRefusal::LaunchUnsettled);

@@ -1479,9 +1479,7 @@ impl Walker {
         let mut nominal = [alpha_nom, h1, h2, h3];
         // (Skipped at 0: the walk without a load keeps its bits.)
         if cfg.load_torso_lean_rad != 0.0 {
-            if let Some(n0) = nominal.first_mut() {
-                *n0 += cfg.load_torso_lean_rad;
-            }
+            nominal[0] += cfg.load_torso_lean_rad;
         }
         let nominal_rate = [dalpha_nom * rate, dh1 * rate, dh2 * rate, dh3 * rate];
         let measured = [

@@ -41,19 +41,13 @@ impl Trig for Minimax {
     /// routine, the scalar bits in every lane) and `alpha` on its own: about 5% off the
     /// scalar forward dynamics. (All five in two registers, three lanes idle, is slower:
     /// packing and unpacking them costs more latency than it saves.) Elsewhere, e.g. a
-    /// Cortex-M's one FPU lane, five scalar calls.
+    /// Cortex-M's one FPU lane, the trait's five scalar calls.
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     fn sin_cos_5(x: [f32; 5]) -> [(f32, f32); 5] {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let (s, c) = sin_cos_lanes(&[x[1], x[2], x[3], x[4]]);
-            let a = sin_cos(x[0]);
-            [a, (s[0], c[0]), (s[1], c[1]), (s[2], c[2]), (s[3], c[3])]
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            x.map(sin_cos)
-        }
+        let (s, c) = sin_cos_lanes(&[x[1], x[2], x[3], x[4]]);
+        let a = sin_cos(x[0]);
+        [a, (s[0], c[0]), (s[1], c[1]), (s[2], c[2]), (s[3], c[3])]
     }
 }
 

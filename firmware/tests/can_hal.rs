@@ -12,28 +12,7 @@ use biped_model::Params;
 
 #[path = "common/mock_can.rs"]
 mod mock_can;
-use mock_can::{BusError, FakeClock, MockBus};
-
-const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
-
-fn feed(bus: &mut MockBus, seq: u8, disabled: bool) {
-    let imu = ImuSample::new(0.0, 0.0, 9.81, seq, ImuFlags::default()).expect("finite");
-    bus.rx.push_back(Message::ImuSample(imu).to_frame());
-    for (j, a) in Joint::ALL.iter().zip(POSE) {
-        let flags = JointFlags {
-            disabled,
-            ..JointFlags::default()
-        };
-        let fb = JointFeedback::new(a, 0.0, seq, flags).expect("finite");
-        bus.rx.push_back(
-            Message::JointFeedback {
-                joint: *j,
-                feedback: fb,
-            }
-            .to_frame(),
-        );
-    }
-}
+use mock_can::{feed, BusError, FakeClock, MockBus, POSE};
 
 type Hal = CanHal<MockBus, FakeClock>;
 

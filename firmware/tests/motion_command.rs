@@ -4,39 +4,17 @@
 use biped_firmware::can_hal::CanHal;
 use biped_firmware::hal::Actuators as _;
 use biped_firmware::protocol::{
-    CanFrame, ControllerMode, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
-    MotionCommand, MotionCommandPacket, MotionMode, MotionStatus, MotionStatusPacket,
-    ProtocolError, WalkRefusal,
+    CanFrame, ControllerMode, Message, MotionCommand, MotionCommandPacket, MotionMode,
+    MotionStatus, MotionStatusPacket, ProtocolError, WalkRefusal,
 };
 use biped_firmware::{Config, HealthReport, Mode, Robot};
 use biped_model::Params;
 
 #[path = "common/mock_can.rs"]
 mod mock_can;
-use mock_can::{FakeClock, MockBus};
+use mock_can::{feed, FakeClock, MockBus};
 
 type Hal = CanHal<MockBus, FakeClock>;
-
-const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
-
-fn feed(bus: &mut MockBus, seq: u8, disabled: bool) {
-    let imu = ImuSample::new(0.0, 0.0, 9.81, seq, ImuFlags::default()).expect("finite");
-    bus.rx.push_back(Message::ImuSample(imu).to_frame());
-    for (j, a) in Joint::ALL.iter().zip(POSE) {
-        let flags = JointFlags {
-            disabled,
-            ..JointFlags::default()
-        };
-        let fb = JointFeedback::new(a, 0.0, seq, flags).expect("finite");
-        bus.rx.push_back(
-            Message::JointFeedback {
-                joint: *j,
-                feedback: fb,
-            }
-            .to_frame(),
-        );
-    }
-}
 
 fn command(mode: MotionMode, speed: f32, seq: u8) -> CanFrame {
     Message::MotionCommand(MotionCommand::new(mode, speed, seq).expect("finite")).to_frame()

@@ -3,7 +3,9 @@
 
 use std::collections::VecDeque;
 
-use biped_firmware::protocol::CanFrame;
+use biped_firmware::protocol::{
+    CanFrame, ImuFlags, ImuSample, Joint, JointFeedback, JointFlags, Message,
+};
 use biped_firmware::Clock;
 
 #[derive(Debug)]
@@ -38,5 +40,31 @@ pub struct FakeClock(pub std::rc::Rc<std::cell::Cell<u64>>);
 impl Clock for FakeClock {
     fn now_us(&mut self) -> u64 {
         self.0.get()
+    }
+}
+
+/// The joint angles every [`feed`] reports (rad; hips then knees, [`Joint::ALL`]'s
+/// order): the crouched stand, so that the Robot's plausibility checks pass.
+pub const POSE: [f32; 4] = [0.540, 0.283, 0.625, 0.748];
+
+/// Queues one period of sensor frames, as the bus would deliver them: a level IMU
+/// sample, then each servo's feedback at [`POSE`], at rest, all with sequence `seq`, the
+/// servos reporting `disabled` (limp) or not.
+pub fn feed(bus: &mut MockBus, seq: u8, disabled: bool) {
+    let imu = ImuSample::new(0.0, 0.0, 9.81, seq, ImuFlags::default()).expect("finite");
+    bus.rx.push_back(Message::ImuSample(imu).to_frame());
+    for (j, a) in Joint::ALL.iter().zip(POSE) {
+        let flags = JointFlags {
+            disabled,
+            ..JointFlags::default()
+        };
+        let fb = JointFeedback::new(a, 0.0, seq, flags).expect("finite");
+        bus.rx.push_back(
+            Message::JointFeedback {
+                joint: *j,
+                feedback: fb,
+            }
+            .to_frame(),
+        );
     }
 }

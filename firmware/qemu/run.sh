@@ -92,7 +92,7 @@ done
 # ---- sizes ---------------------------------------------------------------------------
 echo
 echo "=== sizes ($size_tool -A; flash = .vector_table+.text+.rodata+.data, static RAM = .data+.bss+.uninit; stack not included)"
-printf '%-16s %10s %10s %10s %10s %10s %12s\n' image .text .rodata .data .bss flash "static RAM"
+printf '%-22s %10s %10s %10s %10s %10s %12s\n' image .text .rodata .data .bss flash "static RAM"
 for i in "${!bins[@]}"; do
     b="${bins[$i]}"
     "$size_tool" -A "${elfs[$i]}" | awk -v name="$b" '
@@ -102,7 +102,7 @@ for i in "${!bins[@]}"; do
         $1 == ".data"         { data = $2 }
         $1 == ".bss"          { bss = $2 }
         $1 == ".uninit"       { un = $2 }
-        END { printf "%-16s %10d %10d %10d %10d %10d %12d\n", name, text, ro, data, bss,
+        END { printf "%-22s %10d %10d %10d %10d %10d %12d\n", name, text, ro, data, bss,
                      vt + text + ro + data, data + bss + un }'
 done
 exit "$status"

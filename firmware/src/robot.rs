@@ -598,7 +598,7 @@ impl<const N: usize> Robot<N> {
 
     /// One stand tick of the [`LoadEstimate`] from the standing controller's `feedback`:
     /// not in the rise after a walk (its transient reads as load), and never past a
-    /// non-finite estimate. Rebuilds the model when its torso mass changes.
+    /// non-finite estimate. Sets the model's torso mass when the estimate changes.
     fn estimate_load(&mut self, feedback: &[f32; 4]) {
         if self.rise.is_some() {
             return;
@@ -627,10 +627,14 @@ impl<const N: usize> Robot<N> {
                 LOAD_MAX_KG,
             );
             if payload != l.payload_kg {
-                let params = self.params.with_mass_error(1.0, payload);
-                // Valid for every payload in range: a failure keeps the model as it was.
-                if let Ok(m) = FirmwareModel::with_trig(params) {
-                    self.model = m;
+                let m0 = self.params.with_mass_error(1.0, payload).m0;
+                // Only the torso mass's terms, not a rebuilt model: the estimate moves
+                // every tick while it follows a payload, and `Model::with_trig` (validate
+                // every parameter, precompute every term, copy the model) made the M4F
+                // stand tick with +10 kg 3820 instructions (median; 3660 with this, 3620
+                // without a payload: `firmware_stand_payload`). The same bits. Valid for
+                // every payload in range: a failure keeps the model as it was.
+                if self.model.set_torso_mass(m0).is_ok() {
                     l.payload_kg = payload;
                 }
             }

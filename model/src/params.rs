@@ -185,4 +185,57 @@ impl<T: Trig> Model<T> {
     pub fn params(&self) -> &Params {
         &self.p
     }
+
+    /// Sets the torso mass to `m0` (kg), recomputing only the terms that depend on it:
+    /// the same model, bit for bit, as [`Model::with_trig`] of these parameters with that
+    /// `m0`, for a fraction of its cost (a controller that follows an estimated payload
+    /// changes it every tick). Errors as [`Params::validate`] does for `m0` (positive, at
+    /// most [`Params::MAX_VALUE`]), and then leaves the model as it was.
+    pub fn set_torso_mass(&mut self, m0: f32) -> Result<(), ModelError> {
+        // Written so that NaN fails, as in `Params::validate`.
+        if !(m0 > 0.0 && m0 <= Params::MAX_VALUE) {
+            return Err(ModelError::InvalidParameter(ParamName::M0));
+        }
+        self.p.m0 = m0;
+        // `total` is the only derived term with the torso mass in it (see `Derived::new`).
+        self.d.total = self.p.total_mass();
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_torso_mass_is_with_trig_of_the_changed_params() {
+        let base = Params::RABBIT.with_mass_error(1.2, 0.0);
+        for m0 in [
+            1e-6,
+            0.5,
+            12.0,
+            17.3,
+            22.0 + 1.0 / 3.0,
+            44.0,
+            Params::MAX_VALUE,
+        ] {
+            let mut m = Model::new(base).unwrap();
+            m.set_torso_mass(m0).unwrap();
+            let want = Model::new(Params { m0, ..base }).unwrap();
+            assert_eq!(m.p, want.p, "m0 {m0}");
+            assert_eq!(m.d, want.d, "m0 {m0}");
+            // Every derived term: one with m0 left out of the recomputation would differ.
+            assert_eq!(m.d, Derived::new(&m.p), "m0 {m0}");
+        }
+        for bad in [0.0, -1.0, f32::NAN, f32::INFINITY, 2.0 * Params::MAX_VALUE] {
+            let mut m = Model::new(base).unwrap();
+            assert_eq!(
+                m.set_torso_mass(bad),
+                Err(ModelError::InvalidParameter(ParamName::M0)),
+                "m0 {bad}"
+            );
+            assert_eq!(m.p, base, "m0 {bad}: unchanged");
+            assert_eq!(m.d, Derived::new(&base), "m0 {bad}: unchanged");
+        }
+    }
 }

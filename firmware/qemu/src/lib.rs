@@ -400,19 +400,25 @@ pub fn stack_used_by(window: usize, f: impl FnOnce()) -> usize {
 /// [`biped_firmware::Config::DEFAULT`] on the `sim` plant with
 /// [`biped_model::Params::RABBIT`], standing at the controller's hip height on feet 0.24 m
 /// apart with the torso at `$alpha_rad` and the base moving forward at `$nudge_m_s` (m/s),
-/// held in Stand. Exits with status 2 and a message if any part of it is refused.
+/// held in Stand. An optional third argument is the plant's parameters (a payload the
+/// robot's model does not know, `Params::with_mass_error`); the robot's are RABBIT's.
+/// Exits with status 2 and a message if any part of it is refused.
 ///
 /// A macro, not a function: expanded in each image, the images compile as they did with
 /// the setup written out. As a library function it changed the code layout, and with it
 /// the tick's instruction counts by 40 and each image's flash by 15 KB.
 #[macro_export]
 macro_rules! closed_loop {
-    ($alpha_rad:expr, $nudge_m_s:expr) => {{
+    ($alpha_rad:expr, $nudge_m_s:expr) => {
+        $crate::closed_loop!($alpha_rad, $nudge_m_s, biped_model::Params::RABBIT)
+    };
+    ($alpha_rad:expr, $nudge_m_s:expr, $plant:expr) => {{
         use biped_firmware::sim::{SimConfig, SimHal};
         use biped_firmware::{Config, Robot};
         use biped_model::{idx, GroundContact, Model, Params, Stance};
         use $crate::{exit, hprintln};
         let params = Params::RABBIT;
+        let plant: Params = $plant;
         let cfg = Config::DEFAULT;
         let stance = Stance {
             hip_height: cfg.controller.hip_height_m,
@@ -426,7 +432,7 @@ macro_rules! closed_loop {
             exit(2)
         };
         initial.qd[idx::X0] = $nudge_m_s;
-        let Ok(mut sim) = SimHal::new(SimConfig::DEFAULT, params, initial) else {
+        let Ok(mut sim) = SimHal::new(SimConfig::DEFAULT, plant, initial) else {
             hprintln!("sim: invalid start");
             exit(2)
         };

@@ -93,6 +93,13 @@ const TRIM_FILTER_S: f32 = 0.1;
 /// stand's own settle time, 2 s.)
 const LAUNCH_TIMEOUT_S: f32 = 5.0;
 
+/// A launch trim given up (a walk refused, [`WalkRefusal::LaunchUnsettled`], or a walk
+/// request withdrawn before the launch) is ramped out of the stand's targets over this
+/// (s), not dropped in one tick: its offsets reach 0.3 rad of torso pitch, 0.1 m of hip
+/// shift and 0.05 m of hip height, and a step of those in the targets is a torque step
+/// of the joint PD's gains times them, a jolt on real hardware (see [`TrimFade`]).
+const TRIM_FADE_S: f32 = 0.5;
+
 /// The load estimate's low-pass on the unmodelled load (s): longer than the stand's own
 /// response (about 0.1 s), so that a push's transient stays well below [`LOAD_ON_KG`]
 /// (biped-sim, 5 N s: -1.8..+1.0 kg; 7 N s: -3.4..+1.6 kg; 0.05 s gave -8.4..+6.0 kg).
@@ -179,6 +186,29 @@ impl LaunchTrim {
         self.ticks > 0
             && self.pitch_error.abs() <= TRIM_PITCH_TOLERANCE_RAD
             && self.com_error.abs() <= TRIM_COM_TOLERANCE_M
+    }
+}
+
+/// A launch trim's offsets on their way out of the stand's targets after the trim was
+/// given up: scaled by `left`, which falls from 1 to 0 over [`TRIM_FADE_S`].
+#[derive(Debug, Clone, Copy)]
+struct TrimFade {
+    /// The trim's offsets when it was given up: torso pitch (rad), hip forward, hip up (m).
+    pitch_rad: f32,
+    hip_x_m: f32,
+    hip_y_m: f32,
+    /// The share of them still in the targets, 1 ..= 0.
+    left: f32,
+}
+
+impl TrimFade {
+    /// The offsets (torso pitch (rad), hip forward and up (m)) in the targets now.
+    fn offsets(&self) -> (f32, f32, f32) {
+        (
+            self.left * self.pitch_rad,
+            self.left * self.hip_x_m,
+            self.left * self.hip_y_m,
+        )
     }
 }
 
@@ -326,6 +356,8 @@ pub struct Robot<const N: usize = 64> {
     /// The stand's trim while a walk is asked for, reset on every mode change and at a
     /// new walk request.
     trim: LaunchTrim,
+    /// A trim given up, on its way out of the stand's targets; `None` outside Stand.
+    fade: Option<TrimFade>,
     /// The parameters the robot was built with: the model's, less the load estimate.
     params: Params,
     load: LoadEstimate,
@@ -347,6 +379,7 @@ impl<const N: usize> Robot<N> {
             walker: None,
             rise: None,
             trim: LaunchTrim::default(),
+            fade: None,
             motion_seen_us: None,
             walk_from_bus: false,
             motion_commands_refused: 0,
@@ -397,8 +430,16 @@ impl<const N: usize> Robot<N> {
         let speed_mps = crate::math::clamp(speed_mps, lo, hi);
         self.stand_requested = true;
         if self.walk_requested.is_none() {
-            // A new request trims the stand afresh.
-            self.trim = LaunchTrim::default();
+            // A new request trims the stand afresh, from the offsets of a trim still
+            // fading out (the targets move on from where they are).
+            let (pitch_rad, hip_x_m, hip_y_m) =
+                self.fade.take().map_or((0.0, 0.0, 0.0), |f| f.offsets());
+            self.trim = LaunchTrim {
+                pitch_rad,
+                hip_x_m,
+                hip_y_m,
+                ..LaunchTrim::default()
+            };
         }
         self.walk_requested = Some(speed_mps);
         if let Some(w) = self.walker.as_mut() {
@@ -660,6 +701,20 @@ impl<const N: usize> Robot<N> {
             self.ticks_in_stand = 0;
             self.rise = None;
             self.trim = LaunchTrim::default();
+            self.fade = None;
+        }
+    }
+
+    /// The offsets the stand's targets carry now: torso pitch (rad), hip forward and hip
+    /// up (m). The launch trim's while a walk is asked for in Stand, those of a trim given
+    /// up while they ramp out ([`TRIM_FADE_S`]), else zero.
+    pub fn stand_target_offsets(&self) -> (f32, f32, f32) {
+        match (self.walk_requested, self.fade) {
+            (Some(_), _) if self.mode == Mode::Stand => {
+                (self.trim.pitch_rad, self.trim.hip_x_m, self.trim.hip_y_m)
+            }
+            (None, Some(f)) => f.offsets(),
+            _ => (0.0, 0.0, 0.0),
         }
     }
 
@@ -810,7 +865,6 @@ impl<const N: usize> Robot<N> {
                         self.walk_requested = None;
                         self.walk_from_bus = false;
                         self.walk_refused = Some(WalkRefusal::LaunchUnsettled);
-                        self.trim = LaunchTrim::default();
                     }
                 }
             }
@@ -877,8 +931,31 @@ impl<const N: usize> Robot<N> {
             let out = if self.walk_requested.is_some() {
                 parts.trimmed_stand_torques(&mut self.rise, &mut self.trim, est, trig, probe)
             } else {
-                parts.stand_torques(&mut self.rise, est, trig, probe)
+                // A trim given up (the walk refused or its request withdrawn) ramps out.
+                if self.trim.ticks > 0 {
+                    self.fade = Some(TrimFade {
+                        pitch_rad: self.trim.pitch_rad,
+                        hip_x_m: self.trim.hip_x_m,
+                        hip_y_m: self.trim.hip_y_m,
+                        left: 1.0,
+                    });
+                    self.trim = LaunchTrim::default();
+                }
+                // One call of the stand for both (a second one inlined cost 1.5 KB of
+                // flash); adding zero offsets leaves the stand's bits as they were.
+                let offsets = match self.fade.as_mut() {
+                    Some(f) => {
+                        let o = f.offsets();
+                        f.left = (f.left - period_s / TRIM_FADE_S).max(0.0);
+                        o
+                    }
+                    None => (0.0, 0.0, 0.0),
+                };
+                parts.stand_torques(&mut self.rise, offsets, est, trig, probe)
             };
+            if self.fade.is_some_and(|f| f.left <= 0.0) {
+                self.fade = None;
+            }
             match out {
                 Ok((c, sat, feedback)) => {
                     cmd = c;
@@ -1125,9 +1202,12 @@ impl Parts<'_> {
     /// Fall checks, the standing controller, and the finiteness guard on the torques
     /// before saturation (which would turn a NaN into a valid-looking `-limit`). Also
     /// returns the controller's feedback ([`controller::StandOutput::feedback`]).
+    /// `offsets` (torso pitch (rad), hip forward and up (m)) are added to the targets: a
+    /// given-up trim's as they ramp out ([`TrimFade`]), else zero.
     fn stand_torques<P: Probe>(
         &mut self,
         rise: &mut Option<(f32, f32, u32)>,
+        (pitch, hip_x, hip_y): (f32, f32, f32),
         est: &Estimate,
         trig: &TrigTerms,
         probe: &mut P,
@@ -1135,9 +1215,11 @@ impl Parts<'_> {
         if let Some(r) = controller::fall_check(&self.cfg.controller, est) {
             return Err(r);
         }
-        let cfg = rise_targets(self.cfg, rise);
+        let mut cfg = rise_targets(self.cfg, rise);
+        cfg.torso_pitch_rad += pitch;
+        cfg.hip_height_m += hip_y;
         probe.enter(Stage::Controller);
-        let out = controller::stand_with(self.model, &cfg, est, trig);
+        let out = controller::stand_shifted(self.model, &cfg, est, trig, hip_x);
         probe.enter(Stage::Modes);
         let feedback = out.as_ref().map_or([0.0; 4], |o| o.feedback);
         let (c, sat) = self.guard(out)?;

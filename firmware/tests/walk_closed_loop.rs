@@ -1036,3 +1036,89 @@ fn a_stand_that_does_not_settle_refuses_the_walk() {
         .expect("asked again after a stand request");
     assert_eq!(robot.walk_request(), Some(0.8));
 }
+
+/// A refused walk's launch trim ramps out of the stand's targets (0.5 s) instead of
+/// leaving them in one tick: in the stand of `a_stand_that_does_not_settle_refuses_the_walk`
+/// (a hip stop at 0.45 rad) the trim has reached its torso pitch bound when the walk is
+/// refused. Through the refusal no target offset moves by more than a bound per tick
+/// (the trim's own integration, or the ramp's 1/500 of the offsets), the offsets are gone
+/// 0.5 s later, and the robot stands on. (Offsets at the refusal: 0.3 rad, 0.087 m,
+/// 0.0007 m; the largest per-tick change with the ramp 0.0006 rad, 0.00017 m.)
+#[test]
+fn a_refused_walks_trim_ramps_out_of_the_stand() {
+    let (_, mut sim) = start(1);
+    let mut cfg = Config::DEFAULT;
+    cfg.controller.hip_range_rad.1 = 0.45;
+    let mut robot = Robot::<64>::new(cfg, Params::RABBIT).expect("valid");
+    sim.start_held(&mut robot);
+    robot.request_walk(0.8).expect("in range");
+    let mut refused_at = None;
+    let mut offsets_at_refusal = (0.0, 0.0, 0.0);
+    let mut last = robot.stand_target_offsets();
+    // The largest per-tick change of each offset, and of each joint torque, from 0.5 s
+    // before the refusal to 1 s after it.
+    let mut max_step = [0.0f32; 3];
+    let mut max_torque_step = 0.0f32;
+    let mut last_torques = [0.0f32; 4];
+    let mut max_tilt = 0.0f32;
+    for t in 0..7_000u32 {
+        let rec = robot.tick(&mut sim);
+        sim.step();
+        assert_eq!(robot.mode(), Mode::Stand, "tick {t}: {:?}", robot.fault());
+        let now = robot.stand_target_offsets();
+        let torques = rec.torques.to_array();
+        if refused_at.is_none() && robot.walk_refused().is_some() {
+            refused_at = Some(t);
+            offsets_at_refusal = last;
+        }
+        if (4_500..6_000).contains(&t) {
+            let steps = [now.0 - last.0, now.1 - last.1, now.2 - last.2];
+            for (m, d) in max_step.iter_mut().zip(steps) {
+                *m = m.max(d.abs());
+            }
+            for (a, b) in torques.iter().zip(last_torques) {
+                max_torque_step = max_torque_step.max((a - b).abs());
+            }
+        }
+        if let Some(r) = refused_at {
+            if t == r + 500 {
+                assert_eq!(
+                    now,
+                    (0.0, 0.0, 0.0),
+                    "tick {t}: the trim is out 0.5 s later"
+                );
+            }
+        }
+        max_tilt = max_tilt.max(sim.truth().q[idx::ALPHA].abs());
+        last = now;
+        last_torques = torques;
+    }
+    println!(
+        "refused at tick {refused_at:?}: offsets {offsets_at_refusal:?} (pitch rad, hip x, y m); \
+         largest per-tick change {max_step:?}, of a torque {max_torque_step:.2} N m; max tilt {max_tilt:.3} rad"
+    );
+    let r = refused_at.expect("refused");
+    assert!((5_000..=5_002).contains(&r), "refused at {r}");
+    // The trim had something to drop: a step of it would fail the bounds below.
+    assert!(
+        offsets_at_refusal.0.abs() > 0.1,
+        "pitch offset {offsets_at_refusal:?}"
+    );
+    // The trim integrates at 2 /s of errors of at most ~0.1 (0.2e-3 per tick); the ramp
+    // takes 1/500 of offsets of at most 0.3 rad / 0.1 m / 0.05 m per tick.
+    let bound = [
+        0.3 / 500.0 + 0.3e-3,
+        0.1 / 500.0 + 0.3e-3,
+        0.05 / 500.0 + 0.3e-3,
+    ];
+    for ((m, b), name) in max_step.iter().zip(bound).zip(["pitch", "hip x", "hip y"]) {
+        assert!(*m <= b, "{name}: a per-tick change of {m}, over {b}");
+    }
+    // The jolt itself: dropped in one tick the offsets stepped a joint torque by 21.3 N m
+    // (0.82 N m with the ramp, the stand's noise).
+    assert!(
+        max_torque_step < 5.0,
+        "a per-tick torque change of {max_torque_step} N m"
+    );
+    assert!(max_tilt < 0.2, "max tilt {max_tilt}");
+}

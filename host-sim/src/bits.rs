@@ -155,6 +155,30 @@ const LEAD_TABLE: [[u8; 128]; 8] = {
     t
 };
 
+/// The stuff bits of the last 7 bits of a stream from each state: `TAIL_TABLE[state][bits]`.
+const TAIL_TABLE: [[u8; 128]; 10] = {
+    let mut t = [[0u8; 128]; 10];
+    let mut s = 0;
+    while s < 10 {
+        let mut bits = 0;
+        while bits < 128 {
+            let mut state = s as u8;
+            let mut n = 0u8;
+            let mut k = 7;
+            while k > 0 {
+                k -= 1;
+                let (ns, stuff) = stuff_step(state, ((bits >> k) & 1) as u8);
+                state = ns;
+                n += stuff;
+            }
+            t[s][bits] = n;
+            bits += 1;
+        }
+        s += 1;
+    }
+    t
+};
+
 const CRC15_TABLE: [u16; 256] = {
     let mut t = [0u16; 256];
     let mut i = 0;
@@ -249,6 +273,65 @@ pub fn bit_stream(frame: &CanFrame) -> BitStream {
     s
 }
 
+/// A data or remote frame's CRC-15 and stuff bits, as [`bit_stream`]'s
+/// `BitStream::crc`/`BitStream::stuff_bits` give them, without building the stream: the
+/// header (SOF to DLC, 19 or 39 bits) in a `u64`, padded in front with zeros to whole
+/// bytes so that the data bytes stay whole bytes for the CRC's table (leading zeros leave
+/// the register at zero); the stuffing takes the header's first `19 % 8` or `39 % 8`
+/// bits in one lookup, then whole bytes, and the CRC's last 7 bits in one more.
+/// `frame_bits` is 8 % of a sweep's loop through `bit_stream` (the `u128` shifts).
+fn crc_and_stuff_bits(frame: &CanFrame) -> (u16, u32) {
+    let remote = frame.is_remote();
+    let rtr = u64::from(remote);
+    let dlc = u64::from(frame.len());
+    let (head, head_len) = if frame.is_extended() {
+        let id = u64::from(frame.can_id() & biped_firmware::protocol::frame::CAN_EFF_MASK);
+        // SOF 0, base identifier, SRR 1, IDE 1, extension, RTR, r1 r0 0, DLC.
+        let h = (id >> 18) << 27 | 1 << 26 | 1 << 25 | (id & 0x3FFFF) << 7 | rtr << 6 | dlc;
+        (h, 39u32)
+    } else {
+        let id = u64::from(frame.can_id() & biped_firmware::protocol::frame::CAN_SFF_MASK);
+        // SOF 0, identifier, RTR, IDE 0, r0 0, DLC.
+        (id << 7 | rtr << 6 | dlc, 19u32)
+    };
+    let data: &[u8] = if remote { &[] } else { frame.data() };
+
+    let mut crc: u16 = 0;
+    let crc_byte = |crc: &mut u16, byte: u8| {
+        let idx = ((*crc >> 7) ^ u16::from(byte)) & 0xFF;
+        *crc = ((*crc << 8) ^ CRC15_TABLE[usize::from(idx)]) & 0x7FFF;
+    };
+    let mut i = head_len.div_ceil(8) * 8;
+    while i >= 8 {
+        i -= 8;
+        crc_byte(&mut crc, ((head >> i) & 0xFF) as u8);
+    }
+    for &b in data {
+        crc_byte(&mut crc, b);
+    }
+
+    let lead = head_len % 8;
+    let e = LEAD_TABLE[lead as usize][((head >> (head_len - lead)) & 0x7F) as usize];
+    let mut state = e >> 4;
+    let mut stuffed = u32::from(e & 0x0F);
+    let mut byte = |state: &mut u8, b: u8| {
+        let e = STUFF_TABLE[usize::from(*state)][usize::from(b)];
+        *state = e >> 4;
+        stuffed += u32::from(e & 0x0F);
+    };
+    let mut i = head_len - lead;
+    while i >= 8 {
+        i -= 8;
+        byte(&mut state, ((head >> i) & 0xFF) as u8);
+    }
+    for &b in data {
+        byte(&mut state, b);
+    }
+    byte(&mut state, (crc >> 7) as u8);
+    stuffed += u32::from(TAIL_TABLE[usize::from(state)][usize::from(crc & 0x7F)]);
+    (crc, stuffed)
+}
+
 /// Unstuffed bits of a frame including the intermission: `47 + 8 DLC` (standard) or
 /// `67 + 8 DLC` (extended); remote frames carry no data bits.
 pub fn nominal_bits(frame: &CanFrame) -> u32 {
@@ -272,7 +355,7 @@ pub fn frame_bits(frame: &CanFrame) -> u32 {
     if frame.is_error() {
         return 17;
     }
-    nominal_bits(frame) + bit_stream(frame).stuff_bits()
+    nominal_bits(frame) + crc_and_stuff_bits(frame).1
 }
 
 /// The worst-case stuff bits for a frame of this format and length, `floor((n - 1) / 4)`
@@ -354,6 +437,63 @@ mod tests {
             let f = CanFrame::standard(0, &pattern.to_le_bytes()).unwrap();
             let s = bit_stream(&f);
             assert_eq!(s.stuff_bits(), count_stuff_bits(&s.bits()), "{pattern:x}");
+        }
+    }
+
+    /// `frame_bits`'s own path against `bit_stream` and the bitwise definitions, on every
+    /// kind of frame it counts: standard and extended, data (0..=8 bytes) and remote.
+    #[test]
+    fn frame_bits_without_the_stream_matches_the_bitwise_definitions() {
+        let mut x = 0x0DDB_A11C_AFE5_EED5u64;
+        let check = |f: CanFrame| {
+            let s = bit_stream(&f);
+            let bits = s.bits();
+            let k = bits.len() - 15;
+            let crc = bits[k..].iter().fold(0u16, |c, b| (c << 1) | u16::from(*b));
+            assert_eq!(
+                crc_and_stuff_bits(&f),
+                (crc, count_stuff_bits(&bits)),
+                "{f:?}"
+            );
+            assert_eq!(crc15(&bits[..k]), crc, "{f:?}");
+            assert_eq!(frame_bits(&f), nominal_bits(&f) + s.stuff_bits(), "{f:?}");
+        };
+        for n in 0..20_000u32 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let len = (n % 9) as usize;
+            // Runs of equal bits are where stuffing happens: half the frames get data
+            // with long runs (each byte 0x00 or 0xFF from x's bits).
+            let data = if n % 2 == 0 {
+                x.to_le_bytes()
+            } else {
+                x.to_le_bytes().map(|b| if b & 1 == 0 { 0 } else { 0xFF })
+            };
+            let id_bits = (x >> 29) as u32;
+            check(match n % 4 {
+                0 => CanFrame::extended(id_bits & 0x1FFF_FFFF, &data[..len]).unwrap(),
+                1 => CanFrame::remote_frame(
+                    embedded_can::StandardId::new((id_bits & 0x7FF) as u16).unwrap(),
+                    len as u8,
+                )
+                .unwrap(),
+                2 => CanFrame::remote_frame(
+                    embedded_can::ExtendedId::new(id_bits & 0x1FFF_FFFF).unwrap(),
+                    len as u8,
+                )
+                .unwrap(),
+                _ => CanFrame::standard((id_bits & 0x7FF) as u16, &data[..len]).unwrap(),
+            });
+        }
+        for pattern in [0u64, u64::MAX, 0xF0F0_F0F0_F0F0_F0F0, 0x07C1_F07C_1F07_C1F0] {
+            for id in [0, 0x7FF, 0x555] {
+                check(CanFrame::standard(id, &pattern.to_le_bytes()).unwrap());
+                check(
+                    CanFrame::extended(u32::from(id) << 18 | 0x3FFFF, &pattern.to_le_bytes())
+                        .unwrap(),
+                );
+            }
         }
     }
 

@@ -296,18 +296,19 @@ fn crc_and_stuff_bits(frame: &CanFrame) -> (u16, u32) {
     };
     let data: &[u8] = if remote { &[] } else { frame.data() };
 
+    // The CRC from a zero register is linear in the message: each byte's share is a table
+    // entry by its distance from the end, all looked up at once instead of one after the
+    // other through the register.
+    let head_bytes = head_len.div_ceil(8) as usize;
+    let mut from_end = head_bytes + data.len();
     let mut crc: u16 = 0;
-    let crc_byte = |crc: &mut u16, byte: u8| {
-        let idx = ((*crc >> 7) ^ u16::from(byte)) & 0xFF;
-        *crc = ((*crc << 8) ^ CRC15_TABLE[usize::from(idx)]) & 0x7FFF;
-    };
-    let mut i = head_len.div_ceil(8) * 8;
-    while i >= 8 {
-        i -= 8;
-        crc_byte(&mut crc, ((head >> i) & 0xFF) as u8);
+    for k in (0..head_bytes).rev() {
+        from_end -= 1;
+        crc ^= CRC15_BY_POSITION[from_end][((head >> (8 * k)) & 0xFF) as usize];
     }
     for &b in data {
-        crc_byte(&mut crc, b);
+        from_end -= 1;
+        crc ^= CRC15_BY_POSITION[from_end][usize::from(b)];
     }
 
     let lead = head_len % 8;
@@ -331,6 +332,28 @@ fn crc_and_stuff_bits(frame: &CanFrame) -> (u16, u32) {
     stuffed += u32::from(TAIL_TABLE[usize::from(state)][usize::from(crc & 0x7F)]);
     (crc, stuffed)
 }
+
+/// The most bytes [`crc_and_stuff_bits`] runs the CRC over: an extended header (5) and
+/// 8 data bytes.
+const CRC_MAX_BYTES: usize = 13;
+
+/// `CRC15_BY_POSITION[j][b]`: the CRC-15 of byte `b` followed by `j` zero bytes, from a
+/// zero register; the CRC of a message is the XOR of its bytes' entries.
+const CRC15_BY_POSITION: [[u16; 256]; CRC_MAX_BYTES] = {
+    let mut t = [[0u16; 256]; CRC_MAX_BYTES];
+    let mut b = 0;
+    while b < 256 {
+        t[0][b] = CRC15_TABLE[b];
+        let mut j = 1;
+        while j < CRC_MAX_BYTES {
+            let c = t[j - 1][b];
+            t[j][b] = ((c << 8) ^ CRC15_TABLE[((c >> 7) & 0xFF) as usize]) & 0x7FFF;
+            j += 1;
+        }
+        b += 1;
+    }
+    t
+};
 
 /// Unstuffed bits of a frame including the intermission: `47 + 8 DLC` (standard) or
 /// `67 + 8 DLC` (extended); remote frames carry no data bits.

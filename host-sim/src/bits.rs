@@ -155,6 +155,19 @@ const LEAD_TABLE: [[u8; 128]; 8] = {
     t
 };
 
+/// [`STUFF_TABLE`] flat, for [`crc_and_stuff_bits`]: `STUFF_ROWS[state << 8 | byte]` is
+/// `stuff_bits << 12 | new_state << 8`.
+const STUFF_ROWS: [u16; 10 * 256] = {
+    let mut t = [0u16; 10 * 256];
+    let mut i = 0;
+    while i < 10 * 256 {
+        let e = STUFF_TABLE[i >> 8][i & 0xFF] as u16;
+        t[i] = (e & 0x0F) << 12 | (e >> 4) << 8;
+        i += 1;
+    }
+    t
+};
+
 /// The stuff bits of the last 7 bits of a stream from each state: `TAIL_TABLE[state][bits]`.
 const TAIL_TABLE: [[u8; 128]; 10] = {
     let mut t = [[0u8; 128]; 10];
@@ -313,23 +326,24 @@ fn crc_and_stuff_bits(frame: &CanFrame) -> (u16, u32) {
 
     let lead = head_len % 8;
     let e = LEAD_TABLE[lead as usize][((head >> (head_len - lead)) & 0x7F) as usize];
-    let mut state = e >> 4;
     let mut stuffed = u32::from(e & 0x0F);
-    let mut byte = |state: &mut u8, b: u8| {
-        let e = STUFF_TABLE[usize::from(*state)][usize::from(b)];
-        *state = e >> 4;
-        stuffed += u32::from(e & 0x0F);
+    // The state as its row's offset in the flat table: the next index is one OR away.
+    let mut row = usize::from(e >> 4) << 8;
+    let mut byte = |row: &mut usize, b: u8| {
+        let e = STUFF_ROWS[*row | usize::from(b)];
+        *row = usize::from(e & 0x0F00);
+        stuffed += u32::from(e >> 12);
     };
     let mut i = head_len - lead;
     while i >= 8 {
         i -= 8;
-        byte(&mut state, ((head >> i) & 0xFF) as u8);
+        byte(&mut row, ((head >> i) & 0xFF) as u8);
     }
     for &b in data {
-        byte(&mut state, b);
+        byte(&mut row, b);
     }
-    byte(&mut state, (crc >> 7) as u8);
-    stuffed += u32::from(TAIL_TABLE[usize::from(state)][usize::from(crc & 0x7F)]);
+    byte(&mut row, (crc >> 7) as u8);
+    stuffed += u32::from(TAIL_TABLE[row >> 8][usize::from(crc & 0x7F)]);
     (crc, stuffed)
 }
 

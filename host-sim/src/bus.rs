@@ -351,6 +351,9 @@ impl Bus {
     /// deferred once).
     pub fn run_until(&mut self, until: u64, out: &mut Vec<Delivery>) {
         let bitrate = u64::from(self.cfg.bitrate.max(1));
+        // At a bit rate that divides 1 GHz a frame's time is a product, not a 64-bit
+        // division per frame: the same nanoseconds (the division is then exact).
+        let ns_per_bit = (NS_PER_S % bitrate == 0).then_some(NS_PER_S / bitrate);
         while self.pending > 0 {
             // The bus is next free at `now`; if nobody is waiting then, jump to the
             // earliest queued frame.
@@ -392,7 +395,11 @@ impl Bus {
             let nbits = bits::frame_bits(&p.frame);
             // Rounded up to the nanosecond: exact at every bit rate that divides 1 GHz
             // (1 Mbit/s, 500, 250, 125 kbit/s).
-            let end = now + (u64::from(nbits) * NS_PER_S).div_ceil(bitrate);
+            let end = now
+                + match ns_per_bit {
+                    Some(k) => u64::from(nbits) * k,
+                    None => (u64::from(nbits) * NS_PER_S).div_ceil(bitrate),
+                };
             if end > until {
                 self.count_deferred(until);
                 break;

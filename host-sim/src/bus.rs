@@ -604,13 +604,20 @@ impl SimCan {
     /// Simulator side: a frame arrives from the bus. Dropped (and counted) if the FIFO is
     /// full, as a hardware FIFO would.
     pub fn deliver(&self, frame: CanFrame) {
+        self.deliver_all([frame]);
+    }
+
+    /// [`deliver`](Self::deliver) of each of `frames` in order, under one lock.
+    pub fn deliver_all(&self, frames: impl IntoIterator<Item = CanFrame>) {
         let mut g = self.lock();
-        if g.rx.len() >= g.rx_capacity {
-            g.stats.rx_overruns += 1;
-            g.overrun_pending = true;
-        } else {
-            g.rx.push_back(frame);
-            g.stats.rx += 1;
+        for frame in frames {
+            if g.rx.len() >= g.rx_capacity {
+                g.stats.rx_overruns += 1;
+                g.overrun_pending = true;
+            } else {
+                g.rx.push_back(frame);
+                g.stats.rx += 1;
+            }
         }
     }
 
@@ -778,5 +785,14 @@ mod tests {
         let mut out = Vec::new();
         can.take_transmitted(&mut out);
         assert_eq!(out, [f(5, 1)]);
+        // Delivered in one go, the same: the third overruns.
+        let mut all = SimCan::new(2, 1);
+        all.deliver_all([f(1, 0), f(2, 0), f(3, 0)]);
+        assert_eq!(all.stats().rx_overruns, 1);
+        assert_eq!(all.stats().rx, 2);
+        assert_eq!(all.receive(), Err(nb::Error::Other(SimCanError::Overrun)));
+        assert_eq!(all.receive().unwrap(), f(1, 0));
+        assert_eq!(all.receive().unwrap(), f(2, 0));
+        assert_eq!(all.receive(), Err(nb::Error::WouldBlock));
     }
 }

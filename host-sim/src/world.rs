@@ -567,6 +567,15 @@ impl World {
         for d in &out {
             self.route(d);
         }
+        // The firmware's share in one go (one lock of its controller, not one a frame): it
+        // reads its FIFO only in its tick, after this.
+        if let Some(fw) = &self.firmware {
+            fw.deliver_all(
+                out.iter()
+                    .filter(|d| !d.lost && d.origin != Port::Firmware)
+                    .map(|d| d.frame),
+            );
+        }
         self.outbox.extend(out.iter().copied());
         out.clear();
         self.deliveries = out;
@@ -593,11 +602,6 @@ impl World {
         }
         if d.origin != Port::Device(IMU_DEVICE) {
             self.imu.receive_parsed(&d.frame, &parsed);
-        }
-        if d.origin != Port::Firmware {
-            if let Some(fw) = &self.firmware {
-                fw.deliver(d.frame);
-            }
         }
     }
 }

@@ -395,8 +395,9 @@ pub fn stack_used_by(window: usize, f: impl FnOnce()) -> usize {
 
 // ---- the closed-loop scenario ------------------------------------------------------------
 
-/// The robot and plant the closed-loop images (`firmware_stand`, `firmware_walk`,
-/// `tick_stages`) start from, as `(Robot<16>, SimHal)`: `Robot<16>` with
+/// The robot and plant the closed-loop images (`firmware_stand`,
+/// `firmware_stand_payload`, `firmware_walk`, `tick_stages`) start from, as
+/// `(Robot<16>, SimHal)`: `Robot<16>` with
 /// [`biped_firmware::Config::DEFAULT`] on the `sim` plant with
 /// [`biped_model::Params::RABBIT`], standing at the controller's hip height on feet 0.24 m
 /// apart with the torso at `$alpha_rad` and the base moving forward at `$nudge_m_s` (m/s),

@@ -351,6 +351,9 @@ impl Bus {
     /// deferred once).
     pub fn run_until(&mut self, until: u64, out: &mut Vec<Delivery>) {
         let bitrate = u64::from(self.cfg.bitrate.max(1));
+        // At a bit rate that divides 1 GHz a frame's time is a product, not a 64-bit
+        // division per frame: the same nanoseconds (the division is then exact).
+        let ns_per_bit = (NS_PER_S % bitrate == 0).then_some(NS_PER_S / bitrate);
         while self.pending > 0 {
             // The bus is next free at `now`; if nobody is waiting then, jump to the
             // earliest queued frame.
@@ -392,7 +395,11 @@ impl Bus {
             let nbits = bits::frame_bits(&p.frame);
             // Rounded up to the nanosecond: exact at every bit rate that divides 1 GHz
             // (1 Mbit/s, 500, 250, 125 kbit/s).
-            let end = now + (u64::from(nbits) * NS_PER_S).div_ceil(bitrate);
+            let end = now
+                + match ns_per_bit {
+                    Some(k) => u64::from(nbits) * k,
+                    None => (u64::from(nbits) * NS_PER_S).div_ceil(bitrate),
+                };
             if end > until {
                 self.count_deferred(until);
                 break;
@@ -597,13 +604,20 @@ impl SimCan {
     /// Simulator side: a frame arrives from the bus. Dropped (and counted) if the FIFO is
     /// full, as a hardware FIFO would.
     pub fn deliver(&self, frame: CanFrame) {
+        self.deliver_all([frame]);
+    }
+
+    /// [`deliver`](Self::deliver) of each of `frames` in order, under one lock.
+    pub fn deliver_all(&self, frames: impl IntoIterator<Item = CanFrame>) {
         let mut g = self.lock();
-        if g.rx.len() >= g.rx_capacity {
-            g.stats.rx_overruns += 1;
-            g.overrun_pending = true;
-        } else {
-            g.rx.push_back(frame);
-            g.stats.rx += 1;
+        for frame in frames {
+            if g.rx.len() >= g.rx_capacity {
+                g.stats.rx_overruns += 1;
+                g.overrun_pending = true;
+            } else {
+                g.rx.push_back(frame);
+                g.stats.rx += 1;
+            }
         }
     }
 
@@ -771,5 +785,14 @@ mod tests {
         let mut out = Vec::new();
         can.take_transmitted(&mut out);
         assert_eq!(out, [f(5, 1)]);
+        // Delivered in one go, the same: the third overruns.
+        let mut all = SimCan::new(2, 1);
+        all.deliver_all([f(1, 0), f(2, 0), f(3, 0)]);
+        assert_eq!(all.stats().rx_overruns, 1);
+        assert_eq!(all.stats().rx, 2);
+        assert_eq!(all.receive(), Err(nb::Error::Other(SimCanError::Overrun)));
+        assert_eq!(all.receive().unwrap(), f(1, 0));
+        assert_eq!(all.receive().unwrap(), f(2, 0));
+        assert_eq!(all.receive(), Err(nb::Error::WouldBlock));
     }
 }

@@ -1,13 +1,18 @@
 //! Bit fields in a CAN payload, numbered as in a DBC `@1` (Intel, little-endian) signal:
 //! bit `n` is bit `n % 8` of byte `n / 8`, and a field's start is its least significant bit.
 //!
+//! A message's `parse` and `emit` load the payload word once ([`load_word`]), take every
+//! field from it or put every field into it ([`field_unsigned`], [`field_signed`],
+//! [`with_field`]) and store it once ([`store_word`]); a packet's single-field accessor
+//! does the same for its one field, one load (and store) per call.
+//!
 //! Every function here is total. A classical CAN payload is at most 8 bytes, so only the
 //! first 64 bits exist: bits past the end of the slice (or past bit 63) read as zero and
 //! are never written, and widths are capped at 64.
 
 /// The first 8 bytes as a little-endian word; missing bytes read as zero.
 #[inline]
-fn load_word(data: &[u8]) -> u64 {
+pub(crate) fn load_word(data: &[u8]) -> u64 {
     // One fixed-size copy per payload length (a classical payload has 0..=8 bytes), so
     // that no length is a variable-length `memcpy` call.
     match data.len() {
@@ -34,8 +39,10 @@ fn load_prefix<const N: usize>(data: &[u8]) -> u64 {
     u64::from_le_bytes(bytes)
 }
 
+/// Writes `word`, little-endian, over the first 8 bytes of `data` (fewer if `data` is
+/// shorter: the bits past its end do not exist on the wire and are dropped).
 #[inline]
-fn store_word(data: &mut [u8], word: u64) {
+pub(crate) fn store_word(data: &mut [u8], word: u64) {
     match data.len() {
         0 => {}
         1 => store_prefix::<1>(data, word),
@@ -67,41 +74,56 @@ const fn low_mask(len: u32) -> u64 {
     }
 }
 
-/// The `len`-bit unsigned field whose least significant bit is bit `start`.
-pub(crate) fn get_unsigned(data: &[u8], start: u32, len: u32) -> u64 {
+/// The `len`-bit unsigned field of `word` whose least significant bit is bit `start`.
+#[inline(always)]
+pub(crate) const fn field_unsigned(word: u64, start: u32, len: u32) -> u64 {
     if len == 0 || start >= 64 {
         return 0;
     }
-    (load_word(data) >> start) & low_mask(len)
+    (word >> start) & low_mask(len)
 }
 
-/// The `len`-bit two's-complement field at `start`, sign-extended.
-pub(crate) fn get_signed(data: &[u8], start: u32, len: u32) -> i64 {
-    let len = len.min(64);
+/// The `len`-bit two's-complement field of `word` at `start`, sign-extended.
+#[inline(always)]
+pub(crate) const fn field_signed(word: u64, start: u32, len: u32) -> i64 {
+    let len = if len > 64 { 64 } else { len };
     if len == 0 {
         return 0;
     }
-    let raw = get_unsigned(data, start, len);
+    let raw = field_unsigned(word, start, len);
     // Shift the field's sign bit to bit 63, then shift back arithmetically.
     let spare = 64 - len;
     ((raw << spare) as i64) >> spare
 }
 
-/// Stores the low `len` bits of `value` at `start`, leaving every other bit unchanged.
+/// `word` with the low `len` bits of `value` at `start` and every other bit unchanged.
 /// A signed value is passed as its two's-complement bit pattern (`value as u64`).
-pub(crate) fn set(data: &mut [u8], start: u32, len: u32, value: u64) {
+#[inline(always)]
+pub(crate) const fn with_field(word: u64, start: u32, len: u32, value: u64) -> u64 {
     if len == 0 || start >= 64 {
-        return;
+        return word;
     }
     // Bits that would land past bit 63 fall off the shift: they do not exist on the wire.
     let field = low_mask(len) << start;
-    let word = load_word(data);
-    store_word(data, (word & !field) | ((value << start) & field));
+    (word & !field) | ((value << start) & field)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    // One field through a payload slice, as a packet accessor reads and writes it.
+    fn get_unsigned(data: &[u8], start: u32, len: u32) -> u64 {
+        field_unsigned(load_word(data), start, len)
+    }
+
+    fn get_signed(data: &[u8], start: u32, len: u32) -> i64 {
+        field_signed(load_word(data), start, len)
+    }
+
+    fn set(data: &mut [u8], start: u32, len: u32, value: u64) {
+        store_word(data, with_field(load_word(data), start, len, value));
+    }
 
     #[test]
     fn intel_numbering() {
@@ -143,5 +165,44 @@ mod tests {
         let mut empty: [u8; 0] = [];
         set(&mut empty, 0, 8, 1);
         assert_eq!(get_signed(&empty, 0, 8), 0);
+    }
+
+    /// Bit `n` of a payload, by the DBC's definition (bit `n % 8` of byte `n / 8`).
+    fn bit(data: &[u8], n: u32) -> u64 {
+        data.get((n / 8) as usize)
+            .map_or(0, |byte| u64::from(byte >> (n % 8) & 1))
+    }
+
+    #[test]
+    fn word_fields_match_the_bitwise_definition() {
+        // Deterministic pseudo-random payloads, fields and values (a 64-bit LCG).
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            state >> 11
+        };
+        for _ in 0..20_000 {
+            let len_bytes = (next() % 10) as usize;
+            let mut data: Vec<u8> = (0..len_bytes).map(|_| next() as u8).collect();
+            let (start, len, value) = ((next() % 70) as u32, (next() % 66) as u32, next());
+            let word = load_word(&data);
+            let expected = (0..len.min(64))
+                .filter(|i| start + i < 64)
+                .fold(0u64, |acc, i| acc | bit(&data, start + i) << i);
+            assert_eq!(field_unsigned(word, start, len), expected);
+            let before = data.clone();
+            store_word(&mut data, with_field(word, start, len, value));
+            for n in 0..(8 * len_bytes as u32) {
+                let inside = n >= start && n - start < len.min(64) && n < 64;
+                let want = if inside {
+                    value >> (n - start) & 1
+                } else {
+                    bit(&before, n)
+                };
+                assert_eq!(bit(&data, n), want, "bit {n} of {start}+{len}");
+            }
+        }
     }
 }

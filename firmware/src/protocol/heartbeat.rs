@@ -47,15 +47,18 @@ impl Heartbeat {
     /// [`ProtocolError::InvalidNodeState`] on an unknown state code.
     pub fn parse<T: AsRef<[u8]>>(packet: &HeartbeatPacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
+        let fields = packet.fields();
         Ok(Heartbeat {
-            state: NodeState::from_code(packet.state())?,
-            counter: packet.counter(),
+            state: NodeState::from_code(fields.state())?,
+            counter: fields.counter(),
         })
     }
 
     /// Encodes into a payload of at least [`DLC`] bytes.
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut HeartbeatPacket<T>) {
-        packet.set_state(self.state.code());
-        packet.set_counter(self.counter);
+        let mut fields = packet.fields();
+        fields.set_state(self.state.code());
+        fields.set_counter(self.counter);
+        packet.set_fields(fields);
     }
 }

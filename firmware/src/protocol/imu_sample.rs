@@ -1,6 +1,7 @@
 //! `ImuSample`, id 0x110, DLC 7, IMU → MCU, every control period (1 ms). Signals and
 //! layout: [`field`]; bit 55 is reserved and must be 0.
 
+use super::packet::Code;
 use super::ProtocolError;
 
 /// Identifier.
@@ -55,23 +56,37 @@ pub struct ImuFlags {
     pub saturated: bool,
 }
 
-impl<T: AsRef<[u8]>> ImuSamplePacket<T> {
-    /// The flags.
-    pub fn flags(&self) -> ImuFlags {
+impl Fields {
+    #[inline(always)]
+    fn flags(self) -> ImuFlags {
         ImuFlags {
             gyro_fault: self.gyro_fault(),
             accel_fault: self.accel_fault(),
             saturated: self.saturated(),
         }
     }
+
+    #[inline(always)]
+    fn set_flags(&mut self, flags: ImuFlags) {
+        self.set_gyro_fault(flags.gyro_fault);
+        self.set_accel_fault(flags.accel_fault);
+        self.set_saturated(flags.saturated);
+    }
+}
+
+impl<T: AsRef<[u8]>> ImuSamplePacket<T> {
+    /// The flags.
+    pub fn flags(&self) -> ImuFlags {
+        self.fields().flags()
+    }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> ImuSamplePacket<T> {
     /// Sets the flags.
     pub fn set_flags(&mut self, flags: ImuFlags) {
-        self.set_gyro_fault(flags.gyro_fault);
-        self.set_accel_fault(flags.accel_fault);
-        self.set_saturated(flags.saturated);
+        let mut fields = self.fields();
+        fields.set_flags(flags);
+        self.set_fields(fields);
     }
 }
 
@@ -153,15 +168,16 @@ impl ImuSample {
     /// [`ProtocolError::ReservedBitsSet`] if bit 55 is set.
     pub fn parse<T: AsRef<[u8]>>(packet: &ImuSamplePacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
-        if packet.reserved() != 0 {
+        let fields = packet.fields();
+        if fields.reserved() != 0 {
             return Err(ProtocolError::ReservedBitsSet);
         }
         Ok(ImuSample {
-            gyro_z_rad_s: field::GYRO_Z.decode(packet.gyro_z_raw().into()),
-            accel_x_m_s2: field::ACCEL_X.decode(packet.accel_x_raw().into()),
-            accel_y_m_s2: field::ACCEL_Y.decode(packet.accel_y_raw().into()),
-            seq: packet.seq(),
-            flags: packet.flags(),
+            gyro_z_rad_s: field::GYRO_Z.decode(fields.gyro_z_raw().into()),
+            accel_x_m_s2: field::ACCEL_X.decode(fields.accel_x_raw().into()),
+            accel_y_m_s2: field::ACCEL_Y.decode(fields.accel_y_raw().into()),
+            seq: fields.seq(),
+            flags: fields.flags(),
         })
     }
 
@@ -169,18 +185,19 @@ impl ImuSample {
     /// saturated to the wire range; a saturated value sets the `saturated` flag, so the
     /// receiver knows it is reading a bound. Reserved bit 0.
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut ImuSamplePacket<T>) {
-        let data = packet.buffer.as_mut();
-        field::GYRO_Z.write_raw(data, field::GYRO_Z.encode(self.gyro_z_rad_s));
-        field::ACCEL_X.write_raw(data, field::ACCEL_X.encode(self.accel_x_m_s2));
-        field::ACCEL_Y.write_raw(data, field::ACCEL_Y.encode(self.accel_y_m_s2));
+        let mut fields = packet.fields();
+        fields.set_gyro_z_raw(Code::from_code(field::GYRO_Z.encode(self.gyro_z_rad_s)));
+        fields.set_accel_x_raw(Code::from_code(field::ACCEL_X.encode(self.accel_x_m_s2)));
+        fields.set_accel_y_raw(Code::from_code(field::ACCEL_Y.encode(self.accel_y_m_s2)));
         let clipped = field::GYRO_Z.clips(self.gyro_z_rad_s)
             || field::ACCEL_X.clips(self.accel_x_m_s2)
             || field::ACCEL_Y.clips(self.accel_y_m_s2);
-        packet.set_seq(self.seq);
-        packet.set_flags(ImuFlags {
+        fields.set_seq(self.seq);
+        fields.set_flags(ImuFlags {
             saturated: self.flags.saturated || clipped,
             ..self.flags
         });
-        packet.set_reserved(false);
+        fields.set_reserved(false);
+        packet.set_fields(fields);
     }
 }

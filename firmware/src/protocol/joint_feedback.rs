@@ -3,6 +3,7 @@
 //!
 //! Signals and layout: [`field`].
 
+use super::packet::Code;
 use super::ProtocolError;
 
 /// Identifier of joint `n` is `ID_BASE + n` (n = 1..=4, see [`Joint`](super::Joint)).
@@ -54,9 +55,9 @@ pub struct JointFlags {
     pub disabled: bool,
 }
 
-impl<T: AsRef<[u8]>> JointFeedbackPacket<T> {
-    /// The flags.
-    pub fn flags(&self) -> JointFlags {
+impl Fields {
+    #[inline(always)]
+    fn flags(self) -> JointFlags {
         JointFlags {
             fault: self.fault(),
             cmd_timeout: self.cmd_timeout(),
@@ -64,15 +65,29 @@ impl<T: AsRef<[u8]>> JointFeedbackPacket<T> {
             disabled: self.disabled(),
         }
     }
+
+    #[inline(always)]
+    fn set_flags(&mut self, flags: JointFlags) {
+        self.set_fault(flags.fault);
+        self.set_cmd_timeout(flags.cmd_timeout);
+        self.set_torque_limited(flags.torque_limited);
+        self.set_disabled(flags.disabled);
+    }
+}
+
+impl<T: AsRef<[u8]>> JointFeedbackPacket<T> {
+    /// The flags.
+    pub fn flags(&self) -> JointFlags {
+        self.fields().flags()
+    }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> JointFeedbackPacket<T> {
     /// Sets the flags.
     pub fn set_flags(&mut self, flags: JointFlags) {
-        self.set_fault(flags.fault);
-        self.set_cmd_timeout(flags.cmd_timeout);
-        self.set_torque_limited(flags.torque_limited);
-        self.set_disabled(flags.disabled);
+        let mut fields = self.fields();
+        fields.set_flags(flags);
+        self.set_fields(fields);
     }
 }
 
@@ -142,21 +157,23 @@ impl JointFeedback {
     /// Decodes a payload. Fails with [`ProtocolError::Truncated`] on a short buffer.
     pub fn parse<T: AsRef<[u8]>>(packet: &JointFeedbackPacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
+        let fields = packet.fields();
         Ok(JointFeedback {
-            angle_rad: field::ANGLE.decode(packet.angle_raw().into()),
-            velocity_rad_s: field::VELOCITY.decode(packet.velocity_raw().into()),
-            seq: packet.seq(),
-            flags: packet.flags(),
+            angle_rad: field::ANGLE.decode(fields.angle_raw().into()),
+            velocity_rad_s: field::VELOCITY.decode(fields.velocity_raw().into()),
+            seq: fields.seq(),
+            flags: fields.flags(),
         })
     }
 
     /// Encodes into a payload of at least [`DLC`] bytes, values rounded to their step and
     /// saturated to the wire range.
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut JointFeedbackPacket<T>) {
-        let data = packet.buffer.as_mut();
-        field::ANGLE.write_raw(data, field::ANGLE.encode(self.angle_rad));
-        field::VELOCITY.write_raw(data, field::VELOCITY.encode(self.velocity_rad_s));
-        packet.set_seq(self.seq);
-        packet.set_flags(self.flags);
+        let mut fields = packet.fields();
+        fields.set_angle_raw(Code::from_code(field::ANGLE.encode(self.angle_rad)));
+        fields.set_velocity_raw(Code::from_code(field::VELOCITY.encode(self.velocity_rad_s)));
+        fields.set_seq(self.seq);
+        fields.set_flags(self.flags);
+        packet.set_fields(fields);
     }
 }

@@ -8,7 +8,11 @@
 //! Each signal is written once, as one line of its message's `signals!` list (e.g.
 //! [`imu_sample`]): the line gives the [`SignalSpec`] in the message's `field` module,
 //! its entry in the message's `SIGNALS` and the packet's code getter and setter, while
-//! the message's `parse`/`emit` (physical values, validation) stay hand-written.
+//! the message's `parse`/`emit` (physical values, validation) stay hand-written. The
+//! getters and setters are also generated on the message's (crate-private) `Fields`, the
+//! payload loaded as one little-endian word: `parse` loads the payload once and takes
+//! every signal from the word, `emit` puts every signal in and stores it once (a
+//! packet's own accessor loads, and stores, the word per call).
 //! [`MESSAGES`] collects every message, and `firmware/biped.dbc` is generated from it by
 //! [`dbc::write`]; `tests/protocol_dbc.rs` fails when the committed file differs, and
 //!

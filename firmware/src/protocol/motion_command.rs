@@ -9,6 +9,7 @@
 //! Signals and layout: [`field`]; bits 2..8 are reserved and must be 0, and mode code 3
 //! is reserved (both refused as [`ProtocolError::ReservedBitsSet`]).
 
+use super::packet::Code;
 use super::ProtocolError;
 
 /// Identifier.
@@ -127,23 +128,26 @@ impl MotionCommand {
     /// [`ProtocolError::ReservedBitsSet`] on reserved bits or the reserved mode code 3.
     pub fn parse<T: AsRef<[u8]>>(packet: &MotionCommandPacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
-        if packet.reserved() != 0 {
+        let fields = packet.fields();
+        if fields.reserved() != 0 {
             return Err(ProtocolError::ReservedBitsSet);
         }
-        let mode = MotionMode::from_code(packet.mode()).ok_or(ProtocolError::ReservedBitsSet)?;
+        let mode = MotionMode::from_code(fields.mode()).ok_or(ProtocolError::ReservedBitsSet)?;
         Ok(MotionCommand {
             mode,
-            speed_mps: field::SPEED.decode(packet.speed_raw().into()),
-            seq: packet.seq(),
+            speed_mps: field::SPEED.decode(fields.speed_raw().into()),
+            seq: fields.seq(),
         })
     }
 
     /// Encodes into a payload of at least [`DLC`] bytes (the speed saturated to the wire
     /// range).
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut MotionCommandPacket<T>) {
-        packet.set_mode(self.mode.code());
-        packet.set_reserved(0);
-        field::SPEED.write_raw(packet.buffer.as_mut(), field::SPEED.encode(self.speed_mps));
-        packet.set_seq(self.seq);
+        let mut fields = packet.fields();
+        fields.set_mode(self.mode.code());
+        fields.set_reserved(0);
+        fields.set_speed_raw(Code::from_code(field::SPEED.encode(self.speed_mps)));
+        fields.set_seq(self.seq);
+        packet.set_fields(fields);
     }
 }

@@ -9,6 +9,7 @@
 //! Signals and layout: [`field`]; bits 4..8 are reserved and must be 0 (refused as
 //! [`ProtocolError::ReservedBitsSet`]).
 
+use super::packet::Code;
 use super::ProtocolError;
 
 /// Identifier.
@@ -209,22 +210,23 @@ impl MotionStatus {
     /// meaning.
     pub fn parse<T: AsRef<[u8]>>(packet: &MotionStatusPacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
-        if packet.reserved() != 0 {
+        let fields = packet.fields();
+        if fields.reserved() != 0 {
             return Err(ProtocolError::ReservedBitsSet);
         }
         // Two bits: every code is a mode.
         let mode =
-            ControllerMode::from_code(packet.mode()).ok_or(ProtocolError::ReservedBitsSet)?;
-        let walk_refused = match packet.walk_refused() {
+            ControllerMode::from_code(fields.mode()).ok_or(ProtocolError::ReservedBitsSet)?;
+        let walk_refused = match fields.walk_refused() {
             0 => None,
             c => Some(WalkRefusal::from_code(c).ok_or(ProtocolError::ReservedBitsSet)?),
         };
         Ok(MotionStatus {
             mode,
-            steps: packet.steps(),
-            speed_command_mps: field::SPEED_COMMAND.decode(packet.speed_command_raw().into()),
-            step_speed_mps: field::STEP_SPEED.decode(packet.step_speed_raw().into()),
-            seq: packet.seq(),
+            steps: fields.steps(),
+            speed_command_mps: field::SPEED_COMMAND.decode(fields.speed_command_raw().into()),
+            step_speed_mps: field::STEP_SPEED.decode(fields.step_speed_raw().into()),
+            seq: fields.seq(),
             walk_refused,
         })
     }
@@ -232,13 +234,18 @@ impl MotionStatus {
     /// Encodes into a payload of at least [`DLC`] bytes (the speeds saturated to the wire
     /// range).
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut MotionStatusPacket<T>) {
-        packet.set_mode(self.mode.code());
-        packet.set_walk_refused(self.walk_refused.map_or(0, WalkRefusal::code));
-        packet.set_reserved(0);
-        packet.set_steps(self.steps);
-        let data = packet.buffer.as_mut();
-        field::SPEED_COMMAND.write_raw(data, field::SPEED_COMMAND.encode(self.speed_command_mps));
-        field::STEP_SPEED.write_raw(data, field::STEP_SPEED.encode(self.step_speed_mps));
-        packet.set_seq(self.seq);
+        let mut fields = packet.fields();
+        fields.set_mode(self.mode.code());
+        fields.set_walk_refused(self.walk_refused.map_or(0, WalkRefusal::code));
+        fields.set_reserved(0);
+        fields.set_steps(self.steps);
+        fields.set_speed_command_raw(Code::from_code(
+            field::SPEED_COMMAND.encode(self.speed_command_mps),
+        ));
+        fields.set_step_speed_raw(Code::from_code(
+            field::STEP_SPEED.encode(self.step_speed_mps),
+        ));
+        fields.set_seq(self.seq);
+        packet.set_fields(fields);
     }
 }

@@ -27,6 +27,7 @@ macro_rules! payload_packet {
             }
 
             /// [`ProtocolError::Truncated`] if the buffer is shorter than [`DLC`].
+            #[inline]
             pub fn check_len(&self) -> Result<(), ProtocolError> {
                 if self.buffer.as_ref().len() < usize::from(DLC) {
                     Err(ProtocolError::Truncated)
@@ -54,10 +55,12 @@ pub(crate) trait Code: Copy {
 macro_rules! impl_code {
     ($($ty:ty),+) => {$(
         impl Code for $ty {
+            #[inline(always)]
             fn from_code(raw: i32) -> Self {
                 // Truncation is exact: a field read as this type is at most as wide.
                 raw as $ty
             }
+            #[inline(always)]
             fn into_code(self) -> i32 {
                 i32::from(self)
             }
@@ -68,9 +71,11 @@ macro_rules! impl_code {
 impl_code!(u8, i8, u16, i16);
 
 impl Code for bool {
+    #[inline(always)]
     fn from_code(raw: i32) -> Self {
         raw != 0
     }
+    #[inline(always)]
     fn into_code(self) -> i32 {
         i32::from(self)
     }
@@ -80,7 +85,8 @@ impl Code for bool {
 /// constant per signal, documented with its layout), `SIGNALS` (the DBC's signals, in
 /// list order), `SIGNAL_DOCS` (their comments and value tables, in the same order) and
 /// the packet `$packet` (see [`payload_packet!`]) with one getter and one setter of the
-/// integer code per signal.
+/// integer code per signal, the same on `Fields` (the payload as one word, which the
+/// packet's accessors go through: `packet.fields()`, `packet.set_fields(..)`).
 ///
 /// Each entry is
 ///
@@ -173,28 +179,64 @@ macro_rules! signals {
     (@accessors $packet:ident;
         $($name:ident, $get:ident, $get_ty:ty, $set:ident, $set_ty:ty;)+
     ) => {
+        /// The payload loaded as one little-endian word, with the packet's getters and
+        /// setters: a `parse` loads the payload once and takes every signal from it, an
+        /// `emit` puts every signal in and stores it once. The packet's own accessors
+        /// (one load, or one load and store, per call) go through it too, so each signal
+        /// is read and written by one definition.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub(crate) struct Fields(u64);
+
+        impl Fields {
+            $(
+                #[inline(always)]
+                pub(crate) fn $get(self) -> $get_ty {
+                    $crate::protocol::packet::Code::from_code(field::$name.word_raw(self.0))
+                }
+
+                #[inline(always)]
+                pub(crate) fn $set(&mut self, code: $set_ty) {
+                    self.0 = field::$name
+                        .with_code(self.0, $crate::protocol::packet::Code::into_code(code));
+                }
+            )+
+        }
+
         impl<T: AsRef<[u8]>> $packet<T> {
+            /// Every signal of the payload, from one load of its bytes (bytes past the
+            /// buffer read as 0).
+            #[inline]
+            pub(crate) fn fields(&self) -> Fields {
+                Fields($crate::protocol::bits::load_word(self.buffer.as_ref()))
+            }
+
             $(
                 #[doc = concat!("The [`field::", stringify!($name), "`] code.")]
+                #[inline]
                 pub fn $get(&self) -> $get_ty {
-                    $crate::protocol::packet::Code::from_code(
-                        field::$name.read_raw(self.buffer.as_ref()),
-                    )
+                    self.fields().$get()
                 }
             )+
         }
 
         impl<T: AsRef<[u8]> + AsMut<[u8]>> $packet<T> {
+            /// Stores `fields` over the payload with one store (bits past the buffer are
+            /// dropped: they do not exist on the wire).
+            #[inline]
+            pub(crate) fn set_fields(&mut self, fields: Fields) {
+                $crate::protocol::bits::store_word(self.buffer.as_mut(), fields.0);
+            }
+
             $(
                 #[doc = concat!(
                     "Sets the [`field::", stringify!($name), "`] code (an unsigned code ",
                     "modulo 2^len, a signed one saturated to its range)."
                 )]
+                #[inline]
                 pub fn $set(&mut self, code: $set_ty) {
-                    field::$name.write_code(
-                        self.buffer.as_mut(),
-                        $crate::protocol::packet::Code::into_code(code),
-                    );
+                    let mut fields = self.fields();
+                    fields.$set(code);
+                    self.set_fields(fields);
                 }
             )+
         }

@@ -109,44 +109,75 @@ impl SignalSpec {
 
     /// The code in `data`, sign-extended if signed, not range-limited. Bits past the end
     /// of `data` read as zero.
+    #[inline]
     pub fn read_raw(&self, data: &[u8]) -> i32 {
-        let (start, len) = (u32::from(self.start), u32::from(self.len).min(32));
-        if self.signed {
-            bits::get_signed(data, start, len) as i32
-        } else {
-            // A 32-bit unsigned code above i32::MAX does not occur in this protocol
-            // (the widest unsigned field is 16 bits); saturate rather than wrap.
-            bits::get_unsigned(data, start, len).min(i32::MAX as u64) as i32
-        }
+        self.word_raw(bits::load_word(data))
     }
 
     /// Writes `raw`, saturated to `raw_min..=raw_max`, into `data`; other bits unchanged.
+    #[inline]
     pub fn write_raw(&self, data: &mut [u8], raw: i32) {
-        let raw = self.limit(raw);
-        bits::set(
-            data,
-            u32::from(self.start),
-            u32::from(self.len).min(32),
-            raw as i64 as u64,
-        );
+        bits::store_word(data, self.with_raw(bits::load_word(data), raw));
     }
 
     /// Writes a code as a packet setter does: an unsigned code (a counter, a flag, a
     /// reserved field) modulo 2^len, the way the field wraps on the wire; a signed code
     /// saturated to `raw_min..=raw_max` as [`write_raw`](Self::write_raw) does.
+    #[inline]
     pub fn write_code(&self, data: &mut [u8], raw: i32) {
+        bits::store_word(data, self.with_code(bits::load_word(data), raw));
+    }
+
+    /// [`read_raw`](Self::read_raw) of a payload already loaded as its little-endian
+    /// word (`bits::load_word`): a message's `parse` loads the payload once and takes
+    /// every signal from the word.
+    #[inline(always)]
+    pub(crate) const fn word_raw(&self, word: u64) -> i32 {
+        let start = self.start as u32;
+        let len = if self.len > 32 { 32 } else { self.len as u32 };
+        if self.signed {
+            bits::field_signed(word, start, len) as i32
+        } else {
+            // A 32-bit unsigned code above i32::MAX does not occur in this protocol
+            // (the widest unsigned field is 16 bits); saturate rather than wrap.
+            let raw = bits::field_unsigned(word, start, len);
+            if raw > i32::MAX as u64 {
+                i32::MAX
+            } else {
+                raw as i32
+            }
+        }
+    }
+
+    /// `word` with [`write_raw`](Self::write_raw)'s code: `raw` saturated to the range.
+    #[inline(always)]
+    pub(crate) fn with_raw(&self, word: u64, raw: i32) -> u64 {
+        self.with_bits(word, self.limit(raw))
+    }
+
+    /// `word` with [`write_code`](Self::write_code)'s code: unsigned modulo 2^len,
+    /// signed saturated to the range.
+    #[inline(always)]
+    pub(crate) fn with_code(&self, word: u64, raw: i32) -> u64 {
         let code = if self.signed { self.limit(raw) } else { raw };
-        // `bits::set` keeps the low `len` bits: an unsigned code modulo 2^len.
-        bits::set(
-            data,
+        self.with_bits(word, code)
+    }
+
+    /// `word` with the low `len` bits of `code` in the field: an unsigned code modulo
+    /// 2^len.
+    #[inline(always)]
+    fn with_bits(&self, word: u64, code: i32) -> u64 {
+        bits::with_field(
+            word,
             u32::from(self.start),
             u32::from(self.len).min(32),
             code as i64 as u64,
-        );
+        )
     }
 
     /// The code for a physical value: rounded to the nearest step, saturated to the range.
     /// NaN gives the code nearest 0; the message types refuse NaN before it gets here.
+    #[inline]
     pub fn encode(&self, physical: f32) -> i32 {
         let steps = (physical - self.offset) / self.factor;
         // Round half away from zero; `as` saturates (and maps NaN to 0), which `core`
@@ -161,17 +192,20 @@ impl SignalSpec {
 
     /// The physical value of a code; codes outside the range read as the nearest limit,
     /// so every received frame decodes to a value that would be emitted unchanged.
+    #[inline]
     pub fn decode(&self, raw: i32) -> f32 {
         self.limit(raw) as f32 * self.factor + self.offset
     }
 
     /// Whether `physical` lies outside the signal's range and so would be clipped.
+    #[inline]
     pub fn clips(&self, physical: f32) -> bool {
         physical < self.min() || physical > self.max()
     }
 
     /// `raw` saturated to the range. Not `Ord::clamp`: that panics on `min > max`, and a
     /// hand-built spec could have that.
+    #[inline]
     fn limit(&self, raw: i32) -> i32 {
         raw.max(self.raw_min).min(self.raw_max)
     }

@@ -78,31 +78,34 @@ impl Status {
     /// unknown code.
     pub fn parse<T: AsRef<[u8]>>(packet: &StatusPacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
-        let temperature = packet.temperature();
+        let fields = packet.fields();
+        let temperature = fields.temperature();
         Ok(Status {
-            state: NodeState::from_code(packet.state())?,
-            fault: FaultCode::from_code(packet.fault())?,
-            error_count: packet.error_count(),
-            detail: packet.detail(),
+            state: NodeState::from_code(fields.state())?,
+            fault: FaultCode::from_code(fields.fault())?,
+            error_count: fields.error_count(),
+            detail: fields.detail(),
             temperature_c: if temperature == TEMPERATURE_NOT_MEASURED {
                 None
             } else {
                 Some(temperature)
             },
-            seq: packet.seq(),
+            seq: fields.seq(),
         })
     }
 
     /// Encodes into a payload of at least [`DLC`] bytes.
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut StatusPacket<T>) {
-        packet.set_state(self.state.code());
-        packet.set_fault(self.fault.code());
-        packet.set_error_count(self.error_count);
-        packet.set_detail(self.detail);
-        packet.set_temperature(match self.temperature_c {
+        let mut fields = packet.fields();
+        fields.set_state(self.state.code());
+        fields.set_fault(self.fault.code());
+        fields.set_error_count(self.error_count);
+        fields.set_detail(self.detail);
+        fields.set_temperature(match self.temperature_c {
             None => TEMPERATURE_NOT_MEASURED,
             Some(celsius) => celsius.max(TEMPERATURE_NOT_MEASURED + 1),
         });
-        packet.set_seq(self.seq);
+        fields.set_seq(self.seq);
+        packet.set_fields(fields);
     }
 }

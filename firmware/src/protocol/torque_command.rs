@@ -9,6 +9,7 @@
 //! The range covers the firmware's 80 N m saturation (`ControllerConfig::hip_torque_limit_nm`,
 //! `knee_torque_limit_nm`) with a little margin; 0.04 N m steps are 0.05 % of it.
 
+use super::packet::Code;
 use super::signal::SignalSpec;
 use super::{Joint, ProtocolError};
 
@@ -64,18 +65,43 @@ const fn torque_field(joint: Joint) -> &'static SignalSpec {
     }
 }
 
+impl Fields {
+    /// A joint's torque code.
+    #[inline(always)]
+    fn torque_raw(self, joint: Joint) -> i16 {
+        match joint {
+            Joint::HipLeft => self.hip_left_raw(),
+            Joint::HipRight => self.hip_right_raw(),
+            Joint::KneeLeft => self.knee_left_raw(),
+            Joint::KneeRight => self.knee_right_raw(),
+        }
+    }
+
+    /// Sets a joint's torque code, saturated to ±2047.
+    #[inline(always)]
+    fn set_torque_raw(&mut self, joint: Joint, raw: i16) {
+        match joint {
+            Joint::HipLeft => self.set_hip_left_raw(raw),
+            Joint::HipRight => self.set_hip_right_raw(raw),
+            Joint::KneeLeft => self.set_knee_left_raw(raw),
+            Joint::KneeRight => self.set_knee_right_raw(raw),
+        }
+    }
+}
+
 impl<T: AsRef<[u8]>> TorqueCommandPacket<T> {
     /// A joint's torque code (0.04 N m steps, -2048..=2047 on the wire).
     pub fn torque_raw(&self, joint: Joint) -> i16 {
-        // A 12-bit code always fits an i16.
-        torque_field(joint).read_raw(self.buffer.as_ref()) as i16
+        self.fields().torque_raw(joint)
     }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> TorqueCommandPacket<T> {
     /// Sets a joint's torque code, saturated to ±2047.
     pub fn set_torque_raw(&mut self, joint: Joint, raw: i16) {
-        torque_field(joint).write_code(self.buffer.as_mut(), raw.into());
+        let mut fields = self.fields();
+        fields.set_torque_raw(joint, raw);
+        self.set_fields(fields);
     }
 }
 
@@ -161,26 +187,29 @@ impl TorqueCommand {
     /// [`ProtocolError::ReservedBitsSet`] if bits 53..56 are not 0.
     pub fn parse<T: AsRef<[u8]>>(packet: &TorqueCommandPacket<T>) -> Result<Self, ProtocolError> {
         packet.check_len()?;
-        if packet.reserved() != 0 {
+        let fields = packet.fields();
+        if fields.reserved() != 0 {
             return Err(ProtocolError::ReservedBitsSet);
         }
         Ok(TorqueCommand {
             torques_nm: Joint::ALL
-                .map(|joint| torque_field(joint).decode(packet.torque_raw(joint).into())),
-            seq: packet.seq(),
-            enable: packet.enable(),
+                .map(|joint| torque_field(joint).decode(fields.torque_raw(joint).into())),
+            seq: fields.seq(),
+            enable: fields.enable(),
         })
     }
 
     /// Encodes into a payload of at least [`DLC`] bytes, torques rounded to 0.04 N m and
     /// saturated to ±81.88 N m; reserved bits 0.
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut TorqueCommandPacket<T>) {
+        let mut fields = packet.fields();
         for joint in Joint::ALL {
             let raw = torque_field(joint).encode(self.torque_nm(joint));
-            torque_field(joint).write_raw(packet.buffer.as_mut(), raw);
+            fields.set_torque_raw(joint, Code::from_code(raw));
         }
-        packet.set_seq(self.seq);
-        packet.set_enable(self.enable);
-        packet.set_reserved(0);
+        fields.set_seq(self.seq);
+        fields.set_enable(self.enable);
+        fields.set_reserved(0);
+        packet.set_fields(fields);
     }
 }

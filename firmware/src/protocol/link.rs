@@ -277,7 +277,13 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
     /// the newest state of a source is worth sending, and this keeps a stale torque
     /// command from reaching the servos after a newer one was computed.
     pub fn send(&mut self, message: &Message) -> Result<(), SendError> {
-        let Some(frame) = message.to_embedded_frame::<C::Frame>() else {
+        // Encoded once: the frame's payload is also the echo to recognise.
+        let mut sent = [0u8; CAN_MAX_DLEN];
+        let len = message.emit_payload(&mut sent);
+        let frame = sent
+            .get(..usize::from(len))
+            .and_then(|data| C::Frame::new(message.standard_id(), data));
+        let Some(frame) = frame else {
             self.counters.tx_rejected = self.counters.tx_rejected.wrapping_add(1);
             return Err(SendError::FrameRejected);
         };
@@ -305,7 +311,7 @@ impl<C: Can, const TXQ: usize> CanLink<C, TXQ> {
                 // Only a command that is on its way can come back as an echo.
                 if let Message::TorqueCommand(_) = message {
                     self.sent_command_before = self.sent_command;
-                    self.sent_command = Some(payload(message));
+                    self.sent_command = Some(sent);
                 }
                 Ok(())
             }

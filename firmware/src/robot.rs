@@ -163,7 +163,8 @@ struct LoadEstimate {
 /// where the launch tipped backward).
 /// Integrals on the torso pitch, on the model centre of mass's offset from the feet
 /// midpoint and on the hip height are added to the standing controller's targets. Only
-/// after a walk request: the stand on its own stays as it is.
+/// after a walk request: the stand on its own stays as it is, but for the
+/// [`TRIM_FADE_S`] after a trim is given up, while its offsets ramp out ([`TrimFade`]).
 #[derive(Debug, Clone, Copy, Default)]
 struct LaunchTrim {
     /// Added to the torso pitch target (rad).
@@ -353,8 +354,8 @@ pub struct Robot<const N: usize = 64> {
     /// The HAL's count of foreign torque commands at the previous tick.
     foreign_commands_seen: u32,
     telemetry: Telemetry<N>,
-    /// The stand's trim while a walk is asked for, reset on every mode change and at a
-    /// new walk request.
+    /// The stand's trim while a walk is asked for: reset on every mode change; a new walk
+    /// request starts it from the offsets of a trim still fading out.
     trim: LaunchTrim,
     /// A trim given up, on its way out of the stand's targets; `None` outside Stand.
     fade: Option<TrimFade>,
@@ -705,9 +706,10 @@ impl<const N: usize> Robot<N> {
         }
     }
 
-    /// The offsets the stand's targets carry now: torso pitch (rad), hip forward and hip
-    /// up (m). The launch trim's while a walk is asked for in Stand, those of a trim given
-    /// up while they ramp out ([`TRIM_FADE_S`]), else zero.
+    /// The offsets the stand's targets carried in the last tick: torso pitch (rad), hip
+    /// forward and hip up (m). The launch trim's while a walk is asked for in Stand (as
+    /// the last tick left them), those of a trim given up while they ramp out
+    /// ([`TRIM_FADE_S`]), else zero.
     pub fn stand_target_offsets(&self) -> (f32, f32, f32) {
         match (self.walk_requested, self.fade) {
             (Some(_), _) if self.mode == Mode::Stand => {
@@ -925,14 +927,17 @@ impl<const N: usize> Robot<N> {
                 model: &self.model,
                 counters: &mut self.counters,
             };
-            // The stand on its own takes the path it always took: the trim is only for a
-            // stand with a walk asked for.
+            // The trim is only for a stand with a walk asked for; without one the stand
+            // takes the path it always took, with a given-up trim's offsets ramping out.
             let (est, trig) = self.estimator.estimate_with_trig(&self.model);
             let out = if self.walk_requested.is_some() {
                 parts.trimmed_stand_torques(&mut self.rise, &mut self.trim, est, trig, probe)
             } else {
                 // A trim given up (the walk refused or its request withdrawn) ramps out.
-                if self.trim.ticks > 0 {
+                // Tested on its offsets, not on its ticks: a request withdrawn before its
+                // first trimmed tick still carries the offsets of the fade it took over.
+                let t = self.trim;
+                if t.pitch_rad != 0.0 || t.hip_x_m != 0.0 || t.hip_y_m != 0.0 {
                     self.fade = Some(TrimFade {
                         pitch_rad: self.trim.pitch_rad,
                         hip_x_m: self.trim.hip_x_m,
@@ -942,12 +947,13 @@ impl<const N: usize> Robot<N> {
                     self.trim = LaunchTrim::default();
                 }
                 // One call of the stand for both (a second one inlined cost 1.5 KB of
-                // flash); adding zero offsets leaves the stand's bits as they were.
+                // flash); adding zero offsets leaves the stand's bits as they were. The
+                // share is lowered first, so that the fade holds the offsets this tick
+                // applied (`stand_target_offsets`, and where a new request resumes).
                 let offsets = match self.fade.as_mut() {
                     Some(f) => {
-                        let o = f.offsets();
                         f.left = (f.left - period_s / TRIM_FADE_S).max(0.0);
-                        o
+                        f.offsets()
                     }
                     None => (0.0, 0.0, 0.0),
                 };

@@ -1044,6 +1044,75 @@ fn a_stand_that_does_not_settle_refuses_the_walk() {
 /// (the trim's own integration, or the ramp's 1/500 of the offsets), the offsets are gone
 /// 0.5 s later, and the robot stands on. (Offsets at the refusal: 0.3 rad, 0.087 m,
 /// 0.0007 m; the largest per-tick change with the ramp 0.0006 rad, 0.00017 m.)
+/// A walk request withdrawn while an earlier trim fades out, asked for again and
+/// withdrawn again between two ticks (before a trimmed tick ran): the fade goes on from
+/// where it was instead of dropping the offsets in one tick.
+#[test]
+fn a_walk_request_withdrawn_twice_keeps_the_trim_fading() {
+    let (_, mut sim) = start(1);
+    let mut cfg = Config::DEFAULT;
+    // A hip range the launch trim cannot settle within: the trim keeps integrating.
+    cfg.controller.hip_range_rad.1 = 0.45;
+    let mut robot = Robot::<64>::new(cfg, Params::RABBIT).expect("valid");
+    sim.start_held(&mut robot);
+    robot.request_walk(0.8).expect("in range");
+    let mut last = robot.stand_target_offsets();
+    let mut at_withdrawal = (0.0, 0.0, 0.0);
+    let mut max_step = [0.0f32; 3];
+    for t in 0..4_000u32 {
+        match t {
+            // 3 s of trimming (the refusal comes after 5 s), then withdrawn.
+            3_000 => {
+                at_withdrawal = last;
+                robot.request_stop_walking();
+            }
+            // 0.1 s into the fade: asked for and withdrawn again before the next tick.
+            3_100 => {
+                robot.request_walk(0.8).expect("not refused");
+                robot.request_stop_walking();
+            }
+            _ => {}
+        }
+        robot.tick(&mut sim);
+        sim.step();
+        assert_eq!(robot.mode(), Mode::Stand, "tick {t}: {:?}", robot.fault());
+        let now = robot.stand_target_offsets();
+        if t >= 2_900 {
+            let steps = [now.0 - last.0, now.1 - last.1, now.2 - last.2];
+            for (m, d) in max_step.iter_mut().zip(steps) {
+                *m = m.max(d.abs());
+            }
+        }
+        if t == 3_099 {
+            assert!(
+                now.0.abs() > 0.5 * at_withdrawal.0.abs(),
+                "tick {t}: {now:?}"
+            );
+        }
+        last = now;
+    }
+    println!("offsets at the withdrawal {at_withdrawal:?}; largest per-tick change {max_step:?}");
+    assert!(
+        at_withdrawal.0.abs() > 0.05,
+        "the trim had something to drop: {at_withdrawal:?}"
+    );
+    assert_eq!(
+        last,
+        (0.0, 0.0, 0.0),
+        "faded out 0.9 s after the withdrawal"
+    );
+    // As in the refusal's test: the ramp's 1/500 of the offsets a tick, plus the trim's
+    // own integration.
+    let bound = [
+        0.3 / 500.0 + 0.3e-3,
+        0.1 / 500.0 + 0.3e-3,
+        0.05 / 500.0 + 0.3e-3,
+    ];
+    for ((m, b), name) in max_step.iter().zip(bound).zip(["pitch", "hip x", "hip y"]) {
+        assert!(*m <= b, "{name}: a per-tick change of {m}, over {b}");
+    }
+}
+
 #[test]
 fn a_refused_walks_trim_ramps_out_of_the_stand() {
     let (_, mut sim) = start(1);
@@ -1090,6 +1159,9 @@ fn a_refused_walks_trim_ramps_out_of_the_stand() {
             }
         }
         max_tilt = max_tilt.max(sim.truth().q[idx::ALPHA].abs());
+        // The fade's moving targets must not read as a payload (the stand's feedback
+        // through the ramp is the load estimate's input).
+        assert_eq!(robot.payload_estimate_kg(), 0.0, "tick {t}");
         last = now;
         last_torques = torques;
     }

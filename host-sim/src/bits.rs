@@ -501,8 +501,9 @@ mod tests {
             x ^= x << 17;
             let len = (n % 9) as usize;
             // Runs of equal bits are where stuffing happens: half the frames get data
-            // with long runs (each byte 0x00 or 0xFF from x's bits).
-            let data = if n % 2 == 0 {
+            // with long runs (each byte 0x00 or 0xFF from x's bits), chosen by a bit of
+            // x apart from the kind's `n % 4`, so that both kinds of data frame get both.
+            let data = if (x >> 3) & 1 == 0 {
                 x.to_le_bytes()
             } else {
                 x.to_le_bytes().map(|b| if b & 1 == 0 { 0 } else { 0xFF })

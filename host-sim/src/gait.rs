@@ -204,13 +204,34 @@ pub struct PushRecovery {
     /// Horizontal impulse (N s).
     pub impulse: f64,
     /// Steps finished after the push up to the first whose speed is within
-    /// [`CONVERGED_TOLERANCE_MPS`] of the command (1: the step under way); `None` if
-    /// none was (a fall, or the run ended).
+    /// [`CONVERGED_TOLERANCE_MPS`] of the command (1: the step under way), counted only
+    /// once the recovery is confirmed: [`RECOVERY_CONFIRM_STEPS`] more steps walked
+    /// after that one, or the next push came first. `None` if no step was within the
+    /// tolerance within [`RECOVERY_HORIZON_STEPS`], or the robot fell (or the run ended)
+    /// before the confirmation: a step on speed on the way to a fall is no recovery.
     pub steps_to_recover: Option<u32>,
 }
 
 /// Steps after a push beyond which it counts as not recovered.
 pub const RECOVERY_HORIZON_STEPS: u32 = 50;
+
+/// A push's recovery counts once this many steps have been walked after the first step
+/// back on speed (about 1 s at 0.8 m/s), or at the next push: a pushed robot that
+/// passes the command's speed on its way to a fall (biped-sim, seed 33: a step within
+/// 0.05 m/s 0.35 s after a -10 N s push, a fall 0.2 s later) has not recovered. A fall
+/// after the next push is that push's.
+pub const RECOVERY_CONFIRM_STEPS: u32 = 3;
+
+/// A push being followed: its figure, the steps finished since it, and the first step
+/// back on speed with the steps walked after it, until the recovery is confirmed.
+#[derive(Debug, Clone, Copy)]
+struct PushTrack {
+    recovery: PushRecovery,
+    steps: u32,
+    on_speed_at: Option<u32>,
+    steps_after: u32,
+    done: bool,
+}
 
 /// Gait metrics of a run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -318,7 +339,7 @@ impl GaitSummary {
                 .map(|p| p.steps_to_recover)
                 .max_by_key(|n| n.map_or(u32::MAX, |n| n));
             s.push_str(&format!(
-                "  pushes: {}, recovered (a step within {CONVERGED_TOLERANCE_MPS} m/s of the command) within 5 steps: {}, slowest: {}\n",
+                "  pushes: {}, recovered (a step within {CONVERGED_TOLERANCE_MPS} m/s of the command, then {RECOVERY_CONFIRM_STEPS} more steps without a fall) within 5 steps: {}, slowest: {}\n",
                 self.pushes.len(),
                 self.pushes
                     .iter()
@@ -497,8 +518,8 @@ pub struct GaitMeter {
     /// The latest period's start (s).
     last_time: f64,
     walking_since: Option<f64>,
-    /// Pushes (time s, impulse N s) and, per push, steps since it and its recovery.
-    pushes: Vec<(PushRecovery, u32)>,
+    /// Pushes (time s, impulse N s), each followed to its confirmed recovery.
+    pushes: Vec<PushTrack>,
     /// Sums of squared tracking errors per output, and their count.
     tracking: ([f64; 4], u64),
     /// Mid-swing crossings while walking (the stride map's sections).
@@ -575,15 +596,16 @@ impl GaitMeter {
     pub fn with_pushes(mut self, pushes: impl IntoIterator<Item = (f64, f64)>) -> Self {
         self.pushes = pushes
             .into_iter()
-            .map(|(time, impulse)| {
-                (
-                    PushRecovery {
-                        time,
-                        impulse,
-                        steps_to_recover: None,
-                    },
-                    0,
-                )
+            .map(|(time, impulse)| PushTrack {
+                recovery: PushRecovery {
+                    time,
+                    impulse,
+                    steps_to_recover: None,
+                },
+                steps: 0,
+                on_speed_at: None,
+                steps_after: 0,
+                done: false,
             })
             .collect();
         self
@@ -726,11 +748,37 @@ impl GaitMeter {
     /// Step statistics and speed tracking of one finished step.
     fn account(&mut self, row: &StepRow) {
         let err = (row.speed - row.command).abs();
-        for (p, n) in self.pushes.iter_mut() {
-            if p.time < row.time && p.steps_to_recover.is_none() && *n < RECOVERY_HORIZON_STEPS {
-                *n += 1;
-                if err <= CONVERGED_TOLERANCE_MPS {
-                    p.steps_to_recover = Some(*n);
+        // The latest push before this touchdown: an earlier push's pending recovery is
+        // confirmed by it (a fall from here on is the later push's).
+        let latest = self
+            .pushes
+            .iter()
+            .map(|p| p.recovery.time)
+            .filter(|&t| t < row.time)
+            .fold(f64::NEG_INFINITY, f64::max);
+        for p in self.pushes.iter_mut() {
+            if p.done || p.recovery.time >= row.time {
+                continue;
+            }
+            if let Some(n) = p.on_speed_at {
+                p.steps_after += 1;
+                if p.steps_after >= RECOVERY_CONFIRM_STEPS || latest > p.recovery.time {
+                    p.recovery.steps_to_recover = Some(n);
+                    p.done = true;
+                }
+                continue;
+            }
+            if p.steps >= RECOVERY_HORIZON_STEPS {
+                p.done = true;
+                continue;
+            }
+            p.steps += 1;
+            if err <= CONVERGED_TOLERANCE_MPS {
+                p.on_speed_at = Some(p.steps);
+                if latest > p.recovery.time {
+                    // The next push came within this step: nothing left to confirm it.
+                    p.recovery.steps_to_recover = Some(p.steps);
+                    p.done = true;
                 }
             }
         }
@@ -802,8 +850,8 @@ impl GaitMeter {
             pushes: self
                 .pushes
                 .iter()
-                .filter(|(p, _)| p.time <= self.last_time)
-                .map(|(p, _)| *p)
+                .filter(|p| p.recovery.time <= self.last_time)
+                .map(|p| p.recovery)
                 .collect(),
             min_midswing_clearance: self.min_clearance,
             positive_work: work,

@@ -234,8 +234,8 @@ fn goes_from_0_5_to_0_8_mps_within_10_steps() {
 }
 
 /// The `walk-push` run of the push tests: five 10 N s pushes (signs and phases drawn
-/// from `seed`) from 1.5 s into the walk, every 4 s.
-fn walk_pushed(name: &str, seed: u64) -> Summary {
+/// from `seed`) from 1.5 s into the walk, every 4 s; its summary and `steps.csv` rows.
+fn walk_pushed(name: &str, seed: u64) -> (Summary, Vec<[f64; 4]>) {
     let params = ScenarioParams {
         push_ns: 10.0,
         push_time: WALK_START_S + 1.5,
@@ -244,7 +244,7 @@ fn walk_pushed(name: &str, seed: u64) -> Summary {
         ..no_stride_map()
     };
     let duration = params.push_time + 5.0 * 4.0 + 4.0;
-    walk(name, Scenario::WalkPush, duration, seed, params).0
+    walk(name, Scenario::WalkPush, duration, seed, params)
 }
 
 /// Target: +-10 N s at any phase recovered within 5 steps. Achieved: seeds 1-3 walk all
@@ -263,7 +263,7 @@ fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     let mut recovered = 0;
     let mut fallen = 0;
     for seed in 1..4u64 {
-        let s = walk_pushed("push", seed);
+        let (s, _) = walk_pushed("push", seed);
         let g = gait(&s);
         println!(
             "seed {seed}: {} steps, {} falls, {:?}",
@@ -296,19 +296,68 @@ fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     );
 }
 
+/// Where a push fell in its step: the fraction of the step's time (between the
+/// touchdowns before and after it, from `steps.csv` rows) and the time from the nearest
+/// touchdown (s, negative: before it).
+fn push_phase(rows: &[[f64; 4]], t: f64) -> Option<(f64, f64)> {
+    let before = rows
+        .iter()
+        .map(|r| r[1])
+        .filter(|&x| x <= t)
+        .fold(f64::NAN, f64::max);
+    let after = rows
+        .iter()
+        .map(|r| r[1])
+        .filter(|&x| x > t)
+        .fold(f64::NAN, f64::min);
+    if !before.is_finite() {
+        return None;
+    }
+    // A push in the step the robot fell in has no touchdown after it: the phase by the
+    // step before's length.
+    let len = if after.is_finite() {
+        after - before
+    } else {
+        let prev = rows
+            .iter()
+            .map(|r| r[1])
+            .filter(|&x| x < before)
+            .fold(f64::NAN, f64::max);
+        before - prev
+    };
+    let from_td = if after.is_finite() && after - t < t - before {
+        t - after
+    } else {
+        t - before
+    };
+    (len > 0.0).then(|| ((t - before) / len, from_td))
+}
+
 /// The push scenario of [`recovers_from_10_ns_pushes_at_random_phases_within_5_steps`]
-/// over seeds 1..=`PUSH_SEEDS` (default 10): per seed the falls and each push's recovery,
-/// printed (a report, nothing asserted).
+/// over `PUSH_SEEDS` seeds (default 10) from `PUSH_SEED_START` (default 1): per seed the
+/// falls and each push's recovery, and per fall the push before it (its sign, the phase
+/// of its step, the time from the nearest touchdown), the time to the fall and the
+/// controller's fault; then the totals by sign and phase, printed (a report, nothing
+/// asserted). The recovery is the confirmed one ([`biped_host_sim::gait::PushRecovery`]).
 #[test]
 #[ignore = "a report over more seeds"]
 fn push_report_seeds() {
-    let seeds: u64 = std::env::var("PUSH_SEEDS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(10);
+    let env = |k: &str, d: u64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let seeds = env("PUSH_SEEDS", 10);
+    let start = env("PUSH_SEED_START", 1);
     let (mut fallen, mut pushes, mut recovered) = (0, 0, 0);
-    for seed in 1..=seeds {
-        let s = walk_pushed("push-report", seed);
+    // Falls by [backward, forward] push and quarter of the step.
+    let mut by_phase = [[0u32; 4]; 2];
+    // Pushes by sign and quarter, and those not recovered within 5 steps without a fall.
+    let mut all_phase = [[0u32; 4]; 2];
+    let mut slow_phase = [[0u32; 4]; 2];
+    for seed in start..start + seeds {
+        let (s, steps) = walk_pushed("push-report", seed);
         let g = gait(&s);
         let rows: Vec<String> = g
             .pushes
@@ -316,11 +365,38 @@ fn push_report_seeds() {
             .map(|p| format!("{:+.0}@{:.2}s:{:?}", p.impulse, p.time, p.steps_to_recover))
             .collect();
         println!(
-            "seed {seed:2}: {} falls (at {:?} s), {}",
+            "seed {seed:3}: {} falls (at {:?} s), {}",
             g.falls,
             s.fell_at,
             rows.join(" ")
         );
+        for p in &g.pushes {
+            let sign = usize::from(p.impulse > 0.0);
+            let q = push_phase(&steps, p.time).map_or(0, |(f, _)| ((f * 4.0) as usize).min(3));
+            all_phase[sign][q] += 1;
+            if !p.steps_to_recover.is_some_and(|n| n <= 5) && g.falls == 0 {
+                slow_phase[sign][q] += 1;
+            }
+        }
+        if let Some(t_fall) = s.fell_at {
+            let last = g.pushes.iter().filter(|p| p.time < t_fall).last();
+            if let Some(p) = last {
+                let ph = push_phase(&steps, p.time);
+                let sign = usize::from(p.impulse > 0.0);
+                let q = ph.map_or(0, |(f, _)| ((f * 4.0) as usize).min(3));
+                by_phase[sign][q] += 1;
+                println!(
+                    "  FALL seed {seed}: push {:+.0} N s at {:.3} s, step phase {:.2}, {:+.3} s from a touchdown, fell {:.2} s later, {} steps after the push, fault {:?}",
+                    p.impulse,
+                    p.time,
+                    ph.map_or(f64::NAN, |x| x.0),
+                    ph.map_or(f64::NAN, |x| x.1),
+                    t_fall - p.time,
+                    steps.iter().filter(|r| r[1] > p.time && r[1] < t_fall).count(),
+                    s.controller.fault.map(|f| f.reason),
+                );
+            }
+        }
         fallen += usize::from(g.falls > 0);
         pushes += g.pushes.len();
         recovered += g
@@ -330,7 +406,16 @@ fn push_report_seeds() {
             .count();
     }
     println!(
-        "{seeds} seeds: {fallen} fell; {recovered} of {pushes} pushes recovered within 5 steps"
+        "falls by the push before them (quarters of the step): backward {:?}, forward {:?}",
+        by_phase[0], by_phase[1]
+    );
+    println!(
+        "pushes by quarter: backward {:?}, forward {:?}; not within 5 steps on seeds that did not fall: backward {:?}, forward {:?}",
+        all_phase[0], all_phase[1], slow_phase[0], slow_phase[1]
+    );
+    println!(
+        "seeds {start}..={}: {fallen} fell; {recovered} of {pushes} pushes recovered within 5 steps",
+        start + seeds - 1
     );
 }
 

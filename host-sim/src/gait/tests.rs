@@ -145,12 +145,27 @@ const STEP_L: f64 = 0.4;
 const ARCH: f64 = 0.08;
 
 fn synthetic(seconds: f64, command: impl Fn(f64) -> f32) -> Synthetic {
-    let params = Params::RABBIT;
     // A "push" at 3.2 s: the synthetic gait is always on speed, so it recovers with the
     // step under way; one at 9.8 s has no step after it; one at 20 s, after the end,
     // never happened.
-    let mut meter =
-        GaitMeter::new(&params, 0.0, 2).with_pushes([(3.2, 10.0), (9.8, -10.0), (20.0, 10.0)]);
+    synthetic_with(
+        seconds,
+        command,
+        &[(3.2, 10.0), (9.8, -10.0), (20.0, 10.0)],
+        f64::INFINITY,
+    )
+}
+
+/// The synthetic gait with `pushes` (time s, impulse N s), up (walking) until `up_until`
+/// (s), fallen after.
+fn synthetic_with(
+    seconds: f64,
+    command: impl Fn(f64) -> f32,
+    pushes: &[(f64, f64)],
+    up_until: f64,
+) -> Synthetic {
+    let params = Params::RABBIT;
+    let mut meter = GaitMeter::new(&params, 0.0, 2).with_pushes(pushes.iter().copied());
     let mut rows = Vec::new();
     let dt = 1e-3;
     let n = (seconds / dt).round() as u64;
@@ -197,7 +212,7 @@ fn synthetic(seconds: f64, command: impl Fn(f64) -> f32) -> Synthetic {
             kinematics: &kin,
             period: dt,
             command: Some(command(t)),
-            up: true,
+            up: t < up_until,
         };
         if let Some(r) = meter.add(&input) {
             rows.push(r);
@@ -269,6 +284,56 @@ fn a_speed_change_is_tracked_and_its_convergence_counted() {
     // Off speed until 3.9 s (steps 2..=7 at 0.8 against 0.5): the push at 3.2 s is
     // recovered at the first step on speed, step 8 ending at 4.0 s, the 2nd after it.
     assert_eq!(s.pushes[0].steps_to_recover, Some(2));
+}
+
+#[test]
+fn a_push_followed_by_a_fall_before_the_confirmation_is_not_recovered() {
+    // Steps end every 0.5 s, all on speed. A push at 3.2 s is on speed at the step
+    // ending at 3.5 s (its 1st); the recovery counts once 3 more steps are walked (4.0,
+    // 4.5, 5.0 s).
+    let recovered = |up_until: f64| {
+        let g = synthetic_with(10.0, |_| 0.8, &[(3.2, 10.0)], up_until);
+        let fell = up_until < 10.0;
+        g.meter.summary(fell, 1.0).pushes[0].steps_to_recover
+    };
+    // A fall before the next touchdown: on speed once, then down.
+    assert_eq!(recovered(3.9), None);
+    // Two steps walked after the one on speed, then a fall: not confirmed.
+    assert_eq!(recovered(4.9), None);
+    // Three steps: recovered in 1 step; a fall later is no longer this push's.
+    assert_eq!(recovered(5.1), Some(1));
+    assert_eq!(recovered(f64::INFINITY), Some(1));
+    // A run that ends before the confirmation (no fall seen) does not confirm it either.
+    let g = synthetic_with(4.7, |_| 0.8, &[(3.2, 10.0)], f64::INFINITY);
+    assert_eq!(g.meter.summary(false, 1.0).pushes[0].steps_to_recover, None);
+}
+
+#[test]
+fn the_next_push_confirms_the_one_before_and_a_fall_is_the_later_push() {
+    // Pushes at 3.2 and 3.7 s, a fall at 4.1 s. The first is on speed at 3.5 s; the
+    // second comes before the next touchdown (4.0 s), which confirms the first. The
+    // second is on speed at 4.0 s and falls before its confirmation.
+    let g = synthetic_with(10.0, |_| 0.8, &[(3.2, 10.0), (3.7, -10.0)], 4.1);
+    let s = g.meter.summary(true, 1.0);
+    assert_eq!(s.pushes.len(), 2);
+    assert_eq!(s.pushes[0].steps_to_recover, Some(1));
+    assert_eq!(s.pushes[1].steps_to_recover, None);
+    // Without the fall both count.
+    let g = synthetic_with(10.0, |_| 0.8, &[(3.2, 10.0), (3.7, -10.0)], f64::INFINITY);
+    let s = g.meter.summary(false, 1.0);
+    assert_eq!(s.pushes[0].steps_to_recover, Some(1));
+    assert_eq!(s.pushes[1].steps_to_recover, Some(1));
+    // Off speed until 3.9 s (the command 0.5 against the gait's 0.8): the push at 3.2 s
+    // is on speed at its 2nd step (4.0 s) and confirmed by 5.5 s; a fall at 5.2 s
+    // leaves it unrecovered.
+    let cmd = |t: f64| if t < 3.9 { 0.5 } else { 0.8 };
+    let g = synthetic_with(10.0, cmd, &[(3.2, 10.0)], f64::INFINITY);
+    assert_eq!(
+        g.meter.summary(false, 1.0).pushes[0].steps_to_recover,
+        Some(2)
+    );
+    let g = synthetic_with(10.0, cmd, &[(3.2, 10.0)], 5.2);
+    assert_eq!(g.meter.summary(true, 1.0).pushes[0].steps_to_recover, None);
 }
 
 #[test]

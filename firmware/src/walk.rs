@@ -398,6 +398,20 @@ pub struct WalkConfig {
     /// Time constant of the filter on the orbital energy's deviation from the last
     /// step's at the same phase (s).
     pub energy_dev_time_constant_s: f32,
+    /// A touchdown with the hip this much faster over the old stance foot than at the
+    /// last touchdown (m/s; a forward push late in the step, after the foot placement
+    /// was set) ...
+    pub forward_push_speed_mps: f32,
+    /// ... walks the next step on a gait faster by this times the excess (its longer,
+    /// quicker step keeps up with the body; on the regulated gait the swing foot, its
+    /// references held back by the phase-rate limit, touched down short and the body
+    /// fell 2-4 steps later) ...
+    pub forward_push_gain: f32,
+    /// ... by at most this (m/s); that step's speed error stays out of the integral.
+    pub forward_push_max_mps: f32,
+    /// Only where the last touchdown's gait lies within this of the one just ended (m/s;
+    /// the speed at a touchdown grows with the gait's).
+    pub forward_push_max_gait_change_mps: f32,
     /// Push-off (a backward push near a touchdown, see `Walker::tick` step 3b): only
     /// before this phase of the step ...
     pub push_off_phase: f32,
@@ -511,6 +525,10 @@ impl WalkConfig {
         slow_offset_hold_steps: 2,
         slow_offset_window_steps: 5,
         energy_dev_time_constant_s: 0.01,
+        forward_push_speed_mps: 0.12,
+        forward_push_gain: 1.0,
+        forward_push_max_mps: 0.4,
+        forward_push_max_gait_change_mps: 0.02,
         push_off_phase: 0.3,
         push_off_energy: 0.25,
         push_off_energy_fraction: 0.5,
@@ -827,6 +845,15 @@ pub struct Walker {
     push_off_count: u32,
     /// The gait has not changed at the last touchdown (the energy profile is comparable).
     profile_steady: bool,
+    /// Steps walked on a faster gait after a forward push since the walk began.
+    forward_push_count: u32,
+    /// The hip's speed over the stance foot at the last touchdown (m/s; NaN: none) and
+    /// the gait's speed then (m/s).
+    td_vel_ref: f32,
+    td_vel_gait_mps: f32,
+    /// This step walks a faster gait after a forward push (see
+    /// [`WalkConfig::forward_push_speed_mps`]).
+    boosted: bool,
     /// The torso's own tilt (rad) and the gyro bias frozen at the start (rad/s).
     tilt: f32,
     bias: f32,
@@ -1100,6 +1127,10 @@ impl Walker {
             push_off_hip_m: 0.0,
             push_off_count: 0,
             profile_steady: false,
+            forward_push_count: 0,
+            td_vel_ref: f32::NAN,
+            td_vel_gait_mps: 0.0,
+            boosted: false,
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
@@ -1278,6 +1309,12 @@ impl Walker {
     /// Push-offs since the walk began (see [`WalkConfig::push_off_energy`]).
     pub fn push_offs(&self) -> u32 {
         self.push_off_count
+    }
+
+    /// Steps walked on a faster gait after a forward push since the walk began (see
+    /// [`WalkConfig::forward_push_speed_mps`]).
+    pub fn forward_push_steps(&self) -> u32 {
+        self.forward_push_count
     }
 
     /// The rear leg is pushing off (see [`WalkConfig::push_off_energy`]).
@@ -1989,7 +2026,14 @@ impl Walker {
         // ramp, and the integral wound up over a 1.2 -> 0.3 m/s ramp leans the slowing
         // body back past what it recovers from (biped-sim: a fall backward at 38.7 s).
         let ramping = (self.command_mps - self.ramp_mps).abs() > ramp_step + 1e-4;
-        if self.steps >= cfg.settle_steps && !self.stop_requested && !ramping && !hold_offset {
+        // The step on a faster gait after a forward push walks the push's speed: in the
+        // integral it would stay for 7-10 steps.
+        if self.steps >= cfg.settle_steps
+            && !self.stop_requested
+            && !ramping
+            && !hold_offset
+            && !self.boosted
+        {
             self.vel_offset = clamp_abs(
                 self.vel_offset + cfg.speed_gain * (target - speed_mps),
                 cfg.max_correction_mps,
@@ -2009,11 +2053,38 @@ impl Walker {
         // is slowing by design: a slower gait (the command's ramp down), or a step that
         // was faster than the speed now aimed at (the body still catching up with a ramp
         // down; after a forward push). A faster gait has more energy, which only makes a
-        // push's deficit look larger.
+        // push's deficit look larger. Nor after a step on a faster gait after a forward push
+        // (its energy is the push's).
         self.profile_steady = self.gait_speed_mps - previous_gait_mps
             >= -cfg.push_off_max_gait_change_mps
-            && speed_mps <= self.place_speed_mps + cfg.push_off_max_overspeed_mps;
-        self.gait = gait_for_speed(self.gait_speed_mps);
+            && speed_mps <= self.place_speed_mps + cfg.push_off_max_overspeed_mps
+            && !self.boosted;
+        // A forward push since the foot placement was set: the next step on a faster gait.
+        let excess = self.hip_vel - self.td_vel_ref;
+        let steady_gait = (self.td_vel_gait_mps - previous_gait_mps).abs()
+            <= cfg.forward_push_max_gait_change_mps;
+        let boost = !self.launching
+            && !self.stop_requested
+            && !self.boosted
+            && steady_gait
+            && excess > cfg.forward_push_speed_mps;
+        if !self.boosted {
+            self.td_vel_ref = self.hip_vel;
+            self.td_vel_gait_mps = previous_gait_mps;
+        }
+        self.boosted = boost;
+        let gait_mps = if boost {
+            self.forward_push_count = self.forward_push_count.saturating_add(1);
+            clamp(
+                self.gait_speed_mps
+                    + (cfg.forward_push_gain * excess).min(cfg.forward_push_max_mps),
+                slowest,
+                fastest_gait_mps(),
+            )
+        } else {
+            self.gait_speed_mps
+        };
+        self.gait = gait_for_speed(gait_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
         self.steps = self.steps.saturating_add(1);

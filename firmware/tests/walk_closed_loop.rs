@@ -66,6 +66,8 @@ struct Walk {
     fault: Option<biped_firmware::Fault>,
     /// The Walker's push-offs (its reaction to a backward push) over the walk.
     push_offs: u32,
+    /// The Walker's steps on a faster gait after a forward push.
+    forward_steps: u32,
 }
 
 /// Three seconds without a touchdown while walking is a stall.
@@ -123,6 +125,7 @@ fn run(robot: &mut Robot<64>, sim: &mut SimHal, steps: usize, max_ticks: u32, ho
         }
         if let Some(wk) = robot.walker() {
             w.push_offs = wk.push_offs();
+            w.forward_steps = wk.forward_push_steps();
         }
         if let (Some(wk), Some(t0)) = (robot.walker(), step_t) {
             if wk.steps() != last_steps {
@@ -209,13 +212,14 @@ fn walk_from_stand(seed: u64, plant: Params, speed: f32, steps: usize) -> Walk {
 
 fn summary(w: &Walk) -> String {
     format!(
-        "{} steps, fell {} ({:?}), stalled {}, plant speed over the last 20 steps {:.3} m/s, {} push-offs",
+        "{} steps, fell {} ({:?}), stalled {}, plant speed over the last 20 steps {:.3} m/s, {} push-offs, {} forward-push steps",
         w.steps.len(),
         w.fell,
         w.fault.map(|f| f.reason),
         w.stalled,
         w.mean_last(20),
-        w.push_offs
+        w.push_offs,
+        w.forward_steps
     )
 }
 

@@ -397,6 +397,14 @@ fn push_report_seeds() {
                 );
             }
         }
+        if std::env::var("PUSH_PRINT_STEPS").is_ok() {
+            for r in &steps {
+                println!(
+                    "  step {:.0} at {:.3} s: {:.3} m/s (command {:.2})",
+                    r[0], r[1], r[2], r[3]
+                );
+            }
+        }
         fallen += usize::from(g.falls > 0);
         pushes += g.pushes.len();
         recovered += g

@@ -2060,15 +2060,23 @@ impl Walker {
             && speed_mps <= self.place_speed_mps + cfg.push_off_max_overspeed_mps
             && !self.boosted;
         // A forward push since the foot placement was set: the next step on a faster gait.
+        // The reference is the last touchdown's speed on the same gait that was itself
+        // no push's (a backward push's slow touchdown is no reference for the next), and
+        // not in the start's transient (the body speeds up on the launch gait).
         let excess = self.hip_vel - self.td_vel_ref;
         let steady_gait = (self.td_vel_gait_mps - previous_gait_mps).abs()
             <= cfg.forward_push_max_gait_change_mps;
         let boost = !self.launching
             && !self.stop_requested
             && !self.boosted
+            && self.steps > cfg.settle_steps + 1
             && steady_gait
             && excess > cfg.forward_push_speed_mps;
-        if !self.boosted {
+        if !self.boosted
+            && (self.steps <= cfg.settle_steps + 1
+                || !steady_gait
+                || excess.abs() <= cfg.forward_push_speed_mps)
+        {
             self.td_vel_ref = self.hip_vel;
             self.td_vel_gait_mps = previous_gait_mps;
         }

@@ -41,6 +41,14 @@
 //!    [`WalkConfig::push_off_stall_energy`]: the body would stop short of the stance foot);
 //!    the swing leg then blends back into the gait. Not while the gait
 //!    slows from the last step (the command's ramp down has less energy by design).
+//!    A forward push late in a step, after the placement was set: at a touchdown with the
+//!    hip faster over the old stance foot than at the last undisturbed touchdown on the
+//!    same gait by [`WalkConfig::forward_push_speed_mps`] (0.12 m/s), the next step walks
+//!    a gait faster by the excess (at most 0.4 m/s): its longer, quicker step keeps up
+//!    with the body (on the regulated gait the phase-rate limit held the swing leg back,
+//!    the foot touched down early and short, and the body fell 2-4 steps later). That
+//!    step's speed error stays out of the speed regulation's integral, and its energy
+//!    profile is no push-off reference.
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
 //!    estimated positions with the outputs' nominal velocities and accelerations at the
@@ -144,9 +152,15 @@
 //!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 98 of 100 (seed 8 at
 //!   s = 0.925 falls as before; seed 7 at s = 0.025, recovered in 4 steps before, now
 //!   takes longer: its second push-off, from a body almost at rest, goes on longer).
-//!   No push-off fires without a push (the closed-loop summaries print the count: 0 at
-//!   0.8 m/s over seeds 1..=5 x 200 steps, at every commanded speed 0.3..=1.2 and in the
-//!   speed changes); 20 x 1000 steps: 0 falls.
+//!   With the step on a faster gait after a late forward push
+//!   ([`WalkConfig::forward_push_speed_mps`]): seed 1's 40 of 40 as before; seeds 1-5 at
+//!   the 20 phases 199 of 200 (seed 4's forward push at s = 0.825 in 6 steps, no fall).
+//!   No push-off and no forward-push step fires without a push (the closed-loop
+//!   summaries print both counts: 0 at 0.8 m/s over seeds 1..=5 x 200 steps, at every
+//!   commanded speed 0.3..=1.2 and in the speed changes; the forward-push step fired at
+//!   0.3 and 0.5 m/s from a stand and after backward pushes until its reference was a
+//!   touchdown that was no push's, outside the start's transient); 20 x 1000 steps: 0
+//!   falls.
 //! - Launched mid-stride (`Robot::launch_walking` on the orbit just after a touchdown,
 //!   the Walker's first tilt from the line through the feet, [`Walker::level_at_start`]):
 //!   100 steps at 0.3, 0.5, 0.8, 1.0, 1.2 m/s (0.300, 0.503, 0.802, 1.003, 1.196 m/s; on
@@ -173,22 +187,41 @@
 //!   fall (it fell at the ramp's end before the regulation paused while the ramp moves),
 //!   but the slow steps after 1.2 -> 0.3 clear the ground by only 3.2-4.5 cm at mid-swing
 //!   (steps 54, 55, 57; the 5 cm bound holds for the gaits, not for that transient);
-//!   10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every
-//!   4 s): seeds 1-3 walk all five, each recovered within 5 steps (before the push-off a
-//!   backward push near a touchdown fell on each of the 3 seeds). Seeds 1-10
-//!   (`host_sim_walking -- --ignored push_report_seeds`): 0 fall, 47 of 50 within 5
-//!   steps; over seeds 1-300 (`PUSH_SEEDS=300`) 31 seeds fall (at one of their five
-//!   pushes, mostly backward ones near a touchdown) and 1327 of 1423 pushes recover
-//!   within 5 steps. The slow recoveries (7-16 steps) are the speed regulation's: a
-//!   pushed step's error (0.2-0.45 m/s) stays in its integral, and through biped-sim the
-//!   0.8 m/s gait walks at 0.845 (the integral settles near -0.045); the launch's lag
-//!   behind the ramp leaves it at +0.045 and repeated forward pushes wound it to -0.13,
-//!   and at a tenth of a small error a step it takes 7-10 steps to come within 0.05 m/s
-//!   of the command. Integrating only the error within 0.1 m/s and letting the rest act
-//!   on the next steps through a term that decays by 0.7 a step: 1372 of 1422 over 300
-//!   seeds, 30 fall, but 0.8 -> 1.2 m/s then took 14 steps instead of 10 (the lag of a
-//!   ramp up is an offset the faster gaits need); without the decaying term 11 of 60
-//!   seeds fell instead of 2.
+//!   10 N s pushes (`walk-push`, 5 a seed from 1.5 s into the walk, every 4 s;
+//!   `host_sim_walking -- --ignored push_report_seeds`, `PUSH_SEEDS`, `PUSH_SEED_START`).
+//!   A push counts as recovered at the first step within 0.05 m/s of the command once
+//!   3 more steps are walked (or the next push came): on the earlier count, at the first
+//!   such step, pushes were "recovered in 1 step" 0.5 s before a fall. Seeds 1-3 walk
+//!   all five, each recovered within 5 steps. Over seeds 1-300: 27 seeds fall (31 before
+//!   the forward-push step), 1328 of 1444 pushes within 5 steps (1314 of 1423); seeds
+//!   301-600: 29 fall (43), 1298 of 1428 (1269 of 1400). Seeds 1-10: 2 fall (0), 44 of
+//!   49 (47 of 50). The falls by the push before them: forward pushes were 14 and 22 of
+//!   the 31 and 43, every one 45-70 ms before a touchdown (the foot placement already
+//!   set; the next step touched down after 0.32 s instead of 0.59, then the body fell
+//!   back, FallHipLow); now 4 and 7. The rest are backward pushes, 23 and 22: 14 and 11
+//!   within 60 ms before a touchdown, 9 and 11 up to 0.18 s after one (FallHipLow 1-2
+//!   steps later: one such step touched down 0.26 s after the push-off's step began).
+//!   The slow recoveries (7-16 steps; 116 and 130 pushes not within 5 steps; 30 and 39
+//!   of those on seeds that did not fall after forward pushes late in a step) are the speed regulation's: through
+//!   biped-sim the 0.8 m/s gait walks at 0.845 (the integral settles near -0.045, about
+//!   10 % of the error a step), so a walk 0.03-0.05 m/s fast for 10-20 steps after the
+//!   launch or a push sits at the tolerance, and a pushed step's error (0.2-0.45 m/s)
+//!   stays in the integral. Tried and dropped (seeds 1-300, new metric): the pushed
+//!   step (mid-stance energy 0.15 m^2/s^2 off the last undisturbed step's) out of the
+//!   integral, 39 fall, 1207 of 1417 (forward pushes recover slower: the plant walks
+//!   fast after the launch and a forward push's error in the integral slowed it); that
+//!   and its placement at gain 0.8, 41 and 1234 of 1398; the forward-push step with its
+//!   placement at 0.8, 30 and 1304 of 1441; with the regulation's gain 0.2, 26 and 1271
+//!   of 1441 (backward pushes slower), with the pushed step out of the integral too, 32
+//!   and 1185 of 1435; the phase rate limited at 1.6 of the mean instead of 1.3, 100
+//!   fall; a slower gait after a slow touchdown (the forward-push step both ways), 53
+//!   fall; the forward-push step's gain 0.7 / 1.3 instead of 1: 32 / 30 fall, 1322 /
+//!   1331; the push-off at an energy deficit of 0.15 instead of 0.25: 25 fall, 1327 of
+//!   1448 (within the seeds' noise, not kept). Before that, integrating only the error
+//!   within 0.1 m/s and letting the rest act through a term that decays by 0.7 a step:
+//!   1372 of 1422 (first-step count), 30 fall, but 0.8 -> 1.2 m/s then took 14 steps
+//!   instead of 10 (the lag of a ramp up is an offset the faster gaits need); without
+//!   the decaying term 11 of 60 seeds fell instead of 2.
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
@@ -198,7 +231,9 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5541 instructions,
+//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5581 instructions
+//!   (5541 before the forward-push step; flash of `firmware_size` 63,156 B, `Robot<16>`
+//!   2928 B, tick stack 1684 B),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2200
 //!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the

@@ -7,8 +7,8 @@
 //! missed the test asserts the level achieved today (so that it cannot get worse
 //! unnoticed), names the target and prints `TARGET MISSED` with the measured figure.
 //! Missed today: cost of transport 0.115 (target 0.10); +10 kg on the plant's torso falls
-//! in the stand before the walk command; over 10 seeds (`push_report_seeds`) 3 of 50
-//! pushes take 7-10 steps to recover.
+//! in the stand before the walk command; over seeds 1-300 (`push_report_seeds`) 27 seeds
+//! fall at a 10 N s push and 1328 of 1444 pushes recover within 5 steps.
 //!
 //! The default tests are bounded (a few seconds of CPU each); the full-length targets
 //! (20 seeds x 1000 steps) are `#[ignore]`d: `cargo test --release -p biped-tests --test
@@ -253,10 +253,13 @@ fn walk_pushed(name: &str, seed: u64) -> (Summary, Vec<[f64; 4]>) {
 /// ramp (0.63 m/s, 2 s into the walk), fell while the push-off ended at a 2.5 cm rise of
 /// the hip with the body's orbital energy still negative; with the push-off going on while
 /// the energy is low (`WalkConfig::push_off_stall_energy`) it recovers in 5 steps. Over
-/// seeds 1-10 (`push_report_seeds`) 0 fall, 47 of 50 pushes recovered within 5 steps (the
-/// rest in 7-10: the speed regulation's integral keeps the pushed step's error, or the
-/// launch's); over seeds 1-300 (`PUSH_SEEDS=300`) 31 fall, 1327 of 1423 within 5. Before the push-off a backward push near a touchdown fell on each of the
-/// 3 seeds. Asserted is what holds: no seed falls, every push recovered within 5 steps.
+/// seeds 1-10 (`push_report_seeds`) 2 fall, 44 of 49 pushes recovered within 5 steps (a
+/// recovery counts once 3 more steps are walked after the first step back on speed);
+/// over seeds 1-300 (`PUSH_SEEDS=300`) 27 fall, 1328 of 1444 within 5; seeds 301-600
+/// (`PUSH_SEED_START=301`) 29 fall, 1298 of 1428 (31 / 1314 of 1423 and 43 / 1269 of 1400
+/// before the step on a faster gait after a late forward push). Before the push-off a
+/// backward push near a touchdown fell on each of the 3 seeds. Asserted is what holds:
+/// no seed falls, every push recovered within 5 steps.
 #[test]
 fn recovers_from_10_ns_pushes_at_random_phases_within_5_steps() {
     let mut failures = Vec::new();
@@ -374,12 +377,12 @@ fn push_report_seeds() {
             let sign = usize::from(p.impulse > 0.0);
             let q = push_phase(&steps, p.time).map_or(0, |(f, _)| ((f * 4.0) as usize).min(3));
             all_phase[sign][q] += 1;
-            if !p.steps_to_recover.is_some_and(|n| n <= 5) && g.falls == 0 {
+            if p.steps_to_recover.is_none_or(|n| n > 5) && g.falls == 0 {
                 slow_phase[sign][q] += 1;
             }
         }
         if let Some(t_fall) = s.fell_at {
-            let last = g.pushes.iter().filter(|p| p.time < t_fall).last();
+            let last = g.pushes.iter().rfind(|p| p.time < t_fall);
             if let Some(p) = last {
                 let ph = push_phase(&steps, p.time);
                 let sign = usize::from(p.impulse > 0.0);

@@ -231,9 +231,9 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5581 instructions
-//!   (5541 before the forward-push step; flash of `firmware_size` 63,156 B, `Robot<16>`
-//!   2928 B, tick stack 1684 B),
+//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5541 instructions
+//!   (the same with the forward-push step; 5581 max on its branch before the merge, code
+//!   layout; flash of `firmware_size` 62,736 B, `Robot<16>` 2944 B, tick stack 1684 B),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2200
 //!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the

@@ -709,7 +709,7 @@ impl<const N: usize> Robot<N> {
     /// The offsets the stand's targets carried in the last tick: torso pitch (rad), hip
     /// forward and hip up (m). The launch trim's while a walk is asked for in Stand (as
     /// the last tick left them), those of a trim given up while they ramp out
-    /// ([`TRIM_FADE_S`]), else zero.
+    /// (over 0.5 s), else zero.
     pub fn stand_target_offsets(&self) -> (f32, f32, f32) {
         match (self.walk_requested, self.fade) {
             (Some(_), _) if self.mode == Mode::Stand => {

@@ -39,7 +39,9 @@
 //!    over it. It ends when the energy suffices, the foot lifts, the hip has risen 2.5 cm
 //!    or after 0.15 s (4.5 cm and 0.25 s while the energy is still below
 //!    [`WalkConfig::push_off_stall_energy`]: the body would stop short of the stance foot);
-//!    the swing leg then blends back into the gait. Not while the gait
+//!    the swing leg then blends back into the gait, its hip's feedback capped for the
+//!    rest of the step ([`WalkConfig::push_off_swing_hip_nm`]: pulled through at the
+//!    hip's limit it pushed the hip back through the stance hip). Not while the gait
 //!    slows from the last step (the command's ramp down has less energy by design).
 //!    A forward push late in a step, after the placement was set: at a touchdown with the
 //!    hip faster over the old stance foot than at the last undisturbed touchdown on the
@@ -192,10 +194,23 @@
 //!   A push counts as recovered at the first step within 0.05 m/s of the command once
 //!   3 more steps are walked (or the next push came): on the earlier count, at the first
 //!   such step, pushes were "recovered in 1 step" 0.5 s before a fall. Seeds 1-3 walk
-//!   all five, each recovered within 5 steps. Over seeds 1-300: 27 seeds fall (31 before
-//!   the forward-push step), 1328 of 1444 pushes within 5 steps (1314 of 1423); seeds
-//!   301-600: 29 fall (43), 1298 of 1428 (1269 of 1400). Seeds 1-10: 2 fall (0), 44 of
-//!   49 (47 of 50). The falls by the push before them: forward pushes were 14 and 22 of
+//!   all five, each recovered within 5 steps. Over seeds 1-300: 11 seeds fall (27 before
+//!   the swing hip's gentle return after a push-off, [`WalkConfig::push_off_swing_hip_nm`],
+//!   31 before the forward-push step), 1369 of 1475 pushes within 5 steps (1328 of 1444,
+//!   1314 of 1423); seeds 301-600: 19 fall (29, 43), 1340 of 1449 (1298 of 1428, 1269 of
+//!   1400). The backward pushes' falls went from 23 and 22 to 7 and 13: after the
+//!   push-off the swing leg, re-offset from behind the hip, was pulled through at the
+//!   hip's 80 N m limit while the phase ran at its rate limit, and the stance hip's
+//!   compensation pushed the hip back (seed 11: 0.71 -> 0.25 m/s in 90 ms after the
+//!   push-off, the stance foot unloaded in a hop, the swing foot landed 0.89 m ahead;
+//!   seed 4: the rear foot came down behind). Left: backward pushes 0.09-0.17 s after a
+//!   touchdown (2 and 6) and 13-107 ms before one (5 and 7), FallHipLow 1-2 steps later;
+//!   forward pushes 45-70 ms before a touchdown (4 and 6). Tried with it: the push-off
+//!   ended once the hip rises at 0.3 m/s (steady steps reach 0.27; the push-off drives it
+//!   to 0.7): 137 and 148 fall; the swing hip free during the push-off (its reference rate
+//!   the measured one) 43 and 41, its damping doubled 32 and 40; the return's cap at 30 N m
+//!   27 and 30 (the falls after a touchdown 2 and 5, those before it 21 and 19), at 65 N m
+//!   11 and 20. The figures before it: the falls by the push before them: forward pushes were 14 and 22 of
 //!   the 31 and 43, every one 45-70 ms before a touchdown (the foot placement already
 //!   set; the next step touched down after 0.32 s instead of 0.59, then the body fell
 //!   back, FallHipLow); now 4 and 7. The rest are backward pushes, 23 and 22: 14 and 11
@@ -231,9 +246,9 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5541 instructions
-//!   (the same with the forward-push step; 5581 max on its branch before the merge, code
-//!   layout; flash of `firmware_size` 62,736 B, `Robot<16>` 2944 B, tick stack 1684 B),
+//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5581 instructions
+//!   (4221 / 5541 before the push-off's swing-hip cap, code layout; flash of
+//!   `firmware_size` 62,936 B (62,736 before), `Robot<16>` 2952 B, tick stack 1692 B),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2200
 //!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the
@@ -498,6 +513,13 @@ pub struct WalkConfig {
     /// See [`WalkConfig::push_off_stall_max_s`] (m^2/s^2; 0 gave seed 3 above recoveries
     /// in 16 and 12 steps instead of 5 and 1).
     pub push_off_stall_energy: f32,
+    /// After a push-off, for the rest of its step, the swing hip's feedback is at most
+    /// this (N m): at the hip's limit (80 N m) the swing leg, re-offset from behind and
+    /// pulled after a phase that runs at its rate limit, swung through in 0.2 s, and
+    /// the stance hip's compensation pushed the hip back (biped-sim seed 11: 0.71 ->
+    /// 0.25 m/s in 90 ms, the foot landed 0.89 m ahead, FallHipLow). Seeds 1-300 /
+    /// 301-600 falls: 80 (none) 27 / 29, 65: 11 / 20, 50: 11 / 19, 30: 27 / 30.
+    pub push_off_swing_hip_nm: f32,
     /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
     /// the Robot sets it for a payload its stand has estimated.
     pub load_torso_lean_rad: f32,
@@ -580,6 +602,7 @@ impl WalkConfig {
         push_off_rise_m: 0.025,
         push_off_stall_rise_m: 0.045,
         push_off_stall_energy: 0.05,
+        push_off_swing_hip_nm: 50.0,
         load_torso_lean_rad: 0.0,
     };
 }
@@ -1892,6 +1915,13 @@ impl Walker {
         let f_bsw = clamp(f_bsw, base - hip_lim, base + hip_lim);
         // ... and the swing hip's own limit.
         let f_bsw = clamp(f_bsw, -hip_lim - ff_sw, hip_lim - ff_sw);
+        // After a push-off the swing leg comes back gently (see
+        // `WalkConfig::push_off_swing_hip_nm`).
+        let f_bsw = if self.push_off_done {
+            clamp_abs(f_bsw, cfg.push_off_swing_hip_nm)
+        } else {
+            f_bsw
+        };
         if let Some(t) = torques.get_mut(slot(j_bst)) {
             *t += f_torso - f_bsw;
         }

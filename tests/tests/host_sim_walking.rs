@@ -255,8 +255,9 @@ fn walk_pushed(name: &str, seed: u64) -> (Summary, Vec<[f64; 4]>) {
 /// the energy is low (`WalkConfig::push_off_stall_energy`) it recovers in 5 steps. Over
 /// seeds 1-10 (`push_report_seeds`) 2 fall, 44 of 49 pushes recovered within 5 steps (a
 /// recovery counts once 3 more steps are walked after the first step back on speed);
-/// over seeds 1-300 (`PUSH_SEEDS=300`) 27 fall, 1328 of 1444 within 5; seeds 301-600
-/// (`PUSH_SEED_START=301`) 29 fall, 1298 of 1428 (31 / 1314 of 1423 and 43 / 1269 of 1400
+/// over seeds 1-300 (`PUSH_SEEDS=300`) 11 fall, 1369 of 1475 within 5; seeds 301-600
+/// (`PUSH_SEED_START=301`) 19 fall, 1340 of 1449 (27 / 1328 of 1444 and 29 / 1298 of 1428
+/// before the swing hip's cap after a push-off; 31 / 1314 of 1423 and 43 / 1269 of 1400
 /// before the step on a faster gait after a late forward push). Before the push-off a
 /// backward push near a touchdown fell on each of the 3 seeds. Asserted is what holds:
 /// no seed falls, every push recovered within 5 steps.

@@ -1105,8 +1105,14 @@ fn a_walk_request_withdrawn_twice_keeps_the_trim_fading() {
         (0.0, 0.0, 0.0),
         "faded out 0.9 s after the withdrawal"
     );
-    // As in the refusal's test: the ramp's 1/500 of the offsets a tick, plus the trim's
-    // own integration.
+    assert_offset_steps_bounded(max_step);
+}
+
+/// Asserts that the stand's target offsets (torso pitch, hip x, hip y) never changed by
+/// more per tick than `max_step` allows: the trim integrates at 2 /s of errors of at most
+/// ~0.1 (0.2e-3 per tick), and a given-up trim's ramp takes 1/500 of offsets of at most
+/// 0.3 rad / 0.1 m / 0.05 m per tick. Dropped in one tick, they step by the whole offset.
+fn assert_offset_steps_bounded(max_step: [f32; 3]) {
     let bound = [
         0.3 / 500.0 + 0.3e-3,
         0.1 / 500.0 + 0.3e-3,
@@ -1180,16 +1186,7 @@ fn a_refused_walks_trim_ramps_out_of_the_stand() {
         offsets_at_refusal.0.abs() > 0.1,
         "pitch offset {offsets_at_refusal:?}"
     );
-    // The trim integrates at 2 /s of errors of at most ~0.1 (0.2e-3 per tick); the ramp
-    // takes 1/500 of offsets of at most 0.3 rad / 0.1 m / 0.05 m per tick.
-    let bound = [
-        0.3 / 500.0 + 0.3e-3,
-        0.1 / 500.0 + 0.3e-3,
-        0.05 / 500.0 + 0.3e-3,
-    ];
-    for ((m, b), name) in max_step.iter().zip(bound).zip(["pitch", "hip x", "hip y"]) {
-        assert!(*m <= b, "{name}: a per-tick change of {m}, over {b}");
-    }
+    assert_offset_steps_bounded(max_step);
     // The jolt itself: dropped in one tick the offsets stepped a joint torque by 21.3 N m
     // (0.82 N m with the ramp, the stand's noise).
     assert!(

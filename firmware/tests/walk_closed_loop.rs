@@ -1041,13 +1041,6 @@ fn a_stand_that_does_not_settle_refuses_the_walk() {
     assert_eq!(robot.walk_request(), Some(0.8));
 }
 
-/// A refused walk's launch trim ramps out of the stand's targets (0.5 s) instead of
-/// leaving them in one tick: in the stand of `a_stand_that_does_not_settle_refuses_the_walk`
-/// (a hip stop at 0.45 rad) the trim has reached its torso pitch bound when the walk is
-/// refused. Through the refusal no target offset moves by more than a bound per tick
-/// (the trim's own integration, or the ramp's 1/500 of the offsets), the offsets are gone
-/// 0.5 s later, and the robot stands on. (Offsets at the refusal: 0.3 rad, 0.087 m,
-/// 0.0007 m; the largest per-tick change with the ramp 0.0006 rad, 0.00017 m.)
 /// A walk request withdrawn while an earlier trim fades out, asked for again and
 /// withdrawn again between two ticks (before a trimmed tick ran): the fade goes on from
 /// where it was instead of dropping the offsets in one tick.
@@ -1123,6 +1116,13 @@ fn assert_offset_steps_bounded(max_step: [f32; 3]) {
     }
 }
 
+/// A refused walk's launch trim ramps out of the stand's targets (0.5 s) instead of
+/// leaving them in one tick: in the stand of `a_stand_that_does_not_settle_refuses_the_walk`
+/// (a hip stop at 0.45 rad) the trim has reached its torso pitch bound when the walk is
+/// refused. Through the refusal no target offset moves by more than a bound per tick
+/// (the trim's own integration, or the ramp's 1/500 of the offsets), the offsets are gone
+/// 0.5 s later, and the robot stands on. (Offsets at the refusal: 0.3 rad, 0.087 m,
+/// 0.0007 m; the largest per-tick change with the ramp 0.0006 rad, 0.00017 m.)
 #[test]
 fn a_refused_walks_trim_ramps_out_of_the_stand() {
     let (_, mut sim) = start(1);

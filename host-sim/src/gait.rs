@@ -846,12 +846,26 @@ impl GaitMeter {
             speed_error_steps: self.err_n,
             settle_steps: self.settle_steps,
             speed_changes: self.changes.clone(),
-            // Only the pushes that happened: a run stopped after a fall ends early.
+            // Only the pushes that happened: a run stopped after a fall ends early. A
+            // push back on speed whose confirmation was still pending when the next push
+            // came is confirmed by it, also when no touchdown followed that push (a fall
+            // within its step is the later push's).
             pushes: self
                 .pushes
                 .iter()
                 .filter(|p| p.recovery.time <= self.last_time)
-                .map(|p| p.recovery)
+                .map(|p| {
+                    let next_came = self.pushes.iter().any(|q| {
+                        q.recovery.time > p.recovery.time && q.recovery.time <= self.last_time
+                    });
+                    match p.on_speed_at {
+                        Some(n) if !p.done && next_came => PushRecovery {
+                            steps_to_recover: Some(n),
+                            ..p.recovery
+                        },
+                        _ => p.recovery,
+                    }
+                })
                 .collect(),
             min_midswing_clearance: self.min_clearance,
             positive_work: work,

@@ -318,6 +318,13 @@ fn the_next_push_confirms_the_one_before_and_a_fall_is_the_later_push() {
     assert_eq!(s.pushes.len(), 2);
     assert_eq!(s.pushes[0].steps_to_recover, Some(1));
     assert_eq!(s.pushes[1].steps_to_recover, None);
+    // A fall after the second push but before any touchdown after it (3.9 s): the
+    // second push confirms the first all the same, and the fall is the second's.
+    let g = synthetic_with(10.0, |_| 0.8, &[(3.2, 10.0), (3.7, -10.0)], 3.9);
+    let s = g.meter.summary(true, 1.0);
+    assert_eq!(s.pushes.len(), 2);
+    assert_eq!(s.pushes[0].steps_to_recover, Some(1));
+    assert_eq!(s.pushes[1].steps_to_recover, None);
     // Without the fall both count.
     let g = synthetic_with(10.0, |_| 0.8, &[(3.2, 10.0), (3.7, -10.0)], f64::INFINITY);
     let s = g.meter.summary(false, 1.0);

@@ -216,7 +216,9 @@
 //!   back, FallHipLow); now 4 and 7. The rest are backward pushes, 23 and 22: 14 and 11
 //!   within 60 ms before a touchdown, 9 and 11 up to 0.18 s after one (FallHipLow 1-2
 //!   steps later: one such step touched down 0.26 s after the push-off's step began).
-//!   The slow recoveries (7-16 steps; 116 and 130 pushes not within 5 steps; 30 and 39
+//!   The slow recoveries (7-16 steps; before the swing hip's cap 116 and 130 pushes not
+//!   within 5 steps, with it 106 and 109, 90 and 90 of them on seeds that did not fall;
+//!   before it 30 and 39
 //!   of those on seeds that did not fall after forward pushes late in a step) are the speed regulation's: through
 //!   biped-sim the 0.8 m/s gait walks at 0.845 (the integral settles near -0.045, about
 //!   10 % of the error a step), so a walk 0.03-0.05 m/s fast for 10-20 steps after the
@@ -246,9 +248,10 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5581 instructions
-//!   (4221 / 5541 before the push-off's swing-hip cap, code layout; flash of
-//!   `firmware_size` 62,936 B (62,736 before), `Robot<16>` 2952 B, tick stack 1692 B),
+//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5621 instructions
+//!   (max 5581 before the review's mends of the forward-push step, 4221 / 5541 before
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,032 B (62,936 before the
+//!   mends, 62,736 before the cap), `Robot<16>` 2952 B, tick stack 1692 B),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2200
 //!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the
@@ -449,15 +452,22 @@ pub struct WalkConfig {
     /// step's at the same phase (s).
     pub energy_dev_time_constant_s: f32,
     /// A touchdown with the hip this much faster over the old stance foot than at the
-    /// last touchdown (m/s; a forward push late in the step, after the foot placement
-    /// was set) ...
+    /// last undisturbed touchdown on the same gait (m/s; a forward push late in the step,
+    /// after the foot placement was set) ... A touchdown is the reference when it lies
+    /// within this of the reference before it on the same gait, or, after a gait change
+    /// or with no reference, when its step walked within this of the speed aimed at; a
+    /// gait change at a step that did not leaves no reference until one does (a backward
+    /// push's slow step, and the regulation's gait change it causes, would make the
+    /// body's speeding back up read as a push).
     pub forward_push_speed_mps: f32,
     /// ... walks the next step on a gait faster by this times the excess (its longer,
     /// quicker step keeps up with the body; on the regulated gait the swing foot, its
     /// references held back by the phase-rate limit, touched down short and the body
     /// fell 2-4 steps later) ...
     pub forward_push_gain: f32,
-    /// ... by at most this (m/s); that step's speed error stays out of the integral.
+    /// ... by at most this (m/s); that step's speed error stays out of the integral. A
+    /// NaN or non-positive product of the gain and the excess, or a NaN bound, is no
+    /// step on a faster gait (nor is one at the fastest gait already).
     pub forward_push_max_mps: f32,
     /// Only where the last touchdown's gait lies within this of the one just ended (m/s;
     /// the speed at a touchdown grows with the gait's).
@@ -518,7 +528,8 @@ pub struct WalkConfig {
     /// pulled after a phase that runs at its rate limit, swung through in 0.2 s, and
     /// the stance hip's compensation pushed the hip back (biped-sim seed 11: 0.71 ->
     /// 0.25 m/s in 90 ms, the foot landed 0.89 m ahead, FallHipLow). Seeds 1-300 /
-    /// 301-600 falls: 80 (none) 27 / 29, 65: 11 / 20, 50: 11 / 19, 30: 27 / 30.
+    /// 301-600 falls: 80 (none) 27 / 29, 65: 11 / 20, 50: 11 / 19, 30: 27 / 30. NaN or
+    /// negative: no cap.
     pub push_off_swing_hip_nm: f32,
     /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
     /// the Robot sets it for a payload its stand has estimated.
@@ -1917,8 +1928,9 @@ impl Walker {
         let f_bsw = clamp(f_bsw, -hip_lim - ff_sw, hip_lim - ff_sw);
         // After a push-off the swing leg comes back gently (see
         // `WalkConfig::push_off_swing_hip_nm`).
-        let f_bsw = if self.push_off_done {
-            clamp_abs(f_bsw, cfg.push_off_swing_hip_nm)
+        let cap = cfg.push_off_swing_hip_nm;
+        let f_bsw = if self.push_off_done && cap >= 0.0 {
+            clamp_abs(f_bsw, cap)
         } else {
             f_bsw
         };
@@ -2125,38 +2137,56 @@ impl Walker {
             && speed_mps <= self.place_speed_mps + cfg.push_off_max_overspeed_mps
             && !self.boosted;
         // A forward push since the foot placement was set: the next step on a faster gait.
-        // The reference is the last touchdown's speed on the same gait that was itself
-        // no push's (a backward push's slow touchdown is no reference for the next), and
-        // not in the start's transient (the body speeds up on the launch gait).
+        // The reference is the speed of the last touchdown on the same gait that was
+        // itself no push's (see `WalkConfig::forward_push_speed_mps`; NaN while there is
+        // none), and not in the start's transient (the body speeds up on the launch gait).
+        let band = cfg.forward_push_speed_mps;
         let excess = self.hip_vel - self.td_vel_ref;
-        let steady_gait = (self.td_vel_gait_mps - previous_gait_mps).abs()
-            <= cfg.forward_push_max_gait_change_mps;
+        let steady_gait = self.td_vel_ref.is_finite()
+            && (self.td_vel_gait_mps - previous_gait_mps).abs()
+                <= cfg.forward_push_max_gait_change_mps;
+        let settling = self.steps <= cfg.settle_steps.saturating_add(1);
         let boost = !self.launching
             && !self.stop_requested
             && !self.boosted
-            && self.steps > cfg.settle_steps + 1
+            && !settling
             && steady_gait
-            && excess > cfg.forward_push_speed_mps;
-        if !self.boosted
-            && (self.steps <= cfg.settle_steps + 1
-                || !steady_gait
-                || excess.abs() <= cfg.forward_push_speed_mps)
-        {
-            self.td_vel_ref = self.hip_vel;
-            self.td_vel_gait_mps = previous_gait_mps;
+            && excess > band;
+        if !self.boosted {
+            let near_aim = (speed_mps - target).abs() <= band;
+            let reference = if settling {
+                true
+            } else if steady_gait {
+                excess.abs() <= band
+            } else {
+                near_aim
+            };
+            if reference {
+                self.td_vel_ref = self.hip_vel;
+                self.td_vel_gait_mps = previous_gait_mps;
+            } else if !steady_gait {
+                self.td_vel_ref = f32::NAN;
+            }
         }
-        self.boosted = boost;
-        let gait_mps = if boost {
-            self.forward_push_count = self.forward_push_count.saturating_add(1);
-            clamp(
-                self.gait_speed_mps
-                    + (cfg.forward_push_gain * excess).min(cfg.forward_push_max_mps),
-                slowest,
-                fastest_gait_mps(),
-            )
+        let raw = cfg.forward_push_gain * excess;
+        // (`min` would pass a NaN side's other: spelt out so that NaN is no step.)
+        let faster = if raw > 0.0 && cfg.forward_push_max_mps >= 0.0 {
+            raw.min(cfg.forward_push_max_mps)
+        } else {
+            0.0
+        };
+        let gait_mps = if boost && faster > 0.0 {
+            clamp(self.gait_speed_mps + faster, slowest, fastest_gait_mps())
         } else {
             self.gait_speed_mps
         };
+        // (At the fastest gait already, or for a NaN or non-positive `faster`: no step on
+        // a faster gait, nothing to keep out of the integral.)
+        let boost = gait_mps > self.gait_speed_mps;
+        if boost {
+            self.forward_push_count = self.forward_push_count.saturating_add(1);
+        }
+        self.boosted = boost;
         self.gait = gait_for_speed(gait_mps);
         self.stance = self.stance.other();
         self.ticks_in_step = 0;
@@ -2387,6 +2417,92 @@ mod tests {
             });
             assert_eq!(forced, Some(cfg.stop_brake_steps), "{decel}");
         }
+    }
+
+    /// A touchdown after a step of `time_s` and `length_m` with the hip at `hip_vel`
+    /// (m/s) over the old stance foot; returns the next step's gait speed (m/s).
+    fn step_on(w: &mut Walker, time_s: f32, length_m: f32, hip_vel: f32) -> f32 {
+        w.ticks_in_step = (time_s * 1e3) as u32;
+        w.hip_vel = hip_vel;
+        let mut out = WalkOutput::default();
+        w.touchdown(1e-3, length_m, &mut out);
+        w.gait_speed_mps
+    }
+
+    /// Steady steps at 0.8 m/s (0.6 s, 0.48 m), the hip at 0.8 m/s at every touchdown.
+    fn steady(w: &mut Walker, n: u32) {
+        for _ in 0..n {
+            step_on(w, 0.6, 0.48, 0.8);
+        }
+    }
+
+    #[test]
+    fn a_late_forward_push_walks_the_next_step_on_a_faster_gait() {
+        let mut w = Walker::new(WalkConfig::DEFAULT, Leg::Left, 0.8);
+        w.launching = false;
+        steady(&mut w, 12);
+        assert_eq!(w.forward_push_steps(), 0);
+        let regulated = w.gait_speed_mps;
+        // The hip 0.3 m/s fast at the touchdown, the step itself on speed.
+        step_on(&mut w, 0.6, 0.48, 1.1);
+        assert_eq!(w.forward_push_steps(), 1);
+        let boosted = gait_speed_of(&w);
+        assert!(boosted > regulated + 0.25, "{boosted} vs {regulated}");
+    }
+
+    #[test]
+    fn the_body_catching_up_after_a_backward_push_is_no_forward_push() {
+        let mut w = Walker::new(WalkConfig::DEFAULT, Leg::Left, 0.8);
+        w.launching = false;
+        steady(&mut w, 12);
+        // A backward push: a slow, long step and a slow touchdown; the regulation's
+        // integral moves the gait by more than `forward_push_max_gait_change_mps`.
+        step_on(&mut w, 0.9, 0.45, 0.45);
+        // The body speeds back up, step by step, on gaits that change little.
+        for v in [0.6f32, 0.75, 0.8, 0.8, 0.8] {
+            step_on(&mut w, 0.6, 0.6 * v, v);
+        }
+        assert_eq!(w.forward_push_steps(), 0);
+    }
+
+    #[test]
+    fn hostile_forward_push_and_cap_settings_neither_panic_nor_slow_the_gait() {
+        for (gain, max) in [
+            (f32::NAN, 0.4),
+            (f32::NAN, f32::NAN),
+            (1.0, f32::NAN),
+            (-1.0, 0.4),
+            (f32::INFINITY, 0.4),
+        ] {
+            let cfg = WalkConfig {
+                forward_push_gain: gain,
+                forward_push_max_mps: max,
+                ..WalkConfig::DEFAULT
+            };
+            let mut w = Walker::new(cfg, Leg::Left, 0.8);
+            w.launching = false;
+            steady(&mut w, 12);
+            let regulated = w.gait_speed_mps;
+            step_on(&mut w, 0.6, 0.48, 1.1);
+            let next = gait_speed_of(&w);
+            assert!(
+                next.is_finite() && next >= regulated,
+                "{gain} {max}: {next}"
+            );
+            assert!(next <= regulated + 0.4 + 1e-6 || max.is_nan() && next <= fastest_gait_mps());
+        }
+        // `settle_steps` at its largest: no overflow at a touchdown.
+        let cfg = WalkConfig {
+            settle_steps: u32::MAX,
+            ..WalkConfig::DEFAULT
+        };
+        let mut w = Walker::new(cfg, Leg::Left, 0.8);
+        steady(&mut w, 3);
+    }
+
+    /// The gait speed the step just begun walks (m/s), from the gait it was given.
+    fn gait_speed_of(w: &Walker) -> f32 {
+        w.gait.speed
     }
 
     fn get_alpha(q: &[f32; DOF]) -> f32 {

@@ -210,6 +210,16 @@ fn walk_from_stand(seed: u64, plant: Params, speed: f32, steps: usize) -> Walk {
     run(&mut robot, &mut sim, steps, budget(steps), &mut h)
 }
 
+/// An unpushed walk (a start, a speed, a speed change) takes no push-off and no step on
+/// a faster gait after a forward push: those react to pushes only.
+fn assert_no_push_reaction(w: &Walk, what: &str) {
+    assert_eq!(
+        (w.push_offs, w.forward_steps),
+        (0, 0),
+        "{what}: push-offs and forward-push steps without a push"
+    );
+}
+
 fn summary(w: &Walk) -> String {
     format!(
         "{} steps, fell {} ({:?}), stalled {}, plant speed over the last 20 steps {:.3} m/s, {} push-offs, {} forward-push steps",
@@ -267,6 +277,7 @@ fn walks_from_a_stand_at_0_8_seeds_1_to_5() {
     for seed in 1..=5u64 {
         let w = walk_from_stand(seed, Params::RABBIT, 0.8, 200);
         println!("0.8 m/s seed {seed}: {}", summary(&w));
+        assert_no_push_reaction(&w, "0.8 m/s");
         fewest = fewest.min(w.steps.len());
         let err = w.mean_last(20) - 0.8;
         assert!(err.abs() <= 0.05, "seed {seed}: speed error {err:+.3} m/s");
@@ -366,6 +377,7 @@ fn sustains_each_commanded_speed_for_50_steps() {
         let err = w.mean_last(20) - speed;
         println!("{speed:.1} m/s: {}, error {err:+.3} m/s", summary(&w));
         assert!(w.ok(50), "{speed} m/s: {}", summary(&w));
+        assert_no_push_reaction(&w, &format!("{speed} m/s"));
         assert!(err.abs() <= 0.05, "{speed} m/s: error {err:+.3} m/s");
         errors.push(err.abs());
     }
@@ -427,6 +439,7 @@ fn speed_changes() {
             summary(&w)
         );
         assert!(w.ok(at + 20), "{from} -> {to}: {}", summary(&w));
+        assert_no_push_reaction(&w, &format!("{from} -> {to}"));
         let n = within.unwrap_or(usize::MAX);
         assert!(n <= max, "{from} -> {to}: {within:?} steps");
     }

@@ -6,9 +6,9 @@
 //! Each target is its own test. Where a target is met the test asserts it; where it is
 //! missed the test asserts the level achieved today (so that it cannot get worse
 //! unnoticed), names the target and prints `TARGET MISSED` with the measured figure.
-//! Missed today: cost of transport 0.115 (target 0.10); +10 kg on the plant's torso falls
-//! in the stand before the walk command; over seeds 1-300 (`push_report_seeds`) 27 seeds
-//! fall at a 10 N s push and 1328 of 1444 pushes recover within 5 steps.
+//! Missed today: cost of transport 0.115 (target 0.10); over seeds 1-300
+//! (`push_report_seeds`) 11 seeds fall at a 10 N s push and 1369 of 1475 pushes recover
+//! within 5 steps (seeds 301-600: 19, 1340 of 1449).
 //!
 //! The default tests are bounded (a few seconds of CPU each); the full-length targets
 //! (20 seeds x 1000 steps) are `#[ignore]`d: `cargo test --release -p biped-tests --test

@@ -253,7 +253,7 @@ fn walk_pushed(name: &str, seed: u64) -> (Summary, Vec<[f64; 4]>) {
 /// ramp (0.63 m/s, 2 s into the walk), fell while the push-off ended at a 2.5 cm rise of
 /// the hip with the body's orbital energy still negative; with the push-off going on while
 /// the energy is low (`WalkConfig::push_off_stall_energy`) it recovers in 5 steps. Over
-/// seeds 1-10 (`push_report_seeds`) 2 fall, 44 of 49 pushes recovered within 5 steps (a
+/// seeds 1-10 (`push_report_seeds`) 1 falls, 45 of 50 pushes recovered within 5 steps (a
 /// recovery counts once 3 more steps are walked after the first step back on speed);
 /// over seeds 1-300 (`PUSH_SEEDS=300`) 11 fall, 1369 of 1475 within 5; seeds 301-600
 /// (`PUSH_SEED_START=301`) 19 fall, 1340 of 1449 (27 / 1328 of 1444 and 29 / 1298 of 1428

@@ -748,21 +748,14 @@ impl GaitMeter {
     /// Step statistics and speed tracking of one finished step.
     fn account(&mut self, row: &StepRow) {
         let err = (row.speed - row.command).abs();
-        // The latest push before this touchdown: an earlier push's pending recovery is
-        // confirmed by it (a fall from here on is the later push's).
-        let latest = self
-            .pushes
-            .iter()
-            .map(|p| p.recovery.time)
-            .filter(|&t| t < row.time)
-            .fold(f64::NEG_INFINITY, f64::max);
+        // (A pending recovery is also confirmed by the next push: `summary`.)
         for p in self.pushes.iter_mut() {
             if p.done || p.recovery.time >= row.time {
                 continue;
             }
             if let Some(n) = p.on_speed_at {
                 p.steps_after += 1;
-                if p.steps_after >= RECOVERY_CONFIRM_STEPS || latest > p.recovery.time {
+                if p.steps_after >= RECOVERY_CONFIRM_STEPS {
                     p.recovery.steps_to_recover = Some(n);
                     p.done = true;
                 }
@@ -775,11 +768,6 @@ impl GaitMeter {
             p.steps += 1;
             if err <= CONVERGED_TOLERANCE_MPS {
                 p.on_speed_at = Some(p.steps);
-                if latest > p.recovery.time {
-                    // The next push came within this step: nothing left to confirm it.
-                    p.recovery.steps_to_recover = Some(p.steps);
-                    p.done = true;
-                }
             }
         }
         if row.clearance.is_finite() {
@@ -847,9 +835,9 @@ impl GaitMeter {
             settle_steps: self.settle_steps,
             speed_changes: self.changes.clone(),
             // Only the pushes that happened: a run stopped after a fall ends early. A
-            // push back on speed whose confirmation was still pending when the next push
-            // came is confirmed by it, also when no touchdown followed that push (a fall
-            // within its step is the later push's).
+            // push back on speed whose confirmation is still pending is confirmed by the
+            // next push, whenever that came (the one place of that rule: a fall after it,
+            // even before a touchdown, is the later push's).
             pushes: self
                 .pushes
                 .iter()

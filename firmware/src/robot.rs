@@ -182,6 +182,12 @@ struct LaunchTrim {
 }
 
 impl LaunchTrim {
+    /// The offsets it adds to the stand's targets: torso pitch (rad), hip forward and up
+    /// (m).
+    fn offsets(&self) -> (f32, f32, f32) {
+        (self.pitch_rad, self.hip_x_m, self.hip_y_m)
+    }
+
     /// Close enough to its targets to launch from (and measured at least once).
     fn settled(&self) -> bool {
         self.ticks > 0
@@ -194,10 +200,8 @@ impl LaunchTrim {
 /// given up: scaled by `left`, which falls from 1 to 0 over [`TRIM_FADE_S`].
 #[derive(Debug, Clone, Copy)]
 struct TrimFade {
-    /// The trim's offsets when it was given up: torso pitch (rad), hip forward, hip up (m).
-    pitch_rad: f32,
-    hip_x_m: f32,
-    hip_y_m: f32,
+    /// The trim's offsets when it was given up ([`LaunchTrim::offsets`]).
+    given_up: (f32, f32, f32),
     /// The share of them still in the targets, 1 ..= 0.
     left: f32,
 }
@@ -205,11 +209,8 @@ struct TrimFade {
 impl TrimFade {
     /// The offsets (torso pitch (rad), hip forward and up (m)) in the targets now.
     fn offsets(&self) -> (f32, f32, f32) {
-        (
-            self.left * self.pitch_rad,
-            self.left * self.hip_x_m,
-            self.left * self.hip_y_m,
-        )
+        let (pitch, x, y) = self.given_up;
+        (self.left * pitch, self.left * x, self.left * y)
     }
 }
 
@@ -552,12 +553,8 @@ impl<const N: usize> Robot<N> {
         // The load estimate starts again from the model's own masses (a payload taken off
         // while the robot was limp, or an estimate that misled it into a fall). Across
         // Idle and Safe it is kept: the load is the robot's, not the mode's.
-        if self.load.payload_kg != 0.0 {
-            if let Ok(m) = FirmwareModel::with_trig(self.params) {
-                self.model = m;
-                self.load = LoadEstimate::default();
-            }
-        } else {
+        // (The robot's own torso mass was valid when it was built: this cannot fail.)
+        if self.model.set_torso_mass(self.params.m0).is_ok() {
             self.load = LoadEstimate::default();
         }
     }
@@ -712,9 +709,7 @@ impl<const N: usize> Robot<N> {
     /// (over 0.5 s), else zero.
     pub fn stand_target_offsets(&self) -> (f32, f32, f32) {
         match (self.walk_requested, self.fade) {
-            (Some(_), _) if self.mode == Mode::Stand => {
-                (self.trim.pitch_rad, self.trim.hip_x_m, self.trim.hip_y_m)
-            }
+            (Some(_), _) if self.mode == Mode::Stand => self.trim.offsets(),
             (None, Some(f)) => f.offsets(),
             _ => (0.0, 0.0, 0.0),
         }
@@ -936,12 +931,9 @@ impl<const N: usize> Robot<N> {
                 // A trim given up (the walk refused or its request withdrawn) ramps out.
                 // Tested on its offsets, not on its ticks: a request withdrawn before its
                 // first trimmed tick still carries the offsets of the fade it took over.
-                let t = self.trim;
-                if t.pitch_rad != 0.0 || t.hip_x_m != 0.0 || t.hip_y_m != 0.0 {
+                if self.trim.offsets() != (0.0, 0.0, 0.0) {
                     self.fade = Some(TrimFade {
-                        pitch_rad: self.trim.pitch_rad,
-                        hip_x_m: self.trim.hip_x_m,
-                        hip_y_m: self.trim.hip_y_m,
+                        given_up: self.trim.offsets(),
                         left: 1.0,
                     });
                     self.trim = LaunchTrim::default();

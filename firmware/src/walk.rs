@@ -248,8 +248,8 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5621 instructions
-//!   (max 5581 before the review's mends of the forward-push step, 4221 / 5541 before
+//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5661 instructions
+//!   (max 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
 //!   the push-off's swing-hip cap; flash of `firmware_size` 63,032 B (62,936 before the
 //!   mends, 62,736 before the cap), `Robot<16>` 2952 B, tick stack 1692 B),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
@@ -2146,7 +2146,7 @@ impl Walker {
             && (self.td_vel_gait_mps - previous_gait_mps).abs()
                 <= cfg.forward_push_max_gait_change_mps;
         let settling = self.steps <= cfg.settle_steps.saturating_add(1);
-        let boost = !self.launching
+        let forward_push = !self.launching
             && !self.stop_requested
             && !self.boosted
             && !settling
@@ -2175,7 +2175,7 @@ impl Walker {
         } else {
             0.0
         };
-        let gait_mps = if boost && faster > 0.0 {
+        let gait_mps = if forward_push && faster > 0.0 {
             clamp(self.gait_speed_mps + faster, slowest, fastest_gait_mps())
         } else {
             self.gait_speed_mps
@@ -2356,6 +2356,49 @@ mod tests {
         assert!(a.tilt() != 0.0);
     }
 
+    /// After a push-off the swing hip's cap: a NaN or negative one is no cap (the torques
+    /// those of a walker without one, finite), a real one changes them.
+    #[test]
+    fn a_nan_or_negative_swing_hip_cap_is_no_cap() {
+        let model =
+            Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
+        let ctrl = crate::config::Config::DEFAULT.controller;
+        let gait = gait_for_speed(0.8);
+        let s = post_impact_state(&model, &gait, 0.003).unwrap();
+        let est = Estimate {
+            state: s,
+            kinematics: model.kinematics(&s).unwrap(),
+            contact: [true, false],
+            ..Estimate::default()
+        };
+        let torques = |cap: f32| {
+            let cfg = WalkConfig {
+                push_off_swing_hip_nm: cap,
+                ..WalkConfig::DEFAULT
+            };
+            let mut w = Walker::new(cfg, Leg::Left, 0.8);
+            w.push_off_done = true;
+            (0..20)
+                .map(|_| {
+                    w.tick(&model, &ctrl, &est, 1e-3)
+                        .unwrap()
+                        .torques
+                        .to_array()
+                })
+                .collect::<Vec<_>>()
+        };
+        let uncapped = torques(f32::INFINITY);
+        assert!(uncapped.iter().flatten().all(|t| t.is_finite()));
+        for cap in [f32::NAN, -5.0, f32::NEG_INFINITY] {
+            assert_eq!(torques(cap), uncapped, "cap {cap}");
+        }
+        assert_ne!(
+            torques(0.0),
+            uncapped,
+            "a cap of 0 holds the swing hip's feedback"
+        );
+    }
+
     /// The forced stop (the last resort of a stop that does not come to rest) comes a
     /// fixed number of steps into the slowest gait, after the ramp down from any gait:
     /// from the library's fastest at the default ramp and at slower ramps (with a count
@@ -2420,13 +2463,12 @@ mod tests {
     }
 
     /// A touchdown after a step of `time_s` and `length_m` with the hip at `hip_vel`
-    /// (m/s) over the old stance foot; returns the next step's gait speed (m/s).
-    fn step_on(w: &mut Walker, time_s: f32, length_m: f32, hip_vel: f32) -> f32 {
+    /// (m/s) over the old stance foot.
+    fn step_on(w: &mut Walker, time_s: f32, length_m: f32, hip_vel: f32) {
         w.ticks_in_step = (time_s * 1e3) as u32;
         w.hip_vel = hip_vel;
         let mut out = WalkOutput::default();
         w.touchdown(1e-3, length_m, &mut out);
-        w.gait_speed_mps
     }
 
     /// Steady steps at 0.8 m/s (0.6 s, 0.48 m), the hip at 0.8 m/s at every touchdown.
@@ -2466,7 +2508,7 @@ mod tests {
     }
 
     #[test]
-    fn hostile_forward_push_and_cap_settings_neither_panic_nor_slow_the_gait() {
+    fn hostile_forward_push_settings_neither_panic_nor_slow_the_gait() {
         for (gain, max) in [
             (f32::NAN, 0.4),
             (f32::NAN, f32::NAN),

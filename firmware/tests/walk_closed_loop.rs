@@ -1003,6 +1003,19 @@ impl Actuators for Reporting<'_> {
     }
 }
 
+/// A robot held standing whose hip stop (0.45 rad; the front hip needs about 0.5) its
+/// launch trim cannot settle within, just asked to walk at 0.8 m/s: the trim keeps
+/// integrating until the walk is refused after `LAUNCH_TIMEOUT_S` (5 s).
+fn unsettled_walk_request() -> (Robot<64>, SimHal) {
+    let (_, mut sim) = start(1);
+    let mut cfg = Config::DEFAULT;
+    cfg.controller.hip_range_rad.1 = 0.45;
+    let mut robot = Robot::<64>::new(cfg, Params::RABBIT).expect("valid");
+    sim.start_held(&mut robot);
+    robot.request_walk(0.8).expect("in range");
+    (robot, sim)
+}
+
 /// A stand that does not settle refuses the walk after the launch timeout (5 s of the
 /// launch trim) instead of waiting for ever: here a hip stop at 0.45 rad (the stand's
 /// front hip needs about 0.5) holds the torso about 0.1 rad back, beyond what the trim
@@ -1011,12 +1024,7 @@ impl Actuators for Reporting<'_> {
 /// it, after which a walk may be asked for again.
 #[test]
 fn a_stand_that_does_not_settle_refuses_the_walk() {
-    let (_, mut sim) = start(1);
-    let mut cfg = Config::DEFAULT;
-    cfg.controller.hip_range_rad.1 = 0.45;
-    let mut robot = Robot::<64>::new(cfg, Params::RABBIT).expect("valid");
-    sim.start_held(&mut robot);
-    robot.request_walk(0.8).expect("in range");
+    let (mut robot, mut sim) = unsettled_walk_request();
     let mut refused_at = None;
     let mut report = None;
     for t in 0..8_000u32 {
@@ -1059,13 +1067,7 @@ fn a_stand_that_does_not_settle_refuses_the_walk() {
 /// where it was instead of dropping the offsets in one tick.
 #[test]
 fn a_walk_request_withdrawn_twice_keeps_the_trim_fading() {
-    let (_, mut sim) = start(1);
-    let mut cfg = Config::DEFAULT;
-    // A hip range the launch trim cannot settle within: the trim keeps integrating.
-    cfg.controller.hip_range_rad.1 = 0.45;
-    let mut robot = Robot::<64>::new(cfg, Params::RABBIT).expect("valid");
-    sim.start_held(&mut robot);
-    robot.request_walk(0.8).expect("in range");
+    let (mut robot, mut sim) = unsettled_walk_request();
     let mut last = robot.stand_target_offsets();
     let mut at_withdrawal = (0.0, 0.0, 0.0);
     let mut max_step = [0.0f32; 3];
@@ -1138,12 +1140,7 @@ fn assert_offset_steps_bounded(max_step: [f32; 3]) {
 /// 0.0007 m; the largest per-tick change with the ramp 0.0006 rad, 0.00017 m.)
 #[test]
 fn a_refused_walks_trim_ramps_out_of_the_stand() {
-    let (_, mut sim) = start(1);
-    let mut cfg = Config::DEFAULT;
-    cfg.controller.hip_range_rad.1 = 0.45;
-    let mut robot = Robot::<64>::new(cfg, Params::RABBIT).expect("valid");
-    sim.start_held(&mut robot);
-    robot.request_walk(0.8).expect("in range");
+    let (mut robot, mut sim) = unsettled_walk_request();
     let mut refused_at = None;
     let mut offsets_at_refusal = (0.0, 0.0, 0.0);
     let mut last = robot.stand_target_offsets();

@@ -8,7 +8,7 @@
 //! ends a simulation: a step the model refuses (a non-finite input or result, a singular
 //! mass matrix) leaves the state as it was, and is counted in [`PlantStats`].
 
-use biped_model::trig::Minimax;
+use biped_model::trig::{Minimax, TrigTerms};
 use biped_model::{
     idx, BodyPoint, Coords, FootForces, GroundContact, InputKind, Integrator, JointTorques,
     Kinematics, Model, ModelError, Params, State, Vec2, BODY_POINTS,
@@ -194,6 +194,9 @@ pub struct Plant {
     model: Model<Minimax>,
     cfg: PlantConfig,
     state: State,
+    /// The trig terms of `state.q`, kept with it: the touchdown test after a sub-step,
+    /// the next sub-step, the refresh and the kinematics all want them.
+    trig: TrigTerms,
     time: f64,
     foot_forces: FootForces,
     qdd: Coords,
@@ -213,6 +216,7 @@ impl Plant {
         let model = Model::<Minimax>::with_trig(cfg.params)?;
         cfg.ground.validate()?;
         let mut plant = Plant {
+            trig: model.trig_terms(&state.q),
             model,
             cfg,
             state,
@@ -241,6 +245,7 @@ impl Plant {
     /// and the counters.
     pub fn reset(&mut self) -> Result<(), ModelError> {
         self.state = self.initial;
+        self.trig = self.model.trig_terms(&self.state.q);
         self.torques = JointTorques::ZERO;
         self.fresh = false;
         let ground = self.cfg.ground.ground_height;
@@ -251,9 +256,9 @@ impl Plant {
 
     /// Every contact point at the current state, [`CONTACT_POINT_NAMES`] order.
     pub fn contact_points(&self) -> [(&'static str, biped_model::Point); CONTACT_POINTS] {
-        let t = self.model.trig_terms(&self.state.q);
-        let [left, right] = self.model.feet(&t, &self.state);
-        let body = BodyPoint::ALL.map(|b| self.model.body_point(&t, &self.state, b));
+        let t = &self.trig;
+        let [left, right] = self.model.feet(t, &self.state);
+        let body = BodyPoint::ALL.map(|b| self.model.body_point(t, &self.state, b));
         let [torso, hip, knee_l, knee_r] = body;
         let p = [left, right, torso, hip, knee_l, knee_r];
         let mut out = [("", biped_model::Point::default()); CONTACT_POINTS];
@@ -271,12 +276,11 @@ impl Plant {
         e
     }
 
-    /// Records the touchdowns of the sub-step just taken. Heights first (every sub-step);
-    /// a point's velocity only when it touches down.
-    fn record_touchdowns(&mut self) {
+    /// Records the touchdowns of the sub-step just taken, whose trig terms are `t`.
+    /// Heights first (every sub-step); a point's velocity only when it touches down.
+    fn record_touchdowns(&mut self, t: &TrigTerms) {
         let ground = self.cfg.ground.ground_height;
-        let t = self.model.trig_terms(&self.state.q);
-        let [left, right] = self.model.feet(&t, &self.state);
+        let [left, right] = self.model.feet(t, &self.state);
         let p = &self.cfg.params;
         let y0 = self.state.q[idx::Y0];
         let hip = y0 - p.r0 * t.alpha.cos;
@@ -300,7 +304,7 @@ impl Plant {
                             .get(i - 2)
                             .copied()
                             .unwrap_or(BodyPoint::Torso);
-                        self.model.body_point(&t, &self.state, b).vel
+                        self.model.body_point(t, &self.state, b).vel
                     }
                 };
                 let speed = (vel.x * vel.x + vel.y * vel.y).sqrt();
@@ -353,8 +357,7 @@ impl Plant {
 
     /// Every point of the robot.
     pub fn kinematics(&self) -> Kinematics {
-        let t = self.model.trig_terms(&self.state.q);
-        self.model.kinematics_with(&t, &self.state)
+        self.model.kinematics_with(&self.trig, &self.state)
     }
 
     /// Acceleration of the torso mass, world frame (m/s^2).
@@ -370,22 +373,24 @@ impl Plant {
     /// sub-step starts from the held state.
     pub fn substep(&mut self, torques: &JointTorques) -> Result<(), ModelError> {
         let dt = self.cfg.substep as f32;
-        let step = self.integrate(&self.state, torques, dt, MAX_SPLITS);
+        let step = self.integrate(&self.state, &self.trig, torques, dt, MAX_SPLITS);
         self.time += self.cfg.substep;
         self.fresh = false;
         match step {
             Ok((state, total)) => {
                 self.state = state;
                 self.torques = total;
-                self.record_touchdowns();
+                let t = self.model.trig_terms(&state.q);
+                self.record_touchdowns(&t);
+                self.trig = t;
                 Ok(())
             }
             Err(e) => Err(self.fail(e)),
         }
     }
 
-    /// One step of `dt` from `s` under the actuators' `torques` plus the joint stops'
-    /// moments at `s`, held; the state after it and the moments applied. A step whose
+    /// One step of `dt` from `s` (trig terms `t`) under the actuators' `torques` plus the
+    /// joint stops' moments at `s`, held; the state after it and the moments applied. A step whose
     /// velocities change by more than [`CALM_VELOCITY_CHANGE`] (or that the model
     /// refuses) is taken again as two halves, each with the stops at its own start, down
     /// to `splits` halvings: the joint stops are explicit springs, and near the model's
@@ -396,6 +401,7 @@ impl Plant {
     fn integrate(
         &self,
         s: &State,
+        t: &TrigTerms,
         torques: &JointTorques,
         dt: f32,
         splits: u32,
@@ -412,7 +418,7 @@ impl Plant {
             }
             PlantIntegrator::Implicit => {
                 self.model
-                    .step_with_body_contact(&self.cfg.ground, s, &total, dt)
+                    .step_with_body_contact_trig(&self.cfg.ground, t, s, &total, dt)
             }
         };
         let calm = |next: &State| {
@@ -425,8 +431,9 @@ impl Plant {
             Ok(step) if splits == 0 || calm(&step.state) => Ok((step.state, total)),
             Err(e) if splits == 0 => Err(e),
             _ => {
-                let (mid, _) = self.integrate(s, torques, 0.5 * dt, splits - 1)?;
-                self.integrate(&mid, torques, 0.5 * dt, splits - 1)
+                let (mid, _) = self.integrate(s, t, torques, 0.5 * dt, splits - 1)?;
+                let tm = self.model.trig_terms(&mid.q);
+                self.integrate(&mid, &tm, torques, 0.5 * dt, splits - 1)
             }
         }
     }
@@ -441,6 +448,7 @@ impl Plant {
             return Err(self.fail(ModelError::NonFiniteInput(InputKind::Velocity)));
         }
         self.state = state;
+        self.trig = self.model.trig_terms(&state.q);
         self.fresh = false;
         self.refresh()
     }
@@ -449,6 +457,7 @@ impl Plant {
     /// counted and leaves the state as it was.
     pub fn push(&mut self, impulse: Vec2) -> Result<(), ModelError> {
         match self.model.torso_impulse(&self.state, impulse) {
+            // Only the rates change: `trig` stays that of `q`.
             Ok(s) => self.state = s,
             Err(e) => return Err(self.fail(e)),
         }
@@ -486,30 +495,23 @@ impl Plant {
                 self.foot_forces = f;
             }
             PlantIntegrator::Implicit => {
-                let t = self.model.trig_terms(&self.state.q);
+                let t = &self.trig;
                 let h = self.cfg.substep as f32;
                 let held = self.model.implicit_friction(
                     &self.cfg.ground,
-                    &t,
+                    t,
                     &self.state,
                     &self.torques,
                     h,
                 )?;
-                self.foot_forces = self.model.held_friction_forces(
-                    &self.cfg.ground,
-                    &t,
-                    &self.state,
-                    held.tangential,
-                )?;
+                // What `held_friction_forces` gives for `held.tangential`, without the
+                // feet again (its tests are `implicit_friction`'s, passed).
+                self.foot_forces = held.foot_forces;
                 let mut qdd = held.qdd;
-                let body = self.model.body_contact(&self.cfg.ground, &t, &self.state);
+                let body = self.model.body_contact(&self.cfg.ground, t, &self.state);
                 if body.touching {
                     // q'' is linear in the right-hand side: add A^-1 Q.
-                    let dq = self
-                        .model
-                        .mass_matrix(&t)
-                        .factor()?
-                        .solve(&body.generalized);
+                    let dq = self.model.mass_matrix(t).factor()?.solve(&body.generalized);
                     for (a, d) in qdd.iter_mut().zip(dq) {
                         *a += d;
                     }

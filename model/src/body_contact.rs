@@ -280,9 +280,26 @@ impl<T: Trig> Model<T> {
     /// stage's `q''`, not the feet's friction solve); the body points' forces follow the
     /// contact law at every stage. Errors as [`crate::Integrator::step`] does; the input
     /// state is left as it was.
+    #[inline]
     pub fn step_with_body_contact(
         &self,
         ground: &GroundContact,
+        s: &State,
+        m: &JointTorques,
+        dt: f32,
+    ) -> Result<Step, ModelError> {
+        self.step_with_body_contact_trig(ground, &self.trig_terms(&s.q), s, m, dt)
+    }
+
+    /// [`Model::step_with_body_contact`] with the trigonometric terms `t` of `s.q` already
+    /// at hand (a caller that keeps them for its state saves one evaluation a step): the
+    /// same result bit for bit when `t` is [`Model::trig_terms`] of `s.q`. `t` is tested
+    /// for finiteness, not against `s.q`: the terms of another configuration give the
+    /// step of a robot whose mass matrix and contact are that configuration's.
+    pub fn step_with_body_contact_trig(
+        &self,
+        ground: &GroundContact,
+        t: &TrigTerms,
         s: &State,
         m: &JointTorques,
         dt: f32,
@@ -293,17 +310,16 @@ impl<T: Trig> Model<T> {
             return Err(ModelError::NonFiniteInput(InputKind::Step));
         }
         ground.validate()?;
-        let t = self.trig_terms(&s.q);
         // The state, moments, step and ground are tested above: only the trig terms are
         // left of `implicit_friction`'s input tests.
-        check_trig(&t)?;
-        let held = self.implicit_friction_checked_inputs(ground, &t, s, m, dt)?;
+        check_trig(t)?;
+        let held = self.implicit_friction_checked_inputs(ground, t, s, m, dt)?;
         let tangential = held.tangential;
         let mut a1 = held.qdd;
-        let body = self.body_contact(ground, &t, s);
+        let body = self.body_contact(ground, t, s);
         if body.touching {
             // q'' is linear in the right-hand side: add A^-1 Q.
-            let dq = self.mass_matrix(&t).factor()?.solve(&body.generalized);
+            let dq = self.mass_matrix(t).factor()?.solve(&body.generalized);
             for (a, d) in a1.iter_mut().zip(dq) {
                 *a += d;
             }
@@ -311,11 +327,13 @@ impl<T: Trig> Model<T> {
         let next = rk4(s, dt, &a1, |st| {
             self.stage_accelerations(ground, st, m, tangential)
         })?;
-        let foot_forces = self.step_held_friction_forces(ground, &t, s, tangential)?;
+        // The held forces at `s`, as `step_held_friction_forces` would give them: its
+        // tests passed in `implicit_friction` already (the state, the terms, finite normal
+        // and tangential forces).
         if all_finite(&next.q) && all_finite(&next.qd) {
             Ok(Step {
                 state: next,
-                foot_forces,
+                foot_forces: held.foot_forces,
             })
         } else {
             Err(ModelError::NonFiniteResult)

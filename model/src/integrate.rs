@@ -38,6 +38,10 @@ pub struct ImplicitFriction {
     pub tangential: [f32; 2],
     /// `q''` at the state with those forces and the contact law's normal forces.
     pub qdd: Coords,
+    /// The foot forces those tangential forces make at the state: what
+    /// [`Model::held_friction_forces`] returns for them (the same bits), for a caller
+    /// that wants the forces without evaluating the feet a second time (N).
+    pub foot_forces: FootForces,
 }
 
 /// The outcome of one step.
@@ -237,6 +241,18 @@ impl<T: Trig> Model<T> {
             left: Vec2::new(0.0, normal[0]),
             right: Vec2::new(0.0, normal[1]),
         };
+        // `held_friction_forces_unchecked` at `s` for the final tangential forces, from
+        // the normal forces at hand (the same feet and contact law: the same bits).
+        let held = |tangential: [f32; 2]| FootForces {
+            left: Vec2::new(
+                clamp_symmetric(tangential[0], g.friction * normal[0]),
+                normal[0],
+            ),
+            right: Vec2::new(
+                clamp_symmetric(tangential[1], g.friction * normal[1]),
+                normal[1],
+            ),
+        };
         let ldl = self.mass_matrix(t).factor()?;
         let qdd0 = ldl.solve(&self.rhs(t, &s.qd, m, &f0));
         if b[0] <= 0.0 && b[1] <= 0.0 {
@@ -245,6 +261,7 @@ impl<T: Trig> Model<T> {
                 Ok(ImplicitFriction {
                     tangential: [0.0, 0.0],
                     qdd: qdd0,
+                    foot_forces: held([0.0, 0.0]),
                 })
             } else {
                 Err(ModelError::NonFiniteResult)
@@ -285,7 +302,11 @@ impl<T: Trig> Model<T> {
             *a += l * tangential[0] + r * tangential[1];
         }
         if all_finite(&tangential) && all_finite(&qdd) {
-            Ok(ImplicitFriction { tangential, qdd })
+            Ok(ImplicitFriction {
+                tangential,
+                qdd,
+                foot_forces: held(tangential),
+            })
         } else {
             Err(ModelError::NonFiniteResult)
         }
@@ -411,10 +432,7 @@ impl Integrator {
                     let forces = model.held_friction_forces_unchecked(g, &t, st, tangential);
                     model.solve_checked(&t, &st.qd, m, &forces)
                 })?;
-                (
-                    next,
-                    model.held_friction_forces_unchecked(g, &t, s, tangential),
-                )
+                (next, held.foot_forces)
             }
         };
         let f = &foot_forces;

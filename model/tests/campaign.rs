@@ -353,6 +353,7 @@ impl Values for ImplicitFriction {
     fn values(&self, out: &mut Vec<f32>) {
         self.tangential.values(out);
         self.qdd.values(out);
+        self.foot_forces.values(out);
     }
 }
 impl Values for Step {

@@ -162,18 +162,37 @@ impl<T: Trig> Model<T> {
 
     /// The ground's forces on the body points (the law of [`GroundContact::force`] at
     /// each) and their generalised force, from precomputed trig terms.
+    #[inline]
     pub fn body_contact(&self, ground: &GroundContact, t: &TrigTerms, s: &State) -> BodyContact {
-        let mut out = BodyContact::default();
-        // Cheap test first: a standing robot has every body point well above the ground,
-        // and then nothing else is computed.
+        // Cheap test first, inlined: a standing robot has every body point well above the
+        // ground, and then nothing else is computed.
+        let heights = self.body_point_heights(t, s);
+        if heights.iter().all(|&y| y >= ground.ground_height) {
+            return BodyContact::default();
+        }
+        self.body_contact_touching(ground, t, s, &heights)
+    }
+
+    /// The heights of the body points (m), [`BodyPoint::ALL`] order.
+    #[inline(always)]
+    fn body_point_heights(&self, t: &TrigTerms, s: &State) -> [f32; BODY_POINTS] {
         let p = &self.p;
         let y0 = s.q[idx::Y0];
         let hy = y0 - p.r0 * t.alpha.cos;
-        let heights = [y0, hy, hy - p.l1 * t.thigh_l.cos, hy - p.l1 * t.thigh_r.cos];
-        if heights.iter().all(|&y| y >= ground.ground_height) {
-            return out;
-        }
-        for (point, &y) in BodyPoint::ALL.iter().zip(&heights) {
+        [y0, hy, hy - p.l1 * t.thigh_l.cos, hy - p.l1 * t.thigh_r.cos]
+    }
+
+    /// [`Model::body_contact`] once a point is below the ground (or a height is NaN).
+    #[inline(never)]
+    fn body_contact_touching(
+        &self,
+        ground: &GroundContact,
+        t: &TrigTerms,
+        s: &State,
+        heights: &[f32; BODY_POINTS],
+    ) -> BodyContact {
+        let mut out = BodyContact::default();
+        for (point, &y) in BodyPoint::ALL.iter().zip(heights) {
             if y >= ground.ground_height {
                 continue;
             }

@@ -9,8 +9,9 @@
 //! whenever the bus falls idle the lowest identifier among the nodes' queue heads wins,
 //! so a low-priority flood only takes the bus time the others leave idle.
 
+use std::cell::{RefCell, RefMut};
 use std::collections::VecDeque;
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::rc::Rc;
 
 use biped_firmware::protocol::frame::{CAN_EFF_MASK, CAN_SFF_MASK};
 use biped_firmware::protocol::CanFrame;
@@ -571,7 +572,7 @@ pub const FIRMWARE_TX_MAILBOXES: usize = 8;
 /// HAL runs on it unchanged. Cloning gives another handle to the same controller.
 #[derive(Debug, Clone)]
 pub struct SimCan {
-    inner: Arc<Mutex<EndpointInner>>,
+    inner: Rc<RefCell<EndpointInner>>,
 }
 
 impl SimCan {
@@ -585,7 +586,7 @@ impl SimCan {
     /// mailboxes.
     pub fn new(rx_capacity: usize, tx_capacity: usize) -> Self {
         SimCan {
-            inner: Arc::new(Mutex::new(EndpointInner {
+            inner: Rc::new(RefCell::new(EndpointInner {
                 rx: VecDeque::with_capacity(rx_capacity),
                 tx: VecDeque::with_capacity(tx_capacity),
                 rx_capacity: rx_capacity.max(1),
@@ -596,9 +597,13 @@ impl SimCan {
         }
     }
 
-    fn lock(&self) -> MutexGuard<'_, EndpointInner> {
-        // A panic while holding the lock leaves plain queues behind: still usable.
-        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    /// The controller's queues. A `RefCell`, not a `Mutex`: the world and the firmware
+    /// that share a controller run on one thread (a sweep's run, a `run`), and the
+    /// firmware's CAN HAL takes it once a frame, about ten times a period, where a lock
+    /// was two atomic operations each (2-3 % of a sweep run). Every method borrows it for
+    /// its own body only and calls no other, so the borrow cannot fail.
+    fn lock(&self) -> RefMut<'_, EndpointInner> {
+        self.inner.borrow_mut()
     }
 
     /// Simulator side: a frame arrives from the bus. Dropped (and counted) if the FIFO is
@@ -607,7 +612,7 @@ impl SimCan {
         self.deliver_all([frame]);
     }
 
-    /// [`deliver`](Self::deliver) of each of `frames` in order, under one lock.
+    /// [`deliver`](Self::deliver) of each of `frames` in order, under one borrow.
     pub fn deliver_all(&self, frames: impl IntoIterator<Item = CanFrame>) {
         let mut g = self.lock();
         for frame in frames {

@@ -105,9 +105,9 @@ pub(crate) fn all_finite(values: &[f32]) -> bool {
 #[inline(always)]
 fn non_finite_bits(values: &[f32]) -> u32 {
     const EXPONENT: u32 = 0x7f80_0000;
-    values
-        .iter()
-        .fold(0, |acc, v| acc | u32::from(v.to_bits() & EXPONENT == EXPONENT))
+    values.iter().fold(0, |acc, v| {
+        acc | u32::from(v.to_bits() & EXPONENT == EXPONENT)
+    })
 }
 
 /// [`all_finite`] of four lists together, for a hot test whose failure takes a checked

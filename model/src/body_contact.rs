@@ -20,7 +20,7 @@
 
 use crate::contact::GroundContact;
 use crate::dynamics::{check_inputs, check_solve_inputs, check_state, check_trig, trig_values};
-use crate::error::{all_finite, all_finite_4, InputKind, ModelError};
+use crate::error::{all_finite, sum_of, InputKind, ModelError};
 use crate::integrate::{rk4, Step};
 use crate::kinematics::Point;
 use crate::params::Model;
@@ -249,12 +249,11 @@ impl<T: Trig> Model<T> {
         tangential: [f32; 2],
     ) -> Result<FootForces, ModelError> {
         let f = self.held_friction_forces_unchecked(ground, t, st, tangential);
-        if all_finite_4(
-            &st.q,
-            &st.qd,
-            &trig_values(t),
-            &[f.left.x, f.left.y, f.right.x, f.right.y],
-        ) {
+        let sum = sum_of(&st.q)
+            + sum_of(&st.qd)
+            + sum_of(&trig_values(t))
+            + sum_of(&[f.left.x, f.left.y, f.right.x, f.right.y]);
+        if sum * 0.0 == 0.0 {
             Ok(f)
         } else {
             self.held_friction_forces_cold(ground, t, st, tangential)

@@ -32,13 +32,7 @@ pub(crate) fn check_state(s: &State) -> Result<(), ModelError> {
 /// Every value of precomputed trig terms finite: they come from the positions, so a
 /// non-finite one is a [`InputKind::Position`].
 pub(crate) fn check_trig(t: &TrigTerms) -> Result<(), ModelError> {
-    // Finite terms are within [-1, 1]: their sum cannot overflow, so the sum's test (kept
-    // off x86-64) and `all_finite` agree.
-    #[cfg(target_arch = "x86_64")]
-    let ok = all_finite(&trig_values(t));
-    #[cfg(not(target_arch = "x86_64"))]
-    let ok = sum_of(&trig_values(t)) * 0.0 == 0.0;
-    if ok {
+    if sum_of(&trig_values(t)) * 0.0 == 0.0 {
         Ok(())
     } else {
         Err(ModelError::NonFiniteInput(InputKind::Position))

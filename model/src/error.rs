@@ -76,55 +76,15 @@ impl core::fmt::Display for ModelError {
 
 impl core::error::Error for ModelError {}
 
-/// `true` when every value is finite. Branch-free.
-///
-/// On x86-64 from the bits: a value is not finite exactly when its exponent field is all
-/// ones, and the OR of those tests has no chain of dependent float adds (4 cycles each)
-/// for the processor to wait on; the compiler does it 4 values an instruction. Elsewhere
-/// (the M4F, one float lane, where the code is what the firmware figures were measured
-/// with) `v * 0` is `0` for finite `v` and NaN for NaN or +-inf, so the sum is NaN
-/// exactly when one input is not finite. The same answer either way.
+/// `true` when every value is finite. Branch-free: `v * 0` is `0` for finite `v` and NaN
+/// for NaN or +-inf, so the sum is NaN exactly when one input is not finite.
 #[inline(always)]
 pub(crate) fn all_finite(values: &[f32]) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        non_finite_bits(values) == 0
+    let mut acc = 0.0f32;
+    for &v in values {
+        acc += v * 0.0;
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let mut acc = 0.0f32;
-        for &v in values {
-            acc += v * 0.0;
-        }
-        acc == 0.0
-    }
-}
-
-/// Non-zero when a value is not finite (its exponent field all ones).
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn non_finite_bits(values: &[f32]) -> u32 {
-    const EXPONENT: u32 = 0x7f80_0000;
-    values.iter().fold(0, |acc, v| {
-        acc | u32::from(v.to_bits() & EXPONENT == EXPONENT)
-    })
-}
-
-/// [`all_finite`] of four lists together, for a hot test whose failure takes a checked
-/// path that finds the exact error (so that only the answer "all finite" matters). On
-/// x86-64 from the bits, as `all_finite`; elsewhere one sum of everything, as it was
-/// (a sum of finite values that overflows takes the checked path too, which then finds
-/// nothing wrong and gives the same result).
-#[inline(always)]
-pub(crate) fn all_finite_4(a: &[f32], b: &[f32], c: &[f32], d: &[f32]) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        (non_finite_bits(a) | non_finite_bits(b) | non_finite_bits(c) | non_finite_bits(d)) == 0
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        (sum_of(a) + sum_of(b) + sum_of(c) + sum_of(d)) * 0.0 == 0.0
-    }
+    acc == 0.0
 }
 
 /// The sum of the values: NaN and infinities propagate through it, so it is finite only

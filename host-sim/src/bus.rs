@@ -9,9 +9,8 @@
 //! whenever the bus falls idle the lowest identifier among the nodes' queue heads wins,
 //! so a low-priority flood only takes the bus time the others leave idle.
 
-use std::cell::{RefCell, RefMut};
 use std::collections::VecDeque;
-use std::rc::Rc;
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use biped_firmware::protocol::frame::{CAN_EFF_MASK, CAN_SFF_MASK};
 use biped_firmware::protocol::CanFrame;
@@ -572,7 +571,7 @@ pub const FIRMWARE_TX_MAILBOXES: usize = 8;
 /// HAL runs on it unchanged. Cloning gives another handle to the same controller.
 #[derive(Debug, Clone)]
 pub struct SimCan {
-    inner: Rc<RefCell<EndpointInner>>,
+    inner: Arc<Mutex<EndpointInner>>,
 }
 
 impl SimCan {
@@ -586,7 +585,7 @@ impl SimCan {
     /// mailboxes.
     pub fn new(rx_capacity: usize, tx_capacity: usize) -> Self {
         SimCan {
-            inner: Rc::new(RefCell::new(EndpointInner {
+            inner: Arc::new(Mutex::new(EndpointInner {
                 rx: VecDeque::with_capacity(rx_capacity),
                 tx: VecDeque::with_capacity(tx_capacity),
                 rx_capacity: rx_capacity.max(1),
@@ -597,13 +596,9 @@ impl SimCan {
         }
     }
 
-    /// The controller's queues. A `RefCell`, not a `Mutex`: the world and the firmware
-    /// that share a controller run on one thread (a sweep's run, a `run`), and the
-    /// firmware's CAN HAL takes it once a frame, about ten times a period, where a lock
-    /// was two atomic operations each (2-3 % of a sweep run). Every method borrows it for
-    /// its own body only and calls no other, so the borrow cannot fail.
-    fn lock(&self) -> RefMut<'_, EndpointInner> {
-        self.inner.borrow_mut()
+    fn lock(&self) -> MutexGuard<'_, EndpointInner> {
+        // A panic while holding the lock leaves plain queues behind: still usable.
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// Simulator side: a frame arrives from the bus. Dropped (and counted) if the FIFO is
@@ -612,7 +607,7 @@ impl SimCan {
         self.deliver_all([frame]);
     }
 
-    /// [`deliver`](Self::deliver) of each of `frames` in order, under one borrow.
+    /// [`deliver`](Self::deliver) of each of `frames` in order, under one lock.
     pub fn deliver_all(&self, frames: impl IntoIterator<Item = CanFrame>) {
         let mut g = self.lock();
         for frame in frames {

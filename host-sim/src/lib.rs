@@ -28,3 +28,12 @@ pub mod sweep;
 pub mod time;
 pub mod trace;
 pub mod world;
+
+// The Python binding's `Sim` keeps a `World` and a `FirmwareController` behind a `Mutex`
+// and runs them on whichever thread calls it, so both must stay `Send` (an `Rc` in the
+// bus once broke that); `python/` is its own workspace, so this is where it shows.
+const _: () = {
+    const fn assert_send<T: Send>() {}
+    assert_send::<world::World>();
+    assert_send::<firmware::FirmwareController>();
+};

@@ -567,7 +567,7 @@ impl World {
         for d in &out {
             self.route(d);
         }
-        // The firmware's share in one go (one borrow of its controller, not one a frame): it
+        // The firmware's share in one go (one lock of its controller, not one a frame): it
         // reads its FIFO only in its tick, after this.
         if let Some(fw) = &self.firmware {
             fw.deliver_all(

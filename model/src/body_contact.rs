@@ -312,9 +312,12 @@ impl<T: Trig> Model<T> {
 
     /// [`Model::step_with_body_contact`] with the trigonometric terms `t` of `s.q` already
     /// at hand (a caller that keeps them for its state saves one evaluation a step): the
-    /// same result bit for bit when `t` is [`Model::trig_terms`] of `s.q`. `t` is tested
-    /// for finiteness, not against `s.q`: the terms of another configuration give the
-    /// step of a robot whose mass matrix and contact are that configuration's.
+    /// same result bit for bit when `t` is [`Model::trig_terms`] of `s.q`, which it must
+    /// be. `t` is tested for finiteness only (a non-finite term is
+    /// [`ModelError::NonFiniteInput`] of [`InputKind::Position`]), not against `s.q`:
+    /// with other terms the first stage and the returned foot forces use them while the
+    /// later stages evaluate their own, so the result is no robot's step (still checked
+    /// finite, never a panic).
     pub fn step_with_body_contact_trig(
         &self,
         ground: &GroundContact,

@@ -807,6 +807,14 @@ fn one_input(g: &mut Gen, tally: &mut Tally, rabbit: &Model) {
         || format!("{ground:?} {s:?} {m:?} dt {dt_step:e}"),
         || model.step_with_body_contact(&ground, &s, &m, dt_step),
     );
+    // The campaign's terms `t` need not be those of `s.q` (hostile terms): finite ones
+    // give a checked result, never a panic or a non-finite `Ok`.
+    tally.checked(
+        "Model::step_with_body_contact_trig",
+        inputs_finite!(&ground, &t, &s, &m, &dt_step),
+        || format!("{ground:?} {t:?} {s:?} {m:?} dt {dt_step:e}"),
+        || model.step_with_body_contact_trig(&ground, &t, &s, &m, dt_step),
+    );
 }
 
 /// The campaign for `n` inputs from `seed`; panics are caught, their messages kept.

@@ -86,3 +86,81 @@ fn a_planted_foot_is_held_still_in_one_step() {
     }
     assert!(ve.iter().any(|v| v.abs() > 4e-3), "explicit {ve:?}");
 }
+
+/// A small deterministic generator for the states below (xorshift64*), uniform in
+/// `[lo, hi)`.
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let u = (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32 / (1u64 << 24) as f32;
+        lo + (hi - lo) * u
+    }
+}
+
+/// States around the planted pose: feet from 5 mm above the ground (no normal force, the
+/// early return) to 5 mm deep, every coordinate and rate perturbed.
+fn random_states(n: usize) -> Vec<(Model, State)> {
+    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    (0..n)
+        .map(|_| {
+            let (model, mut s) = planted(rng.uniform(-5e-3, 5e-3));
+            for q in s.q.iter_mut().skip(2) {
+                *q += rng.uniform(-0.05, 0.05);
+            }
+            for v in &mut s.qd {
+                *v = rng.uniform(-1.0, 1.0);
+            }
+            (model, s)
+        })
+        .collect()
+}
+
+#[test]
+fn the_carried_foot_forces_are_held_friction_forces_bit_for_bit() {
+    let ground = GroundContact::DEFAULT;
+    let m = JointTorques::from_array([10.0, -5.0, 20.0, -15.0]);
+    let (mut touching, mut free) = (0, 0);
+    for (model, s) in random_states(400) {
+        let t = model.trig_terms(&s.q);
+        let f = model
+            .implicit_friction(&ground, &t, &s, &m, 0.25e-3)
+            .unwrap();
+        let held = model
+            .held_friction_forces(&ground, &t, &s, f.tangential)
+            .unwrap();
+        for (a, b) in [
+            (f.foot_forces.left, held.left),
+            (f.foot_forces.right, held.right),
+        ] {
+            assert_eq!(a.x.to_bits(), b.x.to_bits(), "{s:?}");
+            assert_eq!(a.y.to_bits(), b.y.to_bits(), "{s:?}");
+        }
+        if held.left.y > 0.0 || held.right.y > 0.0 {
+            touching += 1;
+        } else {
+            free += 1;
+        }
+    }
+    // Both branches were met.
+    assert!(
+        touching > 50 && free > 50,
+        "{touching} touching, {free} free"
+    );
+}
+
+#[test]
+fn the_step_from_given_trig_terms_is_the_step() {
+    let ground = GroundContact::DEFAULT;
+    let m = JointTorques::from_array([10.0, -5.0, 20.0, -15.0]);
+    for (model, s) in random_states(200) {
+        let a = model.step_with_body_contact(&ground, &s, &m, 0.25e-3);
+        let b =
+            model.step_with_body_contact_trig(&ground, &model.trig_terms(&s.q), &s, &m, 0.25e-3);
+        assert_eq!(a, b, "{s:?}");
+        assert!(a.is_ok(), "{a:?}");
+    }
+}

@@ -504,9 +504,6 @@ impl Plant {
                     &self.torques,
                     h,
                 )?;
-                // What `held_friction_forces` gives for `held.tangential`, without the
-                // feet again (its tests are `implicit_friction`'s, passed).
-                self.foot_forces = held.foot_forces;
                 let mut qdd = held.qdd;
                 let body = self.model.body_contact(&self.cfg.ground, t, &self.state);
                 if body.touching {
@@ -519,7 +516,11 @@ impl Plant {
                         return Err(ModelError::NonFiniteResult);
                     }
                 }
+                // Both or neither (a failure above keeps the previous pair). The forces
+                // are what `held_friction_forces` gives for `held.tangential`, without
+                // the feet again (its tests are `implicit_friction`'s, passed).
                 self.qdd = qdd;
+                self.foot_forces = held.foot_forces;
             }
         }
         Ok(())

@@ -245,8 +245,8 @@
 //!   0.8 on some steps; stride-map |lambda| 0.34 at 0.8 m/s (0.34 / 0.33 / 0.38 at the
 //!   three perturbation sizes, spread 15 %). Input-output linearisation in place of the
 //!   PD (measured, not adopted: gait/README.md, "Input-output linearisation in the
-//!   firmware") walks the 0.57-bound table at CoT 0.098 and |lambda| 0.525, but with
-//!   3.4 cm of clearance and a fall in the 1.2 -> 0.3 m/s profile.
+//!   firmware") walks the 0.57-bound table at CoT 0.098 and |lambda| 0.53 with 5.3 cm
+//!   of clearance, but falls in the profile's 1.2 -> 0.3 m/s ramp down.
 //!   A stop through the bus (`MotionCommand` stand after 6 s of walking): Stand 2.3 /
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.

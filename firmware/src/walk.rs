@@ -1,8 +1,7 @@
 //! The walking controller: hybrid-zero-dynamics virtual constraints from the gait
 //! library ([`table::GAITS`], made by `biped-gait`), degree-5 Bezier polynomials in the
 //! phase, tracked by joint PD about them plus the model's inverse-dynamics feed-forward
-//! along the gait; input-output linearisation on the estimated velocities is an option
-//! ([`WalkConfig::io_linearise`], off).
+//! along the gait (no input-output linearisation through estimated velocities).
 //!
 //! Each tick, in stance-leg coordinates (`q_a = [beta_st, beta_sw, gamma_st, gamma_sw]`):
 //! 0. Torso tilt: the Walker's own, the gyro integrated with the bias frozen at the walk's
@@ -535,35 +534,6 @@ pub struct WalkConfig {
     /// 301-600 falls: 80 (none) 27 / 29, 65: 11 / 20, 50: 11 / 19, 30: 27 / 30. NaN or
     /// negative: no cap.
     pub push_off_swing_hip_nm: f32,
-    /// Step 4 by input-output linearisation instead of joint PD plus the feed-forward
-    /// along the gait (as `biped-gait`'s `plant.rs` controller; see
-    /// `Walker::io_torques`). Off by default: on the library gait through biped-sim it
-    /// walks (CoT 0.121, |lambda| 0.347 rough, mid-swing clearance 3.5 cm against the
-    /// PD's 0.115, 0.344, 5.5 cm); what it buys is that gaits designed with a relaxed
-    /// eigenvalue bound keep their orbit through the servos' lag (gait/README.md, "Input-
-    /// output linearisation in the firmware").
-    pub io_linearise: bool,
-    /// Input-output linearisation: the outputs' wanted accelerations are `v = kp e + kd
-    /// e'` (`e` the errors reference - measured, on `[alpha (world), beta_sw, gamma_st,
-    /// gamma_sw]`) with this stiffness (1/s^2) ...
-    pub io_kp: [f32; 4],
-    /// ... and this damping (1/s). 200 and 20 (`plant.rs`'s 400 and 40 let a relaxed
-    /// gait's work per step climb through biped-sim's servos).
-    pub io_kd: [f32; 4],
-    /// Input-output linearisation: this fraction of the joint PD (0..=1) is added to its
-    /// moments, with the torso's priority as without it (0: none).
-    pub io_pd_scale: f32,
-    /// Input-output linearisation only from this many ticks after a touchdown, the PD
-    /// before (30). From the touchdown on, the old stance foot is still loaded on the
-    /// ground while the pinned model takes it as free: on the plant's true state the
-    /// 0.55 gait fell after 26-28 steps with 0, walked 40 steps at 10, 30 and 60.
-    pub io_start_ticks: u32,
-    /// Input-output linearisation: the moments sent lead the servos' first-order lag
-    /// and command latency: `u + k (u - u_prev)` with this `k` (3; 0: none). Through
-    /// biped-sim (1 ms lag, one frame of latency) the relaxed gaits drifted with 0-1
-    /// (work per step rising from 15 to 20-25 J), 2 held the 0.55 gait, 2.5-3 the 0.57
-    /// gait; tuned for those servos, not for SimHal's one period of delay.
-    pub io_torque_lead: f32,
     /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
     /// the Robot sets it for a payload its stand has estimated.
     pub load_torso_lean_rad: f32,
@@ -647,12 +617,6 @@ impl WalkConfig {
         push_off_stall_rise_m: 0.045,
         push_off_stall_energy: 0.05,
         push_off_swing_hip_nm: 50.0,
-        io_linearise: false,
-        io_kp: [200.0, 200.0, 200.0, 800.0],
-        io_kd: [20.0, 20.0, 20.0, 40.0],
-        io_pd_scale: 0.0,
-        io_start_ticks: 30,
-        io_torque_lead: 3.0,
         load_torso_lean_rad: 0.0,
     };
 }
@@ -977,9 +941,6 @@ pub struct Walker {
     brake_steps: u32,
     /// The last level check's tilt error (rad).
     level_error: f32,
-    /// The last tick's moments before the lead (N m, model joint order; input-output
-    /// linearisation's [`WalkConfig::io_torque_lead`]).
-    last_torques: [f32; 4],
 }
 
 /// The stance foot's Jacobian rows `(dx/dq, dy/dq)` and `J' q'` (m/s^2).
@@ -1056,12 +1017,9 @@ struct Pinned {
     qdd: [f32; DOF],
     /// The stance foot's force (N).
     force: Vec2,
-    /// The velocities the dynamics were evaluated at (`state` with the outputs' and the
-    /// torso's rates along the gait, or the measured ones when linearising).
+    /// The nominal velocities the dynamics were evaluated at (`state` with the outputs'
+    /// and the torso's rates along the gait).
     nominal: State,
-    /// With input-output linearisation, the moments per unit (rad/s^2) of the swing
-    /// hip's wanted acceleration `v_1` (N m s^2/rad; zero without).
-    swing_hip_unit: [f32; 4],
 }
 
 /// The feed-forward at the positions of `state` (trig terms `t`), the outputs moving along
@@ -1086,79 +1044,35 @@ fn pinned_feed_forward<T: Trig>(
     rate: f32,
     stance: Leg,
 ) -> Option<Pinned> {
-    pinned_solve(model, t, state, d, rate, stance, None)
-}
-
-/// Input-output linearisation's terms for [`pinned_solve`]: the measured velocities and
-/// the outputs' wanted accelerations beyond the gait's.
-#[derive(Debug, Clone, Copy)]
-struct Linearise<'a> {
-    /// The measured (estimated) rates `q'` the dynamics are evaluated at (rad/s).
-    qd: &'a [f32; DOF],
-    /// `v` on the outputs `[alpha (world), beta_sw, gamma_st, gamma_sw]` (rad/s^2).
-    v: [f32; 4],
-}
-
-/// [`pinned_feed_forward`], or with `io` the input-output linearisation on the same
-/// pinned system: `b` and `J' q'` at the measured rates, and the outputs' accelerations
-/// `h'' theta'^2 + h' theta'' + v`, where `v` on the world-frame torso enters `beta_st''`
-/// as `v_0 + v_2 / 2` (`beta_st = alpha + gamma_st / 2 - theta`). Then also the moments
-/// per unit of the swing hip's `v_1` (with zero velocities), for the torso's priority.
-fn pinned_solve<T: Trig>(
-    model: &Model<T>,
-    t: &TrigTerms,
-    state: &State,
-    d: &Desired,
-    rate: f32,
-    stance: Leg,
-    io: Option<Linearise<'_>>,
-) -> Option<Pinned> {
     let joints = stance.joints();
-    let [j_bst, j_bsw, j_gst, j_gsw] = joints;
+    let [j_bst, _, j_gst, _] = joints;
     let [dh0, _, dh2, _] = d.dh;
-    let ea = 1.0 + dh0 - 0.5 * dh2;
+    // Nominal velocities of the outputs and the torso (the base's do not enter `b` or
+    // `J' q'`).
     let mut s = *state;
-    if let Some(l) = &io {
-        // The measured rates of the torso and the joints (the base's do not enter `b`
-        // or `J' q'`).
-        for j in [idx::ALPHA, j_bst, j_bsw, j_gst, j_gsw] {
-            if let (Some(v), Some(m)) = (s.qd.get_mut(j), l.qd.get(j)) {
-                *v = *m;
-            }
+    for (&j, dh) in joints.iter().zip(&d.dh) {
+        if let Some(v) = s.qd.get_mut(j) {
+            *v = dh * rate;
         }
-    } else {
-        // Nominal velocities of the outputs and the torso (the base's do not enter `b`
-        // or `J' q'`).
-        for (&j, dh) in joints.iter().zip(&d.dh) {
-            if let Some(v) = s.qd.get_mut(j) {
-                *v = dh * rate;
-            }
-        }
-        // alpha = theta + beta_st - gamma_st / 2, so
-        // alpha'' = (c0 - c2 / 2) + (1 + dh0 - dh2 / 2) theta''.
-        if let Some(v) = s.qd.get_mut(idx::ALPHA) {
-            *v = ea * rate;
-        }
+    }
+    // alpha = theta + beta_st - gamma_st / 2, so
+    // alpha'' = (c0 - c2 / 2) + (1 + dh0 - dh2 / 2) theta''.
+    let ea = 1.0 + dh0 - 0.5 * dh2;
+    if let Some(v) = s.qd.get_mut(idx::ALPHA) {
+        *v = ea * rate;
     }
     let rate2 = rate * rate;
     let [c0, _, c2, _] = d.ddh.map(|x| x * rate2);
-    let [v0, v1, v2, v3] = io.map_or([0.0; 4], |l| l.v);
     // `p` and `E`'s torso column, on `[alpha, beta_l, beta_r, gamma_l, gamma_r]`.
     let mut p = [0.0f32; DOF];
     let mut e = [0.0f32; DOF];
     if let (Some(pa), Some(ee)) = (p.get_mut(idx::ALPHA), e.get_mut(idx::ALPHA)) {
-        *pa = c0 - 0.5 * c2 + v0;
+        *pa = c0 - 0.5 * c2;
         *ee = ea;
     }
-    for (((&j, ddh), dh), vj) in
-        joints
-            .iter()
-            .zip(&d.ddh)
-            .zip(&d.dh)
-            .zip([v0 + 0.5 * v2, v1, v2, v3])
-    {
+    for ((&j, ddh), dh) in joints.iter().zip(&d.ddh).zip(&d.dh) {
         if let Some(v) = p.get_mut(j) {
-            *v = ddh * rate2 + vj;
+            *v = ddh * rate2;
         }
         if let Some(v) = e.get_mut(j) {
             *v = *dh;
@@ -1219,48 +1133,14 @@ fn pinned_solve<T: Trig>(
     *x = r3 - kx * ua;
     *y = r4 - ky * ua;
     let torques = joint_moments(&a.mul_vec(&qdd), &b0, &jx, &jy, force);
-    // The moments per unit of the swing hip's `v_1`: the same system with `p` its unit
-    // vector, no velocity terms (`J` is zero on the swing hip).
-    let swing_hip_unit = if io.is_some() {
-        let mut w = [0.0f32; DOF];
-        if let Some(x) = w.get_mut(j_bsw) {
-            *x = 1.0;
-        }
-        let [aw_x, aw_y, aw_a] = base_rows(&w);
-        let (gx0, gy0) = (aw_x, aw_y);
-        let ub = (-aw_a + jxa * gx0 + jya * gy0) / inertia;
-        let f = Vec2::new(gx0 + fx1 * ub, gy0 + fy1 * ub);
-        for (q, ei) in w.iter_mut().zip(&e) {
-            *q += ub * ei;
-        }
-        let [x, y, ..] = &mut w;
-        *x = -kx * ub;
-        *y = -ky * ub;
-        joint_moments(&a.mul_vec(&w), &[0.0; DOF], &jx, &jy, f)
-    } else {
-        [0.0; 4]
-    };
-    (torques.iter().all(|v| v.is_finite())
-        && swing_hip_unit.iter().all(|v| v.is_finite())
-        && force.x.is_finite()
-        && force.y.is_finite())
-    .then_some(Pinned {
-        torques,
-        qdd,
-        force,
-        nominal: s,
-        swing_hip_unit,
-    })
-}
-
-/// The slot of a model joint index in `[beta_l, beta_r, gamma_l, gamma_r]`.
-fn slot(i: usize) -> usize {
-    match i {
-        i if i == idx::BETA_L => 0,
-        i if i == idx::BETA_R => 1,
-        i if i == idx::GAMMA_L => 2,
-        _ => 3,
-    }
+    (torques.iter().all(|v| v.is_finite()) && force.x.is_finite() && force.y.is_finite()).then_some(
+        Pinned {
+            torques,
+            qdd,
+            force,
+            nominal: s,
+        },
+    )
 }
 
 /// The nominal torso angle at a phase: `alpha = theta + h_0 - h_2 / 2` (rad), and its
@@ -1331,7 +1211,6 @@ impl Walker {
             settling: false,
             brake_steps: 0,
             level_error: 0.0,
-            last_torques: [0.0; 4],
         }
     }
 
@@ -1535,153 +1414,6 @@ impl Walker {
         pinned_feed_forward(model, t, state, d, rate, self.stance)
             .map(|p| p.torques)
             .ok_or(ModelError::NonFiniteResult)
-    }
-
-    /// Step 4's joint PD (its gains times `scale`) about the references added to `ff`
-    /// (the feed-forward along the gait, [`Walker::feed_forward`], or the input-output
-    /// linearisation's moments), in model joint order: the torso's feedback through the
-    /// stance hip less the swing hip's, the swing hip's cut so that the stance hip stays
-    /// within its limit. `sig` is `[reference, reference_rate, measured, measured_rate]`
-    /// on the outputs `[alpha (world), beta_sw, gamma_st, gamma_sw]` (rad, rad/s).
-    #[allow(clippy::too_many_arguments)]
-    fn pd_torques(
-        &self,
-        ctrl: &ControllerConfig,
-        ff: [f32; 4],
-        scale: f32,
-        sig: [&[f32; 4]; 4],
-    ) -> [f32; 4] {
-        let cfg = &self.cfg;
-        let [reference, reference_rate, measured, measured_rate] = sig;
-        let [j_bst, j_bsw, j_gst, j_gsw] = self.stance.joints();
-        let mut fb = [0.0f32; 4];
-
-        let gains = [
-            (cfg.torso_kp, cfg.torso_kd),
-            (cfg.swing_hip_kp, cfg.swing_hip_kd),
-            (cfg.stance_knee_kp, cfg.stance_knee_kd),
-            (cfg.swing_knee_kp, cfg.swing_knee_kd),
-        ];
-        for ((((f, (kp, kd)), r), rd), (m, md)) in fb
-            .iter_mut()
-            .zip(gains)
-            .zip(reference)
-            .zip(reference_rate)
-            .zip(measured.iter().zip(measured_rate))
-        {
-            *f = scale * kp * (r - m) + scale * kd * (rd - md);
-        }
-        let [f_torso, f_bsw, f_gst, f_gsw] = fb;
-        // ff is in model joint order [beta_l, beta_r, gamma_l, gamma_r].
-        let mut torques = ff;
-        // The torso is turned by the sum of the hip moments: the stance hip gives the
-        // torso's feedback less the swing hip's. The torso comes first: the swing hip's
-        // feedback is cut so that the stance hip stays within its limit (a swing hip
-        // pulling at its limit would otherwise throw the torso back through the stance
-        // hip's compensation).
-        let hip_lim = ctrl.hip_torque_limit_nm;
-        let ff_st = torques.get(slot(j_bst)).copied().unwrap_or(0.0);
-        let ff_sw = torques.get(slot(j_bsw)).copied().unwrap_or(0.0);
-        let f_torso = clamp_abs(f_torso, hip_lim);
-        // ff_st + f_torso - f_bsw within [-lim, lim]  <=>  f_bsw within
-        // [ff_st + f_torso - lim, ff_st + f_torso + lim].
-        let base = ff_st + f_torso;
-        let f_bsw = clamp(f_bsw, base - hip_lim, base + hip_lim);
-        // ... and the swing hip's own limit.
-        let f_bsw = clamp(f_bsw, -hip_lim - ff_sw, hip_lim - ff_sw);
-        // After a push-off the swing leg comes back gently (see
-        // `WalkConfig::push_off_swing_hip_nm`).
-        let cap = cfg.push_off_swing_hip_nm;
-        let f_bsw = if self.push_off_done && cap >= 0.0 {
-            clamp_abs(f_bsw, cap)
-        } else {
-            f_bsw
-        };
-        if let Some(t) = torques.get_mut(slot(j_bst)) {
-            *t += f_torso - f_bsw;
-        }
-        if let Some(t) = torques.get_mut(slot(j_bsw)) {
-            *t += f_bsw;
-        }
-        if let Some(t) = torques.get_mut(slot(j_gst)) {
-            *t += f_gst;
-        }
-        if let Some(t) = torques.get_mut(slot(j_gsw)) {
-            *t += f_gsw;
-        }
-        torques
-    }
-
-    /// Step 4 by input-output linearisation (as `biped-gait`'s `plant.rs` controller):
-    /// the pinned-foot inverse dynamics at the measured rates `qd` (the torso's from the
-    /// gyro, the joints' differenced) with the outputs' accelerations `h'' theta'^2 + h'
-    /// theta'' + v`, `v = kp (r - m) + kd (r' - m')` ([`WalkConfig::io_kp`],
-    /// [`WalkConfig::io_kd`]) about the same references as the PD (`sig` as there), no
-    /// torque-space PD. The torso comes first: the swing hip's `v_1` is scaled down
-    /// (toward 0) so that neither hip leaves its limit and, after a push-off, so that its
-    /// share of the swing hip's moment stays within [`WalkConfig::push_off_swing_hip_nm`].
-    #[allow(clippy::too_many_arguments)]
-    fn io_torques<T: Trig>(
-        &self,
-        model: &Model<T>,
-        ctrl: &ControllerConfig,
-        trig: &TrigTerms,
-        s: &State,
-        qd: &[f32; DOF],
-        d: &Desired,
-        rate: f32,
-        sig: [&[f32; 4]; 4],
-    ) -> Result<[f32; 4], ModelError> {
-        let cfg = &self.cfg;
-        let [reference, reference_rate, measured, measured_rate] = sig;
-        let mut v = [0.0f32; 4];
-        for ((((o, r), rd), m), (md, (kp, kd))) in v
-            .iter_mut()
-            .zip(reference)
-            .zip(reference_rate)
-            .zip(measured)
-            .zip(measured_rate.iter().zip(cfg.io_kp.iter().zip(&cfg.io_kd)))
-        {
-            *o = kp * (r - m) + kd * (rd - md);
-        }
-        let p = pinned_solve(
-            model,
-            trig,
-            s,
-            d,
-            rate,
-            self.stance,
-            Some(Linearise { qd, v }),
-        )
-        .ok_or(ModelError::NonFiniteResult)?;
-        let [j_bst, j_bsw, _, _] = self.stance.joints();
-        let at = |v: &[f32; 4], j: usize| v.get(slot(j)).copied().unwrap_or(0.0);
-        let [_, v1, _, _] = v;
-        // The moments are `t0 + k g` with `k` the kept fraction of `v_1`.
-        let g_st = at(&p.swing_hip_unit, j_bst) * v1;
-        let g_sw = at(&p.swing_hip_unit, j_bsw) * v1;
-        let (t_st, t_sw) = (at(&p.torques, j_bst), at(&p.torques, j_bsw));
-        let lim = ctrl.hip_torque_limit_nm;
-        // The largest `k` in 0..=1 with `|t + (k - 1) g| <= lim` where `k = 1` is over.
-        let keep = |t: f32, g: f32, lim: f32| {
-            if t.abs() > lim && g.abs() > 1e-6 {
-                let edge = if t > 0.0 { lim } else { -lim };
-                clamp(1.0 + (edge - t) / g, 0.0, 1.0)
-            } else {
-                1.0
-            }
-        };
-        let mut k = keep(t_st, g_st, lim).min(keep(t_sw, g_sw, lim));
-        let cap = cfg.push_off_swing_hip_nm;
-        if self.push_off_done && cap >= 0.0 && g_sw.abs() > cap {
-            k = k.min(cap / g_sw.abs());
-        }
-        let mut torques = p.torques;
-        let unit = p.swing_hip_unit;
-        for (t, u) in torques.iter_mut().zip(&unit) {
-            *t += (k - 1.0) * v1 * u;
-        }
-        Ok(torques)
     }
 
     /// One tick: moments for the estimate, then touchdown detection and the leg swap.
@@ -2152,31 +1884,70 @@ impl Walker {
             *rd3 = 0.0;
         }
 
-        // 4. Feed-forward plus PD, or (`io_linearise`, from `io_start_ticks` after the
-        //    touchdown) the input-output linearisation, its moments led over the servos'
-        //    lag and latency.
+        // 4. Feed-forward plus PD.
+        let ff = self.feed_forward(model, &trig, s, &d, rate)?;
+        let mut fb = [0.0f32; 4];
+        let gains = [
+            (cfg.torso_kp, cfg.torso_kd),
+            (cfg.swing_hip_kp, cfg.swing_hip_kd),
+            (cfg.stance_knee_kp, cfg.stance_knee_kd),
+            (cfg.swing_knee_kp, cfg.swing_knee_kd),
+        ];
+        for ((((f, (kp, kd)), r), rd), (m, md)) in fb
+            .iter_mut()
+            .zip(gains)
+            .zip(&reference)
+            .zip(&reference_rate)
+            .zip(measured.iter().zip(&measured_rate))
+        {
+            *f = kp * (r - m) + kd * (rd - md);
+        }
+        let slot = |i: usize| match i {
+            i if i == idx::BETA_L => 0usize,
+            i if i == idx::BETA_R => 1,
+            i if i == idx::GAMMA_L => 2,
+            _ => 3,
+        };
+        let [f_torso, f_bsw, f_gst, f_gsw] = fb;
         for ((e, r), m) in self.errors.iter_mut().zip(&reference).zip(&measured) {
             *e = r - m;
         }
-        let sig = [&reference, &reference_rate, &measured, &measured_rate];
-        // (Only on the gaits from 0.55 m/s: the PD on the slow ones and the launch gait.)
-        let io_on = cfg.io_linearise && self.gait_speed_mps >= 0.55;
-        let (ff, pd_scale) = if io_on && self.ticks_in_step >= cfg.io_start_ticks {
-            let io = self.io_torques(model, ctrl, &trig, s, &qd, &d, rate, sig)?;
-            (io, cfg.io_pd_scale)
+        // ff is in model joint order [beta_l, beta_r, gamma_l, gamma_r].
+        let mut torques = ff;
+        // The torso is turned by the sum of the hip moments: the stance hip gives the
+        // torso's feedback less the swing hip's. The torso comes first: the swing hip's
+        // feedback is cut so that the stance hip stays within its limit (a swing hip
+        // pulling at its limit would otherwise throw the torso back through the stance
+        // hip's compensation).
+        let hip_lim = ctrl.hip_torque_limit_nm;
+        let ff_st = torques.get(slot(j_bst)).copied().unwrap_or(0.0);
+        let ff_sw = torques.get(slot(j_bsw)).copied().unwrap_or(0.0);
+        let f_torso = clamp_abs(f_torso, hip_lim);
+        // ff_st + f_torso - f_bsw within [-lim, lim]  <=>  f_bsw within
+        // [ff_st + f_torso - lim, ff_st + f_torso + lim].
+        let base = ff_st + f_torso;
+        let f_bsw = clamp(f_bsw, base - hip_lim, base + hip_lim);
+        // ... and the swing hip's own limit.
+        let f_bsw = clamp(f_bsw, -hip_lim - ff_sw, hip_lim - ff_sw);
+        // After a push-off the swing leg comes back gently (see
+        // `WalkConfig::push_off_swing_hip_nm`).
+        let cap = cfg.push_off_swing_hip_nm;
+        let f_bsw = if self.push_off_done && cap >= 0.0 {
+            clamp_abs(f_bsw, cap)
         } else {
-            (self.feed_forward(model, &trig, s, &d, rate)?, 1.0)
+            f_bsw
         };
-        let mut torques = self.pd_torques(ctrl, ff, pd_scale, sig);
-        if cfg.io_linearise && cfg.io_torque_lead != 0.0 {
-            let now = torques;
-            if io_on {
-                for (t, p) in torques.iter_mut().zip(&self.last_torques) {
-                    *t += cfg.io_torque_lead * (*t - p);
-                }
-            }
-            // (A non-finite moment is sent as such once, not carried into the next lead.)
-            self.last_torques = now.map(|x| if x.is_finite() { x } else { 0.0 });
+        if let Some(t) = torques.get_mut(slot(j_bst)) {
+            *t += f_torso - f_bsw;
+        }
+        if let Some(t) = torques.get_mut(slot(j_bsw)) {
+            *t += f_bsw;
+        }
+        if let Some(t) = torques.get_mut(slot(j_gst)) {
+            *t += f_gst;
+        }
+        if let Some(t) = torques.get_mut(slot(j_gsw)) {
+            *t += f_gsw;
         }
         let (mut saturated, mut non_finite) = (0u8, 0u8);
         let limits = [
@@ -2549,147 +2320,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    #[test]
-    fn the_linearised_solve_is_the_inverse_dynamics_with_the_outputs_at_v() {
-        let model =
-            Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
-        for (speed, phase, rate) in [(0.8, 0.1, 2.0), (0.3, 0.5, 0.7), (1.2, 0.9, 3.1)] {
-            let gait = gait_for_speed(speed);
-            let s = post_impact_state(&model, &gait, 0.003).unwrap();
-            let d = gait.desired_at(phase);
-            let t = model.trig_terms(&s.q);
-            for stance in [Leg::Left, Leg::Right] {
-                // Measured rates off the gait's.
-                let mut qd = s.qd;
-                for (i, v) in qd.iter_mut().enumerate() {
-                    *v += 0.1 * (i as f32 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 };
-                }
-                let v = [1.5f32, -2.0, 0.7, 3.0];
-                let io = Linearise { qd: &qd, v };
-                let p = pinned_solve(&model, &t, &s, &d, rate, stance, Some(io)).unwrap();
-                let f = match stance {
-                    Leg::Left => FootForces {
-                        left: p.force,
-                        right: Vec2::ZERO,
-                    },
-                    Leg::Right => FootForces {
-                        left: Vec2::ZERO,
-                        right: p.force,
-                    },
-                };
-                // The dynamics at the measured rates.
-                let joints = stance.joints();
-                for j in [idx::ALPHA, joints[0], joints[1], joints[2], joints[3]] {
-                    assert_eq!(p.nominal.qd[j], qd[j]);
-                }
-                let id = model.inverse_dynamics(&p.nominal, &p.qdd, &f).unwrap();
-                for r in id.base_residual {
-                    assert!(r.abs() < 1e-3 * (1.0 + p.force.y.abs()), "{id:?}");
-                }
-                for (g, w) in p.torques.iter().zip(id.torques.to_array()) {
-                    assert!((g - w).abs() < 1e-3 * (1.0 + w.abs()), "{p:?} vs {id:?}");
-                }
-                let (jx, jy, jdqd) = foot_jacobian(&model, &t, &p.nominal, stance);
-                let dot = |j: &[f32; DOF]| j.iter().zip(&p.qdd).map(|(a, b)| a * b).sum::<f32>();
-                assert!((dot(&jx) + jdqd.x).abs() < 1e-3, "{p:?}");
-                assert!((dot(&jy) + jdqd.y).abs() < 1e-3, "{p:?}");
-                // The outputs' accelerations: `h'' theta'^2 + h' theta'' + v`, the torso's
-                // in the world frame, `beta_st`'s `v_0 + v_2 / 2`.
-                let r2 = rate * rate;
-                let ea = 1.0 + d.dh[0] - 0.5 * d.dh[2];
-                let ua = (get_alpha(&p.qdd) - (d.ddh[0] - 0.5 * d.ddh[2]) * r2 - v[0]) / ea;
-                let extra = [v[0] + 0.5 * v[2], v[1], v[2], v[3]];
-                for (((&j, ddh), dh), x) in joints.iter().zip(&d.ddh).zip(&d.dh).zip(extra) {
-                    let want = ddh * r2 + dh * ua + x;
-                    assert!((p.qdd[j] - want).abs() < 1e-3 * (1.0 + want.abs()), "{j}");
-                }
-                // The swing hip's unit: the moments' change per unit of `v_1`.
-                let io1 = Linearise {
-                    qd: &qd,
-                    v: [v[0], v[1] + 1.0, v[2], v[3]],
-                };
-                let p1 = pinned_solve(&model, &t, &s, &d, rate, stance, Some(io1)).unwrap();
-                for ((a, b), u) in p1.torques.iter().zip(&p.torques).zip(&p.swing_hip_unit) {
-                    assert!((a - b - u).abs() < 1e-2 * (1.0 + u.abs()), "{a} {b} {u}");
-                }
-                // At the gait's rates with `v = 0` it is the feed-forward.
-                let ff = pinned_feed_forward(&model, &t, &s, &d, rate, stance).unwrap();
-                let io0 = Linearise {
-                    qd: &ff.nominal.qd,
-                    v: [0.0; 4],
-                };
-                let p0 = pinned_solve(&model, &t, &s, &d, rate, stance, Some(io0)).unwrap();
-                for (a, b) in p0.torques.iter().zip(&ff.torques) {
-                    assert!((a - b).abs() < 1e-3 * (1.0 + b.abs()), "{a} vs {b}");
-                }
-                // A non-finite measured rate is no result.
-                let mut bad = qd;
-                bad[joints[1]] = f32::NAN;
-                let iob = Linearise { qd: &bad, v };
-                assert!(pinned_solve(&model, &t, &s, &d, rate, stance, Some(iob)).is_none());
-                let iob = Linearise {
-                    qd: &qd,
-                    v: [0.0, f32::INFINITY, 0.0, 0.0],
-                };
-                assert!(pinned_solve(&model, &t, &s, &d, rate, stance, Some(iob)).is_none());
-            }
-        }
-    }
-
-    #[test]
-    fn the_linearising_walker_neither_panics_nor_sends_non_finite_moments_on_hostile_input() {
-        let model =
-            Model::<biped_model::trig::Minimax>::with_trig(biped_model::Params::RABBIT).unwrap();
-        let ctrl = crate::config::Config::DEFAULT.controller;
-        let gait = gait_for_speed(0.8);
-        let s0 = post_impact_state(&model, &gait, 0.003).unwrap();
-        let cfg = WalkConfig {
-            io_linearise: true,
-            io_start_ticks: 0,
-            ..WalkConfig::DEFAULT
-        };
-        let mut w = Walker::new(cfg, Leg::Left, 0.8);
-        let mut linearised = 0;
-        for i in 0..60 {
-            let mut s = s0;
-            for (q, qd) in s.q.iter_mut().zip(&s.qd) {
-                *q += qd * 1e-3 * i as f32;
-            }
-            // Every tenth tick a NaN rate, every seventh a huge one.
-            if i % 10 == 5 {
-                s.qd[idx::BETA_R] = f32::NAN;
-            }
-            if i % 7 == 3 {
-                s.qd[idx::GAMMA_L] = 1e30;
-            }
-            let est = Estimate {
-                state: s,
-                kinematics: model.kinematics(&s0).unwrap(),
-                contact: [true, false],
-                ..Estimate::default()
-            };
-            match w.tick(&model, &ctrl, &est, 1e-3) {
-                Ok(out) => {
-                    // Whatever is finite is within the limits.
-                    for (t, lim) in out.torques.to_array().iter().zip([
-                        ctrl.hip_torque_limit_nm,
-                        ctrl.hip_torque_limit_nm,
-                        ctrl.knee_torque_limit_nm,
-                        ctrl.knee_torque_limit_nm,
-                    ]) {
-                        assert!(!(t.abs() > lim), "{t}");
-                    }
-                    if out.non_finite == 0 {
-                        linearised += 1;
-                    }
-                }
-                Err(e) => assert_eq!(e, ModelError::NonFiniteResult),
-            }
-        }
-        // The clean ticks between the hostile ones do give moments.
-        assert!(linearised > 20, "{linearised}");
     }
 
     #[test]

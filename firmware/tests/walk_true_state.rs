@@ -10,8 +10,8 @@ use biped_model::{idx, GroundContact, Integrator, Model, Params, Vec2};
 
 /// Walks `speed` for up to `steps` touchdowns; returns (steps, distance m, time s).
 /// `tilt_error` (rad) is added to the torso angle the controller is given, as a biased
-/// tilt estimate would; with `delay` the moments act one period late.
-fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32, delay: bool) -> (u32, f32, f32) {
+/// tilt estimate would.
+fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32) -> (u32, f32, f32) {
     let model = Model::<Minimax>::with_trig(Params::RABBIT).unwrap();
     let ground = GroundContact::DEFAULT;
     let cfg = Config::DEFAULT;
@@ -50,7 +50,7 @@ fn walk(speed: f32, steps: u32, wcfg: WalkConfig, tilt_error: f32, delay: bool) 
                 walker.gait_speed_mps()
             );
         }
-        let applied = if delay {
+        let applied = if std::env::var_os("WALK_DELAY").is_some() {
             core::mem::replace(&mut delayed, out.torques)
         } else {
             out.torques
@@ -84,13 +84,7 @@ fn walks_every_speed_on_the_true_state() {
     };
     let mut failed = Vec::new();
     for speed in [0.3f32, 0.5, 0.8, 1.0, 1.2] {
-        let (steps, dist, time) = walk(
-            speed,
-            20,
-            cfg,
-            0.0,
-            std::env::var_os("WALK_DELAY").is_some(),
-        );
+        let (steps, dist, time) = walk(speed, 20, cfg, 0.0);
         let mean = dist / time;
         println!(
             "true state {speed:.1} m/s: {steps} steps, {dist:.2} m in {time:.2} s, {mean:.3} m/s"
@@ -111,37 +105,11 @@ fn walks_every_speed_on_the_true_state() {
 #[test]
 fn touchdown_is_found_with_a_tilt_error_that_lifts_the_foot() {
     for speed in [0.8f32, 1.2] {
-        let (steps, dist, time) = walk(
-            speed,
-            20,
-            WalkConfig::DEFAULT,
-            -0.01,
-            std::env::var_os("WALK_DELAY").is_some(),
-        );
+        let (steps, dist, time) = walk(speed, 20, WalkConfig::DEFAULT, -0.01);
         println!(
             "tilt error -0.01 rad, {speed} m/s: {steps} steps, {:.3} m/s",
             dist / time
         );
         assert_eq!(steps, 20, "{steps} steps at {speed} m/s");
-    }
-}
-
-/// The input-output linearisation ([`WalkConfig::io_linearise`]) on the true state: the
-/// library's 0.8 m/s gait walks 20 steps at its speed, with and without the one-period
-/// torque delay (the torque lead, tuned for biped-sim's servos, off: this plant has no
-/// lag to lead).
-#[test]
-fn the_input_output_linearisation_walks_on_the_true_state() {
-    let cfg = WalkConfig {
-        io_linearise: true,
-        io_torque_lead: 0.0,
-        ..WalkConfig::DEFAULT
-    };
-    for delay in [false, true] {
-        let (steps, dist, time) = walk(0.8, 20, cfg, 0.0, delay);
-        let mean = dist / time;
-        println!("io-linearised, delay {delay}: {steps} steps, {mean:.3} m/s");
-        assert_eq!(steps, 20, "delay {delay}: {steps} steps");
-        assert!((mean - 0.8).abs() < 0.06, "delay {delay}: {mean:.3} m/s");
     }
 }

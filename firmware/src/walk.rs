@@ -531,6 +531,22 @@ pub struct WalkConfig {
     /// 301-600 falls: 80 (none) 27 / 29, 65: 11 / 20, 50: 11 / 19, 30: 27 / 30. NaN or
     /// negative: no cap.
     pub push_off_swing_hip_nm: f32,
+    /// The speed regulation's feed-forward: knots `[command (m/s), offset (m/s)]` in
+    /// ascending command, linearly interpolated (the end knots' offsets beyond them),
+    /// added to the integral's offset on the foot placement's reference (and the gait's
+    /// speed). It is the offset the integral settles at in closed loop: at 0.8 m/s the
+    /// library's gait walks about 0.05 m/s fast (biped-sim 0.845, SimHal 0.85), and the
+    /// integral, at [`WalkConfig::speed_gain`] of the error a step, took 20-30 steps to
+    /// wind to -0.05 after the launch, the steps sat at the 0.05 m/s tolerance meanwhile,
+    /// and a push's step speed error in it moved them out of it for 7-16 steps (seeds
+    /// 1-300 with 10 N s pushes: 106 of 1475 pushes not recovered within 5 steps, 35 with
+    /// it). Settled offsets measured through biped-sim: -0.035 at 0.3 m/s (see
+    /// [`WalkConfig::slow_offset_mps`]), -0.025 at 0.5, -0.05 at 0.8, +0.024 at 1.0,
+    /// +0.078 at 1.2 (the servos' lag; SimHal's there is near 0): the default covers
+    /// 0.7-0.9 m/s, where both simulations agree, tapering to 0 at 0.5 and 1.0. A knot
+    /// pair with a non-positive or NaN span is skipped; a NaN or infinite result is no
+    /// feed-forward (0). Stopping, none.
+    pub speed_feed_forward: [[f32; 2]; 4],
     /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
     /// the Robot sets it for a payload its stand has estimated.
     pub load_torso_lean_rad: f32,
@@ -614,6 +630,7 @@ impl WalkConfig {
         push_off_stall_rise_m: 0.045,
         push_off_stall_energy: 0.05,
         push_off_swing_hip_nm: 50.0,
+        speed_feed_forward: [[0.5, 0.0], [0.7, -0.05], [0.9, -0.05], [1.0, 0.0]],
         load_torso_lean_rad: 0.0,
     };
 }
@@ -648,6 +665,37 @@ pub fn fastest_gait_mps() -> f32 {
 
 fn lerp(a: f32, b: f32, w: f32) -> f32 {
     a + (b - a) * w
+}
+
+/// The speed regulation's feed-forward at command `speed_mps` (m/s) from the knots of
+/// [`WalkConfig::speed_feed_forward`]: linear between the knots around it, the end knots'
+/// offsets beyond them; 0 for a NaN speed or a non-finite result.
+fn speed_feed_forward(knots: &[[f32; 2]; 4], speed_mps: f32) -> f32 {
+    let (Some(&[v_first, o_first]), Some(&[v_last, o_last])) = (knots.first(), knots.last()) else {
+        return 0.0;
+    };
+    let ff = if speed_mps <= v_first {
+        o_first
+    } else if speed_mps >= v_last {
+        o_last
+    } else {
+        let mut out = 0.0;
+        for pair in knots.windows(2) {
+            if let [[va, oa], [vb, ob]] = pair {
+                let span = vb - va;
+                if span > 0.0 && speed_mps >= *va && speed_mps <= *vb {
+                    out = lerp(*oa, *ob, (speed_mps - va) / span);
+                    break;
+                }
+            }
+        }
+        out
+    };
+    if ff.is_finite() {
+        ff
+    } else {
+        0.0
+    }
 }
 
 /// The gait for `speed_mps`: linear interpolation of every field between the two
@@ -1332,7 +1380,8 @@ impl Walker {
         self.gait_speed_mps
     }
 
-    /// The speed regulation's offset on the foot placement's velocity reference (m/s).
+    /// The speed regulation's integral offset on the foot placement's velocity reference
+    /// (m/s; [`WalkConfig::speed_feed_forward`] comes on top of it).
     pub fn velocity_offset_mps(&self) -> f32 {
         self.vel_offset
     }
@@ -2122,8 +2171,15 @@ impl Walker {
         // `max_beyond_mps`: no wind-up past what it can do.
         let lo = slowest - cfg.max_beyond_mps;
         let hi = fastest_gait_mps() + cfg.max_beyond_mps;
-        self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
-        self.place_speed_mps = target + self.vel_offset;
+        // The offset the regulation is known to settle at for this speed goes in at once
+        // (none while stopping: the ramp down lets the regulation go).
+        let ff = if self.stop_requested {
+            0.0
+        } else {
+            speed_feed_forward(&cfg.speed_feed_forward, target)
+        };
+        self.vel_offset = clamp(self.vel_offset, lo - target - ff, hi - target - ff);
+        self.place_speed_mps = target + ff + self.vel_offset;
         let previous_gait_mps = self.gait_speed_mps;
         self.gait_speed_mps = clamp(self.place_speed_mps, slowest, fastest_gait_mps());
         // The last step's energy profile is the reference for a push-off unless the walk
@@ -2397,6 +2453,76 @@ mod tests {
             uncapped,
             "a cap of 0 holds the swing hip's feedback"
         );
+    }
+
+    #[test]
+    fn the_speed_feed_forward_interpolates_its_knots_and_is_never_nan() {
+        let k = WalkConfig::DEFAULT.speed_feed_forward;
+        assert_eq!(speed_feed_forward(&k, 0.3), 0.0);
+        assert_eq!(speed_feed_forward(&k, 0.8), -0.05);
+        assert!((speed_feed_forward(&k, 0.6) + 0.025).abs() < 1e-6);
+        assert!((speed_feed_forward(&k, 0.95) + 0.025).abs() < 1e-6);
+        assert_eq!(speed_feed_forward(&k, 1.2), 0.0);
+        assert_eq!(speed_feed_forward(&k, f32::NAN), 0.0);
+        // Hostile knots: NaN, infinite, out of order, negative speeds.
+        for knots in [
+            [[f32::NAN; 2]; 4],
+            [
+                [0.5, f32::NAN],
+                [0.7, f32::INFINITY],
+                [0.9, -0.05],
+                [1.0, 0.0],
+            ],
+            [[1.0, 0.1], [0.5, -0.1], [0.9, 0.2], [0.2, 0.3]],
+            [
+                [-1.0, -0.1],
+                [-0.5, f32::NEG_INFINITY],
+                [0.0, 0.0],
+                [-2.0, 0.0],
+            ],
+            [[0.8, 0.1], [0.8, 0.2], [0.8, f32::NAN], [0.8, 0.0]],
+        ] {
+            for v in [
+                -1.0f32,
+                0.0,
+                0.3,
+                0.6,
+                0.8,
+                0.95,
+                1.4,
+                f32::NAN,
+                f32::INFINITY,
+            ] {
+                assert!(
+                    speed_feed_forward(&knots, v).is_finite(),
+                    "{knots:?} at {v}"
+                );
+            }
+        }
+        // A walker with NaN knots regulates as one without a feed-forward.
+        let run = |knots: [[f32; 2]; 4]| {
+            let cfg = WalkConfig {
+                speed_feed_forward: knots,
+                ..WalkConfig::DEFAULT
+            };
+            let mut w = Walker::new(cfg, Leg::Left, 0.8);
+            w.launching = false;
+            steady(&mut w, 6);
+            (w.place_speed_mps, w.gait_speed_mps)
+        };
+        let none = run([[0.5, 0.0]; 4]);
+        assert_eq!(run([[f32::NAN; 2]; 4]), none);
+        assert_eq!(
+            run([[0.5, f32::NAN], [0.7, f32::NAN], [0.9, 0.0], [1.0, 0.0]]),
+            none
+        );
+        // The default's: 0.05 m/s slower where the integral has the same offset.
+        let (place, gait) = run(WalkConfig::DEFAULT.speed_feed_forward);
+        assert!(
+            (place - (none.0 - 0.05)).abs() < 1e-5,
+            "{place} vs {none:?}"
+        );
+        assert!((gait - (none.1 - 0.05)).abs() < 1e-5, "{gait} vs {none:?}");
     }
 
     /// The forced stop (the last resort of a stop that does not come to rest) comes a

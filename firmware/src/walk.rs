@@ -480,7 +480,12 @@ pub struct WalkConfig {
     /// about 0.16, a 10 N s push by 0.4-1.0) ...
     pub push_off_energy: f32,
     /// ... and below this fraction of the wanted mid-stance speed squared (the deviation
-    /// alone also follows a faster step before, after a forward push) ...
+    /// alone also follows a faster step before, after a forward push); the push-off also
+    /// ends once the energy is above it. At 0.5 a backward push 20-30 ms before a
+    /// touchdown ended its push-off at s = 0.06 with 0.22 m^2/s^2, which the next 50 ms
+    /// took back (the steady step's energy there is about 0.6): the body stopped at
+    /// s = 0.3 and fell back (biped-sim: 9 of 22 falls over seeds 1-600; with 0.8, 15
+    /// falls in all instead of 22, with 1.0, 18) ...
     pub push_off_energy_fraction: f32,
     /// ... with the rear foot at most this high over the stance foot (m; it ends 2 cm
     /// higher) ...
@@ -615,7 +620,7 @@ impl WalkConfig {
         forward_push_max_gait_change_mps: 0.02,
         push_off_phase: 0.3,
         push_off_energy: 0.25,
-        push_off_energy_fraction: 0.5,
+        push_off_energy_fraction: 0.8,
         push_off_height_m: 0.05,
         push_off_behind_m: 0.0,
         push_off_max_gait_change_mps: 0.05,

@@ -68,7 +68,9 @@
 //!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
 //!    interpolated from the library at the command (followed by at most
 //!    [`WalkConfig::command_step_mps`] or [`WalkConfig::command_ramp_ratio`] of the speed
-//!    a step, whichever is more) plus an integral of the step speed error; the library
+//!    a step, whichever is more) plus the offset the regulation is known to settle at
+//!    there ([`WalkConfig::speed_feed_forward`]: -0.05 m/s at 0.8) plus an integral of the
+//!    step speed error for the rest; the library
 //!    goes on past the fastest command ([`MAX_COMMAND_MPS`], 1.2 m/s) to 1.4 m/s for it;
 //!    beyond the library's ends the foot placement aims at the rest.
 //!
@@ -105,12 +107,15 @@
 //!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
 //!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s -0.008 (+0.018 with the
-//!   library ending at 1.2); mean |error| 0.006 m/s. The
+//!   library ending at 1.2); mean |error| 0.006 m/s (0.005 with the speed feed-forward:
+//!   0.3..1.2 +0.001, +0.026, +0.003, +0.002, +0.002, +0.003, +0.001, +0.003, -0.007,
+//!   -0.001). The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 4 steps (target 10);
-//!   1.0 -> 1.2 after 4, 0.8 -> 0.5 after 12 (12 and 14 with a ramp of 0.1 m/s a step).
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 5 steps (target 10;
+//!   4 before the speed feed-forward); 1.0 -> 1.2 after 4, 0.8 -> 0.5 after 9 (12 before
+//!   it; 12 and 14 with a ramp of 0.1 m/s a step).
 //! - Stop request (after 20 steps): Stand within 10 steps and held 3 s at rest (|vx| <
 //!   0.05 m/s) from every commanded speed 0.3..=1.2 by 0.1, seeds 1..=10 (100 of 100,
 //!   `--ignored stop_report_seeds`): from 0.3-0.5 m/s in 3 steps (2.8-3.1 s after the
@@ -156,7 +161,11 @@
 //!   takes longer: its second push-off, from a body almost at rest, goes on longer).
 //!   With the step on a faster gait after a late forward push
 //!   ([`WalkConfig::forward_push_speed_mps`]): seed 1's 40 of 40 as before; seeds 1-5 at
-//!   the 20 phases 199 of 200 (seed 4's forward push at s = 0.825 in 6 steps, no fall).
+//!   the 20 phases 199 of 200 (seed 4's forward push at s = 0.825 in 6 steps, no fall);
+//!   with the speed feed-forward and the push-off on to 0.8 of the wanted energy
+//!   (`PUSH_FINE=1 -- --ignored push_report_seeds`) seed 1's 40 of 40, seeds 1-5 197 of
+//!   200, no fall (forward pushes at s = 0.825 on seeds 2 and 4 and 0.875 on seed 3 in 6
+//!   steps: missed by a step).
 //!   No push-off and no forward-push step fires without a push (the closed-loop
 //!   summaries print both counts: 0 at 0.8 m/s over seeds 1..=5 x 200 steps, at every
 //!   commanded speed 0.3..=1.2 and in the speed changes; the forward-push step fired at
@@ -172,13 +181,15 @@
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - End to end through biped-sim (`cargo test --release -p biped-tests --test
 //!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
-//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.978, 1.143 m/s on the mean, errors 0.007,
-//!   0.005, 0.017, 0.010, 0.035 m/s (1.2: the 1.2 gait alone walks at 1.08 there, its
+//!   1.2 m/s walk at 0.319, 0.511, 0.793, 0.977, 1.141 m/s on the mean, errors 0.007,
+//!   0.005, 0.008, 0.012, 0.036 m/s (0.804, 0.978, 1.143 and 0.017, 0.010, 0.035 before
+//!   the speed feed-forward; 1.2: the 1.2 gait alone walks at 1.08 there, its
 //!   steps 0.554 s instead of 0.508: the servos' 1 ms torque lag and one frame of latency
 //!   (either alone off: 1.19-1.21; hip and knee reach the 80 N m clamp with or without
 //!   them); the regulation walks it on the 1.3-1.4 gaits, 1.14-1.29 m/s in a slow
 //!   swing, 1.20 over steps 20-50); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
-//!   steps, 0.8 -> 1.2 in 10, 1.2 -> 0.3 in 10 (target 10; the ramp is done in 7 steps,
+//!   steps, 0.8 -> 1.2 in 7, 1.2 -> 0.3 in 9 (10 and 10 before the speed feed-forward;
+//!   target 10; the ramp is done in 7 steps,
 //!   then the slowest gait walks its 0.42 m/s orbit; the offset the regulation carried
 //!   from 1.2 m/s, +0.09, is set to the slowest gait's own, [`WalkConfig::slow_offset_mps`],
 //!   at the first step on that orbit and held 2 steps: 0.30-0.31 m/s from the 10th step
@@ -194,7 +205,36 @@
 //!   A push counts as recovered at the first step within 0.05 m/s of the command once
 //!   3 more steps are walked (or the next push came): on the earlier count, at the first
 //!   such step, pushes were "recovered in 1 step" 0.5 s before a fall. Seeds 1-3 walk
-//!   all five, each recovered within 5 steps. Over seeds 1-300: 11 seeds fall (27 before
+//!   all five, each recovered within 5 steps. Over seeds 1-300: 6 seeds fall, 1452 of
+//!   1480 pushes within 5 steps; seeds 301-600: 9 fall, 1441 of 1473 (with the speed
+//!   feed-forward, [`WalkConfig::speed_feed_forward`], alone: 12 / 1425 of 1465 and 10 /
+//!   1430 of 1471; the push-off then on to 0.8 of the wanted mid-stance energy,
+//!   [`WalkConfig::push_off_energy_fraction`], instead of 0.5). The feed-forward took
+//!   the slow recoveries (106 and 109 pushes not within 5 steps, 90 and 90 on seeds that
+//!   did not fall) to 28 and 32 (20 and 23 on seeds that did not fall): the integral no
+//!   longer has to wind from 0 to -0.05 over 20-30 steps while pushes come every 7. At
+//!   0.5 the push-off after a backward push 20-30 ms before a touchdown ended at s = 0.06
+//!   with 0.22 m^2/s^2, which the next 50 ms took back: the body stopped at s = 0.3 and
+//!   fell back (9 of the 22 falls). Left: 10 of the 15 falls are the first push, on the
+//!   launch ramp (about 0.62 m/s plant, the gait 0.77): backward 0.16-0.2 s after the
+//!   third touchdown (s = 0.3, the rear foot up: the energy goes to -0.07 m^2/s^2 and
+//!   the body stops at s = 0.36; the push-off phase to 0.4 changed nothing, 7 fall,
+//!   1450 of 1479), forward 50-65 ms before the fourth (no forward-push step: there is
+//!   no reference touchdown on the ramp's changing gait); the rest backward pushes
+//!   45-150 ms before a touchdown and one 0.17 s after. The slow recoveries left are
+//!   mostly forward pushes late in a step (8 and 12 of them in 6-13 steps: the short
+//!   step that ends with the push found, 1.0-1.4 m/s, is in the integral, and the
+//!   integral then winds back over 5-10 steps at 0.73-0.75 m/s). Tried and dropped
+//!   (seeds 1-300, with the feed-forward): that step out of the integral too, 24 fall,
+//!   1386 of 1453; increments of the integral clamped at 0.01 m/s a step, 26 fall, 1393
+//!   of 1430 (no slow backward recovery left, but a push's error in the integral is part
+//!   of the recovery); a proportional term, 0.1 of the last step's error on the next
+//!   step only, 12 and 1424 of 1458; no feed-forward while the command ramp moves (the
+//!   launch), 10 and 1444 of 1472; the forward-push reference kept across gait changes
+//!   up to 0.12 m/s (scaled by the gaits' speeds, to find forward pushes on the launch
+//!   ramp), 24 and 1378 of 1451; the feed-forward at -0.04 / -0.06 m/s, 8 / 12 fall,
+//!   1441 of 1475 / 1439 of 1470; the push-off to 1.0 of the energy, 8 / 1448 of 1473
+//!   and 10 / 1431 of 1470 (seeds 301-600). Before the feed-forward: 11 seeds fall (27 before
 //!   the swing hip's gentle return after a push-off, [`WalkConfig::push_off_swing_hip_nm`],
 //!   31 before the forward-push step), 1369 of 1475 pushes within 5 steps (1328 of 1444,
 //!   1314 of 1423); seeds 301-600: 19 fall (29, 43), 1340 of 1449 (1298 of 1428, 1269 of
@@ -242,8 +282,9 @@
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
-//!   0.8 on some steps; stride-map |lambda| 0.34 at 0.8 m/s (0.34 / 0.33 / 0.38 at the
-//!   three perturbation sizes, spread 15 %).
+//!   0.8 on some steps; stride-map |lambda| 0.27 at 0.8 m/s (0.21 / 0.27 / 0.36 at the
+//!   three perturbation sizes, spread 56 %, poorly determined; 0.34, 0.34 / 0.33 / 0.38
+//!   before the speed feed-forward).
 //!   A stop through the bus (`MotionCommand` stand after 6 s of walking): Stand 2.3 /
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.

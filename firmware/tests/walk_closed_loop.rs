@@ -416,8 +416,9 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 
 /// Acceptance 3: speed changes after 30 steps: steps until the plant's per-step speed
 /// is within 0.05 m/s of the new command (and stays so for 3 steps). Target: within 10
-/// steps. Measured: 0.5 -> 0.8 m/s 9, 1.0 -> 1.2 m/s 4 (the ramp's step grows with the
-/// speed, and the gaits beyond 1.2 m/s), asserted within 10; 0.8 -> 0.5 m/s 12, asserted
+/// steps. Measured: 0.5 -> 0.8 m/s 5 (4 before the speed regulation's feed-forward),
+/// 1.0 -> 1.2 m/s 4 (the ramp's step grows with the speed, and the gaits beyond 1.2
+/// m/s), asserted within 10; 0.8 -> 0.5 m/s 9 (12 before the feed-forward), asserted
 /// within 12 (the regulation's integral gain, 0.1 m/s per m/s a step, is what the stop's
 /// rest relies on; at 0.2 the stop no longer comes to rest).
 #[test]
@@ -708,7 +709,8 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
 /// Pushes of +-10 N s at the torso at 0.8 m/s at 20 phases of a step (s = 0.025 to 0.975
 /// by 0.05, seed 1): recovered = walking on and the per-step speed back within 0.1 m/s of
 /// its mean before the push for 3 steps. Target: all, within 5 steps. Met: forward in 1-4
-/// steps, backward in 2-4 (`push_report_seeds`: 199 of 200 over seeds 1-5, 99 of 100
+/// steps, backward in 2-4 (`push_report_seeds`: 197 of 200 over seeds 1-5 with
+/// `PUSH_FINE=1`, forward pushes at s = 0.825-0.875 in 6 steps; 99 of 100
 /// backward over seeds 6-10; the falls are backward pushes at s = 0.925). Before the push-off (the swing knee extending while the rear
 /// foot is still down behind the hip, `WalkConfig::push_off_energy`), every backward push
 /// at s <= 0.225 or >= 0.775 fell (150 of 200 over seeds 1-5): the body stalled before

@@ -7,8 +7,9 @@
 //! missed the test asserts the level achieved today (so that it cannot get worse
 //! unnoticed), names the target and prints `TARGET MISSED` with the measured figure.
 //! Missed today: cost of transport 0.115 (target 0.10); over seeds 1-300
-//! (`push_report_seeds`) 11 seeds fall at a 10 N s push and 1369 of 1475 pushes recover
-//! within 5 steps (seeds 301-600: 19, 1340 of 1449).
+//! (`push_report_seeds`) 6 seeds fall at a 10 N s push and 1452 of 1480 pushes recover
+//! within 5 steps (seeds 301-600: 9, 1441 of 1473; 11, 1369 of 1475 and 19, 1340 of 1449
+//! before the speed regulation's feed-forward and the longer push-off).
 //!
 //! The default tests are bounded (a few seconds of CPU each); the full-length targets
 //! (20 seeds x 1000 steps) are `#[ignore]`d: `cargo test --release -p biped-tests --test
@@ -166,7 +167,8 @@ fn tracks_every_speed_from_0_3_to_1_2_mps_within_0_05() {
             "{v:.1} m/s: {} steps, {} falls, mean speed {:?}, speed error {:?} over {} steps",
             g.steps, g.falls, g.mean_speed, g.speed_error_mean, g.speed_error_steps
         );
-        // Measured: 0.009, 0.005, 0.017, 0.010, 0.038 m/s (1.2 m/s through the gaits beyond
+        // Measured: 0.007, 0.005, 0.008, 0.012, 0.036 m/s (0.017 at 0.8 before the speed
+        // regulation's feed-forward; 1.2 m/s through the gaits beyond
         // it: the 1.2 gait walks at 1.08-1.11 behind the servos' lag and latency).
         let ok = g.falls == 0
             && g.speed_error_steps >= 20
@@ -255,8 +257,10 @@ fn walk_pushed(name: &str, seed: u64) -> (Summary, Vec<[f64; 4]>) {
 /// the energy is low (`WalkConfig::push_off_stall_energy`) it recovers in 5 steps. Over
 /// seeds 1-10 (`push_report_seeds`) 1 falls, 45 of 50 pushes recovered within 5 steps (a
 /// recovery counts once 3 more steps are walked after the first step back on speed);
-/// over seeds 1-300 (`PUSH_SEEDS=300`) 11 fall, 1369 of 1475 within 5; seeds 301-600
-/// (`PUSH_SEED_START=301`) 19 fall, 1340 of 1449 (27 / 1328 of 1444 and 29 / 1298 of 1428
+/// over seeds 1-300 (`PUSH_SEEDS=300`) 6 fall, 1452 of 1480 within 5; seeds 301-600
+/// (`PUSH_SEED_START=301`) 9 fall, 1441 of 1473 (11 / 1369 of 1475 and 19 / 1340 of 1449
+/// before the speed regulation's feed-forward and the push-off on to 0.8 of the wanted
+/// energy; 27 / 1328 of 1444 and 29 / 1298 of 1428
 /// before the swing hip's cap after a push-off; 31 / 1314 of 1423 and 43 / 1269 of 1400
 /// before the step on a faster gait after a late forward push). Before the push-off a
 /// backward push near a touchdown fell on each of the 3 seeds. Asserted is what holds:

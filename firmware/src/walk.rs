@@ -68,7 +68,9 @@
 //!    foot) and time give its speed ([`StepReport`]); the gait for the next step is
 //!    interpolated from the library at the command (followed by at most
 //!    [`WalkConfig::command_step_mps`] or [`WalkConfig::command_ramp_ratio`] of the speed
-//!    a step, whichever is more) plus an integral of the step speed error; the library
+//!    a step, whichever is more) plus the offset the regulation is known to settle at
+//!    there ([`WalkConfig::speed_feed_forward`]: -0.05 m/s at 0.8) plus an integral of the
+//!    step speed error for the rest; the library
 //!    goes on past the fastest command ([`MAX_COMMAND_MPS`], 1.2 m/s) to 1.4 m/s for it;
 //!    beyond the library's ends the foot placement aims at the rest.
 //!
@@ -105,12 +107,15 @@
 //!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
 //!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s -0.008 (+0.018 with the
-//!   library ending at 1.2); mean |error| 0.006 m/s. The
+//!   library ending at 1.2); mean |error| 0.006 m/s (0.005 with the speed feed-forward:
+//!   0.3..1.2 +0.001, +0.026, +0.003, +0.002, +0.002, +0.003, +0.001, +0.003, -0.007,
+//!   -0.001). The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
-//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 4 steps (target 10);
-//!   1.0 -> 1.2 after 4, 0.8 -> 0.5 after 12 (12 and 14 with a ramp of 0.1 m/s a step).
+//! - Speed changes (seed 1): 0.5 -> 0.8 m/s within 0.05 m/s after 5 steps (target 10;
+//!   4 before the speed feed-forward); 1.0 -> 1.2 after 4, 0.8 -> 0.5 after 9 (12 before
+//!   it; 12 and 14 with a ramp of 0.1 m/s a step).
 //! - Stop request (after 20 steps): Stand within 10 steps and held 3 s at rest (|vx| <
 //!   0.05 m/s) from every commanded speed 0.3..=1.2 by 0.1, seeds 1..=10 (100 of 100,
 //!   `--ignored stop_report_seeds`): from 0.3-0.5 m/s in 3 steps (2.8-3.1 s after the
@@ -156,7 +161,11 @@
 //!   takes longer: its second push-off, from a body almost at rest, goes on longer).
 //!   With the step on a faster gait after a late forward push
 //!   ([`WalkConfig::forward_push_speed_mps`]): seed 1's 40 of 40 as before; seeds 1-5 at
-//!   the 20 phases 199 of 200 (seed 4's forward push at s = 0.825 in 6 steps, no fall).
+//!   the 20 phases 199 of 200 (seed 4's forward push at s = 0.825 in 6 steps, no fall);
+//!   with the speed feed-forward and the push-off on to 0.8 of the wanted energy
+//!   (`PUSH_FINE=1 -- --ignored push_report_seeds`) seed 1's 40 of 40, seeds 1-5 197 of
+//!   200, no fall (forward pushes at s = 0.825 on seeds 2 and 4 and 0.875 on seed 3 in 6
+//!   steps: missed by a step).
 //!   No push-off and no forward-push step fires without a push (the closed-loop
 //!   summaries print both counts: 0 at 0.8 m/s over seeds 1..=5 x 200 steps, at every
 //!   commanded speed 0.3..=1.2 and in the speed changes; the forward-push step fired at
@@ -172,13 +181,15 @@
 //!   one-period torque delay 0.31, 0.52, 0.82, 1.00, 1.14).
 //! - End to end through biped-sim (`cargo test --release -p biped-tests --test
 //!   host_sim_walking`, 30 s from a stand, speed error from step 5): 0.3, 0.5, 0.8, 1.0,
-//!   1.2 m/s walk at 0.319, 0.511, 0.804, 0.978, 1.143 m/s on the mean, errors 0.007,
-//!   0.005, 0.017, 0.010, 0.035 m/s (1.2: the 1.2 gait alone walks at 1.08 there, its
+//!   1.2 m/s walk at 0.319, 0.511, 0.793, 0.977, 1.141 m/s on the mean, errors 0.007,
+//!   0.005, 0.008, 0.012, 0.036 m/s (0.804, 0.978, 1.143 and 0.017, 0.010, 0.035 before
+//!   the speed feed-forward; 1.2: the 1.2 gait alone walks at 1.08 there, its
 //!   steps 0.554 s instead of 0.508: the servos' 1 ms torque lag and one frame of latency
 //!   (either alone off: 1.19-1.21; hip and knee reach the 80 N m clamp with or without
 //!   them); the regulation walks it on the 1.3-1.4 gaits, 1.14-1.29 m/s in a slow
 //!   swing, 1.20 over steps 20-50); `walk-speeds` (10 s a speed): 0.5 -> 0.8 m/s in 4
-//!   steps, 0.8 -> 1.2 in 10, 1.2 -> 0.3 in 10 (target 10; the ramp is done in 7 steps,
+//!   steps, 0.8 -> 1.2 in 7, 1.2 -> 0.3 in 9 (10 and 10 before the speed feed-forward;
+//!   target 10; the ramp is done in 7 steps,
 //!   then the slowest gait walks its 0.42 m/s orbit; the offset the regulation carried
 //!   from 1.2 m/s, +0.09, is set to the slowest gait's own, [`WalkConfig::slow_offset_mps`],
 //!   at the first step on that orbit and held 2 steps: 0.30-0.31 m/s from the 10th step
@@ -194,7 +205,36 @@
 //!   A push counts as recovered at the first step within 0.05 m/s of the command once
 //!   3 more steps are walked (or the next push came): on the earlier count, at the first
 //!   such step, pushes were "recovered in 1 step" 0.5 s before a fall. Seeds 1-3 walk
-//!   all five, each recovered within 5 steps. Over seeds 1-300: 11 seeds fall (27 before
+//!   all five, each recovered within 5 steps. Over seeds 1-300: 6 seeds fall, 1452 of
+//!   1480 pushes within 5 steps; seeds 301-600: 9 fall, 1441 of 1473 (with the speed
+//!   feed-forward, [`WalkConfig::speed_feed_forward`], alone: 12 / 1425 of 1465 and 10 /
+//!   1430 of 1471; the push-off then on to 0.8 of the wanted mid-stance energy,
+//!   [`WalkConfig::push_off_energy_fraction`], instead of 0.5). The feed-forward took
+//!   the slow recoveries (106 and 109 pushes not within 5 steps, 90 and 90 on seeds that
+//!   did not fall) to 28 and 32 (20 and 23 on seeds that did not fall): the integral no
+//!   longer has to wind from 0 to -0.05 over 20-30 steps while pushes come every 7. At
+//!   0.5 the push-off after a backward push 20-30 ms before a touchdown ended at s = 0.06
+//!   with 0.22 m^2/s^2, which the next 50 ms took back: the body stopped at s = 0.3 and
+//!   fell back (9 of the 22 falls). Left: 10 of the 15 falls are the first push, on the
+//!   launch ramp (about 0.62 m/s plant, the gait 0.77): backward 0.16-0.2 s after the
+//!   third touchdown (s = 0.3, the rear foot up: the energy goes to -0.07 m^2/s^2 and
+//!   the body stops at s = 0.36; the push-off phase to 0.4 changed nothing, 7 fall,
+//!   1450 of 1479), forward 50-65 ms before the fourth (no forward-push step: there is
+//!   no reference touchdown on the ramp's changing gait); the rest backward pushes
+//!   45-150 ms before a touchdown and one 0.17 s after. The slow recoveries left are
+//!   mostly forward pushes late in a step (8 and 12 of them in 6-13 steps: the short
+//!   step that ends with the push found, 1.0-1.4 m/s, is in the integral, and the
+//!   integral then winds back over 5-10 steps at 0.73-0.75 m/s). Tried and dropped
+//!   (seeds 1-300, with the feed-forward): that step out of the integral too, 24 fall,
+//!   1386 of 1453; increments of the integral clamped at 0.01 m/s a step, 26 fall, 1393
+//!   of 1430 (no slow backward recovery left, but a push's error in the integral is part
+//!   of the recovery); a proportional term, 0.1 of the last step's error on the next
+//!   step only, 12 and 1424 of 1458; no feed-forward while the command ramp moves (the
+//!   launch), 10 and 1444 of 1472; the forward-push reference kept across gait changes
+//!   up to 0.12 m/s (scaled by the gaits' speeds, to find forward pushes on the launch
+//!   ramp), 24 and 1378 of 1451; the feed-forward at -0.04 / -0.06 m/s, 8 / 12 fall,
+//!   1441 of 1475 / 1439 of 1470; the push-off to 1.0 of the energy, 8 / 1448 of 1473
+//!   and 10 / 1431 of 1470 (seeds 301-600). Before the feed-forward: 11 seeds fall (27 before
 //!   the swing hip's gentle return after a push-off, [`WalkConfig::push_off_swing_hip_nm`],
 //!   31 before the forward-push step), 1369 of 1475 pushes within 5 steps (1328 of 1444,
 //!   1314 of 1423); seeds 301-600: 19 fall (29, 43), 1340 of 1449 (1298 of 1428, 1269 of
@@ -242,22 +282,25 @@
 //!   20 seeds x 1000 steps at 0.8 m/s through biped-sim (in `tests/run-all.sh`): 1423
 //!   steps each, 0 falls, 0.802 m/s. Cost of transport 0.115 (target 0.10), mid-swing
 //!   clearance >= 5.5 cm, peak torque 80 N m (the clamp), friction ratio reaching mu =
-//!   0.8 on some steps; stride-map |lambda| 0.34 at 0.8 m/s (0.34 / 0.33 / 0.38 at the
-//!   three perturbation sizes, spread 15 %). Input-output linearisation in place of the
-//!   PD (measured, not adopted: gait/README.md, "Input-output linearisation in the
-//!   firmware") walks the 0.57-bound table at CoT 0.098 and |lambda| 0.53 with 5.3 cm
-//!   of clearance, but falls in the profile's 1.2 -> 0.3 m/s ramp down.
+//!   0.8 on some steps; stride-map |lambda| 0.27 at 0.8 m/s (0.21 / 0.27 / 0.36 at the
+//!   three perturbation sizes, spread 56 %, poorly determined; 0.34, 0.34 / 0.33 / 0.38
+//!   before the speed feed-forward). Input-output linearisation in place of the PD
+//!   (measured before the speed feed-forward, not adopted: gait/README.md, "Input-output
+//!   linearisation in the firmware") walks the 0.57-bound table at CoT 0.098 and
+//!   |lambda| 0.53 with 5.3 cm of clearance, but falls in the profile's 1.2 -> 0.3 m/s
+//!   ramp down.
 //!   A stop through the bus (`MotionCommand` stand after 6 s of walking): Stand 2.3 /
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5661 instructions
-//!   (max 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
-//!   the push-off's swing-hip cap; flash of `firmware_size` 63,032 B (62,936 before the
-//!   mends, 62,736 before the cap), `Robot<16>` 2952 B, tick stack 1692 B),
+//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 6101 instructions
+//!   (max 5661 before the speed feed-forward and the longer push-off; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,188 B (63,032 before the
+//!   feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
+//!   (2952), tick stack 1756 B (1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
-//!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2200
-//!   median (3520 max, the touchdown ticks; the foot placement adds about 450 in the
+//!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
+//!   median (4080 max, the touchdown ticks; 2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
 //!   second half of a step), the estimator 1120, sensors 440.
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
@@ -483,7 +526,12 @@ pub struct WalkConfig {
     /// about 0.16, a 10 N s push by 0.4-1.0) ...
     pub push_off_energy: f32,
     /// ... and below this fraction of the wanted mid-stance speed squared (the deviation
-    /// alone also follows a faster step before, after a forward push) ...
+    /// alone also follows a faster step before, after a forward push); the push-off also
+    /// ends once the energy is above it. At 0.5 a backward push 20-30 ms before a
+    /// touchdown ended its push-off at s = 0.06 with 0.22 m^2/s^2, which the next 50 ms
+    /// took back (the steady step's energy there is about 0.6): the body stopped at
+    /// s = 0.3 and fell back (biped-sim: 9 of 22 falls over seeds 1-600; with 0.8, 15
+    /// falls in all instead of 22, with 1.0, 18) ...
     pub push_off_energy_fraction: f32,
     /// ... with the rear foot at most this high over the stance foot (m; it ends 2 cm
     /// higher) ...
@@ -534,6 +582,22 @@ pub struct WalkConfig {
     /// 301-600 falls: 80 (none) 27 / 29, 65: 11 / 20, 50: 11 / 19, 30: 27 / 30. NaN or
     /// negative: no cap.
     pub push_off_swing_hip_nm: f32,
+    /// The speed regulation's feed-forward: knots `[command (m/s), offset (m/s)]` in
+    /// ascending command, linearly interpolated (the end knots' offsets beyond them),
+    /// added to the integral's offset on the foot placement's reference (and the gait's
+    /// speed). It is the offset the integral settles at in closed loop: at 0.8 m/s the
+    /// library's gait walks about 0.05 m/s fast (biped-sim 0.845, SimHal 0.85), and the
+    /// integral, at [`WalkConfig::speed_gain`] of the error a step, took 20-30 steps to
+    /// wind to -0.05 after the launch, the steps sat at the 0.05 m/s tolerance meanwhile,
+    /// and a push's step speed error in it moved them out of it for 7-16 steps (seeds
+    /// 1-300 with 10 N s pushes: 106 of 1475 pushes not recovered within 5 steps, 35 with
+    /// it). Settled offsets measured through biped-sim: -0.035 at 0.3 m/s (see
+    /// [`WalkConfig::slow_offset_mps`]), -0.025 at 0.5, -0.05 at 0.8, +0.024 at 1.0,
+    /// +0.078 at 1.2 (the servos' lag; SimHal's there is near 0): the default covers
+    /// 0.7-0.9 m/s, where both simulations agree, tapering to 0 at 0.5 and 1.0. A knot
+    /// pair with a non-positive or NaN span is skipped; a NaN or infinite result is no
+    /// feed-forward (0). Stopping, none.
+    pub speed_feed_forward: [[f32; 2]; 4],
     /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
     /// the Robot sets it for a payload its stand has estimated.
     pub load_torso_lean_rad: f32,
@@ -602,7 +666,7 @@ impl WalkConfig {
         forward_push_max_gait_change_mps: 0.02,
         push_off_phase: 0.3,
         push_off_energy: 0.25,
-        push_off_energy_fraction: 0.5,
+        push_off_energy_fraction: 0.8,
         push_off_height_m: 0.05,
         push_off_behind_m: 0.0,
         push_off_max_gait_change_mps: 0.05,
@@ -617,6 +681,7 @@ impl WalkConfig {
         push_off_stall_rise_m: 0.045,
         push_off_stall_energy: 0.05,
         push_off_swing_hip_nm: 50.0,
+        speed_feed_forward: [[0.5, 0.0], [0.7, -0.05], [0.9, -0.05], [1.0, 0.0]],
         load_torso_lean_rad: 0.0,
     };
 }
@@ -651,6 +716,37 @@ pub fn fastest_gait_mps() -> f32 {
 
 fn lerp(a: f32, b: f32, w: f32) -> f32 {
     a + (b - a) * w
+}
+
+/// The speed regulation's feed-forward at command `speed_mps` (m/s) from the knots of
+/// [`WalkConfig::speed_feed_forward`]: linear between the knots around it, the end knots'
+/// offsets beyond them; 0 for a NaN speed or a non-finite result.
+fn speed_feed_forward(knots: &[[f32; 2]; 4], speed_mps: f32) -> f32 {
+    let (Some(&[v_first, o_first]), Some(&[v_last, o_last])) = (knots.first(), knots.last()) else {
+        return 0.0;
+    };
+    let ff = if speed_mps <= v_first {
+        o_first
+    } else if speed_mps >= v_last {
+        o_last
+    } else {
+        let mut out = 0.0;
+        for pair in knots.windows(2) {
+            if let [[va, oa], [vb, ob]] = pair {
+                let span = vb - va;
+                if span > 0.0 && speed_mps >= *va && speed_mps <= *vb {
+                    out = lerp(*oa, *ob, (speed_mps - va) / span);
+                    break;
+                }
+            }
+        }
+        out
+    };
+    if ff.is_finite() {
+        ff
+    } else {
+        0.0
+    }
 }
 
 /// The gait for `speed_mps`: linear interpolation of every field between the two
@@ -1335,7 +1431,8 @@ impl Walker {
         self.gait_speed_mps
     }
 
-    /// The speed regulation's offset on the foot placement's velocity reference (m/s).
+    /// The speed regulation's integral offset on the foot placement's velocity reference
+    /// (m/s; [`WalkConfig::speed_feed_forward`] comes on top of it).
     pub fn velocity_offset_mps(&self) -> f32 {
         self.vel_offset
     }
@@ -2125,8 +2222,15 @@ impl Walker {
         // `max_beyond_mps`: no wind-up past what it can do.
         let lo = slowest - cfg.max_beyond_mps;
         let hi = fastest_gait_mps() + cfg.max_beyond_mps;
-        self.vel_offset = clamp(self.vel_offset, lo - target, hi - target);
-        self.place_speed_mps = target + self.vel_offset;
+        // The offset the regulation is known to settle at for this speed goes in at once
+        // (none while stopping: the ramp down lets the regulation go).
+        let ff = if self.stop_requested {
+            0.0
+        } else {
+            speed_feed_forward(&cfg.speed_feed_forward, target)
+        };
+        self.vel_offset = clamp(self.vel_offset, lo - target - ff, hi - target - ff);
+        self.place_speed_mps = target + ff + self.vel_offset;
         let previous_gait_mps = self.gait_speed_mps;
         self.gait_speed_mps = clamp(self.place_speed_mps, slowest, fastest_gait_mps());
         // The last step's energy profile is the reference for a push-off unless the walk
@@ -2400,6 +2504,76 @@ mod tests {
             uncapped,
             "a cap of 0 holds the swing hip's feedback"
         );
+    }
+
+    #[test]
+    fn the_speed_feed_forward_interpolates_its_knots_and_is_never_nan() {
+        let k = WalkConfig::DEFAULT.speed_feed_forward;
+        assert_eq!(speed_feed_forward(&k, 0.3), 0.0);
+        assert_eq!(speed_feed_forward(&k, 0.8), -0.05);
+        assert!((speed_feed_forward(&k, 0.6) + 0.025).abs() < 1e-6);
+        assert!((speed_feed_forward(&k, 0.95) + 0.025).abs() < 1e-6);
+        assert_eq!(speed_feed_forward(&k, 1.2), 0.0);
+        assert_eq!(speed_feed_forward(&k, f32::NAN), 0.0);
+        // Hostile knots: NaN, infinite, out of order, negative speeds.
+        for knots in [
+            [[f32::NAN; 2]; 4],
+            [
+                [0.5, f32::NAN],
+                [0.7, f32::INFINITY],
+                [0.9, -0.05],
+                [1.0, 0.0],
+            ],
+            [[1.0, 0.1], [0.5, -0.1], [0.9, 0.2], [0.2, 0.3]],
+            [
+                [-1.0, -0.1],
+                [-0.5, f32::NEG_INFINITY],
+                [0.0, 0.0],
+                [-2.0, 0.0],
+            ],
+            [[0.8, 0.1], [0.8, 0.2], [0.8, f32::NAN], [0.8, 0.0]],
+        ] {
+            for v in [
+                -1.0f32,
+                0.0,
+                0.3,
+                0.6,
+                0.8,
+                0.95,
+                1.4,
+                f32::NAN,
+                f32::INFINITY,
+            ] {
+                assert!(
+                    speed_feed_forward(&knots, v).is_finite(),
+                    "{knots:?} at {v}"
+                );
+            }
+        }
+        // A walker with NaN knots regulates as one without a feed-forward.
+        let run = |knots: [[f32; 2]; 4]| {
+            let cfg = WalkConfig {
+                speed_feed_forward: knots,
+                ..WalkConfig::DEFAULT
+            };
+            let mut w = Walker::new(cfg, Leg::Left, 0.8);
+            w.launching = false;
+            steady(&mut w, 6);
+            (w.place_speed_mps, w.gait_speed_mps)
+        };
+        let none = run([[0.5, 0.0]; 4]);
+        assert_eq!(run([[f32::NAN; 2]; 4]), none);
+        assert_eq!(
+            run([[0.5, f32::NAN], [0.7, f32::NAN], [0.9, 0.0], [1.0, 0.0]]),
+            none
+        );
+        // The default's: 0.05 m/s slower where the integral has the same offset.
+        let (place, gait) = run(WalkConfig::DEFAULT.speed_feed_forward);
+        assert!(
+            (place - (none.0 - 0.05)).abs() < 1e-5,
+            "{place} vs {none:?}"
+        );
+        assert!((gait - (none.1 - 0.05)).abs() < 1e-5, "{gait} vs {none:?}");
     }
 
     /// The forced stop (the last resort of a stop that does not come to rest) comes a

@@ -518,6 +518,12 @@ pub struct WalkConfig {
     /// Only where the last touchdown's gait lies within this of the one just ended (m/s;
     /// the speed at a touchdown grows with the gait's).
     pub forward_push_max_gait_change_mps: f32,
+    /// From a stand, through this many touchdowns (the launch's ramp to the command, on
+    /// a gait that changes every step, where no touchdown on the same gait exists), the
+    /// forward push's reference is the last touchdown on any gait, plus the gait's change
+    /// since (m/s of hip speed per m/s of gait), from the touchdown after the first
+    /// `settle_steps` on (before it the body speeds up on the launch gait). 0: none.
+    pub forward_push_launch_steps: u32,
     /// Push-off (a backward push near a touchdown, see `Walker::tick` step 3b): only
     /// before this phase of the step ...
     pub push_off_phase: f32,
@@ -664,6 +670,7 @@ impl WalkConfig {
         forward_push_gain: 1.0,
         forward_push_max_mps: 0.4,
         forward_push_max_gait_change_mps: 0.02,
+        forward_push_launch_steps: 4,
         push_off_phase: 0.3,
         push_off_energy: 0.25,
         push_off_energy_fraction: 0.8,
@@ -1022,6 +1029,12 @@ pub struct Walker {
     /// This step walks a faster gait after a forward push (see
     /// [`WalkConfig::forward_push_speed_mps`]).
     boosted: bool,
+    /// Started from a stand (see [`WalkConfig::forward_push_launch_steps`]).
+    from_stand: bool,
+    /// The hip's speed over the stance foot at the last touchdown whatever the gait
+    /// (m/s; NaN: none) and the gait's speed then (m/s): the launch ramp's reference.
+    launch_td_vel: f32,
+    launch_td_gait_mps: f32,
     /// The torso's own tilt (rad) and the gyro bias frozen at the start (rad/s).
     tilt: f32,
     bias: f32,
@@ -1299,6 +1312,9 @@ impl Walker {
             td_vel_ref: f32::NAN,
             td_vel_gait_mps: 0.0,
             boosted: false,
+            from_stand: false,
+            launch_td_vel: f32::NAN,
+            launch_td_gait_mps: 0.0,
             tilt: 0.0,
             bias: 0.0,
             tilt_init: false,
@@ -1336,6 +1352,7 @@ impl Walker {
         // 0.8-1.0 m/s through biped-sim (0.8 m/s walked at 0.73 on the mean, 0.3 at 0.37).
         w.ramp_mps = launch;
         w.launching = true;
+        w.from_stand = true;
         w.rate = 0.0;
         w.hip_vel = 0.0;
         w
@@ -2248,18 +2265,33 @@ impl Walker {
         // itself no push's (see `WalkConfig::forward_push_speed_mps`; NaN while there is
         // none), and not in the start's transient (the body speeds up on the launch gait).
         let band = cfg.forward_push_speed_mps;
+        // On the launch's ramp every step changes the gait: the last touchdown is the
+        // reference, moved by the gait's change.
+        let launch_ramp = self.from_stand
+            && self.steps > cfg.settle_steps
+            && self.steps <= cfg.forward_push_launch_steps;
+        let launch_excess =
+            self.hip_vel - (self.launch_td_vel + (previous_gait_mps - self.launch_td_gait_mps));
         let excess = self.hip_vel - self.td_vel_ref;
         let steady_gait = self.td_vel_ref.is_finite()
             && (self.td_vel_gait_mps - previous_gait_mps).abs()
                 <= cfg.forward_push_max_gait_change_mps;
         let settling = self.steps <= cfg.settle_steps.saturating_add(1);
+        // (A NaN launch reference compares false: no step on a faster gait.)
+        let launch_push = launch_ramp && !self.boosted && launch_excess > band;
         let forward_push = !self.launching
             && !self.stop_requested
             && !self.boosted
             && !settling
             && steady_gait
             && excess > band;
-        if !self.boosted {
+        let forward_push = forward_push || (launch_push && !self.stop_requested);
+        let excess = if launch_push { launch_excess } else { excess };
+        if self.from_stand && self.steps <= cfg.forward_push_launch_steps {
+            self.launch_td_vel = if launch_push { f32::NAN } else { self.hip_vel };
+            self.launch_td_gait_mps = previous_gait_mps;
+        }
+        if !self.boosted && !launch_push {
             let near_aim = (speed_mps - target).abs() <= band;
             let reference = if settling {
                 true
@@ -2653,6 +2685,47 @@ mod tests {
         for _ in 0..n {
             step_on(w, 0.6, 0.48, 0.8);
         }
+    }
+
+    /// A walker as `Walker::from_stand` leaves it (0.5 m/s launch gait, ramp to 0.8).
+    fn launched() -> Walker {
+        let mut w = Walker::new(WalkConfig::DEFAULT, Leg::Left, 0.5);
+        w.command_mps = 0.8;
+        w.ramp_mps = 0.5;
+        w.launching = true;
+        w.from_stand = true;
+        w
+    }
+
+    #[test]
+    fn a_forward_push_on_the_launch_ramp_walks_the_next_step_on_a_faster_gait() {
+        // Unpushed: the ramp's touchdowns speed up with the gait, no faster step.
+        let mut w = launched();
+        for v in [0.45, 0.55, 0.62, 0.68, 0.72, 0.76, 0.8] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        assert_eq!(w.forward_push_steps(), 0);
+        // Pushed before the fourth touchdown (the gait changed at every step before it).
+        let mut w = launched();
+        for v in [0.45, 0.55, 0.62] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        let regulated = w.gait_speed_mps;
+        step_on(&mut w, 0.5, 0.4, 0.95);
+        assert_eq!(w.forward_push_steps(), 1);
+        assert!(gait_speed_of(&w) > regulated + 0.15);
+        // A NaN hip speed (or none of it from a stand, 0) is no faster step.
+        let mut w = launched();
+        for v in [0.45, 0.55, f32::NAN, 0.62] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        assert_eq!(w.forward_push_steps(), 0);
+        let mut w = launched();
+        w.cfg.forward_push_launch_steps = 0;
+        for v in [0.45, 0.55, 0.62, 0.95] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        assert_eq!(w.forward_push_steps(), 0);
     }
 
     #[test]

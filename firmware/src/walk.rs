@@ -50,7 +50,9 @@
 //!    with the body (on the regulated gait the phase-rate limit held the swing leg back,
 //!    the foot touched down early and short, and the body fell 2-4 steps later). That
 //!    step's speed error stays out of the speed regulation's integral, and its energy
-//!    profile is no push-off reference.
+//!    profile is no push-off reference. On the launch's ramp (a new gait every step)
+//!    the reference at the 4th and 5th touchdown is the touchdown before, whatever its
+//!    gait, plus the gait's change ([`WalkConfig::forward_push_launch_steps`]).
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
 //!    estimated positions with the outputs' nominal velocities and accelerations at the
@@ -205,8 +207,17 @@
 //!   A push counts as recovered at the first step within 0.05 m/s of the command once
 //!   3 more steps are walked (or the next push came): on the earlier count, at the first
 //!   such step, pushes were "recovered in 1 step" 0.5 s before a fall. Seeds 1-3 walk
-//!   all five, each recovered within 5 steps. Over seeds 1-300: 6 seeds fall, 1452 of
-//!   1480 pushes within 5 steps; seeds 301-600: 9 fall, 1441 of 1473 (with the speed
+//!   all five, each recovered within 5 steps. Over seeds 1-300: 6 seeds fall, 1464 of
+//!   1488 pushes within 5 steps; seeds 301-600: 7 fall, 1451 of 1479, with the
+//!   forward-push step on the launch ramp ([`WalkConfig::forward_push_launch_steps`]:
+//!   at the 4th and 5th touchdown from a stand the reference is the last touchdown on
+//!   any gait plus the gait's change; it took the forward pushes' falls, all first pushes
+//!   50-65 ms before the 4th touchdown, from 2 and 1 to 0). Before it 6 / 1452 of 1480
+//!   and 9 / 1441 of 1473. Tried with it: through the 7th touchdown (6 steps), 8 / 1462
+//!   of 1487 and 8 / 1442 of 1474 (the forward falls 0 too, but the body speeding back up
+//!   after a backward push in the window read as a push; A's reference kept across every
+//!   gait change, below, failed that way); through the 7th with the ramp's reference
+//!   also left as the regulated one after the window, 9 / 1443 of 1476 (seeds 1-300). (With the speed
 //!   feed-forward, [`WalkConfig::speed_feed_forward`], alone: 12 / 1425 of 1465 and 10 /
 //!   1430 of 1471; the push-off then on to 0.8 of the wanted mid-stance energy,
 //!   [`WalkConfig::push_off_energy_fraction`], instead of 0.5). The feed-forward took
@@ -215,8 +226,8 @@
 //!   longer has to wind from 0 to -0.05 over 20-30 steps while pushes come every 7. At
 //!   0.5 the push-off after a backward push 20-30 ms before a touchdown ended at s = 0.06
 //!   with 0.22 m^2/s^2, which the next 50 ms took back: the body stopped at s = 0.3 and
-//!   fell back (9 of the 22 falls). Left: 10 of the 15 falls are the first push, on the
-//!   launch ramp (about 0.62 m/s plant, the gait 0.77): backward 0.16-0.2 s after the
+//!   fell back (9 of the 22 falls). Left (before the launch ramp's forward-push step): 10 of the 15 falls are the first push, on the
+//!   launch ramp (about 0.62 m/s plant, the gait 0.77; 7 of the 13 with it, all backward): backward 0.16-0.2 s after the
 //!   third touchdown (s = 0.3, the rear foot up: the energy goes to -0.07 m^2/s^2 and
 //!   the body stops at s = 0.36; the push-off phase to 0.4 changed nothing, 7 fall,
 //!   1450 of 1479), forward 50-65 ms before the fourth (no forward-push step: there is
@@ -293,11 +304,12 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 6101 instructions
-//!   (max 5661 before the speed feed-forward and the longer push-off; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
-//!   the push-off's swing-hip cap; flash of `firmware_size` 63,188 B (63,032 before the
-//!   feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
-//!   (2952), tick stack 1756 B (1692)),
+//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 6141 instructions
+//!   (4261 / 6101 before the launch ramp's forward-push step, code layout; max 5661 before the speed feed-forward and the longer push-off; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,296 B (63,188 before the
+//!   launch ramp's forward-push step, 63,032 before the
+//!   feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2992 B
+//!   (2984, 2952), tick stack 1772 B (1756, 1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
 //!   median (4080 max, the touchdown ticks; 2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
@@ -518,11 +530,14 @@ pub struct WalkConfig {
     /// Only where the last touchdown's gait lies within this of the one just ended (m/s;
     /// the speed at a touchdown grows with the gait's).
     pub forward_push_max_gait_change_mps: f32,
-    /// From a stand, through this many touchdowns (the launch's ramp to the command, on
-    /// a gait that changes every step, where no touchdown on the same gait exists), the
-    /// forward push's reference is the last touchdown on any gait, plus the gait's change
-    /// since (m/s of hip speed per m/s of gait), from the touchdown after the first
-    /// `settle_steps` on (before it the body speeds up on the launch gait). 0: none.
+    /// On the launch's ramp from a stand the gait changes every step and there is no
+    /// touchdown on the same gait to compare with: at the touchdowns that end steps
+    /// `settle_steps + 1` to this (counted from the stand's, 1-based; default 4, the
+    /// 4th and 5th touchdowns) the reference is the hip's speed at the touchdown before,
+    /// whatever its gait, plus the gait's change since (m/s for m/s). Earlier the body
+    /// speeds up on the launch gait; later, a backward push's slow step in the window
+    /// made the body's speeding back up read as a push (through the 7th touchdown: 8 and
+    /// 8 seeds fell of 300 and 300, 6 and 7 at this). 0: none.
     pub forward_push_launch_steps: u32,
     /// Push-off (a backward push near a touchdown, see `Walker::tick` step 3b): only
     /// before this phase of the step ...

@@ -69,7 +69,8 @@
 //!    interpolated from the library at the command (followed by at most
 //!    [`WalkConfig::command_step_mps`] or [`WalkConfig::command_ramp_ratio`] of the speed
 //!    a step, whichever is more) plus the offset the regulation is known to settle at
-//!    there ([`WalkConfig::speed_feed_forward`]: -0.05 m/s at 0.8) plus an integral of the
+//!    there ([`WalkConfig::speed_feed_forward`]: -0.05 m/s at 0.8, measured on the
+//!    simulated nominal plant: re-identify it on another) plus an integral of the
 //!    step speed error for the rest; the library
 //!    goes on past the fastest command ([`MAX_COMMAND_MPS`], 1.2 m/s) to 1.4 m/s for it;
 //!    beyond the library's ends the foot placement aims at the rest.
@@ -156,7 +157,8 @@
 //!   60 before the push-off went on at a low energy, [`WalkConfig::push_off_stall_energy`]):
 //!   three steps in those at s = 0.275, 0.875-0.975 fall, four steps in s = 0.025.
 //!   Over seeds 1-5 at 0.8 m/s, 200 of 200 (199 before: seed 5's backward push at
-//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 98 of 100 (seed 8 at
+//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward (before the speed
+//!   feed-forward): 98 of 100 (seed 8 at
 //!   s = 0.925 falls as before; seed 7 at s = 0.025, recovered in 4 steps before, now
 //!   takes longer: its second push-off, from a body almost at rest, goes on longer).
 //!   With the step on a faster gait after a late forward push
@@ -209,9 +211,10 @@
 //!   1480 pushes within 5 steps; seeds 301-600: 9 fall, 1441 of 1473 (with the speed
 //!   feed-forward, [`WalkConfig::speed_feed_forward`], alone: 12 / 1425 of 1465 and 10 /
 //!   1430 of 1471; the push-off then on to 0.8 of the wanted mid-stance energy,
-//!   [`WalkConfig::push_off_energy_fraction`], instead of 0.5). The feed-forward took
+//!   [`WalkConfig::push_off_energy_fraction`], instead of 0.5). The feed-forward alone took
 //!   the slow recoveries (106 and 109 pushes not within 5 steps, 90 and 90 on seeds that
-//!   did not fall) to 28 and 32 (20 and 23 on seeds that did not fall): the integral no
+//!   did not fall) to 40 and 41, with the longer push-off too to 28 and 32 (20 and 23 on
+//!   seeds that did not fall): the integral no
 //!   longer has to wind from 0 to -0.05 over 20-30 steps while pushes come every 7. At
 //!   0.5 the push-off after a backward push 20-30 ms before a touchdown ended at s = 0.06
 //!   with 0.22 m^2/s^2, which the next 50 ms took back: the body stopped at s = 0.3 and
@@ -225,7 +228,8 @@
 //!   mostly forward pushes late in a step (8 and 12 of them in 6-13 steps: the short
 //!   step that ends with the push found, 1.0-1.4 m/s, is in the integral, and the
 //!   integral then winds back over 5-10 steps at 0.73-0.75 m/s). Tried and dropped
-//!   (seeds 1-300, with the feed-forward): that step out of the integral too, 24 fall,
+//!   (seeds 1-300, with the feed-forward and the push-off still at 0.5 of the energy,
+//!   i.e. against the feed-forward alone, 12 fall, 1425 of 1465): that step out of the integral too, 24 fall,
 //!   1386 of 1453; increments of the integral clamped at 0.01 m/s a step, 26 fall, 1393
 //!   of 1430 (no slow backward recovery left, but a push's error in the integral is part
 //!   of the recovery); a proportional term, 0.1 of the last step's error on the next
@@ -233,8 +237,12 @@
 //!   launch), 10 and 1444 of 1472; the forward-push reference kept across gait changes
 //!   up to 0.12 m/s (scaled by the gaits' speeds, to find forward pushes on the launch
 //!   ramp), 24 and 1378 of 1451; the feed-forward at -0.04 / -0.06 m/s, 8 / 12 fall,
-//!   1441 of 1475 / 1439 of 1470; the push-off to 1.0 of the energy, 8 / 1448 of 1473
-//!   and 10 / 1431 of 1470 (seeds 301-600). Before the feed-forward: 11 seeds fall (27 before
+//!   1441 of 1475 / 1439 of 1470. Two of them beat the feed-forward alone (no
+//!   feed-forward on the ramp, 10 / 1444 of 1472; -0.04, 8 / 1441 of 1475), by less than
+//!   the noise (about +-6 falls per 300 seeds), and were not measured with the push-off at
+//!   0.8. With the feed-forward, the push-off on to 1.0 of the energy instead of 0.8:
+//!   seeds 1-300 8 fall, 1448 of 1473; seeds 301-600 10, 1431 of 1470. Before the
+//!   feed-forward: 11 seeds fall (27 before
 //!   the swing hip's gentle return after a push-off, [`WalkConfig::push_off_swing_hip_nm`],
 //!   31 before the forward-push step), 1369 of 1475 pushes within 5 steps (1328 of 1444,
 //!   1314 of 1423); seeds 301-600: 19 fall (29, 43), 1340 of 1449 (1298 of 1428, 1269 of
@@ -453,7 +461,10 @@ pub struct WalkConfig {
     /// Per-step speed regulation: the gait's speed moves by this times the step's speed
     /// error (m/s per m/s).
     pub speed_gain: f32,
-    /// The speed regulation's offset stays within this of the command (m/s).
+    /// The speed regulation's integral offset stays within this of the command (m/s);
+    /// [`WalkConfig::speed_feed_forward`] comes on top of it, itself held within this
+    /// too, so the two together stay within twice this (and the foot placement's aim
+    /// within [`WalkConfig::max_beyond_mps`] of the library's ends).
     pub max_correction_mps: f32,
     /// A changed command is followed by at most this much a step (m/s) ...
     pub command_step_mps: f32,
@@ -479,9 +490,10 @@ pub struct WalkConfig {
     /// ... by the foot placement, and below the slowest gait a torso lean back of this
     /// much per m/s (rad s/m).
     pub torso_lean_rad_per_mps: f32,
-    /// After a ramp down to the slowest gait the speed regulation's offset is set to
-    /// this (m/s; biped-sim's integral settles there walking 0.3 m/s on the 0.3 gait,
-    /// which walks 0.42 on its own) ...
+    /// After a ramp down to the slowest gait the speed regulation's integral offset is
+    /// set to this (m/s; biped-sim's integral settles there walking 0.3 m/s on the 0.3
+    /// gait, which walks 0.42 on its own; [`WalkConfig::speed_feed_forward`] at that
+    /// speed comes on top of it, 0 by default) ...
     pub slow_offset_mps: f32,
     /// ... at the first step at least this much faster than that gait (m/s; not the
     /// short slow step where the body first stops catching up with the ramp) ...
@@ -525,7 +537,9 @@ pub struct WalkConfig {
     /// (m^2/s^2; steady walking stays within 0.02, a 0.1 m/s speed step changes it by
     /// about 0.16, a 10 N s push by 0.4-1.0) ...
     pub push_off_energy: f32,
-    /// ... and below this fraction of the wanted mid-stance speed squared (the deviation
+    /// ... and below this fraction of the wanted mid-stance speed squared (the wanted
+    /// speed is [`WalkConfig::mid_speed_ratio`] of the foot placement's aim, 0.75 m/s at a
+    /// 0.8 command, so 0.8 here is about 0.70 of the command's; the deviation
     /// alone also follows a faster step before, after a forward push); the push-off also
     /// ends once the energy is above it. At 0.5 a backward push 20-30 ms before a
     /// touchdown ended its push-off at s = 0.06 with 0.22 m^2/s^2, which the next 50 ms
@@ -543,8 +557,12 @@ pub struct WalkConfig {
     pub push_off_behind_m: f32,
     /// See [`WalkConfig::push_off_behind_m`] (m/s).
     pub push_off_max_gait_change_mps: f32,
-    /// See [`WalkConfig::push_off_behind_m`] (m/s; the Walker's step speeds at 0.8 m/s
-    /// run up to about 0.06 above the aim).
+    /// See [`WalkConfig::push_off_behind_m`] (m/s). The step's speed is compared with
+    /// the foot placement's aim (the ramp's target plus the feed-forward plus the
+    /// integral), which at a 0.8 m/s command settles at about 0.75 (as the integral alone
+    /// did), while the plant walks about 0.80: steady steps sit about 0.05 above the aim
+    /// and the fastest (about 0.06 above the command) about 0.11, a margin of about 0.04
+    /// to this bound.
     pub push_off_max_overspeed_mps: f32,
     /// The swing knee's reference is extended from where it is by this much per m of
     /// the foot behind the hip beyond 5 cm (rad/m) ...
@@ -590,13 +608,22 @@ pub struct WalkConfig {
     /// integral, at [`WalkConfig::speed_gain`] of the error a step, took 20-30 steps to
     /// wind to -0.05 after the launch, the steps sat at the 0.05 m/s tolerance meanwhile,
     /// and a push's step speed error in it moved them out of it for 7-16 steps (seeds
-    /// 1-300 with 10 N s pushes: 106 of 1475 pushes not recovered within 5 steps, 35 with
-    /// it). Settled offsets measured through biped-sim: -0.035 at 0.3 m/s (see
+    /// 1-300 with 10 N s pushes: 106 of 1475 pushes not recovered within 5 steps; 40 of
+    /// 1465 with it, 28 of 1480 with the longer push-off,
+    /// [`WalkConfig::push_off_energy_fraction`] 0.8, too). Settled offsets measured
+    /// through biped-sim: -0.035 at 0.3 m/s (see
     /// [`WalkConfig::slow_offset_mps`]), -0.025 at 0.5, -0.05 at 0.8, +0.024 at 1.0,
     /// +0.078 at 1.2 (the servos' lag; SimHal's there is near 0): the default covers
-    /// 0.7-0.9 m/s, where both simulations agree, tapering to 0 at 0.5 and 1.0. A knot
-    /// pair with a non-positive or NaN span is skipped; a NaN or infinite result is no
-    /// feed-forward (0). Stopping, none.
+    /// 0.7-0.9 m/s, where both simulations agree, tapering to 0 at 0.5 and 1.0. These are
+    /// the simulated nominal plant's: on hardware, or with a payload, re-identify them
+    /// (all knots' offsets 0, walk 30 steps at each knot's speed, read
+    /// [`Walker::velocity_offset_mps`], add it to that knot's offset); all offsets 0 is no
+    /// feed-forward. The knots are keyed on the command ramp's current target, not the
+    /// command. A knot pair with a non-positive or NaN span is skipped; a NaN or infinite
+    /// result is no feed-forward (0). The result is held within
+    /// [`WalkConfig::max_correction_mps`] and within what the foot placement can aim at
+    /// (the library's ends and [`WalkConfig::max_beyond_mps`]): beyond it the integral
+    /// would have to cancel it. Stopping, none.
     pub speed_feed_forward: [[f32; 2]; 4],
     /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
     /// the Robot sets it for a payload its stand has estimated.
@@ -2198,7 +2225,8 @@ impl Walker {
         };
         // The per-step speed regulation: the gait is interpolated at the command plus an
         // integral of the step speed error (a faster gait of the library for a walk that
-        // is too slow), within `max_correction_mps` of the command.
+        // is too slow), within `max_correction_mps` of the command (the feed-forward below
+        // comes on top).
         // Not while the ramp is more than a step from the command: the plant lags the
         // ramp, and the integral wound up over a 1.2 -> 0.3 m/s ramp leans the slowing
         // body back past what it recovers from (biped-sim: a fall backward at 38.7 s).
@@ -2223,11 +2251,23 @@ impl Walker {
         let lo = slowest - cfg.max_beyond_mps;
         let hi = fastest_gait_mps() + cfg.max_beyond_mps;
         // The offset the regulation is known to settle at for this speed goes in at once
-        // (none while stopping: the ramp down lets the regulation go).
+        // (none while stopping: the ramp down lets the regulation go). Within
+        // `max_correction_mps`, and within what the placement can do at this target: an
+        // offset beyond `lo`/`hi` would leave the clamp below only an integral that
+        // cancels it, kept through a ramp to a speed without one (a feed-forward of
+        // -2 m/s at 0.8 left +1.4 m/s in the integral, and the placement at `hi` after
+        // a command change). The default's (at most 0.05 m/s) is inside both.
         let ff = if self.stop_requested {
             0.0
         } else {
-            speed_feed_forward(&cfg.speed_feed_forward, target)
+            clamp(
+                clamp_abs(
+                    speed_feed_forward(&cfg.speed_feed_forward, target),
+                    cfg.max_correction_mps,
+                ),
+                lo - target,
+                hi - target,
+            )
         };
         self.vel_offset = clamp(self.vel_offset, lo - target - ff, hi - target - ff);
         self.place_speed_mps = target + ff + self.vel_offset;
@@ -2726,5 +2766,88 @@ mod tests {
 
     fn get_alpha(q: &[f32; DOF]) -> f32 {
         q[idx::ALPHA]
+    }
+
+    /// The feed-forward is held within `max_correction_mps` and the placement's range:
+    /// it never forces the integral to cancel it, and the placement stays within the
+    /// library's fastest gait plus `max_beyond_mps`.
+    #[test]
+    fn the_speed_feed_forward_is_bounded_and_leaves_the_integral_alone() {
+        let max_corr = WalkConfig::DEFAULT.max_correction_mps;
+        let hi = fastest_gait_mps() + WalkConfig::DEFAULT.max_beyond_mps;
+        // +0.2 m/s everywhere, commanded at the top, slow steps: the integral winds up.
+        let cfg = WalkConfig {
+            speed_feed_forward: [[0.5, 0.2]; 4],
+            ..WalkConfig::DEFAULT
+        };
+        let mut w = Walker::new(cfg, Leg::Left, max_speed_mps());
+        w.launching = false;
+        for _ in 0..40 {
+            step_on(&mut w, 0.6, 0.48, 0.8);
+            assert!(w.place_speed_mps <= hi + 1e-6, "{}", w.place_speed_mps);
+            assert!(w.velocity_offset_mps().abs() <= max_corr + 1e-6);
+        }
+        // -2 m/s up to 0.9 m/s, none from 1.0: at 0.8 the feed-forward is held at
+        // `max_correction_mps` (on speed, the integral stays at 0), and after a command
+        // change to 1.2 the placement follows the ramp, not `hi`.
+        let cfg = WalkConfig {
+            speed_feed_forward: [[0.5, -2.0], [0.9, -2.0], [1.0, 0.0], [1.2, 0.0]],
+            ..WalkConfig::DEFAULT
+        };
+        let mut w = Walker::new(cfg, Leg::Left, 0.8);
+        w.launching = false;
+        steady(&mut w, 12);
+        assert!(
+            (w.place_speed_mps - (0.8 - max_corr)).abs() < 1e-5,
+            "{} {}",
+            w.place_speed_mps,
+            w.velocity_offset_mps()
+        );
+        w.set_command(1.2);
+        for n in 0..12 {
+            steady(&mut w, 1);
+            let ff = w.place_speed_mps - w.ramp_mps - w.velocity_offset_mps();
+            assert!(ff.abs() <= max_corr + 1e-5, "step {n}: ff {ff}");
+            assert!(
+                w.velocity_offset_mps().abs() <= max_corr + 1e-6,
+                "step {n}: {}",
+                w.velocity_offset_mps()
+            );
+            if w.ramp_mps >= 1.0 {
+                assert!(
+                    w.place_speed_mps <= w.ramp_mps + max_corr + 1e-5,
+                    "step {n}: place {} at ramp {}",
+                    w.place_speed_mps,
+                    w.ramp_mps
+                );
+            }
+        }
+    }
+
+    /// Stopping, the placement aims at the stop's ramp alone: no feed-forward, no
+    /// integral.
+    #[test]
+    fn a_stop_has_no_speed_feed_forward() {
+        let mut w = Walker::new(WalkConfig::DEFAULT, Leg::Left, 0.8);
+        w.launching = false;
+        steady(&mut w, 12);
+        w.request_stop();
+        steady(&mut w, 1);
+        assert!(w.stop_target_mps > 0.5 && w.stop_target_mps < 0.9);
+        assert_eq!(w.place_speed_mps, w.stop_target_mps);
+    }
+
+    /// Knot pairs of no span are skipped (the pair after them is used), and a table out
+    /// of order gives its first knot's offset for every speed up to that knot's.
+    #[test]
+    fn the_speed_feed_forward_skips_bad_knots_by_value() {
+        let k = [[0.5, 0.0], [0.7, -0.05], [0.7, -0.1], [1.0, 0.0]];
+        assert!((speed_feed_forward(&k, 0.8) - lerp(-0.1, 0.0, 1.0 / 3.0)).abs() < 1e-6);
+        assert!((speed_feed_forward(&k, 0.7) + 0.05).abs() < 1e-6);
+        assert!((speed_feed_forward(&k, 0.6) + 0.025).abs() < 1e-6);
+        let k = [[1.0, 0.1], [0.5, -0.1], [0.9, 0.2], [0.2, 0.3]];
+        for v in [-1.0f32, 0.0, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0] {
+            assert_eq!(speed_feed_forward(&k, v), 0.1, "{v}");
+        }
     }
 }

@@ -418,12 +418,12 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 /// is within 0.05 m/s of the new command (and stays so for 3 steps). Target: within 10
 /// steps. Measured: 0.5 -> 0.8 m/s 5 (4 before the speed regulation's feed-forward),
 /// 1.0 -> 1.2 m/s 4 (the ramp's step grows with the speed, and the gaits beyond 1.2
-/// m/s), asserted within 10; 0.8 -> 0.5 m/s 9 (12 before the feed-forward), asserted
-/// within 12 (the regulation's integral gain, 0.1 m/s per m/s a step, is what the stop's
-/// rest relies on; at 0.2 the stop no longer comes to rest).
+/// m/s), 0.8 -> 0.5 m/s 9 (12 before the feed-forward), all asserted within 10 (the
+/// regulation's integral gain, 0.1 m/s per m/s a step, is what the stop's rest relies on;
+/// at 0.2 the stop no longer comes to rest).
 #[test]
 fn speed_changes() {
-    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 10), (0.8, 0.5, 12)] {
+    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 10), (0.8, 0.5, 10)] {
         let (w, within, at) = speed_change(1, from, to);
         let tail: Vec<String> = w
             .true_speeds
@@ -710,8 +710,9 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
 /// by 0.05, seed 1): recovered = walking on and the per-step speed back within 0.1 m/s of
 /// its mean before the push for 3 steps. Target: all, within 5 steps. Met: forward in 1-4
 /// steps, backward in 2-4 (`push_report_seeds`: 197 of 200 over seeds 1-5 with
-/// `PUSH_FINE=1`, forward pushes at s = 0.825-0.875 in 6 steps; 99 of 100
-/// backward over seeds 6-10; the falls are backward pushes at s = 0.925). Before the push-off (the swing knee extending while the rear
+/// `PUSH_FINE=1`, forward pushes at s = 0.825-0.875 in 6 steps, no fall; before the
+/// speed feed-forward, backward over seeds 6-10, 99 of 100 walked on and 98 within 5
+/// steps, the fall seed 8's backward push at s = 0.925). Before the push-off (the swing knee extending while the rear
 /// foot is still down behind the hip, `WalkConfig::push_off_energy`), every backward push
 /// at s <= 0.225 or >= 0.775 fell (150 of 200 over seeds 1-5): the body stalled before
 /// mid-stance and the crouched stance knee gave way (FallHipLow).

@@ -107,10 +107,10 @@
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s -0.008 (+0.018 with the
-//!   library ending at 1.2); mean |error| 0.006 m/s (0.005 with the speed feed-forward:
-//!   0.3..1.2 +0.001, +0.026, +0.003, +0.002, +0.002, +0.003, +0.001, +0.003, -0.007,
-//!   -0.001). The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.026), mean |error| 0.005 m/s (with
+//!   the speed feed-forward: 0.3..1.2 +0.001, +0.026, +0.003, +0.002, +0.002, +0.003,
+//!   +0.001, +0.003, -0.007, -0.001; before it mean 0.006, 1.2 m/s -0.008, +0.018 with
+//!   the library ending at 1.2). The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.

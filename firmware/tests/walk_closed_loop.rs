@@ -1208,3 +1208,27 @@ fn a_refused_walks_trim_ramps_out_of_the_stand() {
     );
     assert!(max_tilt < 0.2, "max tilt {max_tilt}");
 }
+
+/// The speed regulation's feed-forward (`WalkConfig::speed_feed_forward`, -0.05 m/s at
+/// 0.8) is the offset its integral settles at on the simulated nominal plant, so with it
+/// the integral (`Walker::velocity_offset_mps`) stays near 0: 30 steps from a stand at
+/// 0.8 m/s, seeds 1-3, |integral| < 0.02 m/s (measured -0.003, -0.004, -0.003). Without
+/// the feed-forward (the default's offsets set to 0) the integral has to carry the offset
+/// itself and this fails (seed 1: -0.049).
+#[test]
+fn the_speed_integral_stays_near_zero_with_the_feed_forward() {
+    for seed in 1..=3u64 {
+        let (mut robot, mut sim) = start(seed);
+        robot.request_walk(0.8).expect("in range");
+        let mut h = no_hook();
+        let w = run(&mut robot, &mut sim, 30, budget(30), &mut h);
+        assert!(w.ok(30), "seed {seed}: {}", summary(&w));
+        let integral = robot.walker().map(|wk| wk.velocity_offset_mps());
+        println!("seed {seed}: integral after 30 steps {integral:?} m/s");
+        let integral = integral.expect("still walking");
+        assert!(
+            integral.abs() < 0.02,
+            "seed {seed}: integral {integral:+.4} m/s"
+        );
+    }
+}

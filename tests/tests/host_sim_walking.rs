@@ -205,7 +205,8 @@ fn goes_from_0_5_to_0_8_mps_within_10_steps() {
         .unwrap_or_else(|| panic!("0.5 -> 0.8 m/s never converged: {change:?}"));
     assert!(n <= 10, "0.5 -> 0.8 m/s took {n} steps (target 10)");
     // The other changes of the profile, walked without a fall (asserted above): 0.8 -> 1.2
-    // within the target (measured 10 steps), 1.2 -> 0.3 too (measured 10).
+    // within the target (measured 7 steps; 10 before the speed feed-forward), 1.2 -> 0.3
+    // too (measured 9; 10 before it).
     let mut failures = Vec::new();
     for c in &g.speed_changes {
         if c.steps_to_converge.is_none_or(|n| n > 10) {

@@ -131,8 +131,10 @@
 //!   transient of the ramp: with the speed regulation's gain at 0.2 instead of 0.1 no stop
 //!   comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a handover at
 //!   up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
-//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 and
-//!   0.801 m/s, +10 kg torso at 0.801 (biped-sim: 168 steps at 0.813 m/s, error 0.028).
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.804 and
+//!   0.801 m/s, +10 kg torso at 0.802 (biped-sim: 168 steps at 0.811 m/s, error 0.024;
+//!   with the speed feed-forward and the longer push-off; before them 0.801 / 0.801 /
+//!   0.801, biped-sim 0.813, error 0.028).
 //!   For the payload the Robot's stand estimates it from its feedback and adds it to the
 //!   model's torso mass (above 5.5 kg; before, biped-sim's stand drifted back and fell at
 //!   2.2 s), the launch trim (the stand after a walk request: integrals on the torso
@@ -157,8 +159,8 @@
 //!   60 before the push-off went on at a low energy, [`WalkConfig::push_off_stall_energy`]):
 //!   three steps in those at s = 0.275, 0.875-0.975 fall, four steps in s = 0.025.
 //!   Over seeds 1-5 at 0.8 m/s, 200 of 200 (199 before: seed 5's backward push at
-//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward (before the speed
-//!   feed-forward): 98 of 100 (seed 8 at
+//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 100 of 100 with the
+//!   speed feed-forward and the longer push-off (in 2-4 steps), 98 of 100 before (seed 8 at
 //!   s = 0.925 falls as before; seed 7 at s = 0.025, recovered in 4 steps before, now
 //!   takes longer: its second push-off, from a body almost at rest, goes on longer).
 //!   With the step on a faster gait after a late forward push

@@ -574,7 +574,9 @@ fn stop_speeds() -> Vec<f32> {
 /// and 0.3, 0.4, 0.5 m/s seeds 1..=5 (Stand 2.8-3.1 s and 3 steps after the request
 /// from 0.3-0.5 m/s, 1.9 s / 2 steps from 0.6, 3.3 s / 4 from 0.8, 5.3 s / 7 from 1.0,
 /// 6.5 s / 9 from 1.2). Before, 0.3-0.5 m/s walked on (the slowest gait at about 0.41
-/// m/s) 11 steps after the request. `--ignored stop_report_seeds`: seeds 1..=10.
+/// m/s) 11 steps after the request. `--ignored stop_report_seeds`: seeds 1..=10, 100 of
+/// 100 with the same step counts (Stand 2.8-3.1 s from 0.3-0.5, 1.9 from 0.6, 3.3 from
+/// 0.8, 5.3 from 1.0, 6.4-6.5 from 1.2) after the speed feed-forward as before it.
 #[test]
 fn a_stop_request_ends_in_a_stand_that_holds() {
     let mut cases: Vec<(u64, f32)> = stop_speeds().into_iter().map(|v| (1u64, v)).collect();
@@ -654,7 +656,9 @@ fn the_stand_estimates_a_torso_payload_and_a_reset_forgets_it() {
 /// 1.2 rad at mid-stance) held 42 kg at its 80 N m clamp early in each stance and the
 /// walk fell after 1 step with the nominal model, 35 with the estimated payload;
 /// leaning forward brings the ground force's line nearer the knee. Seeds 1-5, 200
-/// steps: 6, 8, 10, 12 kg walk (0.800-0.823 m/s); 15 kg falls after 6-20 steps.
+/// steps: 6, 8, 10, 12 kg walk (0.800-0.823 m/s); 15 kg falls after 6-20 steps (those
+/// seeds before the speed feed-forward). Seed 1, 100 steps: +10 kg 0.802 m/s, +20 % /
+/// -20 % segments 0.804 / 0.801 (0.804 / 0.801 / 0.801 before it).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -710,9 +714,10 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
 /// by 0.05, seed 1): recovered = walking on and the per-step speed back within 0.1 m/s of
 /// its mean before the push for 3 steps. Target: all, within 5 steps. Met: forward in 1-4
 /// steps, backward in 2-4 (`push_report_seeds`: 197 of 200 over seeds 1-5 with
-/// `PUSH_FINE=1`, forward pushes at s = 0.825-0.875 in 6 steps, no fall; before the
-/// speed feed-forward, backward over seeds 6-10, 99 of 100 walked on and 98 within 5
-/// steps, the fall seed 8's backward push at s = 0.925). Before the push-off (the swing knee extending while the rear
+/// `PUSH_FINE=1`, forward pushes at s = 0.825-0.875 in 6 steps, no fall; backward over
+/// seeds 6-10, `PUSH_FINE=1 PUSH_BACK=1 PUSH_FIRST_SEED=6`, 100 of 100 in 2-4 steps;
+/// before the speed feed-forward, 99 of 100 walked on and 98 within 5 steps, the fall
+/// seed 8's backward push at s = 0.925). Before the push-off (the swing knee extending while the rear
 /// foot is still down behind the hip, `WalkConfig::push_off_energy`), every backward push
 /// at s <= 0.225 or >= 0.775 fell (150 of 200 over seeds 1-5): the body stalled before
 /// mid-stance and the crouched stance knee gave way (FallHipLow).

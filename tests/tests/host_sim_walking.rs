@@ -516,8 +516,9 @@ fn stop_through_the_bus(
 /// A stop request through the bus (`MotionCommand` stand after 6 s of walking): the
 /// firmware comes to Stand within 10 steps (its time to Stand under 10 of the walk's
 /// longest steps) and stands at rest (mean torso speed under 0.05 m/s over the last 3 s)
-/// from 0.3, 0.5, 0.8, 1.0 and 1.2 m/s (seed 1): Stand 2.29 / 2.78 / 2.87 / 5.23 / 6.50 s
-/// after the command, all at rest. (Before the stop ramp's start at 0.61 m/s from the slow
+/// from 0.3, 0.5, 0.8, 1.0 and 1.2 m/s (seed 1): Stand 2.29 / 2.78 / 2.90 / 5.22 / 6.55 s
+/// after the command, all at rest (2.29 / 2.78 / 2.87 / 5.23 / 6.50 before the speed
+/// feed-forward and the longer push-off). (Before the stop ramp's start at 0.61 m/s from the slow
 /// gaits, 0.3 and 0.5 m/s reached Stand only 5.6 / 6.2 s after the command and fell
 /// 0.35 s later.) No scenario of `biped-sim` stops a walk; this adds the stand
 /// command to `walk`'s host plan.
@@ -636,7 +637,9 @@ fn cost_of_transport_at_0_8_mps_0_115_achieved_against_0_10() {
 /// to the model's torso mass (`Robot`'s load estimate; without it the stand drifted
 /// back and fell at 2.2 s, before the walk command), and the walk leans the torso
 /// forward by 0.0075 rad per estimated kg (upright, the crouched stance knee held 42 kg
-/// at its 80 N m clamp and the walk fell).
+/// at its 80 N m clamp and the walk fell). Measured (seed 1): +10 kg 168 steps at
+/// 0.811 m/s (error 0.024), +20 % segments 140 at 0.799 (0.005), -20 % 142 at 0.800
+/// (0.003); before the speed feed-forward 0.813 (0.028) / 0.802 (0.009) / 0.804 (0.006).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;

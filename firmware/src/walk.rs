@@ -303,14 +303,16 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 6101 instructions
-//!   (max 5661 before the speed feed-forward and the longer push-off; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
-//!   the push-off's swing-hip cap; flash of `firmware_size` 63,188 B (63,032 before the
-//!   feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
+//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5701 instructions
+//!   (the max is a touchdown tick; 6101 after the speed feed-forward and the longer
+//!   push-off while the touchdown copied the Walker's config, 5661 before them; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,252 B (63,188 with the
+//!   feed-forward before its clamp, 63,032 before the feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
 //!   (2952), tick stack 1756 B (1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
-//!   median (4080 max, the touchdown ticks; 2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
+//!   median (3640 max, the touchdown ticks; 4080 with the config copied at a touchdown,
+//!   2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
 //!   second half of a step), the estimator 1120, sensors 440.
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
@@ -2159,7 +2161,9 @@ impl Walker {
             time_s,
             speed_mps,
         });
-        let cfg = self.cfg;
+        // A reference, not a copy: copying the config (about 340 bytes) here cost about 440
+        // instructions of every touchdown tick on the M4F, the walking tick's max.
+        let cfg = &self.cfg;
         // The per-step speed regulation: an integral of the step speed error on the
         // foot placement's reference. The first steps from a start are a transient.
         // Stopping: the gait's speed ramps down step by step to the slowest (no

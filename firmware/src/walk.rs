@@ -230,8 +230,8 @@
 //!   mostly forward pushes late in a step (8 and 12 of them in 6-13 steps: the short
 //!   step that ends with the push found, 1.0-1.4 m/s, is in the integral, and the
 //!   integral then winds back over 5-10 steps at 0.73-0.75 m/s). Tried and dropped
-//!   (seeds 1-300, with the feed-forward and the push-off still at 0.5 of the energy,
-//!   i.e. against the feed-forward alone, 12 fall, 1425 of 1465): that step out of the integral too, 24 fall,
+//!   (seeds 1-300, with the feed-forward; the push-off setting of each was not recorded,
+//!   but the two re-run below reproduce exactly with it at 0.8): that step out of the integral too, 24 fall,
 //!   1386 of 1453; increments of the integral clamped at 0.01 m/s a step, 26 fall, 1393
 //!   of 1430 (no slow backward recovery left, but a push's error in the integral is part
 //!   of the recovery); a proportional term, 0.1 of the last step's error on the next
@@ -239,10 +239,13 @@
 //!   launch), 10 and 1444 of 1472; the forward-push reference kept across gait changes
 //!   up to 0.12 m/s (scaled by the gaits' speeds, to find forward pushes on the launch
 //!   ramp), 24 and 1378 of 1451; the feed-forward at -0.04 / -0.06 m/s, 8 / 12 fall,
-//!   1441 of 1475 / 1439 of 1470. Two of them beat the feed-forward alone (no
-//!   feed-forward on the ramp, 10 / 1444 of 1472; -0.04, 8 / 1441 of 1475), by less than
-//!   the noise (about +-6 falls per 300 seeds), and were not measured with the push-off at
-//!   0.8. With the feed-forward, the push-off on to 1.0 of the energy instead of 0.8:
+//!   1441 of 1475 / 1439 of 1470. Re-run with the push-off at 0.8 on both seed
+//!   ranges: no feed-forward on the ramp 10 / 1444 of 1472 and 9 / 1442 of 1476 (with the
+//!   push-off at 0.5, seeds 1-300: 19 / 1410 of 1460); -0.04 m/s 8 / 1441 of 1475 and 14 /
+//!   1424 of 1463; the adopted setting 6 / 1452 of 1480 and 9 / 1441 of 1473: neither is
+//!   better over the 600 seeds, and the differences are within the noise (about +-6 falls
+//!   per 300 seeds). The feed-forward alone (push-off at 0.5), re-run: 12 / 1425 of 1465
+//!   and 10 / 1430 of 1471. With the feed-forward, the push-off on to 1.0 of the energy instead of 0.8:
 //!   seeds 1-300 8 fall, 1448 of 1473; seeds 301-600 10, 1431 of 1470. Before the
 //!   feed-forward: 11 seeds fall (27 before
 //!   the swing hip's gentle return after a push-off, [`WalkConfig::push_off_swing_hip_nm`],

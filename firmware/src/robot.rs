@@ -133,11 +133,15 @@ const LOAD_LEAN_RAD_PER_KG: f32 = 0.0075;
 const LOAD_LEAN_MAX_RAD: f32 = 0.2;
 
 /// The walking configuration for a payload of `payload_kg` (kg) estimated by the stand:
-/// the default one without.
+/// the default one without. With a payload, no speed feed-forward
+/// ([`WalkConfig::speed_feed_forward`]): its offsets are the nominal plant's, and with
+/// them SimHal's +12 kg torso fell on seeds 1-5 after 57-156 steps (FallHipLow), where
+/// the integral alone walks 200 (`walk_closed_loop -- --ignored payload_report_seeds`).
 fn walk_config(payload_kg: f32) -> WalkConfig {
     let mut cfg = WalkConfig::DEFAULT;
     if payload_kg > 0.0 {
         cfg.load_torso_lean_rad = (LOAD_LEAN_RAD_PER_KG * payload_kg).min(LOAD_LEAN_MAX_RAD);
+        cfg.speed_feed_forward = [[0.0; 2]; 4];
     }
     cfg
 }
@@ -1299,5 +1303,25 @@ impl Parts<'_> {
             },
             out.saturated,
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A payload the stand has estimated is walked without the speed feed-forward (the
+    /// nominal plant's offsets: with them +12 kg fell), and with the forward lean.
+    #[test]
+    fn a_payload_is_walked_without_the_speed_feed_forward() {
+        let nominal = walk_config(0.0);
+        assert_eq!(
+            nominal.speed_feed_forward,
+            WalkConfig::DEFAULT.speed_feed_forward
+        );
+        assert_eq!(nominal.load_torso_lean_rad, 0.0);
+        let loaded = walk_config(10.0);
+        assert_eq!(loaded.speed_feed_forward, [[0.0; 2]; 4]);
+        assert!(loaded.load_torso_lean_rad > 0.0);
     }
 }

@@ -132,9 +132,10 @@
 //!   comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a handover at
 //!   up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
 //! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.804 and
-//!   0.801 m/s, +10 kg torso at 0.802 (biped-sim: 168 steps at 0.811 m/s, error 0.024;
-//!   with the speed feed-forward and the longer push-off; before them 0.801 / 0.801 /
-//!   0.801, biped-sim 0.813, error 0.028).
+//!   0.801 m/s, +10 kg torso at 0.804 (biped-sim: 168 steps at 0.813 m/s, error 0.028;
+//!   with a payload estimated the Robot walks without the speed feed-forward: with it
+//!   SimHal's +12 kg fell on seeds 1-5 after 57-156 steps, and +10 kg walked 0.802,
+//!   biped-sim 0.811; before the feed-forward 0.801 / 0.801 / 0.801).
 //!   For the payload the Robot's stand estimates it from its feedback and adds it to the
 //!   model's torso mass (above 5.5 kg; before, biped-sim's stand drifted back and fell at
 //!   2.2 s), the launch trim (the stand after a walk request: integrals on the torso
@@ -309,8 +310,8 @@
 //!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5701 instructions
 //!   (the max is a touchdown tick; 6101 after the speed feed-forward and the longer
 //!   push-off while the touchdown copied the Walker's config, 5661 before them; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
-//!   the push-off's swing-hip cap; flash of `firmware_size` 63,252 B (63,188 with the
-//!   feed-forward before its clamp, 63,032 before the feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,364 B (63,252 before a
+//!   payload was walked without the feed-forward, 63,188 before the feed-forward's clamp, 63,032 before the feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
 //!   (2952), tick stack 1756 B (1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
@@ -622,7 +623,8 @@ pub struct WalkConfig {
     /// [`WalkConfig::slow_offset_mps`]), -0.025 at 0.5, -0.05 at 0.8, +0.024 at 1.0,
     /// +0.078 at 1.2 (the servos' lag; SimHal's there is near 0): the default covers
     /// 0.7-0.9 m/s, where both simulations agree, tapering to 0 at 0.5 and 1.0. These are
-    /// the simulated nominal plant's: on hardware, or with a payload, re-identify them
+    /// the simulated nominal plant's (the Robot walks a payload its stand has estimated
+    /// without them): on hardware, or with a payload, re-identify them
     /// (all knots' offsets 0, walk 30 steps at each knot's speed, read
     /// [`Walker::velocity_offset_mps`], add it to that knot's offset); all offsets 0 is no
     /// feed-forward. The knots are keyed on the command ramp's current target, not the

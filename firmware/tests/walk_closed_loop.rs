@@ -656,9 +656,10 @@ fn the_stand_estimates_a_torso_payload_and_a_reset_forgets_it() {
 /// 1.2 rad at mid-stance) held 42 kg at its 80 N m clamp early in each stance and the
 /// walk fell after 1 step with the nominal model, 35 with the estimated payload;
 /// leaning forward brings the ground force's line nearer the knee. Seeds 1-5, 200
-/// steps: 6, 8, 10, 12 kg walk (0.800-0.823 m/s); 15 kg falls after 6-20 steps (those
-/// seeds before the speed feed-forward). Seed 1, 100 steps: +10 kg 0.802 m/s, +20 % /
-/// -20 % segments 0.804 / 0.801 (0.804 / 0.801 / 0.801 before it).
+/// steps: 6, 8, 10, 12 kg walk (0.800-0.823 m/s); 15 kg falls after 6-20 steps (the Robot
+/// walks a payload without the speed feed-forward: with it +12 kg fell on all five seeds
+/// after 57-156 steps). Seed 1, 100 steps: +10 kg 0.804 m/s, +20 % / -20 % segments
+/// 0.804 / 0.801 (with the feed-forward on the payload too, 0.802 for +10 kg).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;

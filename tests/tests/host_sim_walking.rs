@@ -638,8 +638,9 @@ fn cost_of_transport_at_0_8_mps_0_115_achieved_against_0_10() {
 /// back and fell at 2.2 s, before the walk command), and the walk leans the torso
 /// forward by 0.0075 rad per estimated kg (upright, the crouched stance knee held 42 kg
 /// at its 80 N m clamp and the walk fell). Measured (seed 1): +10 kg 168 steps at
-/// 0.811 m/s (error 0.024), +20 % segments 140 at 0.799 (0.005), -20 % 142 at 0.800
-/// (0.003); before the speed feed-forward 0.813 (0.028) / 0.802 (0.009) / 0.804 (0.006).
+/// 0.813 m/s (error 0.028; the payload is walked without the speed feed-forward, 0.811
+/// with it), +20 % segments 140 at 0.799 (0.005), -20 % 142 at 0.800 (0.003); before the
+/// speed feed-forward 0.813 (0.028) / 0.802 (0.009) / 0.804 (0.006).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;

@@ -71,7 +71,8 @@
 //!    interpolated from the library at the command (followed by at most
 //!    [`WalkConfig::command_step_mps`] or [`WalkConfig::command_ramp_ratio`] of the speed
 //!    a step, whichever is more) plus the offset the regulation is known to settle at
-//!    there ([`WalkConfig::speed_feed_forward`]: -0.05 m/s at 0.8) plus an integral of the
+//!    there ([`WalkConfig::speed_feed_forward`]: -0.05 m/s at 0.8, measured on the
+//!    simulated nominal plant: re-identify it on another) plus an integral of the
 //!    step speed error for the rest; the library
 //!    goes on past the fastest command ([`MAX_COMMAND_MPS`], 1.2 m/s) to 1.4 m/s for it;
 //!    beyond the library's ends the foot placement aims at the rest.
@@ -108,10 +109,10 @@
 //!   (`--ignored report_1000_steps_20_seeds`): 20 walk 1000 steps, 0 falls, 0 stalls, mean
 //!   plant speed 0.802 m/s for every seed.
 //! - Commanded 0.3..=1.2 m/s by 0.1 (seed 1, 60 steps, mean plant speed over the last 20):
-//!   every error within +-0.01 m/s but 0.4 m/s (+0.026); 1.2 m/s -0.008 (+0.018 with the
-//!   library ending at 1.2); mean |error| 0.006 m/s (0.005 with the speed feed-forward:
-//!   0.3..1.2 +0.001, +0.026, +0.003, +0.002, +0.002, +0.003, +0.001, +0.003, -0.007,
-//!   -0.001). The
+//!   every error within +-0.01 m/s but 0.4 m/s (+0.026), mean |error| 0.005 m/s (with
+//!   the speed feed-forward: 0.3..1.2 +0.001, +0.026, +0.003, +0.002, +0.002, +0.003,
+//!   +0.001, +0.003, -0.007, -0.001; before it mean 0.006, 1.2 m/s -0.008, +0.018 with
+//!   the library ending at 1.2). The
 //!   0.3 m/s gait alone walks at 0.42 m/s in closed loop (and 0.41 on the true state, its
 //!   steps 0.47 s instead of the design's 0.78 s): below the slowest gait the regulation
 //!   leans the torso back ([`WalkConfig::torso_lean_rad_per_mps`]), 0.299 m/s.
@@ -132,8 +133,11 @@
 //!   transient of the ramp: with the speed regulation's gain at 0.2 instead of 0.1 no stop
 //!   comes to rest. A rest accepted at up to 0.3 m/s (instead of 0.08) or a handover at
 //!   up to 0.5 m/s fell; a torso lean back on the slowest gait's steps fell.
-//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.801 and
-//!   0.801 m/s, +10 kg torso at 0.801 (biped-sim: 168 steps at 0.813 m/s, error 0.028).
+//! - Plant mass errors at 0.8 m/s: +20 % and -20 % segments walk 100 steps at 0.804 and
+//!   0.801 m/s, +10 kg torso at 0.804 (biped-sim: 168 steps at 0.813 m/s, error 0.028;
+//!   with a payload estimated the Robot walks without the speed feed-forward: with it
+//!   SimHal's +12 kg fell on seeds 1-5 after 57-156 steps, and +10 kg walked 0.802,
+//!   biped-sim 0.811; before the feed-forward 0.801 / 0.801 / 0.801).
 //!   For the payload the Robot's stand estimates it from its feedback and adds it to the
 //!   model's torso mass (above 5.5 kg; before, biped-sim's stand drifted back and fell at
 //!   2.2 s), the launch trim (the stand after a walk request: integrals on the torso
@@ -158,7 +162,8 @@
 //!   60 before the push-off went on at a low energy, [`WalkConfig::push_off_stall_energy`]):
 //!   three steps in those at s = 0.275, 0.875-0.975 fall, four steps in s = 0.025.
 //!   Over seeds 1-5 at 0.8 m/s, 200 of 200 (199 before: seed 5's backward push at
-//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 98 of 100 (seed 8 at
+//!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 100 of 100 with the
+//!   speed feed-forward and the longer push-off (in 2-4 steps), 98 of 100 before (seed 8 at
 //!   s = 0.925 falls as before; seed 7 at s = 0.025, recovered in 4 steps before, now
 //!   takes longer: its second push-off, from a body almost at rest, goes on longer).
 //!   With the step on a faster gait after a late forward push
@@ -220,9 +225,10 @@
 //!   also left as the regulated one after the window, 9 / 1443 of 1476 (seeds 1-300). (With the speed
 //!   feed-forward, [`WalkConfig::speed_feed_forward`], alone: 12 / 1425 of 1465 and 10 /
 //!   1430 of 1471; the push-off then on to 0.8 of the wanted mid-stance energy,
-//!   [`WalkConfig::push_off_energy_fraction`], instead of 0.5). The feed-forward took
+//!   [`WalkConfig::push_off_energy_fraction`], instead of 0.5). The feed-forward alone took
 //!   the slow recoveries (106 and 109 pushes not within 5 steps, 90 and 90 on seeds that
-//!   did not fall) to 28 and 32 (20 and 23 on seeds that did not fall): the integral no
+//!   did not fall) to 40 and 41, with the longer push-off too to 28 and 32 (20 and 23 on
+//!   seeds that did not fall): the integral no
 //!   longer has to wind from 0 to -0.05 over 20-30 steps while pushes come every 7. At
 //!   0.5 the push-off after a backward push 20-30 ms before a touchdown ended at s = 0.06
 //!   with 0.22 m^2/s^2, which the next 50 ms took back: the body stopped at s = 0.3 and
@@ -236,7 +242,8 @@
 //!   mostly forward pushes late in a step (8 and 12 of them in 6-13 steps: the short
 //!   step that ends with the push found, 1.0-1.4 m/s, is in the integral, and the
 //!   integral then winds back over 5-10 steps at 0.73-0.75 m/s). Tried and dropped
-//!   (seeds 1-300, with the feed-forward): that step out of the integral too, 24 fall,
+//!   (seeds 1-300, with the feed-forward; the push-off setting of each was not recorded,
+//!   but the two re-run below reproduce exactly with it at 0.8): that step out of the integral too, 24 fall,
 //!   1386 of 1453; increments of the integral clamped at 0.01 m/s a step, 26 fall, 1393
 //!   of 1430 (no slow backward recovery left, but a push's error in the integral is part
 //!   of the recovery); a proportional term, 0.1 of the last step's error on the next
@@ -244,8 +251,15 @@
 //!   launch), 10 and 1444 of 1472; the forward-push reference kept across gait changes
 //!   up to 0.12 m/s (scaled by the gaits' speeds, to find forward pushes on the launch
 //!   ramp), 24 and 1378 of 1451; the feed-forward at -0.04 / -0.06 m/s, 8 / 12 fall,
-//!   1441 of 1475 / 1439 of 1470; the push-off to 1.0 of the energy, 8 / 1448 of 1473
-//!   and 10 / 1431 of 1470 (seeds 301-600). Before the feed-forward: 11 seeds fall (27 before
+//!   1441 of 1475 / 1439 of 1470. Re-run with the push-off at 0.8 on both seed
+//!   ranges: no feed-forward on the ramp 10 / 1444 of 1472 and 9 / 1442 of 1476 (with the
+//!   push-off at 0.5, seeds 1-300: 19 / 1410 of 1460); -0.04 m/s 8 / 1441 of 1475 and 14 /
+//!   1424 of 1463; the adopted setting 6 / 1452 of 1480 and 9 / 1441 of 1473: neither is
+//!   better over the 600 seeds, and the differences are within the noise (about +-6 falls
+//!   per 300 seeds). The feed-forward alone (push-off at 0.5), re-run: 12 / 1425 of 1465
+//!   and 10 / 1430 of 1471. With the feed-forward, the push-off on to 1.0 of the energy instead of 0.8:
+//!   seeds 1-300 8 fall, 1448 of 1473; seeds 301-600 10, 1431 of 1470. Before the
+//!   feed-forward: 11 seeds fall (27 before
 //!   the swing hip's gentle return after a push-off, [`WalkConfig::push_off_swing_hip_nm`],
 //!   31 before the forward-push step), 1369 of 1475 pushes within 5 steps (1328 of 1444,
 //!   1314 of 1423); seeds 301-600: 19 fall (29, 43), 1340 of 1449 (1298 of 1428, 1269 of
@@ -304,15 +318,16 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 6141 instructions
-//!   (4261 / 6101 before the launch ramp's forward-push step, code layout; max 5661 before the speed feed-forward and the longer push-off; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
-//!   the push-off's swing-hip cap; flash of `firmware_size` 63,296 B (63,188 before the
-//!   launch ramp's forward-push step, 63,032 before the
-//!   feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2992 B
-//!   (2984, 2952), tick stack 1772 B (1756, 1692)),
+//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5701 instructions
+//!   (the max is a touchdown tick; 6101 after the speed feed-forward and the longer
+//!   push-off while the touchdown copied the Walker's config, 5661 before them; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,364 B (63,252 before a
+//!   payload was walked without the feed-forward, 63,188 before the feed-forward's clamp, 63,032 before the feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
+//!   (2952), tick stack 1756 B (1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
-//!   median (4080 max, the touchdown ticks; 2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
+//!   median (3640 max, the touchdown ticks; 4080 with the config copied at a touchdown,
+//!   2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
 //!   second half of a step), the estimator 1120, sensors 440.
 
 /// The stop ramp's grid lies this far above the slowest gait (m/s).
@@ -465,7 +480,10 @@ pub struct WalkConfig {
     /// Per-step speed regulation: the gait's speed moves by this times the step's speed
     /// error (m/s per m/s).
     pub speed_gain: f32,
-    /// The speed regulation's offset stays within this of the command (m/s).
+    /// The speed regulation's integral offset stays within this of the command (m/s);
+    /// [`WalkConfig::speed_feed_forward`] comes on top of it, itself held within this
+    /// too, so the two together stay within twice this (and the foot placement's aim
+    /// within [`WalkConfig::max_beyond_mps`] of the library's ends).
     pub max_correction_mps: f32,
     /// A changed command is followed by at most this much a step (m/s) ...
     pub command_step_mps: f32,
@@ -491,9 +509,10 @@ pub struct WalkConfig {
     /// ... by the foot placement, and below the slowest gait a torso lean back of this
     /// much per m/s (rad s/m).
     pub torso_lean_rad_per_mps: f32,
-    /// After a ramp down to the slowest gait the speed regulation's offset is set to
-    /// this (m/s; biped-sim's integral settles there walking 0.3 m/s on the 0.3 gait,
-    /// which walks 0.42 on its own) ...
+    /// After a ramp down to the slowest gait the speed regulation's integral offset is
+    /// set to this (m/s; biped-sim's integral settles there walking 0.3 m/s on the 0.3
+    /// gait, which walks 0.42 on its own; [`WalkConfig::speed_feed_forward`] at that
+    /// speed comes on top of it, 0 by default) ...
     pub slow_offset_mps: f32,
     /// ... at the first step at least this much faster than that gait (m/s; not the
     /// short slow step where the body first stops catching up with the ramp) ...
@@ -546,7 +565,9 @@ pub struct WalkConfig {
     /// (m^2/s^2; steady walking stays within 0.02, a 0.1 m/s speed step changes it by
     /// about 0.16, a 10 N s push by 0.4-1.0) ...
     pub push_off_energy: f32,
-    /// ... and below this fraction of the wanted mid-stance speed squared (the deviation
+    /// ... and below this fraction of the wanted mid-stance speed squared (the wanted
+    /// speed is [`WalkConfig::mid_speed_ratio`] of the foot placement's aim, 0.75 m/s at a
+    /// 0.8 command, so 0.8 here is about 0.70 of the command's; the deviation
     /// alone also follows a faster step before, after a forward push); the push-off also
     /// ends once the energy is above it. At 0.5 a backward push 20-30 ms before a
     /// touchdown ended its push-off at s = 0.06 with 0.22 m^2/s^2, which the next 50 ms
@@ -564,8 +585,12 @@ pub struct WalkConfig {
     pub push_off_behind_m: f32,
     /// See [`WalkConfig::push_off_behind_m`] (m/s).
     pub push_off_max_gait_change_mps: f32,
-    /// See [`WalkConfig::push_off_behind_m`] (m/s; the Walker's step speeds at 0.8 m/s
-    /// run up to about 0.06 above the aim).
+    /// See [`WalkConfig::push_off_behind_m`] (m/s). The step's speed is compared with
+    /// the foot placement's aim (the ramp's target plus the feed-forward plus the
+    /// integral), which at a 0.8 m/s command settles at about 0.75 (as the integral alone
+    /// did), while the plant walks about 0.80: steady steps sit about 0.05 above the aim
+    /// and the fastest (about 0.06 above the command) about 0.11, a margin of about 0.04
+    /// to this bound.
     pub push_off_max_overspeed_mps: f32,
     /// The swing knee's reference is extended from where it is by this much per m of
     /// the foot behind the hip beyond 5 cm (rad/m) ...
@@ -611,13 +636,23 @@ pub struct WalkConfig {
     /// integral, at [`WalkConfig::speed_gain`] of the error a step, took 20-30 steps to
     /// wind to -0.05 after the launch, the steps sat at the 0.05 m/s tolerance meanwhile,
     /// and a push's step speed error in it moved them out of it for 7-16 steps (seeds
-    /// 1-300 with 10 N s pushes: 106 of 1475 pushes not recovered within 5 steps, 35 with
-    /// it). Settled offsets measured through biped-sim: -0.035 at 0.3 m/s (see
+    /// 1-300 with 10 N s pushes: 106 of 1475 pushes not recovered within 5 steps; 40 of
+    /// 1465 with it, 28 of 1480 with the longer push-off,
+    /// [`WalkConfig::push_off_energy_fraction`] 0.8, too). Settled offsets measured
+    /// through biped-sim: -0.035 at 0.3 m/s (see
     /// [`WalkConfig::slow_offset_mps`]), -0.025 at 0.5, -0.05 at 0.8, +0.024 at 1.0,
     /// +0.078 at 1.2 (the servos' lag; SimHal's there is near 0): the default covers
-    /// 0.7-0.9 m/s, where both simulations agree, tapering to 0 at 0.5 and 1.0. A knot
-    /// pair with a non-positive or NaN span is skipped; a NaN or infinite result is no
-    /// feed-forward (0). Stopping, none.
+    /// 0.7-0.9 m/s, where both simulations agree, tapering to 0 at 0.5 and 1.0. These are
+    /// the simulated nominal plant's (the Robot walks a payload its stand has estimated
+    /// without them): on hardware, or with a payload, re-identify them
+    /// (all knots' offsets 0, walk 30 steps at each knot's speed, read
+    /// [`Walker::velocity_offset_mps`], add it to that knot's offset); all offsets 0 is no
+    /// feed-forward. The knots are keyed on the command ramp's current target, not the
+    /// command. A knot pair with a non-positive or NaN span is skipped; a NaN or infinite
+    /// result is no feed-forward (0). The result is held within
+    /// [`WalkConfig::max_correction_mps`] and within what the foot placement can aim at
+    /// (the library's ends and [`WalkConfig::max_beyond_mps`]): beyond it the integral
+    /// would have to cancel it. Stopping, none.
     pub speed_feed_forward: [[f32; 2]; 4],
     /// The torso reference leaned forward by this (rad) over the gait's: 0 by default;
     /// the Robot sets it for a payload its stand has estimated.
@@ -2162,7 +2197,9 @@ impl Walker {
             time_s,
             speed_mps,
         });
-        let cfg = self.cfg;
+        // A reference, not a copy: copying the config (about 340 bytes) here cost about 440
+        // instructions of every touchdown tick on the M4F, the walking tick's max.
+        let cfg = &self.cfg;
         // The per-step speed regulation: an integral of the step speed error on the
         // foot placement's reference. The first steps from a start are a transient.
         // Stopping: the gait's speed ramps down step by step to the slowest (no
@@ -2230,7 +2267,8 @@ impl Walker {
         };
         // The per-step speed regulation: the gait is interpolated at the command plus an
         // integral of the step speed error (a faster gait of the library for a walk that
-        // is too slow), within `max_correction_mps` of the command.
+        // is too slow), within `max_correction_mps` of the command (the feed-forward below
+        // comes on top).
         // Not while the ramp is more than a step from the command: the plant lags the
         // ramp, and the integral wound up over a 1.2 -> 0.3 m/s ramp leans the slowing
         // body back past what it recovers from (biped-sim: a fall backward at 38.7 s).
@@ -2255,11 +2293,23 @@ impl Walker {
         let lo = slowest - cfg.max_beyond_mps;
         let hi = fastest_gait_mps() + cfg.max_beyond_mps;
         // The offset the regulation is known to settle at for this speed goes in at once
-        // (none while stopping: the ramp down lets the regulation go).
+        // (none while stopping: the ramp down lets the regulation go). Within
+        // `max_correction_mps`, and within what the placement can do at this target: an
+        // offset beyond `lo`/`hi` would leave the clamp below only an integral that
+        // cancels it, kept through a ramp to a speed without one (a feed-forward of
+        // -2 m/s at 0.8 left +1.4 m/s in the integral, and the placement at `hi` after
+        // a command change). The default's (at most 0.05 m/s) is inside both.
         let ff = if self.stop_requested {
             0.0
         } else {
-            speed_feed_forward(&cfg.speed_feed_forward, target)
+            clamp(
+                clamp_abs(
+                    speed_feed_forward(&cfg.speed_feed_forward, target),
+                    cfg.max_correction_mps,
+                ),
+                lo - target,
+                hi - target,
+            )
         };
         self.vel_offset = clamp(self.vel_offset, lo - target - ff, hi - target - ff);
         self.place_speed_mps = target + ff + self.vel_offset;
@@ -2814,5 +2864,88 @@ mod tests {
 
     fn get_alpha(q: &[f32; DOF]) -> f32 {
         q[idx::ALPHA]
+    }
+
+    /// The feed-forward is held within `max_correction_mps` and the placement's range:
+    /// it never forces the integral to cancel it, and the placement stays within the
+    /// library's fastest gait plus `max_beyond_mps`.
+    #[test]
+    fn the_speed_feed_forward_is_bounded_and_leaves_the_integral_alone() {
+        let max_corr = WalkConfig::DEFAULT.max_correction_mps;
+        let hi = fastest_gait_mps() + WalkConfig::DEFAULT.max_beyond_mps;
+        // +0.2 m/s everywhere, commanded at the top, slow steps: the integral winds up.
+        let cfg = WalkConfig {
+            speed_feed_forward: [[0.5, 0.2]; 4],
+            ..WalkConfig::DEFAULT
+        };
+        let mut w = Walker::new(cfg, Leg::Left, max_speed_mps());
+        w.launching = false;
+        for _ in 0..40 {
+            step_on(&mut w, 0.6, 0.48, 0.8);
+            assert!(w.place_speed_mps <= hi + 1e-6, "{}", w.place_speed_mps);
+            assert!(w.velocity_offset_mps().abs() <= max_corr + 1e-6);
+        }
+        // -2 m/s up to 0.9 m/s, none from 1.0: at 0.8 the feed-forward is held at
+        // `max_correction_mps` (on speed, the integral stays at 0), and after a command
+        // change to 1.2 the placement follows the ramp, not `hi`.
+        let cfg = WalkConfig {
+            speed_feed_forward: [[0.5, -2.0], [0.9, -2.0], [1.0, 0.0], [1.2, 0.0]],
+            ..WalkConfig::DEFAULT
+        };
+        let mut w = Walker::new(cfg, Leg::Left, 0.8);
+        w.launching = false;
+        steady(&mut w, 12);
+        assert!(
+            (w.place_speed_mps - (0.8 - max_corr)).abs() < 1e-5,
+            "{} {}",
+            w.place_speed_mps,
+            w.velocity_offset_mps()
+        );
+        w.set_command(1.2);
+        for n in 0..12 {
+            steady(&mut w, 1);
+            let ff = w.place_speed_mps - w.ramp_mps - w.velocity_offset_mps();
+            assert!(ff.abs() <= max_corr + 1e-5, "step {n}: ff {ff}");
+            assert!(
+                w.velocity_offset_mps().abs() <= max_corr + 1e-6,
+                "step {n}: {}",
+                w.velocity_offset_mps()
+            );
+            if w.ramp_mps >= 1.0 {
+                assert!(
+                    w.place_speed_mps <= w.ramp_mps + max_corr + 1e-5,
+                    "step {n}: place {} at ramp {}",
+                    w.place_speed_mps,
+                    w.ramp_mps
+                );
+            }
+        }
+    }
+
+    /// Stopping, the placement aims at the stop's ramp alone: no feed-forward, no
+    /// integral.
+    #[test]
+    fn a_stop_has_no_speed_feed_forward() {
+        let mut w = Walker::new(WalkConfig::DEFAULT, Leg::Left, 0.8);
+        w.launching = false;
+        steady(&mut w, 12);
+        w.request_stop();
+        steady(&mut w, 1);
+        assert!(w.stop_target_mps > 0.5 && w.stop_target_mps < 0.9);
+        assert_eq!(w.place_speed_mps, w.stop_target_mps);
+    }
+
+    /// Knot pairs of no span are skipped (the pair after them is used), and a table out
+    /// of order gives its first knot's offset for every speed up to that knot's.
+    #[test]
+    fn the_speed_feed_forward_skips_bad_knots_by_value() {
+        let k = [[0.5, 0.0], [0.7, -0.05], [0.7, -0.1], [1.0, 0.0]];
+        assert!((speed_feed_forward(&k, 0.8) - lerp(-0.1, 0.0, 1.0 / 3.0)).abs() < 1e-6);
+        assert!((speed_feed_forward(&k, 0.7) + 0.05).abs() < 1e-6);
+        assert!((speed_feed_forward(&k, 0.6) + 0.025).abs() < 1e-6);
+        let k = [[1.0, 0.1], [0.5, -0.1], [0.9, 0.2], [0.2, 0.3]];
+        for v in [-1.0f32, 0.0, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0] {
+            assert_eq!(speed_feed_forward(&k, v), 0.1, "{v}");
+        }
     }
 }

@@ -418,12 +418,12 @@ fn speed_change(seed: u64, from: f32, to: f32) -> (Walk, Option<usize>, usize) {
 /// is within 0.05 m/s of the new command (and stays so for 3 steps). Target: within 10
 /// steps. Measured: 0.5 -> 0.8 m/s 5 (4 before the speed regulation's feed-forward),
 /// 1.0 -> 1.2 m/s 4 (the ramp's step grows with the speed, and the gaits beyond 1.2
-/// m/s), asserted within 10; 0.8 -> 0.5 m/s 9 (12 before the feed-forward), asserted
-/// within 12 (the regulation's integral gain, 0.1 m/s per m/s a step, is what the stop's
-/// rest relies on; at 0.2 the stop no longer comes to rest).
+/// m/s), 0.8 -> 0.5 m/s 9 (12 before the feed-forward), all asserted within 10 (the
+/// regulation's integral gain, 0.1 m/s per m/s a step, is what the stop's rest relies on;
+/// at 0.2 the stop no longer comes to rest).
 #[test]
 fn speed_changes() {
-    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 10), (0.8, 0.5, 12)] {
+    for (from, to, max) in [(0.5f32, 0.8f32, 10usize), (1.0, 1.2, 10), (0.8, 0.5, 10)] {
         let (w, within, at) = speed_change(1, from, to);
         let tail: Vec<String> = w
             .true_speeds
@@ -574,7 +574,9 @@ fn stop_speeds() -> Vec<f32> {
 /// and 0.3, 0.4, 0.5 m/s seeds 1..=5 (Stand 2.8-3.1 s and 3 steps after the request
 /// from 0.3-0.5 m/s, 1.9 s / 2 steps from 0.6, 3.3 s / 4 from 0.8, 5.3 s / 7 from 1.0,
 /// 6.5 s / 9 from 1.2). Before, 0.3-0.5 m/s walked on (the slowest gait at about 0.41
-/// m/s) 11 steps after the request. `--ignored stop_report_seeds`: seeds 1..=10.
+/// m/s) 11 steps after the request. `--ignored stop_report_seeds`: seeds 1..=10, 100 of
+/// 100 with the same step counts (Stand 2.8-3.1 s from 0.3-0.5, 1.9 from 0.6, 3.3 from
+/// 0.8, 5.3 from 1.0, 6.4-6.5 from 1.2) after the speed feed-forward as before it.
 #[test]
 fn a_stop_request_ends_in_a_stand_that_holds() {
     let mut cases: Vec<(u64, f32)> = stop_speeds().into_iter().map(|v| (1u64, v)).collect();
@@ -654,7 +656,10 @@ fn the_stand_estimates_a_torso_payload_and_a_reset_forgets_it() {
 /// 1.2 rad at mid-stance) held 42 kg at its 80 N m clamp early in each stance and the
 /// walk fell after 1 step with the nominal model, 35 with the estimated payload;
 /// leaning forward brings the ground force's line nearer the knee. Seeds 1-5, 200
-/// steps: 6, 8, 10, 12 kg walk (0.800-0.823 m/s); 15 kg falls after 6-20 steps.
+/// steps: 6, 8, 10, 12 kg walk (0.800-0.823 m/s); 15 kg falls after 6-20 steps (the Robot
+/// walks a payload without the speed feed-forward: with it +12 kg fell on all five seeds
+/// after 57-156 steps). Seed 1, 100 steps: +10 kg 0.804 m/s, +20 % / -20 % segments
+/// 0.804 / 0.801 (with the feed-forward on the payload too, 0.802 for +10 kg).
 #[test]
 fn walks_with_plant_mass_errors() {
     let r = Params::RABBIT;
@@ -710,8 +715,10 @@ fn push(seed: u64, speed: f32, impulse: f32, phase: f32) -> (Option<usize>, Walk
 /// by 0.05, seed 1): recovered = walking on and the per-step speed back within 0.1 m/s of
 /// its mean before the push for 3 steps. Target: all, within 5 steps. Met: forward in 1-4
 /// steps, backward in 2-4 (`push_report_seeds`: 197 of 200 over seeds 1-5 with
-/// `PUSH_FINE=1`, forward pushes at s = 0.825-0.875 in 6 steps; 99 of 100
-/// backward over seeds 6-10; the falls are backward pushes at s = 0.925). Before the push-off (the swing knee extending while the rear
+/// `PUSH_FINE=1`, forward pushes at s = 0.825-0.875 in 6 steps, no fall; backward over
+/// seeds 6-10, `PUSH_FINE=1 PUSH_BACK=1 PUSH_FIRST_SEED=6`, 100 of 100 in 2-4 steps;
+/// before the speed feed-forward, 99 of 100 walked on and 98 within 5 steps, the fall
+/// seed 8's backward push at s = 0.925). Before the push-off (the swing knee extending while the rear
 /// foot is still down behind the hip, `WalkConfig::push_off_energy`), every backward push
 /// at s <= 0.225 or >= 0.775 fell (150 of 200 over seeds 1-5): the body stalled before
 /// mid-stance and the crouched stance knee gave way (FallHipLow).
@@ -1206,4 +1213,28 @@ fn a_refused_walks_trim_ramps_out_of_the_stand() {
         "a per-tick torque change of {max_torque_step} N m"
     );
     assert!(max_tilt < 0.2, "max tilt {max_tilt}");
+}
+
+/// The speed regulation's feed-forward (`WalkConfig::speed_feed_forward`, -0.05 m/s at
+/// 0.8) is the offset its integral settles at on the simulated nominal plant, so with it
+/// the integral (`Walker::velocity_offset_mps`) stays near 0: 30 steps from a stand at
+/// 0.8 m/s, seeds 1-3, |integral| < 0.02 m/s (measured -0.003, -0.004, -0.003). Without
+/// the feed-forward (the default's offsets set to 0) the integral has to carry the offset
+/// itself and this fails (seed 1: -0.049).
+#[test]
+fn the_speed_integral_stays_near_zero_with_the_feed_forward() {
+    for seed in 1..=3u64 {
+        let (mut robot, mut sim) = start(seed);
+        robot.request_walk(0.8).expect("in range");
+        let mut h = no_hook();
+        let w = run(&mut robot, &mut sim, 30, budget(30), &mut h);
+        assert!(w.ok(30), "seed {seed}: {}", summary(&w));
+        let integral = robot.walker().map(|wk| wk.velocity_offset_mps());
+        println!("seed {seed}: integral after 30 steps {integral:?} m/s");
+        let integral = integral.expect("still walking");
+        assert!(
+            integral.abs() < 0.02,
+            "seed {seed}: integral {integral:+.4} m/s"
+        );
+    }
 }

@@ -211,12 +211,13 @@
 //!   1488 pushes within 5 steps; seeds 301-600: 7 fall, 1451 of 1479, with the
 //!   forward-push step on the launch ramp ([`WalkConfig::forward_push_launch_steps`]:
 //!   at the 4th and 5th touchdown from a stand the reference is the last touchdown on
-//!   any gait plus the gait's change; it took the forward pushes' falls, all first pushes
-//!   50-65 ms before the 4th touchdown, from 2 and 1 to 0). Before it 6 / 1452 of 1480
-//!   and 9 / 1441 of 1473. Tried with it: through the 7th touchdown (6 steps), 8 / 1462
+//!   any gait plus the gait's rise; it took the forward pushes' falls, all first pushes
+//!   50-65 ms before the 4th touchdown, from 2 and 1 to 0: that mechanism is what it
+//!   shows; the totals, 15 -> 13 falls, are within the noise). Before it 6 / 1452 of
+//!   1480 and 9 / 1441 of 1473. Tried with it: through the 7th touchdown (6 steps), 8 / 1462
 //!   of 1487 and 8 / 1442 of 1474 (the forward falls 0 too, but the body speeding back up
-//!   after a backward push in the window read as a push; A's reference kept across every
-//!   gait change, below, failed that way); through the 7th with the ramp's reference
+//!   after a backward push in the window read as a push; the forward-push reference kept
+//!   across gait changes up to 0.12 m/s, below, failed that way); through the 7th with the ramp's reference
 //!   also left as the regulated one after the window, 9 / 1443 of 1476 (seeds 1-300). (With the speed
 //!   feed-forward, [`WalkConfig::speed_feed_forward`], alone: 12 / 1425 of 1465 and 10 /
 //!   1430 of 1471; the push-off then on to 0.8 of the wanted mid-stance energy,
@@ -226,13 +227,15 @@
 //!   longer has to wind from 0 to -0.05 over 20-30 steps while pushes come every 7. At
 //!   0.5 the push-off after a backward push 20-30 ms before a touchdown ended at s = 0.06
 //!   with 0.22 m^2/s^2, which the next 50 ms took back: the body stopped at s = 0.3 and
-//!   fell back (9 of the 22 falls). Left (before the launch ramp's forward-push step): 10 of the 15 falls are the first push, on the
-//!   launch ramp (about 0.62 m/s plant, the gait 0.77; 7 of the 13 with it, all backward): backward 0.16-0.2 s after the
-//!   third touchdown (s = 0.3, the rear foot up: the energy goes to -0.07 m^2/s^2 and
-//!   the body stops at s = 0.36; the push-off phase to 0.4 changed nothing, 7 fall,
-//!   1450 of 1479), forward 50-65 ms before the fourth (no forward-push step: there is
-//!   no reference touchdown on the ramp's changing gait); the rest backward pushes
-//!   45-150 ms before a touchdown and one 0.17 s after. The slow recoveries left are
+//!   fell back (9 of the 22 falls). Left now: 7 of the 13 falls are the first push on the
+//!   launch ramp (about 0.62 m/s plant, the gait 0.77), all backward, 0.16-0.2 s after
+//!   the third touchdown (s = 0.3, the rear foot up: the energy goes to -0.07 m^2/s^2
+//!   and the body stops at s = 0.36; the push-off phase to 0.4 changed nothing, 7 fall,
+//!   1450 of 1479); the rest backward pushes 45-150 ms before a touchdown and one 0.17 s
+//!   after. (Before the launch ramp's forward-push step, 10 of the 15 falls were first
+//!   pushes on the ramp, 3 of them forward 50-65 ms before the fourth touchdown.) The
+//!   window covers the ramp of a start to 0.8 m/s; a start to 1.2 m/s changes its gait
+//!   up to the 7th touchdown, uncovered (the pushes are measured at 0.8 only). The slow recoveries left are
 //!   mostly forward pushes late in a step (8 and 12 of them in 6-13 steps: the short
 //!   step that ends with the push found, 1.0-1.4 m/s, is in the integral, and the
 //!   integral then winds back over 5-10 steps at 0.73-0.75 m/s). Tried and dropped
@@ -311,7 +314,8 @@
 //!   feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2992 B
 //!   (2984, 2952), tick stack 1772 B (1756, 1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
-//!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
+//!   feed-forward and the trig terms evaluated again). `tick_stages` (measured before the
+//!   launch ramp's forward-push step): the Walker 2240
 //!   median (4080 max, the touchdown ticks; 2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
 //!   second half of a step), the estimator 1120, sensors 440.
 
@@ -531,13 +535,15 @@ pub struct WalkConfig {
     /// the speed at a touchdown grows with the gait's).
     pub forward_push_max_gait_change_mps: f32,
     /// On the launch's ramp from a stand the gait changes every step and there is no
-    /// touchdown on the same gait to compare with: at the touchdowns that end steps
-    /// `settle_steps + 1` to this (counted from the stand's, 1-based; default 4, the
-    /// 4th and 5th touchdowns) the reference is the hip's speed at the touchdown before,
-    /// whatever its gait, plus the gait's change since (m/s for m/s). Earlier the body
+    /// touchdown on the same gait to compare with: at the touchdown that ends step `n`
+    /// from the stand (1-based) for `settle_steps + 1 < n <= forward_push_launch_steps
+    /// + 1` (defaults 2 and 4: the 4th and 5th touchdowns) the reference is the hip's
+    /// speed at the touchdown before, whatever its gait, plus the gait's rise since (m/s
+    /// for m/s; a gait that slows moves no reference down, so that the plant's lag
+    /// behind a slowing ramp cannot read as a push). Earlier the body
     /// speeds up on the launch gait; later, a backward push's slow step in the window
     /// made the body's speeding back up read as a push (through the 7th touchdown: 8 and
-    /// 8 seeds fell of 300 and 300, 6 and 7 at this). 0: none.
+    /// 8 seeds fell of 300 and 300, 6 and 7 at this). At most `settle_steps`: none.
     pub forward_push_launch_steps: u32,
     /// Push-off (a backward push near a touchdown, see `Walker::tick` step 3b): only
     /// before this phase of the step ...
@@ -2281,29 +2287,32 @@ impl Walker {
         // none), and not in the start's transient (the body speeds up on the launch gait).
         let band = cfg.forward_push_speed_mps;
         // On the launch's ramp every step changes the gait: the last touchdown is the
-        // reference, moved by the gait's change.
+        // reference, raised by the gait's rise (not lowered by a fall: the plant lags a
+        // slowing ramp, and that lag is no push).
         let launch_ramp = self.from_stand
             && self.steps > cfg.settle_steps
             && self.steps <= cfg.forward_push_launch_steps;
-        let launch_excess =
-            self.hip_vel - (self.launch_td_vel + (previous_gait_mps - self.launch_td_gait_mps));
+        let launch_excess = self.hip_vel
+            - (self.launch_td_vel + (previous_gait_mps - self.launch_td_gait_mps).max(0.0));
         let excess = self.hip_vel - self.td_vel_ref;
         let steady_gait = self.td_vel_ref.is_finite()
             && (self.td_vel_gait_mps - previous_gait_mps).abs()
                 <= cfg.forward_push_max_gait_change_mps;
         let settling = self.steps <= cfg.settle_steps.saturating_add(1);
         // (A NaN launch reference compares false: no step on a faster gait.)
-        let launch_push = launch_ramp && !self.boosted && launch_excess > band;
+        let launch_push =
+            launch_ramp && !self.stop_requested && !self.boosted && launch_excess > band;
         let forward_push = !self.launching
             && !self.stop_requested
             && !self.boosted
             && !settling
             && steady_gait
             && excess > band;
-        let forward_push = forward_push || (launch_push && !self.stop_requested);
+        let forward_push = forward_push || launch_push;
         let excess = if launch_push { launch_excess } else { excess };
         if self.from_stand && self.steps <= cfg.forward_push_launch_steps {
-            self.launch_td_vel = if launch_push { f32::NAN } else { self.hip_vel };
+            // A pushed touchdown, found by either test, is no reference.
+            self.launch_td_vel = if forward_push { f32::NAN } else { self.hip_vel };
             self.launch_td_gait_mps = previous_gait_mps;
         }
         if !self.boosted && !launch_push {
@@ -2740,6 +2749,52 @@ mod tests {
         for v in [0.45, 0.55, 0.62, 0.95] {
             step_on(&mut w, 0.55, 0.4, v);
         }
+        assert_eq!(w.forward_push_steps(), 0);
+        // The reference rises with the gait: a hip faster than the last touchdown's by
+        // the gait's rise plus less than the band is no push (it would be with the rise
+        // left out, or with its sign turned).
+        let mut w = launched();
+        for v in [0.45, 0.55] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        let before = w.gait_speed_mps;
+        step_on(&mut w, 0.55, 0.4, 0.62);
+        let rise = w.gait_speed_mps - before;
+        assert!(rise > 0.05, "the ramp rises: {rise}");
+        step_on(&mut w, 0.55, 0.4, 0.62 + rise + 0.05);
+        assert_eq!(w.forward_push_steps(), 0);
+        // Not on a walk launched mid-stride (`Walker::new`): only from a stand.
+        let mut w = launched();
+        w.from_stand = false;
+        for v in [0.45, 0.55, 0.62, 0.95] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        assert_eq!(w.forward_push_steps(), 0);
+        // A window past every step (u32::MAX) neither overflows nor fires unpushed.
+        let mut w = launched();
+        w.cfg.forward_push_launch_steps = u32::MAX;
+        for v in [0.45, 0.55, 0.62, 0.68, 0.72, 0.76, 0.8, 0.8, 0.8] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        assert_eq!(w.forward_push_steps(), 0);
+    }
+
+    #[test]
+    fn a_slowing_launch_ramp_lowers_no_forward_push_reference() {
+        // A start to 0.3 m/s: the gait falls from the launch's 0.5 while the plant lags.
+        // A hip faster than the last touchdown's by less than the band is no push, though
+        // it is faster by more than the band than that speed lowered by the gait's fall.
+        let mut w = launched();
+        w.command_mps = 0.3;
+        for v in [0.45, 0.5] {
+            step_on(&mut w, 0.55, 0.4, v);
+        }
+        let before = w.gait_speed_mps;
+        step_on(&mut w, 0.55, 0.4, 0.5);
+        let drop = before - w.gait_speed_mps;
+        assert!(drop > 0.03, "the ramp falls: {drop}");
+        let band = w.cfg.forward_push_speed_mps;
+        step_on(&mut w, 0.55, 0.4, 0.5 + band - 0.5 * drop);
         assert_eq!(w.forward_push_steps(), 0);
     }
 

@@ -321,15 +321,18 @@
 //!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
-//!   a stand on the MCU): whole tick min 4021 / median 4261 / max 5701 instructions
-//!   (the max is a touchdown tick; 6101 after the speed feed-forward and the longer
+//!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5741 instructions
+//!   (the max is a touchdown tick; 4261 / 5701 before the launch ramp's forward-push
+//!   step and its mends, code layout; 6101 after the speed feed-forward and the longer
 //!   push-off while the touchdown copied the Walker's config, 5661 before them; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
-//!   the push-off's swing-hip cap; flash of `firmware_size` 63,364 B (63,252 before a
-//!   payload was walked without the feed-forward, 63,188 before the feed-forward's clamp, 63,032 before the feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2984 B
-//!   (2952), tick stack 1756 B (1692)),
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,412 B (63,364 before the
+//!   launch ramp's forward-push step and its mends, 63,252 before a
+//!   payload was walked without the feed-forward, 63,188 before the feed-forward's clamp, 63,032 before the feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2992 B
+//!   (2984, 2952), tick stack 1772 B (1756, 1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the
 //!   feed-forward and the trig terms evaluated again). `tick_stages`: the Walker 2240
-//!   median (3640 max, the touchdown ticks; 4080 with the config copied at a touchdown,
+//!   median (3720 max, the touchdown ticks; 3640 before the launch ramp's forward-push
+//!   step and its mends; 4080 with the config copied at a touchdown,
 //!   2200 / 3520 before the speed feed-forward; the foot placement adds about 450 in the
 //!   second half of a step), the estimator 1120, sensors 440.
 

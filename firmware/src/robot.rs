@@ -137,10 +137,16 @@ const LOAD_LEAN_MAX_RAD: f32 = 0.2;
 /// ([`WalkConfig::speed_feed_forward`]): its offsets are the nominal plant's, and with
 /// them SimHal's +12 kg torso fell on seeds 1-5 after 57-156 steps (FallHipLow), where
 /// the integral alone walks 200 (`walk_closed_loop -- --ignored payload_report_seeds`).
+/// The feed-forward is off only while the estimate is at or above [`LOAD_ON_KG`] (where
+/// an estimate starts): once a payload is taken off, the estimate settles toward the
+/// plant's small unmodelled residual, not exactly 0, and the nominal plant's offsets
+/// apply again below the threshold.
 fn walk_config(payload_kg: f32) -> WalkConfig {
     let mut cfg = WalkConfig::DEFAULT;
     if payload_kg > 0.0 {
         cfg.load_torso_lean_rad = (LOAD_LEAN_RAD_PER_KG * payload_kg).min(LOAD_LEAN_MAX_RAD);
+    }
+    if payload_kg >= LOAD_ON_KG {
         cfg.speed_feed_forward = [[0.0; 2]; 4];
     }
     cfg
@@ -1323,5 +1329,14 @@ mod tests {
         let loaded = walk_config(10.0);
         assert_eq!(loaded.speed_feed_forward, [[0.0; 2]; 4]);
         assert!(loaded.load_torso_lean_rad > 0.0);
+        assert_eq!(walk_config(LOAD_ON_KG).speed_feed_forward, [[0.0; 2]; 4]);
+        // A payload taken off: the estimate's residual below where one starts walks with
+        // the feed-forward again (and the small lean of what is left).
+        let residual = walk_config(0.5 * LOAD_ON_KG);
+        assert_eq!(
+            residual.speed_feed_forward,
+            WalkConfig::DEFAULT.speed_feed_forward
+        );
+        assert!(residual.load_torso_lean_rad > 0.0);
     }
 }

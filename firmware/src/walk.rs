@@ -52,7 +52,8 @@
 //!    step's speed error stays out of the speed regulation's integral, and its energy
 //!    profile is no push-off reference. On the launch's ramp (a new gait every step)
 //!    the reference at the 4th and 5th touchdown is the touchdown before, whatever its
-//!    gait, plus the gait's change ([`WalkConfig::forward_push_launch_steps`]).
+//!    gait, plus the gait's rise (a slowing gait moves no reference down;
+//!    [`WalkConfig::forward_push_launch_steps`]).
 //! 4. Joint rates: the encoder angles differenced over two periods (the servos' filtered
 //!    velocities lag by several ms). Feed-forward: the model's inverse dynamics at the
 //!    estimated positions with the outputs' nominal velocities and accelerations at the
@@ -137,7 +138,8 @@
 //!   0.801 m/s, +10 kg torso at 0.804 (biped-sim: 168 steps at 0.813 m/s, error 0.028;
 //!   with a payload estimated the Robot walks without the speed feed-forward: with it
 //!   SimHal's +12 kg fell on seeds 1-5 after 57-156 steps, and +10 kg walked 0.802,
-//!   biped-sim 0.811; before the feed-forward 0.801 / 0.801 / 0.801).
+//!   biped-sim 0.811; before the feed-forward 0.801 / 0.801 / 0.801 here and +10 kg 0.804 in the README's
+//!   table, not re-run to settle which).
 //!   For the payload the Robot's stand estimates it from its feedback and adds it to the
 //!   model's torso mass (above 5.5 kg; before, biped-sim's stand drifted back and fell at
 //!   2.2 s), the launch trim (the stand after a walk request: integrals on the torso
@@ -161,7 +163,8 @@
 //!   20 phases (seed 1, pushed 3, 4, 5 steps in) 55 of 60 backward pushes survive (52 of
 //!   60 before the push-off went on at a low energy, [`WalkConfig::push_off_stall_energy`]):
 //!   three steps in those at s = 0.275, 0.875-0.975 fall, four steps in s = 0.025.
-//!   Over seeds 1-5 at 0.8 m/s, 200 of 200 (199 before: seed 5's backward push at
+//!   Over seeds 1-5 at 0.8 m/s, before the forward-push step, 200 of 200 (197 of 200 now,
+//!   below; 199 before: seed 5's backward push at
 //!   s = 0.925, 30 ms before a touchdown); seeds 6-10, backward: 100 of 100 with the
 //!   speed feed-forward and the longer push-off (in 2-4 steps), 98 of 100 before (seed 8 at
 //!   s = 0.925 falls as before; seed 7 at s = 0.025, recovered in 4 steps before, now
@@ -237,12 +240,13 @@
 //!   launch ramp (about 0.62 m/s plant, the gait 0.77), all backward, 0.16-0.2 s after
 //!   the third touchdown (s = 0.3, the rear foot up: the energy goes to -0.07 m^2/s^2
 //!   and the body stops at s = 0.36; the push-off phase to 0.4 changed nothing, 7 fall,
-//!   1450 of 1479); the rest backward pushes 45-150 ms before a touchdown and one 0.17 s
-//!   after. (Before the launch ramp's forward-push step, 10 of the 15 falls were first
+//!   1450 of 1479); the rest backward pushes 45-70 ms before a touchdown (seeds 22, 33,
+//!   161, 330, 494) and one 0.17 s after. (Before the launch ramp's forward-push step, 10 of the 15 falls were first
 //!   pushes on the ramp, 3 of them forward 50-65 ms before the fourth touchdown.) The
 //!   window covers the ramp of a start to 0.8 m/s; a start to 1.2 m/s changes its gait
 //!   up to the 7th touchdown, uncovered (the pushes are measured at 0.8 only). The slow recoveries left are
-//!   mostly forward pushes late in a step (8 and 12 of them in 6-13 steps: the short
+//!   mostly forward pushes late in a step (6 and 12 of them in the last quarter of a
+//!   step, of 8 and 15 forward ones, on the two seed ranges, in 6-13 steps: the short
 //!   step that ends with the push found, 1.0-1.4 m/s, is in the integral, and the
 //!   integral then winds back over 5-10 steps at 0.73-0.75 m/s). Tried and dropped
 //!   (seeds 1-300, with the feed-forward; the push-off setting of each was not recorded,
@@ -318,7 +322,7 @@
 //!   |lambda| 0.53 with 5.3 cm of clearance, but falls in the profile's 1.2 -> 0.3 m/s
 //!   ramp down.
 //!   A stop through the bus (`MotionCommand` stand after 6 s of walking): Stand 2.3 /
-//!   2.8 / 2.9 / 5.2 / 6.5 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
+//!   2.8 / 2.9 / 5.2 / 6.55 s after the command from 0.3 / 0.5 / 0.8 / 1.0 / 1.2 m/s, at
 //!   rest.
 //! - Cost on the M4F (`firmware/qemu/run.sh`, `firmware_walk`: 20 steps at 0.8 m/s from
 //!   a stand on the MCU): whole tick min 4021 / median 4221 / max 5741 instructions
@@ -2306,18 +2310,28 @@ impl Walker {
         // offset beyond `lo`/`hi` would leave the clamp below only an integral that
         // cancels it, kept through a ramp to a speed without one (a feed-forward of
         // -2 m/s at 0.8 left +1.4 m/s in the integral, and the placement at `hi` after
-        // a command change). The default's (at most 0.05 m/s) is inside both.
+        // a command change). The default's (at most 0.05 m/s) is inside both. Where the
+        // two bounds conflict (a slowest gait above the command) the placement's range
+        // wins; a NaN or negative `max_correction_mps` is a bound of 0, and a result
+        // that is not finite (a NaN `lo` or `hi`) no feed-forward.
         let ff = if self.stop_requested {
             0.0
         } else {
-            clamp(
-                clamp_abs(
-                    speed_feed_forward(&cfg.speed_feed_forward, target),
-                    cfg.max_correction_mps,
-                ),
+            let bound = if cfg.max_correction_mps > 0.0 {
+                cfg.max_correction_mps
+            } else {
+                0.0
+            };
+            let ff = clamp(
+                clamp_abs(speed_feed_forward(&cfg.speed_feed_forward, target), bound),
                 lo - target,
                 hi - target,
-            )
+            );
+            if ff.is_finite() {
+                ff
+            } else {
+                0.0
+            }
         };
         self.vel_offset = clamp(self.vel_offset, lo - target - ff, hi - target - ff);
         self.place_speed_mps = target + ff + self.vel_offset;
@@ -2812,7 +2826,11 @@ mod tests {
         let before = w.gait_speed_mps;
         step_on(&mut w, 0.55, 0.4, 0.62);
         let rise = w.gait_speed_mps - before;
-        assert!(rise > 0.05, "the ramp rises: {rise}");
+        // (Dropping the rise would read `rise + 0.05` as the excess: over the band.)
+        assert!(
+            rise + 0.05 > w.cfg.forward_push_speed_mps,
+            "the ramp rises: {rise}"
+        );
         step_on(&mut w, 0.55, 0.4, 0.62 + rise + 0.05);
         assert_eq!(w.forward_push_steps(), 0);
         // Not on a walk launched mid-stride (`Walker::new`): only from a stand.
@@ -2930,17 +2948,44 @@ mod tests {
     fn the_speed_feed_forward_is_bounded_and_leaves_the_integral_alone() {
         let max_corr = WalkConfig::DEFAULT.max_correction_mps;
         let hi = fastest_gait_mps() + WalkConfig::DEFAULT.max_beyond_mps;
-        // +0.2 m/s everywhere, commanded at the top, slow steps: the integral winds up.
+        // +0.5 m/s everywhere, commanded at the top, slow steps: the feed-forward is held
+        // at the placement's room (0.3 m/s), and the integral winds up from 0 (unbounded,
+        // the feed-forward would have forced it to -0.2).
         let cfg = WalkConfig {
-            speed_feed_forward: [[0.5, 0.2]; 4],
+            speed_feed_forward: [[0.5, 0.5]; 4],
             ..WalkConfig::DEFAULT
         };
         let mut w = Walker::new(cfg, Leg::Left, max_speed_mps());
         w.launching = false;
-        for _ in 0..40 {
+        for n in 0..40 {
             step_on(&mut w, 0.6, 0.48, 0.8);
             assert!(w.place_speed_mps <= hi + 1e-6, "{}", w.place_speed_mps);
             assert!(w.velocity_offset_mps().abs() <= max_corr + 1e-6);
+            assert!(
+                w.velocity_offset_mps() >= -1e-6,
+                "step {n}: {}",
+                w.velocity_offset_mps()
+            );
+            let ff = w.place_speed_mps - w.ramp_mps - w.velocity_offset_mps();
+            assert!(ff <= max_corr + 1e-5, "step {n}: ff {ff}");
+        }
+        // A NaN or negative bound is a bound of 0: no feed-forward, finite placements.
+        for bad in [f32::NAN, -0.3] {
+            let cfg = WalkConfig {
+                speed_feed_forward: [[0.5, 0.5]; 4],
+                max_correction_mps: bad,
+                ..WalkConfig::DEFAULT
+            };
+            let mut w = Walker::new(cfg, Leg::Left, 0.8);
+            w.launching = false;
+            steady(&mut w, 12);
+            assert!(
+                w.place_speed_mps.is_finite(),
+                "{bad}: {}",
+                w.place_speed_mps
+            );
+            let ff = w.place_speed_mps - w.ramp_mps - w.velocity_offset_mps();
+            assert!(ff.abs() < 1e-6, "{bad}: ff {ff}");
         }
         // -2 m/s up to 0.9 m/s, none from 1.0: at 0.8 the feed-forward is held at
         // `max_correction_mps` (on speed, the integral stays at 0), and after a command

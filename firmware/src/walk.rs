@@ -329,8 +329,8 @@
 //!   (the max is a touchdown tick; 4261 / 5701 before the launch ramp's forward-push
 //!   step and its mends, code layout; 6101 after the speed feed-forward and the longer
 //!   push-off while the touchdown copied the Walker's config, 5661 before them; 5621 before the second reading's refactors, code layout; 5581 before the review's mends of the forward-push step, 4221 / 5541 before
-//!   the push-off's swing-hip cap; flash of `firmware_size` 63,412 B (63,364 before the
-//!   launch ramp's forward-push step and its mends, 63,252 before a
+//!   the push-off's swing-hip cap; flash of `firmware_size` 63,460 B (63,364 before the
+//!   launch ramp's forward-push step and the last mends, 63,252 before a
 //!   payload was walked without the feed-forward, 63,188 before the feed-forward's clamp, 63,032 before the feed-forward, 62,936 before the mends, 62,736 before the cap), `Robot<16>` 2992 B
 //!   (2984, 2952), tick stack 1772 B (1756, 1692)),
 //!   against 5000 / 8000: met (6141 / 7461 with a 5x5 Gauss-Jordan solve for the

@@ -30,6 +30,23 @@ pub enum Integrator {
     Rk4ImplicitFriction,
 }
 
+/// The foot forces `[left, right]` of normal forces `normal` (N) and tangential forces
+/// `tangential` (N), each tangential one limited to `friction` times its normal force
+/// (NaN stays NaN: the callers test the results).
+#[inline(always)]
+fn coulomb_limited(friction: f32, normal: [f32; 2], tangential: [f32; 2]) -> FootForces {
+    let one = |i: usize| {
+        Vec2::new(
+            clamp_symmetric(tangential[i], friction * normal[i]),
+            normal[i],
+        )
+    };
+    FootForces {
+        left: one(0),
+        right: one(1),
+    }
+}
+
 /// The result of [`Model::implicit_friction`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -178,14 +195,8 @@ impl<T: Trig> Model<T> {
         tangential: [f32; 2],
     ) -> FootForces {
         let feet = self.feet(t, s);
-        let one = |i: usize| {
-            let n = ground.force(&feet[i]).y;
-            Vec2::new(clamp_symmetric(tangential[i], ground.friction * n), n)
-        };
-        FootForces {
-            left: one(0),
-            right: one(1),
-        }
+        let normal = [ground.force(&feet[0]).y, ground.force(&feet[1]).y];
+        coulomb_limited(ground.friction, normal, tangential)
     }
 
     /// The feet's backward-Euler friction forces for a step of `h` seconds from `s` under
@@ -243,16 +254,7 @@ impl<T: Trig> Model<T> {
         };
         // `held_friction_forces_unchecked` at `s` for the final tangential forces, from
         // the normal forces at hand (the same feet and contact law: the same bits).
-        let held = |tangential: [f32; 2]| FootForces {
-            left: Vec2::new(
-                clamp_symmetric(tangential[0], g.friction * normal[0]),
-                normal[0],
-            ),
-            right: Vec2::new(
-                clamp_symmetric(tangential[1], g.friction * normal[1]),
-                normal[1],
-            ),
-        };
+        let held = |tangential: [f32; 2]| coulomb_limited(g.friction, normal, tangential);
         let ldl = self.mass_matrix(t).factor()?;
         let qdd0 = ldl.solve(&self.rhs(t, &s.qd, m, &f0));
         if b[0] <= 0.0 && b[1] <= 0.0 {
